@@ -1,0 +1,9 @@
+"""Test-wide settings: one torch thread (two made PPO 3-14x slower on 2-core machines)."""
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+torch.set_num_threads(1)

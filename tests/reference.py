@@ -1,0 +1,105 @@
+"""Slow, obviously-correct float64 references for ``torchrl_attention.functional``.
+
+Plain Python loops over ``math`` floats and a dense ``numpy.linalg.solve``: no
+clamping, no chunking, no log-space tricks beyond subtracting the row max, so each
+line reads as the formula in SPEC.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def kernel(a, b, beta_ker=1.0):
+    return math.exp(-beta_ker * sum((x - y) ** 2 for x, y in zip(a, b)))
+
+
+def softmax_row(logits):
+    finite = [x for x in logits if x != -math.inf]
+    m = max(finite)
+    e = [0.0 if x == -math.inf else math.exp(x - m) for x in logits]
+    s = sum(e)
+    return [x / s for x in e]
+
+
+def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None):
+    out = []
+    for m, q in enumerate(query):
+        logits = [beta * kernel(q, k, beta_ker) for k in keys]
+        if exclude is not None and exclude[m] >= 0:
+            logits[exclude[m]] = -math.inf
+        if all(x == -math.inf for x in logits):
+            out.append(0.0)
+            continue
+        w = softmax_row(logits)
+        out.append(sum(wj * vj for wj, vj in zip(w, values)))
+    return out
+
+
+def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0):
+    """W' as a list of rows over keys = transitions + dangling next states, and V(keys)."""
+    n = len(embedding)
+    dangling = [i for i in range(n) if (done[i] or terminated[i]) and not terminated[i]]
+    keys = list(embedding) + [next_embedding[i] for i in dangling]
+    key_values = list(value) + [next_value[i] for i in dangling]
+    rows = []
+    for i in range(n):
+        if terminated[i]:
+            rows.append([0.0] * len(keys))
+        else:
+            rows.append(softmax_row([beta_ret * kernel(next_embedding[i], k, beta_ker) for k in keys]))
+    return rows, key_values
+
+
+def attention_gae(embedding, next_embedding, reward, value, next_value, done, terminated,
+                  gamma, lmbda, beta_ret, beta_ker=1.0, recursion="implicit"):
+    """(advantage, value_target) by the SPEC formulas, dense float64 solve."""
+    n = len(embedding)
+    rows, key_values = soft_transitions(embedding, next_embedding, done, terminated, value, next_value,
+                                        beta_ret, beta_ker)
+    delta = [reward[i] + gamma * sum(w * v for w, v in zip(rows[i], key_values)) - value[i] for i in range(n)]
+    if recursion == "implicit":
+        system = np.eye(n) - gamma * lmbda * np.array([row[:n] for row in rows])
+        adv = list(np.linalg.solve(system, np.array(delta)))
+    else:
+        adv = [0.0] * n
+        acc = 0.0
+        for t in reversed(range(n)):
+            acc = delta[t] + (0.0 if (done[t] or terminated[t]) else gamma * lmbda * acc)
+            adv[t] = acc
+    return adv, [a + v for a, v in zip(adv, value)]
+
+
+def attention_td_error(embedding, next_embedding, reward, value, next_value, done, terminated,
+                       gamma, beta_ret, beta_ker=1.0):
+    rows, key_values = soft_transitions(embedding, next_embedding, done, terminated, value, next_value,
+                                        beta_ret, beta_ker)
+    return [reward[i] + gamma * sum(w * v for w, v in zip(rows[i], key_values)) - value[i]
+            for i in range(len(embedding))]
+
+
+def attention_returns(embedding, next_embedding, reward, next_value, done, terminated, gamma, beta_ret,
+                      beta_ker=1.0):
+    """Q_hat = r + gamma * W' [Q_hat (transitions); V (dangling keys)], by dense solve."""
+    n = len(embedding)
+    rows, key_values = soft_transitions(embedding, next_embedding, done, terminated, [0.0] * n, next_value,
+                                        beta_ret, beta_ker)
+    w = np.array(rows)
+    w_tt, w_td = w[:, :n], w[:, n:]
+    boot = w_td @ np.array(key_values[n:]) if w_td.shape[1] else np.zeros(n)
+    return list(np.linalg.solve(np.eye(n) - gamma * w_tt, np.array(reward) + gamma * boot))
+
+
+def gae(reward, value, next_value, done, terminated, gamma, lmbda):
+    """Plain GAE along the flat order (done cuts, terminated drops the bootstrap)."""
+    n = len(reward)
+    adv = [0.0] * n
+    acc = 0.0
+    for t in reversed(range(n)):
+        boot = 0.0 if terminated[t] else next_value[t]
+        delta = reward[t] + gamma * boot - value[t]
+        acc = delta + (0.0 if (done[t] or terminated[t]) else gamma * lmbda * acc)
+        adv[t] = acc
+    return adv

@@ -1,0 +1,292 @@
+"""torchrl_attention.functional against the slow float64 references in reference.py."""
+
+import math
+
+import pytest
+import torch
+
+import reference as ref
+from torchrl_attention.functional import attention_gae, attention_value, attention_weights, rbf_kernel
+
+
+def _segments(n, seed, *, d=2, scale=1.0):
+    """N transitions in a few trajectories with terminations, truncations and a batch end."""
+    g = torch.Generator().manual_seed(seed)
+    emb = torch.randn(n + 1, d, generator=g, dtype=torch.float64) * scale
+    next_emb = emb[1:].clone()
+    emb = emb[:-1].clone()
+    done = torch.zeros(n, dtype=torch.bool)
+    terminated = torch.zeros(n, dtype=torch.bool)
+    done[n // 3] = True  # truncation: next state dangles
+    terminated[(2 * n) // 3] = done[(2 * n) // 3] = True  # termination
+    done[-1] = True  # end of batch
+    # after a segment end the next state is a fresh (reset) state, not emb[i + 1]
+    for i in torch.nonzero(done[:-1]).flatten().tolist():
+        next_emb[i] = torch.randn(d, generator=g, dtype=torch.float64) * scale
+    reward = torch.randn(n, generator=g, dtype=torch.float64)
+    value = torch.randn(n, generator=g, dtype=torch.float64)
+    next_value = torch.randn(n, generator=g, dtype=torch.float64)
+    return emb, next_emb, reward, value, next_value, done, terminated
+
+
+def _lists(*tensors):
+    return [t.tolist() for t in tensors]
+
+
+def test_rbf_kernel_matches_reference():
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.randn(5, 3, generator=g, dtype=torch.float64), torch.randn(7, 3, generator=g, dtype=torch.float64)
+    got = rbf_kernel(a, b, beta_ker=0.7)
+    want = torch.tensor([[ref.kernel(x, y, 0.7) for y in b.tolist()] for x in a.tolist()], dtype=torch.float64)
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("beta", [0.5, 10.0, 100.0, 1e4])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_attention_value_matches_reference(beta, dtype):
+    g = torch.Generator().manual_seed(1)
+    q, k = torch.randn(6, 2, generator=g), torch.randn(9, 2, generator=g)
+    v = torch.randn(9, generator=g)
+    exclude = torch.tensor([0, -1, 3, 8, -1, 2])
+    got = attention_value(q.to(dtype), k.to(dtype), v.to(dtype), beta=beta, beta_ker=1.3, exclude=exclude)
+    want = ref.attention_value(q.double().tolist(), k.double().tolist(), v.double().tolist(), beta, 1.3,
+                               exclude.tolist())
+    assert got.dtype == dtype
+    torch.testing.assert_close(got.double(), torch.tensor(want, dtype=torch.float64),
+                               rtol=1e-4 if dtype == torch.float32 else 1e-10, atol=1e-5 if dtype == torch.float32 else 1e-12)
+
+
+def test_attention_value_chunking_is_invisible():
+    g = torch.Generator().manual_seed(2)
+    q, k, v = torch.randn(50, 3, generator=g), torch.randn(40, 3, generator=g), torch.randn(40, generator=g)
+    torch.testing.assert_close(attention_value(q, k, v, beta=10.0, chunk_size=7), attention_value(q, k, v, beta=10.0))
+
+
+def test_attention_value_gradient_reaches_query_keys_values():
+    g = torch.Generator().manual_seed(3)
+    q = torch.randn(4, 2, generator=g, dtype=torch.float64, requires_grad=True)
+    k = torch.randn(6, 2, generator=g, dtype=torch.float64, requires_grad=True)
+    v = torch.randn(6, generator=g, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=3.0), (q, k, v))
+
+
+def test_attention_value_all_excluded_is_zero_not_nan():
+    out = attention_value(torch.zeros(1, 2), torch.zeros(1, 2), torch.ones(1), beta=10.0, exclude=torch.tensor([0]))
+    assert out.tolist() == [0.0]
+
+
+def test_attention_weights_rows_sum_to_one():
+    g = torch.Generator().manual_seed(4)
+    w = attention_weights(torch.randn(8, 3, generator=g) * 5, torch.randn(30, 3, generator=g) * 5, beta=1e4)
+    torch.testing.assert_close(w.sum(-1), torch.ones(8))
+
+
+def test_attention_value_does_not_modify_inputs():
+    g = torch.Generator().manual_seed(5)
+    q, k, v = torch.randn(4, 2, generator=g), torch.randn(5, 2, generator=g), torch.randn(5, generator=g)
+    copies = [x.clone() for x in (q, k, v)]
+    attention_value(q, k, v, beta=10.0, exclude=torch.tensor([0, 1, -1, 2]))
+    for x, c in zip((q, k, v), copies):
+        assert torch.equal(x, c)
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.9, 0.99])
+@pytest.mark.parametrize("lmbda", [0.0, 0.5, 0.95, 1.0])
+@pytest.mark.parametrize("beta_ret", [1.0, 30.0, 100.0])
+def test_attention_gae_matches_reference(gamma, lmbda, beta_ret):
+    data = _segments(24, seed=int(gamma * 100 + lmbda * 10 + beta_ret))
+    adv, target = attention_gae(*data, gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=0.8)
+    want_adv, want_target = ref.attention_gae(*_lists(*data), gamma, lmbda, beta_ret, 0.8)
+    torch.testing.assert_close(adv, torch.tensor(want_adv, dtype=torch.float64), rtol=1e-6, atol=1e-9)
+    torch.testing.assert_close(target, torch.tensor(want_target, dtype=torch.float64), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("solver", ["gmres", "fixed_point", "dense"])
+def test_attention_gae_solvers_match_dense_float64(solver):
+    data = _segments(300, seed=7, d=3, scale=0.5)
+    adv, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=100.0, solver=solver, return_info=True)
+    want, _ = ref.attention_gae(*_lists(*data), 0.99, 0.95, 100.0)
+    want = torch.tensor(want, dtype=torch.float64)
+    rel = (adv - want).abs().max() / want.abs().max()
+    assert rel < 1e-6, (solver, float(rel), info)
+
+
+def test_attention_gae_float32_close_to_float64():
+    data = _segments(200, seed=8, d=3, scale=0.5)
+    adv64, _ = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=100.0)
+    data32 = [x.float() if x.is_floating_point() else x for x in data]
+    adv32, _ = attention_gae(*data32, gamma=0.99, lmbda=0.95, beta_ret=100.0)
+    assert adv32.dtype == torch.float32
+    assert (adv32.double() - adv64).abs().max() / adv64.abs().max() < 1e-3
+
+
+@pytest.mark.parametrize("gamma", [0.5, 0.99])
+def test_attention_gae_trajectory_recursion_matches_reference(gamma):
+    data = _segments(30, seed=9)
+    adv, _ = attention_gae(*data, gamma=gamma, lmbda=0.9, beta_ret=20.0, recursion="trajectory")
+    want, _ = ref.attention_gae(*_lists(*data), gamma, 0.9, 20.0, recursion="trajectory")
+    torch.testing.assert_close(adv, torch.tensor(want, dtype=torch.float64), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+def test_attention_gae_lambda_zero_is_attention_td_error(recursion):
+    data = _segments(30, seed=10)
+    adv, _ = attention_gae(*data, gamma=0.9, lmbda=0.0, beta_ret=10.0, recursion=recursion)
+    emb, next_emb, reward, value, next_value, done, terminated = _lists(*data)
+    want = ref.attention_td_error(emb, next_emb, reward, value, next_value, done, terminated, 0.9, 10.0)
+    torch.testing.assert_close(adv, torch.tensor(want, dtype=torch.float64), rtol=1e-10, atol=1e-12)
+
+
+def test_attention_gae_lambda_one_is_attention_returns():
+    data = _segments(30, seed=11)
+    _, target = attention_gae(*data, gamma=0.9, lmbda=1.0, beta_ret=10.0)
+    emb, next_emb, reward, _, next_value, done, terminated = _lists(*data)
+    want = ref.attention_returns(emb, next_emb, reward, next_value, done, terminated, 0.9, 10.0)
+    torch.testing.assert_close(target, torch.tensor(want, dtype=torch.float64), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+def test_attention_gae_hard_limit_is_gae(recursion):
+    data = _segments(40, seed=12, d=2, scale=3.0)
+    adv, _ = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=1e6, recursion=recursion)
+    _, _, reward, value, next_value, done, terminated = _lists(*data)
+    # the true next value of a non-dangling transition is the value of the next transition's state
+    next_true = [value[i + 1] if (not done[i] and i + 1 < len(value)) else next_value[i] for i in range(len(value))]
+    want = ref.gae(reward, value, next_true, done, terminated, 0.99, 0.95)
+    torch.testing.assert_close(adv, torch.tensor(want, dtype=torch.float64), rtol=1e-8, atol=1e-8)
+
+
+def test_attention_gae_known_chain_value():
+    # one long chain with reward 1 everywhere, no end in sight: value 1 / (1 - gamma) in the limit
+    n, gamma = 400, 0.9
+    emb = torch.arange(n, dtype=torch.float64).unsqueeze(-1) * 10.0
+    next_emb = emb + 10.0
+    done = torch.zeros(n, dtype=torch.bool)
+    done[-1] = True
+    next_value = torch.full((n,), 1.0 / (1.0 - gamma), dtype=torch.float64)
+    _, target = attention_gae(emb, next_emb, torch.ones(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64),
+                              next_value, done, torch.zeros(n, dtype=torch.bool), gamma=gamma, lmbda=1.0,
+                              beta_ret=100.0)
+    torch.testing.assert_close(target, torch.full((n,), 10.0, dtype=torch.float64), rtol=1e-8, atol=1e-8)
+
+
+def test_attention_gae_terminated_rows_carry_nothing():
+    data = list(_segments(20, seed=13))
+    terminated = data[6]
+    i = int(torch.nonzero(terminated)[0])
+    adv, _ = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=10.0)
+    assert adv[i] == pytest.approx(float(data[2][i] - data[3][i]))
+
+
+def test_attention_gae_topk_reports_dropped_mass_and_matches_when_k_covers_all():
+    data = _segments(60, seed=14, d=2, scale=0.3)
+    dense, _ = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=30.0)
+    full, _, info_full = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=30.0, topk=1000, return_info=True)
+    torch.testing.assert_close(full, dense, rtol=1e-8, atol=1e-8)
+    assert info_full.dropped_mass.abs().max() < 1e-12
+    _, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=30.0, topk=4, chunk_size=7, return_info=True)
+    w = ref.soft_transitions(*_lists(data[0], data[1], data[5], data[6], data[3], data[4]), 30.0)[0]
+    want = [0.0 if data[6][i] else 1.0 - sum(sorted(row, reverse=True)[:4]) for i, row in enumerate(w)]
+    torch.testing.assert_close(info.dropped_mass, torch.tensor(want, dtype=torch.float64), rtol=1e-8, atol=1e-10)
+    assert info.dropped_mass.max() > 0.1  # a top-4 cut at beta 30 leaves real mass out
+
+
+def test_attention_gae_chunking_is_invisible():
+    data = _segments(50, seed=15)
+    a, _ = attention_gae(*data, gamma=0.9, lmbda=0.9, beta_ret=10.0)
+    b, _ = attention_gae(*data, gamma=0.9, lmbda=0.9, beta_ret=10.0, chunk_size=3)
+    torch.testing.assert_close(a, b)
+
+
+def test_attention_gae_does_not_modify_inputs():
+    data = _segments(20, seed=16)
+    copies = [x.clone() for x in data]
+    attention_gae(*data, gamma=0.9, lmbda=0.9, beta_ret=10.0)
+    attention_gae(*data, gamma=0.9, lmbda=0.9, beta_ret=10.0, topk=3)
+    for x, c in zip(data, copies):
+        assert torch.equal(x, c)
+
+
+def test_attention_gae_large_beta_is_finite():
+    data = _segments(30, seed=17)
+    data32 = [x.float() if x.is_floating_point() else x for x in data]
+    adv, target = attention_gae(*data32, gamma=0.99, lmbda=0.95, beta_ret=1e4)
+    assert torch.isfinite(adv).all() and torch.isfinite(target).all()
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+def _kwargs(**over):
+    kw = dict(gamma=0.9, lmbda=0.9, beta_ret=10.0)
+    kw.update(over)
+    return kw
+
+
+@pytest.mark.parametrize(
+    "over, match",
+    [
+        (dict(gamma=1.5), "gamma"),
+        (dict(gamma=-0.1), "gamma"),
+        (dict(lmbda=2.0), "lmbda"),
+        (dict(beta_ret=0.0), "beta_ret"),
+        (dict(beta_ret=-1.0), "beta_ret"),
+        (dict(beta_ker=0.0), "beta_ker"),
+        (dict(recursion="backward"), "recursion"),
+        (dict(solver="lu"), "solver"),
+        (dict(topk=0), "topk"),
+    ],
+)
+def test_attention_gae_bad_hyperparameters_raise(over, match):
+    with pytest.raises(ValueError, match=match):
+        attention_gae(*_segments(5, seed=0), **_kwargs(**over))
+
+
+@pytest.mark.parametrize(
+    "index, bad, match",
+    [
+        (0, lambda x: x[:-1], "next_embedding"),
+        (1, lambda x: x[:, :1], "different embedding dims"),
+        (0, lambda x: x.flatten(), "embedding"),
+        (2, lambda x: x[:-1], "reward"),
+        (2, lambda x: x.unsqueeze(-1), "reward"),
+        (3, lambda x: torch.where(x > 0, torch.nan, x), "value"),
+        (4, lambda x: x + torch.inf, "next_value"),
+        (1, lambda x: x * torch.nan, "next_embedding"),
+        (5, lambda x: x[:-1], "done"),
+        (6, lambda x: x.float() * 2, "terminated"),
+    ],
+)
+def test_attention_gae_bad_tensors_raise(index, bad, match):
+    data = list(_segments(6, seed=0))
+    data[index] = bad(data[index])
+    with pytest.raises(ValueError, match=match):
+        attention_gae(*data, **_kwargs())
+
+
+def test_attention_gae_empty_raises():
+    data = [x[:0] for x in _segments(6, seed=0)]
+    with pytest.raises(ValueError, match="empty"):
+        attention_gae(*data, **_kwargs())
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: attention_value(torch.zeros(2, 3), torch.zeros(0, 3), torch.zeros(0), beta=1.0), "keys is empty"),
+        (lambda: attention_value(torch.zeros(2, 3), torch.zeros(4, 2), torch.zeros(4), beta=1.0), "embedding dims"),
+        (lambda: attention_value(torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(3), beta=1.0), "values"),
+        (lambda: attention_value(torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4), beta=0.0), "beta"),
+        (lambda: attention_value(torch.zeros(3), torch.zeros(4, 3), torch.zeros(4), beta=1.0), "query"),
+        (lambda: attention_value(torch.full((2, 3), math.nan), torch.zeros(4, 3), torch.zeros(4), beta=1.0), "query"),
+        (lambda: attention_value(torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4), beta=1.0,
+                                 exclude=torch.tensor([0, 4])), "exclude"),
+        (lambda: attention_value(torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4), beta=1.0,
+                                 exclude=torch.tensor([0.0, 1.0])), "exclude"),
+        (lambda: rbf_kernel(torch.zeros(2, 3), torch.zeros(4, 3), beta_ker=-1.0), "beta_ker"),
+        (lambda: rbf_kernel(torch.zeros(2, 3), torch.zeros(4, 3, 1)), "b"),
+    ],
+)
+def test_attention_value_bad_input_raises(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
