@@ -1,0 +1,325 @@
+"""Tests for torchrl_attention.memory.AttentionMemory.
+
+Every transition in these tests carries its id in the observation, so the
+content and order of a read can be checked exactly: observation = [id, -id],
+next observation = observation + 0.5, reward = 2 * id, done = (id % 3 == 0),
+terminated = (id % 6 == 0), value_target = -id.
+"""
+import copy
+import io
+from collections import deque
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from torchrl_attention.memory import AttentionMemory
+
+
+def _batch(ids: torch.Tensor, dtype=torch.float32) -> TensorDict:
+    """Transitions whose content is a function of their id; any batch shape."""
+    ids = ids.to(dtype)
+    obs = torch.stack([ids, -ids], dim=-1)
+    return TensorDict(
+        {
+            "observation": obs,
+            "action": torch.zeros(*ids.shape, 1, dtype=dtype),
+            "value_target": -ids.unsqueeze(-1),
+            "next": {
+                "observation": obs + 0.5,
+                "reward": 2 * ids.unsqueeze(-1),
+                "done": (ids.long() % 3 == 0).unsqueeze(-1),
+                "terminated": (ids.long() % 6 == 0).unsqueeze(-1),
+            },
+        },
+        batch_size=ids.shape,
+    )
+
+
+def _assert_holds(memory: AttentionMemory, ids) -> None:
+    """The memory reads back exactly the transitions ``ids``, in that order."""
+    expected = _batch(torch.as_tensor(ids))
+    got = memory.read()
+    assert got.batch_size == torch.Size([len(ids)])
+    assert len(memory) == len(ids)
+    for key in memory.stored_keys:
+        assert got.get(key).dtype == expected.get(key).dtype, key
+        assert torch.equal(got.get(key), expected.get(key)), key
+
+
+def test_extend_fifo_order_after_wraparound():
+    memory = AttentionMemory(5)
+    start = 0
+    for n in (3, 4, 2, 3):  # 12 transitions through a capacity of 5
+        memory.extend(_batch(torch.arange(start, start + n)))
+        start += n
+    _assert_holds(memory, [7, 8, 9, 10, 11])
+    assert memory.write_count == 12
+
+
+def test_read_chronological_before_full():
+    memory = AttentionMemory(10)
+    memory.extend(_batch(torch.arange(0, 3)))
+    memory.extend(_batch(torch.arange(3, 7)))
+    _assert_holds(memory, list(range(7)))
+
+
+def test_read_matches_deque_reference_over_many_wraps():
+    generator = torch.Generator().manual_seed(0)
+    capacity = 7
+    memory = AttentionMemory(capacity)
+    reference = deque(maxlen=capacity)
+    start = 0
+    for _ in range(40):
+        n = int(torch.randint(1, 2 * capacity, (1,), generator=generator))
+        ids = torch.arange(start, start + n)
+        start += n
+        memory.extend(_batch(ids))
+        reference.extend(ids.tolist())
+        _assert_holds(memory, list(reference))
+
+
+def test_extend_flattens_num_envs_by_time_env_major():
+    # A TorchRL collector over a batched env returns [num_envs, T]; row-major
+    # flattening keeps each env's trajectory contiguous and time-ordered.
+    num_envs, steps = 3, 4
+    ids = 100 * torch.arange(num_envs)[:, None] + torch.arange(steps)[None, :]
+    memory = AttentionMemory(20)
+    memory.extend(_batch(ids))
+    _assert_holds(memory, [0, 1, 2, 3, 100, 101, 102, 103, 200, 201, 202, 203])
+
+
+def test_extend_keeps_last_capacity_of_oversized_batch():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 2)))
+    memory.extend(_batch(torch.arange(2, 9)))  # 7 > capacity
+    _assert_holds(memory, [5, 6, 7, 8])
+    assert memory.write_count == 6  # only the last `capacity` were written
+    memory.extend(_batch(torch.tensor([9])))  # the cursor continues right after
+    _assert_holds(memory, [6, 7, 8, 9])
+
+
+def test_extend_empty_batch_is_a_noop():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 3)))
+    memory.extend(_batch(torch.arange(0)))
+    _assert_holds(memory, [0, 1, 2])
+
+
+def test_extend_does_not_modify_input_and_ignores_other_keys():
+    batch = _batch(torch.arange(0, 4).reshape(2, 2))
+    before = batch.clone()
+    memory = AttentionMemory(8)
+    memory.extend(batch)
+    assert set(batch.keys(True)) == set(before.keys(True))
+    assert (batch == before).all()
+    assert "action" not in memory.read().keys()
+    assert set(memory.read().keys(True, True)) == set(memory.stored_keys)
+
+
+def test_extend_stores_detached_copies():
+    batch = _batch(torch.arange(0, 3))
+    batch["value_target"] = batch["value_target"].clone().requires_grad_(True)
+    memory = AttentionMemory(4)
+    memory.extend(batch)
+    batch["observation"].zero_()
+    stored = memory.read()
+    assert not stored["value_target"].requires_grad
+    assert torch.equal(stored["observation"][:, 0], torch.arange(0.0, 3.0))
+
+
+def test_read_returns_a_copy():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 6)))  # wrapped
+    memory.read()["observation"].fill_(-1.0)
+    memory.read()["next", "reward"].fill_(-1.0)
+    _assert_holds(memory, [2, 3, 4, 5])
+
+
+def test_read_empty_memory_has_batch_size_zero():
+    memory = AttentionMemory(4)
+    empty = memory.read()
+    assert empty.batch_size == torch.Size([0])
+    assert len(memory) == 0
+    assert memory.chronological_index().shape == (0,)
+    assert memory.read(keys=["observation"]).batch_size == torch.Size([0])
+
+
+def test_read_subset_of_keys_matches_full_read():
+    memory = AttentionMemory(5)
+    memory.extend(_batch(torch.arange(0, 8)))
+    full = memory.read()
+    part = memory.read(keys=["observation", "value_target"])
+    assert set(part.keys(True, True)) == {"observation", "value_target"}
+    assert torch.equal(part["observation"], full["observation"])
+    assert torch.equal(part["value_target"], full["value_target"])
+
+
+def test_read_rejects_unknown_keys():
+    memory = AttentionMemory(5)
+    with pytest.raises(ValueError, match="keys.*'action'"):
+        memory.read(keys=["action"])
+    with pytest.raises(ValueError, match="keys must be a list"):
+        memory.read(keys="observation")
+
+
+def test_memory_custom_keys_are_stored_and_read():
+    batch = _batch(torch.arange(0, 3))
+    batch.rename_key_("observation", "pixels")
+    batch.rename_key_(("next", "observation"), ("next", "pixels"))
+    batch.rename_key_(("next", "reward"), ("next", "r"))
+    batch.rename_key_("value_target", "vt")
+    memory = AttentionMemory(4, observation_key="pixels", reward_key="r", value_target_key="vt")
+    memory.extend(batch)
+    assert memory.stored_keys == (
+        "pixels", ("next", "pixels"), ("next", "r"), ("next", "done"), ("next", "terminated"), "vt"
+    )
+    assert torch.equal(memory.read()["next", "r"], batch["next", "r"])
+    assert memory.tensor_keys.observation == "pixels"
+
+
+def test_state_dict_round_trip_exact_and_fifo_continues():
+    memory = AttentionMemory(5)
+    memory.extend(_batch(torch.arange(0, 3)))
+    memory.extend(_batch(torch.arange(3, 7)))  # wrapped: cursor mid-ring
+    buffer = io.BytesIO()
+    torch.save(memory.state_dict(), buffer)
+    buffer.seek(0)
+    restored = AttentionMemory(5)
+    restored.load_state_dict(torch.load(buffer, weights_only=True))
+    assert restored.write_count == memory.write_count
+    _assert_holds(restored, [2, 3, 4, 5, 6])
+    start = 7
+    for n in (2, 1, 4, 9):
+        ids = torch.arange(start, start + n)
+        start += n
+        memory.extend(_batch(ids))
+        restored.extend(_batch(ids))
+        assert (restored.read() == memory.read()).all()
+    _assert_holds(restored, list(range(start - 5, start)))
+
+
+def test_state_dict_is_a_snapshot():
+    memory = AttentionMemory(3)
+    memory.extend(_batch(torch.arange(0, 2)))
+    state = memory.state_dict()
+    memory.extend(_batch(torch.arange(2, 6)))  # would overwrite shared tensors
+    restored = AttentionMemory(3)
+    restored.load_state_dict(state)
+    _assert_holds(restored, [0, 1])
+
+
+def test_load_state_dict_replaces_content_and_keeps_identity():
+    source = AttentionMemory(4)
+    source.extend(_batch(torch.arange(10, 13)))
+    target = AttentionMemory(4)
+    target.extend(_batch(torch.arange(0, 6)))
+    holder = nn.Module()
+    holder.memory = target
+    target.load_state_dict(source.state_dict())
+    assert holder.memory is target
+    _assert_holds(target, [10, 11, 12])
+    empty = AttentionMemory(4)
+    target.load_state_dict(empty.state_dict())
+    assert len(target) == 0 and target.read().batch_size == torch.Size([0])
+
+
+def test_load_state_dict_rejects_other_capacity():
+    source = AttentionMemory(4)
+    source.extend(_batch(torch.arange(0, 3)))
+    target = AttentionMemory(5)
+    with pytest.raises(ValueError, match="capacity"):
+        target.load_state_dict(source.state_dict())
+    with pytest.raises(ValueError, match="state_dict"):
+        target.load_state_dict({"write_count": 3})
+    assert len(target) == 0
+
+
+@pytest.mark.parametrize(
+    "key",
+    ["observation", ("next", "observation"), ("next", "reward"), ("next", "done"),
+     ("next", "terminated"), "value_target"],
+)
+def test_extend_rejects_missing_key(key):
+    memory = AttentionMemory(4)
+    with pytest.raises(ValueError, match=f"missing the key {key!r}".replace("(", r"\(").replace(")", r"\)")):
+        memory.extend(_batch(torch.arange(0, 3)).exclude(key))
+    assert len(memory) == 0
+
+
+def test_extend_rejects_other_observation_shape():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 3)))
+    wider = _batch(torch.arange(3, 5))
+    wider["observation"] = torch.zeros(2, 3)
+    wider["next", "observation"] = torch.zeros(2, 3)
+    with pytest.raises(ValueError, match=r"'observation' has per-transition shape \(3,\)"):
+        memory.extend(wider)
+    _assert_holds(memory, [0, 1, 2])
+
+
+def test_extend_rejects_other_observation_dtype():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 3)))
+    with pytest.raises(ValueError, match="'observation' .*torch.float64"):
+        memory.extend(_batch(torch.arange(3, 5), dtype=torch.float64))
+    _assert_holds(memory, [0, 1, 2])
+
+
+def test_extend_rejects_other_done_dtype():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 3)))
+    batch = _batch(torch.arange(3, 5))
+    batch["next", "done"] = batch["next", "done"].float()
+    with pytest.raises(ValueError, match=r"\('next', 'done'\).*torch.float32"):
+        memory.extend(batch)
+
+
+def test_extend_rejects_next_observation_unlike_observation():
+    batch = _batch(torch.arange(0, 3))
+    batch["next", "observation"] = torch.zeros(3, 5)
+    with pytest.raises(ValueError, match=r"\('next', 'observation'\)"):
+        AttentionMemory(4).extend(batch)
+
+
+def test_extend_rejects_reward_without_trailing_dim():
+    batch = _batch(torch.arange(0, 3))
+    batch["next", "reward"] = batch["next", "reward"].squeeze(-1)
+    with pytest.raises(ValueError, match=r"\('next', 'reward'\) must have a trailing \[\.\.\., 1\]"):
+        AttentionMemory(4).extend(batch)
+
+
+def test_extend_rejects_non_tensordict():
+    with pytest.raises(ValueError, match="tensordict must be a TensorDictBase"):
+        AttentionMemory(4).extend({"observation": torch.zeros(3, 2)})
+
+
+@pytest.mark.parametrize("capacity", [0, -3, 2.5, True, "10", None])
+def test_init_rejects_bad_capacity(capacity):
+    with pytest.raises(ValueError, match="capacity must be a positive int"):
+        AttentionMemory(capacity)
+
+
+def test_deepcopy_is_identity():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 3)))
+    assert copy.deepcopy(memory) is memory
+    assert copy.copy(memory) is memory
+    holder = nn.Module()
+    holder.memory = memory
+    holder.encoder = nn.Linear(2, 2)
+    clone = copy.deepcopy(holder)
+    assert clone.memory is memory
+    assert clone.encoder is not holder.encoder
+    memory.extend(_batch(torch.arange(3, 5)))  # the copy sees later writes
+    assert len(clone.memory) == 4
+
+
+def test_memory_is_not_a_module():
+    memory = AttentionMemory(4)
+    memory.extend(_batch(torch.arange(0, 3)))
+    holder = nn.Module()
+    holder.memory = memory
+    assert not isinstance(memory, nn.Module)
+    assert list(holder.buffers()) == [] and list(holder.state_dict()) == []

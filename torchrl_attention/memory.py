@@ -1,0 +1,480 @@
+"""AttentionMemory: the N most recent transitions, read back oldest-first.
+
+The memory B of the thesis (SPEC "Objects"): a FIFO store of past transitions
+with their value targets, over which the attention critic and attention-GAE
+attend. It is a thin wrapper around TorchRL's
+:class:`~torchrl.data.TensorDictReplayBuffer` with a
+:class:`~torchrl.data.LazyTensorStorage`; it stores and reads, and does no math.
+
+Three things it adds to the plain replay buffer:
+
+- **Chronological reads.** ``ReplayBuffer[:]`` returns storage-slot order (a
+  ring that wraps around) as a view; :meth:`AttentionMemory.read` returns the
+  stored transitions oldest-first, as a copy, with one gather per key.
+- **Checked writes.** The lazy storage allocates with ``torch.empty_like`` and
+  casts or zero-fills mismatching writes; :meth:`AttentionMemory.extend`
+  rejects a batch with a missing key or a shape / dtype that differs from what
+  is stored, with a ``ValueError`` naming the key.
+- **Identity under copy.** The memory is shared state held by reference by the
+  critic and the estimator (like a replay buffer); ``copy.deepcopy`` returns the
+  same object, so a deep-copied critic still reads the live memory.
+"""
+from __future__ import annotations
+
+import copy
+import numbers
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from tensordict import NestedKey, TensorDict, TensorDictBase, unravel_key
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+__all__ = ["AttentionMemory"]
+
+
+@dataclass(frozen=True)
+class _AcceptedKeys:
+    """The keys an :class:`AttentionMemory` stores, TorchRL ``tensor_keys`` style.
+
+    ``reward``, ``done`` and ``terminated`` are looked up under ``"next"``
+    (as in :class:`torchrl.objectives.value.GAE`); ``observation`` is stored
+    both at the root and under ``"next"``; ``value_target`` at the root.
+    """
+
+    observation: NestedKey = "observation"
+    reward: NestedKey = "reward"
+    done: NestedKey = "done"
+    terminated: NestedKey = "terminated"
+    value_target: NestedKey = "value_target"
+
+
+def _check_key(name: str, key: Any) -> NestedKey:
+    try:
+        return unravel_key(key)
+    except Exception as err:  # tensordict raises TypeError / ValueError
+        raise ValueError(
+            f"{name} must be a str or a tuple of str (a NestedKey), got {key!r}"
+        ) from err
+
+
+def _clone_tree(obj: Any, device: torch.device | None = None) -> Any:
+    """Copy every tensor of a nested dict (a state dict) onto ``device``."""
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().to(device, copy=True) if device is not None else obj.detach().clone()
+    if isinstance(obj, OrderedDict):
+        out = OrderedDict((k, _clone_tree(v, device)) for k, v in obj.items())
+        # TensorDict.state_dict keeps batch sizes in the ``_metadata`` attribute
+        out.__dict__.update(copy.deepcopy(obj.__dict__))
+        return out
+    if isinstance(obj, dict):
+        return {k: _clone_tree(v, device) for k, v in obj.items()}
+    return obj
+
+
+class AttentionMemory:
+    """The ``capacity`` most recent transitions (FIFO), read back oldest-first.
+
+    Stores, for every transition, the observation, the next observation, the
+    reward, the done and terminated flags and the value target, under TorchRL
+    keys: ``"observation"``, ``("next", "observation")``, ``("next", "reward")``,
+    ``("next", "done")``, ``("next", "terminated")`` and ``"value_target"``.
+    Reward, flags and value target keep their trailing ``[..., 1]`` dim, as
+    TorchRL has them.
+
+    Order. A batch of any batch shape is flattened row-major before it is
+    stored. A TorchRL collector over a batched environment returns
+    ``[num_envs, T]``, so row-major keeps each environment's trajectory
+    contiguous and time-ordered: env 0's ``T`` steps, then env 1's, and so on.
+    Batches are stored in the order they are extended; when the memory is full
+    the oldest transitions are evicted first. :meth:`read` returns exactly this
+    order.
+
+    Sharing. The memory is shared state: the critic and the estimator hold it
+    by reference, and the training loop extends it after each update.
+    ``copy.deepcopy(memory)`` and ``copy.copy(memory)`` therefore return
+    ``memory`` itself (see :meth:`__deepcopy__`). It is not an ``nn.Module``, so
+    a module holding it does not register its tensors as buffers; checkpoint it
+    with :meth:`state_dict` / :meth:`load_state_dict`.
+
+    Args:
+        capacity (int): the number of transitions kept (the thesis uses 6000).
+
+    Keyword Args:
+        observation_key (NestedKey): observation key; the next observation is
+            read from ``("next", *observation_key)``. Defaults to ``"observation"``.
+        reward_key (NestedKey): reward key, under ``"next"``. Defaults to ``"reward"``.
+        done_key (NestedKey): done key, under ``"next"``. Defaults to ``"done"``.
+        terminated_key (NestedKey): terminated key, under ``"next"``.
+            Defaults to ``"terminated"``.
+        value_target_key (NestedKey): value-target key, at the root.
+            Defaults to ``"value_target"``.
+        device (torch.device or str): where the storage lives; batches are moved
+            there and reads come back there. Defaults to ``"cpu"``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> def batch(start, n):
+        ...     obs = torch.arange(start, start + n, dtype=torch.float32)[:, None]
+        ...     return TensorDict({
+        ...         "observation": obs,
+        ...         "value_target": 10 * obs,
+        ...         "next": {"observation": obs + 1, "reward": torch.ones(n, 1),
+        ...                  "done": torch.zeros(n, 1, dtype=torch.bool),
+        ...                  "terminated": torch.zeros(n, 1, dtype=torch.bool)},
+        ...     }, batch_size=[n])
+        >>> memory = AttentionMemory(4)
+        >>> memory.extend(batch(0, 3))
+        >>> memory.extend(batch(3, 3))  # evicts transitions 0 and 1
+        >>> len(memory), memory.capacity
+        (4, 4)
+        >>> memory.read()["observation"].squeeze(-1)
+        tensor([2., 3., 4., 5.])
+        >>> memory.read()["value_target"].shape
+        torch.Size([4, 1])
+    """
+
+    def __init__(
+        self,
+        capacity: int,
+        *,
+        observation_key: NestedKey = "observation",
+        reward_key: NestedKey = "reward",
+        done_key: NestedKey = "done",
+        terminated_key: NestedKey = "terminated",
+        value_target_key: NestedKey = "value_target",
+        device: torch.device | str = "cpu",
+    ) -> None:
+        if (
+            isinstance(capacity, bool)
+            or not isinstance(capacity, numbers.Integral)
+            or capacity <= 0
+        ):
+            raise ValueError(f"capacity must be a positive int, got {capacity!r}")
+        self._capacity = int(capacity)
+        self.tensor_keys = _AcceptedKeys(
+            observation=_check_key("observation_key", observation_key),
+            reward=_check_key("reward_key", reward_key),
+            done=_check_key("done_key", done_key),
+            terminated=_check_key("terminated_key", terminated_key),
+            value_target=_check_key("value_target_key", value_target_key),
+        )
+        keys = self.tensor_keys
+        self._stored_keys: tuple[NestedKey, ...] = tuple(
+            unravel_key(k)
+            for k in (
+                keys.observation,
+                ("next", keys.observation),
+                ("next", keys.reward),
+                ("next", keys.done),
+                ("next", keys.terminated),
+                keys.value_target,
+            )
+        )
+        if len(set(self._stored_keys)) != len(self._stored_keys):
+            raise ValueError(f"the memory keys must be distinct, got {self._stored_keys}")
+        self._device = torch.device(device)
+        self._buffer = self._make_buffer()
+        # Transitions written into the storage so far (after truncation of
+        # oversized batches); its value modulo capacity is the write cursor.
+        self._write_count = 0
+
+    def _make_buffer(self) -> TensorDictReplayBuffer:
+        return TensorDictReplayBuffer(
+            storage=LazyTensorStorage(self._capacity, device=self._device)
+        )
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def capacity(self) -> int:
+        """The maximum number of transitions kept."""
+        return self._capacity
+
+    @property
+    def device(self) -> torch.device:
+        """The device of the storage and of what :meth:`read` returns."""
+        return self._device
+
+    @property
+    def write_count(self) -> int:
+        """Transitions written so far, evicted ones included.
+
+        A batch larger than the capacity counts for ``capacity`` transitions
+        (only those are written).
+        """
+        return self._write_count
+
+    @property
+    def stored_keys(self) -> tuple[NestedKey, ...]:
+        """The six keys stored and returned by :meth:`read`, in a fixed order:
+        observation, next observation, reward, done, terminated, value target."""
+        return self._stored_keys
+
+    def __len__(self) -> int:
+        return min(self._write_count, self._capacity)
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(len={len(self)}, capacity={self._capacity}, "
+            f"keys={list(self._stored_keys)}, device={self._device})"
+        )
+
+    # ----------------------------------------------------------------- copies
+    def __deepcopy__(self, memo: dict) -> "AttentionMemory":
+        """Return ``self``: the memory is shared state held by reference.
+
+        The critic holds the memory inside a torch module, and TorchRL deep-copies
+        modules (e.g. ``LossModule.get_stateful_net`` in functional mode, target
+        networks, policy copies). A deep copy of the memory would be a stale
+        snapshot that stops seeing later :meth:`extend` calls; like a replay
+        buffer, the memory must stay one object. Use :meth:`state_dict` for a
+        snapshot.
+        """
+        memo[id(self)] = self
+        return self
+
+    def __copy__(self) -> "AttentionMemory":
+        """Return ``self``, for the same reason as :meth:`__deepcopy__` (a shallow
+        copy would share the storage but not the write cursor)."""
+        return self
+
+    # ----------------------------------------------------------------- writes
+    def extend(self, tensordict: TensorDictBase) -> None:
+        """Append a collected batch (with its value targets), evicting the oldest.
+
+        Args:
+            tensordict (TensorDictBase): a batch of any batch shape, holding the
+                six :attr:`stored_keys` (other keys are ignored). It is flattened
+                row-major (``[num_envs, T]`` keeps each env's trajectory
+                contiguous), detached and copied; it is not modified. If it holds
+                more than ``capacity`` transitions, only its last ``capacity``
+                are kept.
+
+        Raises:
+            ValueError: a key is missing; reward, done, terminated or value
+                target lack the trailing ``[..., 1]`` dim; the next observation
+                differs in shape or dtype from the observation; or a key's
+                per-transition shape or dtype differs from what is stored.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> memory = AttentionMemory(10)
+            >>> n = 2
+            >>> batch = TensorDict({
+            ...     "observation": torch.zeros(n, 3), "value_target": torch.zeros(n, 1),
+            ...     "next": {"observation": torch.ones(n, 3), "reward": torch.ones(n, 1),
+            ...              "done": torch.ones(n, 1, dtype=torch.bool),
+            ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)},
+            ... }, batch_size=[n])
+            >>> memory.extend(batch)
+            >>> memory.extend(batch.exclude("value_target"))  # doctest: +ELLIPSIS
+            Traceback (most recent call last):
+            ...
+            ValueError: tensordict is missing the key 'value_target' ...
+        """
+        if not isinstance(tensordict, TensorDictBase):
+            raise ValueError(
+                f"tensordict must be a TensorDictBase, got {type(tensordict).__name__}"
+            )
+        present = set(tensordict.keys(include_nested=True, leaves_only=True))
+        for key in self._stored_keys:
+            if key not in present:
+                raise ValueError(
+                    f"tensordict is missing the key {key!r} "
+                    f"(the memory stores {list(self._stored_keys)})"
+                )
+        batch = tensordict.select(*self._stored_keys).reshape(-1)
+        self._check_schema(batch)
+        if batch.shape[0] == 0:
+            return
+        if batch.shape[0] > self._capacity:
+            batch = batch[-self._capacity :]
+        batch = batch.detach().to(self._device)
+        self._buffer.extend(batch)
+        self._write_count += batch.shape[0]
+
+    def _check_schema(self, batch: TensorDictBase) -> None:
+        keys = self._stored_keys
+        obs_key, next_obs_key = keys[0], keys[1]
+        for key in keys[2:]:
+            if tuple(batch.get(key).shape[1:]) != (1,):
+                raise ValueError(
+                    f"{key!r} must have a trailing [..., 1] dim (batch shape + (1,)), "
+                    f"got per-transition shape {tuple(batch.get(key).shape[1:])}"
+                )
+        obs, next_obs = batch.get(obs_key), batch.get(next_obs_key)
+        if obs.shape != next_obs.shape or obs.dtype != next_obs.dtype:
+            raise ValueError(
+                f"{next_obs_key!r} has per-transition shape {tuple(next_obs.shape[1:])} "
+                f"and dtype {next_obs.dtype}, but {obs_key!r} has "
+                f"{tuple(obs.shape[1:])} and {obs.dtype}"
+            )
+        stored = self._schema()
+        if stored is None:
+            return
+        for key in keys:
+            value = batch.get(key)
+            shape, dtype = stored[key]
+            if tuple(value.shape[1:]) != shape or value.dtype != dtype:
+                raise ValueError(
+                    f"{key!r} has per-transition shape {tuple(value.shape[1:])} and "
+                    f"dtype {value.dtype}, but the memory stores shape {shape} and "
+                    f"dtype {dtype}"
+                )
+
+    def _schema(self) -> dict[NestedKey, tuple[tuple[int, ...], torch.dtype]] | None:
+        """Per-transition shape and dtype of each stored key (None before the
+        first write)."""
+        storage = self._buffer.storage
+        if not storage.initialized:
+            return None
+        empty = storage.get(slice(0, 0))
+        return {
+            key: (tuple(empty.get(key).shape[1:]), empty.get(key).dtype)
+            for key in self._stored_keys
+        }
+
+    # ------------------------------------------------------------------ reads
+    def chronological_index(self) -> torch.Tensor:
+        """Storage slots of the stored transitions, oldest first (a ``[len]`` long tensor).
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> memory = AttentionMemory(3)
+            >>> memory.chronological_index()
+            tensor([], dtype=torch.int64)
+        """
+        length = len(self)
+        start = (self._write_count - length) % self._capacity
+        index = torch.arange(length, device=self._device)
+        if start:
+            index = (index + start) % self._capacity
+        return index
+
+    def read(self, keys: list[NestedKey] | None = None) -> TensorDictBase:
+        """The stored transitions, oldest first, as a copy.
+
+        One gather per key (no Python loop over transitions), so it is cheap
+        enough to call on every critic forward. The result owns its tensors:
+        modifying it does not touch the memory.
+
+        Args:
+            keys (list of NestedKey, optional): a subset of
+                :attr:`stored_keys` to gather (e.g. only the observation and
+                the value target, for the critic). Defaults to all six.
+
+        Returns:
+            TensorDict of batch size ``[len(memory)]``. Before the first
+            :meth:`extend` the memory does not know the observation shape yet:
+            the result is then an empty TensorDict of batch size ``[0]`` with
+            no keys, so check ``len(memory)`` before indexing it.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> memory = AttentionMemory(5)
+            >>> memory.read().batch_size
+            torch.Size([0])
+        """
+        if keys is None:
+            keys = self._stored_keys
+        else:
+            if not isinstance(keys, list):
+                raise ValueError(
+                    f"keys must be a list of NestedKey (e.g. ['observation']), got {keys!r}"
+                )
+            keys = [_check_key("keys", k) for k in keys]
+            for key in keys:
+                if key not in self._stored_keys:
+                    raise ValueError(
+                        f"keys: {key!r} is not stored (stored: {list(self._stored_keys)})"
+                    )
+        storage = self._buffer.storage
+        if not storage.initialized:
+            return TensorDict({}, batch_size=[0])
+        stored = storage.get(slice(None)).select(*keys)  # a view of the slots
+        return stored[self.chronological_index()]  # advanced indexing: a copy
+
+    # ------------------------------------------------------------- checkpoint
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to restore the memory exactly, write cursor included.
+
+        The tensors are copies (unlike ``nn.Module.state_dict``), so later
+        :meth:`extend` calls do not alter a state dict already taken. It holds
+        only dicts, tensors, ints and tuples, so ``torch.load`` with
+        ``weights_only=True`` reads it back.
+
+        Returns:
+            dict with ``"capacity"``, ``"write_count"``, ``"stored_keys"`` and
+            ``"buffer"`` (the TorchRL replay buffer's state dict).
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> n = 3
+            >>> batch = TensorDict({
+            ...     "observation": torch.randn(n, 2), "value_target": torch.randn(n, 1),
+            ...     "next": {"observation": torch.randn(n, 2), "reward": torch.randn(n, 1),
+            ...              "done": torch.zeros(n, 1, dtype=torch.bool),
+            ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)},
+            ... }, batch_size=[n])
+            >>> memory = AttentionMemory(2)
+            >>> memory.extend(batch)
+            >>> restored = AttentionMemory(2)
+            >>> restored.load_state_dict(memory.state_dict())
+            >>> len(restored), torch.equal(restored.read()["observation"], batch["observation"][1:])
+            (2, True)
+        """
+        return {
+            "capacity": self._capacity,
+            "write_count": self._write_count,
+            "stored_keys": tuple(self._stored_keys),
+            "buffer": _clone_tree(self._buffer.state_dict()),
+        }
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        """Restore a state from :meth:`state_dict`, replacing the current content.
+
+        The memory keeps its identity (modules holding it see the restored
+        content) and its device. On error nothing is changed.
+
+        Args:
+            state_dict (dict): as returned by :meth:`state_dict`.
+
+        Raises:
+            ValueError: ``state_dict`` is not such a dict, or its capacity or
+                keys differ from this memory's.
+        """
+        expected = {"capacity", "write_count", "stored_keys", "buffer"}
+        if not isinstance(state_dict, dict) or not expected <= set(state_dict):
+            raise ValueError(
+                f"state_dict must be a dict with the keys {sorted(expected)}, "
+                f"as returned by AttentionMemory.state_dict()"
+            )
+        if state_dict["capacity"] != self._capacity:
+            raise ValueError(
+                f"state_dict has capacity {state_dict['capacity']}, "
+                f"but this memory has capacity {self._capacity}"
+            )
+        saved_keys = tuple(unravel_key(k) for k in state_dict["stored_keys"])
+        if saved_keys != self._stored_keys:
+            raise ValueError(
+                f"state_dict stores the keys {list(saved_keys)}, "
+                f"but this memory stores {list(self._stored_keys)}"
+            )
+        write_count = int(state_dict["write_count"])
+        buffer = self._make_buffer()
+        buffer_state = dict(state_dict["buffer"])
+        buffer_state["_storage"] = _clone_tree(buffer_state["_storage"], self._device)
+        buffer.load_state_dict(buffer_state)
+        if write_count < 0 or len(buffer) != min(write_count, self._capacity):
+            raise ValueError(
+                f"state_dict is inconsistent: write_count {write_count} with "
+                f"{len(buffer)} stored transitions and capacity {self._capacity}"
+            )
+        self._buffer = buffer
+        self._write_count = write_count
