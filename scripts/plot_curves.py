@@ -1,0 +1,135 @@
+"""Plot learning curves and tabulate results of one or more training sweeps.
+
+Usage:
+    python scripts/plot_curves.py multirun/2026-01-01/12-00-00 [more sweep dirs ...]
+        [--metric train/episode_return] [--out DIR] [--num-resamples 10000] [--seed 0]
+        [--confidence 0.95] [--fraction 0.1] [--baseline ppo] [--include-partial]
+
+Runs are found by walking the sweep dirs for ``.hydra/config.yaml`` and are
+identified by their config (env.name, variant.name, seed, reward_norm), never
+by directory names. Writes into ``--out`` (default: the first sweep dir):
+
+- ``curves.png``: one panel per task (columns) and reward_norm value (rows),
+  one colour per variant, mean over seeds with a band of one standard error;
+- ``results.md`` / ``results.csv``: per reward_norm, task and variant, the
+  final return and AUC (mean ± SE over seeds), seed count, and each variant
+  minus the baseline with a bootstrap CI; the Markdown adds aggregate tables
+  and notes listing every missing, partial or excluded run;
+- ``aggregate.csv``: IQM over tasks of min-max normalised final returns, with
+  a stratified bootstrap CI, per reward_norm and variant;
+- ``runs.csv``: every run found, its status and (if used) its scores.
+
+Definitions are in the docstring of ``torchrl_attention/results.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from torchrl_attention import results, sweep  # noqa: E402
+
+#: Fig 6.1's colours: base PPO blue, Attention-Augmented PPO (att GAE + att critic) orange.
+COLOURS = {"ppo": "C0", "att_ppo": "C1", "att_critic": "C2"}
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep_dirs", nargs="+", type=Path, help="directories holding Hydra run dirs")
+    parser.add_argument("--metric", default="train/episode_return", help="metrics.csv column to analyse")
+    parser.add_argument("--out", type=Path, default=None, help="output directory (default: the first sweep dir)")
+    parser.add_argument("--num-resamples", type=int, default=10_000, help="bootstrap resamples")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap's numpy Generator")
+    parser.add_argument("--confidence", type=float, default=0.95, help="coverage of the confidence intervals")
+    parser.add_argument("--fraction", type=float, default=0.1, help="share of the frames averaged as final return")
+    parser.add_argument("--baseline", default="ppo", help="variant the others are compared with")
+    parser.add_argument("--include-partial", action="store_true", help="also use runs that have not logged all rows")
+    return parser.parse_args(argv)
+
+
+def plot(curves: dict, *, metric: str, path: Path) -> None:
+    reward_norms = sorted({g[0] for g in curves})
+    envs = sorted({g[1] for g in curves})
+    variants = sorted({g[2] for g in curves}, key=results.variant_sort_key)
+    others = [v for v in variants if v not in COLOURS]
+    colours = {**COLOURS, **{v: f"C{i + len(COLOURS)}" for i, v in enumerate(others)}}
+    fig, axes = plt.subplots(
+        len(reward_norms), len(envs), figsize=(4.5 * len(envs), 3.5 * len(reward_norms)), squeeze=False
+    )
+    for i, reward_norm in enumerate(reward_norms):
+        for j, env_name in enumerate(envs):
+            ax = axes[i, j]
+            for variant in variants:
+                if (reward_norm, env_name, variant) not in curves:
+                    continue
+                frames, mean, se, n = curves[(reward_norm, env_name, variant)]
+                ax.plot(frames, mean, color=colours[variant], label=f"{variant} (n={int(n.max())})")
+                ax.fill_between(frames, mean - se, mean + se, color=colours[variant], alpha=0.25, linewidth=0)
+            ax.set_title(f"{env_name}, reward_norm {'on' if reward_norm else 'off'}")
+            ax.set_xlabel("frames")
+            ax.set_ylabel(metric)
+            ax.legend(fontsize="small")
+    seed_counts = sorted({int(c[3].max()) for c in curves.values()})
+    seeds = f"{seed_counts[0]}" if len(seed_counts) == 1 else f"{seed_counts[0]}-{seed_counts[-1]}"
+    fig.suptitle(f"{metric}: mean over {seeds} seeds, shaded ±1 standard error, unsmoothed")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    out = args.out if args.out is not None else args.sweep_dirs[0]
+    out.mkdir(parents=True, exist_ok=True)
+
+    # read every run and choose the usable ones
+    runs = sweep.load_runs(args.sweep_dirs, progress=True)
+    used, notes = sweep.select_runs(runs, metric=args.metric, include_partial=args.include_partial)
+    notes += [
+        f"not found (expected from the cross product of values seen): {e} / {v} / seed={s} / reward_norm={n}"
+        for e, v, n, s in sweep.missing_combinations(runs)
+    ]
+    print(f"found {len(runs)} runs, using {len(used)} for {args.metric}")
+    if not used:
+        raise SystemExit(f"no usable run with a value of {args.metric} under {[str(d) for d in args.sweep_dirs]}")
+
+    # statistics
+    bootstrap = dict(num_resamples=args.num_resamples, confidence=args.confidence, seed=args.seed)
+    table = results.summarise_groups(used, metric=args.metric, baseline=args.baseline, fraction=args.fraction,
+                                     **bootstrap)
+    aggregate, aggregate_notes = results.aggregate_scores(used, metric=args.metric, fraction=args.fraction,
+                                                          **bootstrap)
+    notes += aggregate_notes
+    used_paths = {run.path for run in used}
+    per_run = []
+    for run in runs:
+        is_used = run.path in used_paths
+        final, auc = results.run_scores(run, metric=args.metric, fraction=args.fraction) if is_used else (None, None)
+        per_run.append({"path": str(run.path), "env_name": run.env_name, "variant": run.variant, "seed": run.seed,
+                        "reward_norm": run.reward_norm, "status": run.status, "rows": run.num_rows,
+                        "expected_rows": run.expected_rows, "used": is_used, "final": final, "auc": auc,
+                        "problems": "; ".join(run.problems)})
+
+    # figure and files
+    plot(results.group_curves(used, metric=args.metric), metric=args.metric, path=out / "curves.png")
+    results.write_csv(table, out / "results.csv")
+    results.write_csv(aggregate, out / "aggregate.csv")
+    results.write_csv(per_run, out / "runs.csv")
+    (out / "results.md").write_text(results.results_markdown(
+        table, aggregate, notes, metric=args.metric, fraction=args.fraction, confidence=args.confidence,
+        num_resamples=args.num_resamples, baseline=args.baseline))
+    for note in notes:
+        print(note)
+    print(f"wrote curves.png, results.md, results.csv, aggregate.csv, runs.csv to {out}")
+
+
+if __name__ == "__main__":
+    main()

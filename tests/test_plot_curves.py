@@ -1,0 +1,105 @@
+import csv
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fake_sweep import make_sweep, write_config
+
+ROOT = Path(__file__).resolve().parents[1]
+A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
+
+
+def _plot(*args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-W", "error", str(ROOT / "scripts" / "plot_curves.py"), *map(str, args)],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=300,
+    )
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    make_sweep(root)
+    done = _plot(root, "--num-resamples", "2000", cwd=root)
+    assert done.returncode == 0, done.stderr
+    return root, done
+
+
+def test_plot_curves_writes_non_empty_png(outputs):
+    root, _ = outputs
+    png = (root / "curves.png").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 10_000
+
+
+def test_plot_curves_results_csv_known_means_se_and_seeds(outputs):
+    root, _ = outputs
+    rows = {(r["reward_norm"], r["env_name"], r["variant"]): r for r in _read_csv(root / "results.csv")}
+    assert len(rows) == 12
+    ppo = rows[("False", A, "ppo")]  # levels 100, 101, 102; final return 0.975 c
+    assert int(ppo["n_seeds"]) == 3
+    assert float(ppo["final_mean"]) == pytest.approx(0.975 * 101)
+    assert float(ppo["final_se"]) == pytest.approx(0.975 / math.sqrt(3))
+    assert float(ppo["auc_mean"]) == pytest.approx(0.525 * 101)
+    assert ppo["final_diff"] == ""
+    att = rows[("False", A, "att_ppo")]  # the missing run's group
+    assert int(att["n_seeds"]) == 2
+    assert float(att["final_diff"]) == pytest.approx(0.975 * 5.5)
+    critic = rows[("True", B, "att_critic")]  # the partial run's group
+    assert int(critic["n_seeds"]) == 2 and critic["seeds"] == "0 2"
+    for key, row in rows.items():  # both comparisons present in each task and reward_norm
+        assert (row["final_diff"] == "") == (key[2] == "ppo")
+
+
+def test_plot_curves_aggregate_csv_hand_computed_iqm(outputs):
+    root, _ = outputs
+    rows = {(r["reward_norm"], r["variant"]): r for r in _read_csv(root / "aggregate.csv")}
+    assert len(rows) == 6
+    assert float(rows[("False", "ppo")]["iqm"]) == pytest.approx(1 / 18)
+    assert float(rows[("False", "att_ppo")]["iqm"]) == pytest.approx(20 / 54)
+    assert float(rows[("True", "ppo")]["iqm"]) == pytest.approx(11 / 18)
+    assert float(rows[("True", "att_critic")]["iqm"]) == pytest.approx(14 / 18)
+    assert rows[("True", "att_ppo")]["tasks"] == f"{B} {A}"
+
+
+def test_plot_curves_reports_missing_and_partial_runs(outputs):
+    root, done = outputs
+    assert "found 36 runs, using 34 for train/episode_return" in done.stdout
+    text = (root / "results.md").read_text()
+    notes = text[text.index("## Notes"):]
+    assert f"excluded (missing: no metrics.csv; no final_eval.json): {A} / att_ppo / seed=2 / reward_norm=False" in notes
+    assert f"{B} / att_critic / seed=1 / reward_norm=True" in notes and "5/20 rows" in notes
+    statuses = sorted(r["status"] for r in _read_csv(root / "runs.csv") if r["used"] == "False")
+    assert statuses == ["missing", "partial"]
+
+
+def test_plot_curves_metric_option_and_out_dir(tmp_path):
+    make_sweep(tmp_path / "sweep")
+    extra = tmp_path / "more" / "run"  # a second sweep dir, with a run that has no data yet
+    write_config(extra, env_name=A, variant="ppo", seed=9, reward_norm=False)
+    done = _plot(tmp_path / "sweep", tmp_path / "more", "--metric", "eval/episode_return", "--out",
+                 tmp_path / "out", "--num-resamples", "200", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    rows = {(r["reward_norm"], r["env_name"], r["variant"]): r for r in _read_csv(tmp_path / "out" / "results.csv")}
+    # eval/episode_return is the level c on every 5th row: final return and AUC are c
+    assert float(rows[("False", A, "ppo")]["final_mean"]) == pytest.approx(101.0)
+    assert float(rows[("False", A, "ppo")]["auc_mean"]) == pytest.approx(101.0)
+    assert "seed=9" in (tmp_path / "out" / "results.md").read_text()
+    assert (tmp_path / "out" / "curves.png").stat().st_size > 0
+    assert not (tmp_path / "sweep" / "results.md").exists()
+
+
+def test_plot_curves_no_usable_run_exits_with_message(tmp_path):
+    write_config(tmp_path / "run", env_name=A, variant="ppo", seed=0, reward_norm=False)
+    done = _plot(tmp_path, cwd=tmp_path)
+    assert done.returncode != 0
+    assert "no usable run" in done.stderr

@@ -1,0 +1,107 @@
+import math
+
+import numpy as np
+import pytest
+
+from fake_sweep import FRAMES_PER_BATCH, TOTAL_FRAMES, level, make_sweep
+from torchrl_attention import results, sweep
+
+METRIC = "train/episode_return"
+A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
+
+
+@pytest.fixture
+def used(tmp_path):
+    make_sweep(tmp_path)
+    used, _ = sweep.select_runs(sweep.load_runs([tmp_path]), metric=METRIC)
+    return used
+
+
+def _row(rows, reward_norm, env_name, variant):
+    (row,) = [r for r in rows if (r["reward_norm"], r["env_name"], r["variant"]) == (reward_norm, env_name, variant)]
+    return row
+
+
+def test_run_scores_known_final_and_auc(used):
+    run = next(r for r in used if (r.env_name, r.variant, r.seed, r.reward_norm) == (B, "att_critic", 2, False))
+    c = level(B, "att_critic", 2, False)
+    final, auc = results.run_scores(run, metric=METRIC)
+    assert final == pytest.approx(0.975 * c)  # rows at 950 and 1000 frames: 0.95 c and c
+    assert auc == pytest.approx(0.525 * c)  # a line from 0.05 c to c
+    final, auc = results.run_scores(run, metric="eval/episode_return")
+    assert (final, auc) == (pytest.approx(c), pytest.approx(c))
+
+
+def test_summarise_groups_known_means_se_and_seed_counts(used):
+    rows = results.summarise_groups(used, metric=METRIC, num_resamples=2000)
+    assert len(rows) == 12  # 2 reward_norm x 2 tasks x 3 variants
+    ppo = _row(rows, False, A, "ppo")  # levels 100, 101, 102
+    assert ppo["n_seeds"] == 3 and ppo["seeds"] == "0 1 2"
+    assert ppo["final_mean"] == pytest.approx(0.975 * 101)
+    assert ppo["final_se"] == pytest.approx(0.975 / math.sqrt(3))
+    assert ppo["auc_mean"] == pytest.approx(0.525 * 101)
+    assert ppo["auc_se"] == pytest.approx(0.525 / math.sqrt(3))
+    assert ppo["final_diff"] is None
+    att = _row(rows, False, A, "att_ppo")  # seed 2 missing: levels 106, 107
+    assert att["n_seeds"] == 2 and att["seeds"] == "0 1"
+    assert att["final_mean"] == pytest.approx(0.975 * 106.5)
+    assert att["final_se"] == pytest.approx(0.975 * 0.5)
+    assert att["final_diff"] == pytest.approx(0.975 * (106.5 - 101))
+    # resampled differences lie between 0.975 (106 - 102) and 0.975 (107 - 100)
+    assert 0.975 * 4 <= att["final_diff_ci_low"] < att["final_diff"] < att["final_diff_ci_high"] <= 0.975 * 7
+    assert (att["baseline"], att["n_baseline"]) == ("ppo", 3)
+    critic = _row(rows, True, B, "att_critic")  # partial seed 1 excluded: levels 1013, 1015
+    assert critic["n_seeds"] == 2 and critic["final_mean"] == pytest.approx(0.975 * 1014)
+    assert critic["final_diff"] == pytest.approx(0.975 * (1014 - 1011))
+
+
+def test_summarise_groups_compares_within_reward_norm_only(used):
+    rows = results.summarise_groups(
+        [r for r in used if not (r.variant == "ppo" and r.reward_norm)], metric=METRIC, num_resamples=100
+    )
+    assert _row(rows, True, A, "att_ppo")["final_diff"] is None  # no ppo with reward_norm on
+    assert _row(rows, False, A, "att_ppo")["final_diff"] is not None
+
+
+def test_aggregate_scores_hand_computed_iqm(used):
+    rows, notes = results.aggregate_scores(used, metric=METRIC, num_resamples=2000)
+    assert notes == []
+    iqm = {(r["reward_norm"], r["variant"]): r for r in rows}
+    # normalised score of a run = (3 v + s + 10 n) / 18 in both tasks (min level 0, max 18 above base)
+    assert iqm[(False, "ppo")]["iqm"] == pytest.approx(1 / 18)  # pooled 0 0 1 1 2 2 -> 0 1 1 2
+    assert iqm[(False, "att_ppo")]["iqm"] == pytest.approx(20 / 3 / 18)  # 6 6 7 7 8 -> 6 7 7
+    assert iqm[(True, "ppo")]["iqm"] == pytest.approx(11 / 18)  # 10 10 11 11 12 12 -> 10 11 11 12
+    assert iqm[(True, "att_critic")]["iqm"] == pytest.approx(14 / 18)  # 13 13 14 15 15 -> 13 14 15
+    assert iqm[(False, "att_ppo")]["n_runs"] == 5 and iqm[(False, "att_ppo")]["n_tasks"] == 2
+    for r in rows:
+        assert 0.0 <= r["iqm_ci_low"] <= r["iqm"] <= r["iqm_ci_high"] <= 1.0
+
+
+def test_aggregate_scores_leaves_out_constant_task(used):
+    run = used[0]
+    rows, notes = results.aggregate_scores([run], metric=METRIC, num_resamples=10)
+    assert rows == [] and notes == [f"aggregate: {run.env_name} left out, all its runs have final return "
+                                    f"{results.run_scores(run, metric=METRIC)[0]}"]
+
+
+def test_group_curves_mean_and_se_per_frame(used):
+    curves = results.group_curves(used, metric=METRIC)
+    frames, mean, se, n = curves[(False, A, "ppo")]
+    valued = [k for k in range(TOTAL_FRAMES // FRAMES_PER_BATCH) if k not in (3, 8)]
+    np.testing.assert_allclose(frames, [FRAMES_PER_BATCH * (k + 1) for k in valued])
+    np.testing.assert_allclose(mean, 101 * frames / TOTAL_FRAMES)
+    np.testing.assert_allclose(se, frames / TOTAL_FRAMES / math.sqrt(3))
+    assert (n == 3).all()
+
+
+def test_results_markdown_splits_by_reward_norm_and_lists_notes(used):
+    rows = results.summarise_groups(used, metric=METRIC, num_resamples=100)
+    aggregate, _ = results.aggregate_scores(used, metric=METRIC, num_resamples=100)
+    text = results.results_markdown(rows, aggregate, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
+                                    fraction=0.1, confidence=0.95, num_resamples=100)
+    off, on = text.index("## reward_norm = off"), text.index("## reward_norm = on")
+    assert off < on < text.index("## Notes")
+    # per reward_norm: one row per task (2) and one aggregate row
+    assert text.count("| att_ppo |") == 6 and text.count("| att_critic |") == 6
+    assert "- excluded (missing: no metrics.csv): X" in text
+    assert f"| {A} | ppo | 3 | 98.48 ± 0.5629 |" in text

@@ -1,0 +1,135 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+from fake_sweep import FRAMES_PER_BATCH, MISSING, PARTIAL, level, make_sweep, write_config, write_metrics
+from torchrl_attention import sweep
+
+
+def _run_dir(tmp_path, name="run", **config):
+    run_dir = tmp_path / name
+    fields = dict(env_name="InvertedPendulum-v5", variant="ppo", seed=0, reward_norm=False)
+    fields.update(config)
+    write_config(run_dir, **fields)
+    return run_dir
+
+
+def test_find_run_dirs_walks_nested_dirs_for_hydra_config(tmp_path):
+    _run_dir(tmp_path, "a/0")
+    _run_dir(tmp_path, "b/deep/1")
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "metrics.csv").write_text("frames\n1\n")  # no config: not a run
+    found = sweep.find_run_dirs([tmp_path, tmp_path / "a"])
+    assert [p.relative_to(tmp_path.resolve()).as_posix() for p in found] == ["a/0", "b/deep/1"]
+
+
+def test_find_run_dirs_bad_input_raises(tmp_path):
+    with pytest.raises(ValueError, match="sweep_dirs"):
+        sweep.find_run_dirs([tmp_path / "nope"])
+    with pytest.raises(ValueError, match="sweep_dirs"):
+        sweep.find_run_dirs(tmp_path)
+
+
+def test_read_metrics_csv_empty_cells_are_nan(tmp_path):
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames,train/episode_return,eval/episode_return\n0,10,1.5,\n1,20,,2.5\n")
+    columns, problems = sweep.read_metrics_csv(path)
+    assert problems == []
+    assert columns["frames"].tolist() == [10.0, 20.0]
+    np.testing.assert_array_equal(columns["train/episode_return"], [1.5, math.nan])
+    np.testing.assert_array_equal(columns["eval/episode_return"], [math.nan, 2.5])
+
+
+def test_read_metrics_csv_drops_line_being_written(tmp_path):
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames,train/episode_return\n0,10,1.5\n1,20,3")
+    columns, problems = sweep.read_metrics_csv(path)
+    assert columns["train/episode_return"].tolist() == [1.5]
+    assert problems == ["dropped a last line still being written"]
+
+
+def test_read_run_complete_reads_config_fields(tmp_path):
+    run_dir = _run_dir(tmp_path, env_name="HalfCheetah-v5", variant="att_ppo", seed=4, reward_norm=True)
+    write_metrics(run_dir, 10.0)
+    (run_dir / "final_eval.json").write_text(json.dumps({"eval/episode_return": 3.0}))
+    run = sweep.read_run(run_dir)
+    assert run.status == sweep.COMPLETE and run.problems == ()
+    assert (run.env_name, run.variant, run.seed, run.reward_norm) == ("HalfCheetah-v5", "att_ppo", 4, True)
+    assert run.num_rows == run.expected_rows == 20
+    assert run.final_eval == {"eval/episode_return": 3.0}
+    assert run.metrics["frames"][-1] == 20 * FRAMES_PER_BATCH
+
+
+def test_read_run_statuses_of_unfinished_runs(tmp_path):
+    missing = _run_dir(tmp_path, "missing")
+    partial = _run_dir(tmp_path, "partial")
+    write_metrics(partial, 10.0, num_rows=7)
+    no_final = _run_dir(tmp_path, "no_final")
+    write_metrics(no_final, 10.0)
+    header_only = _run_dir(tmp_path, "header_only")
+    (header_only / "metrics.csv").write_text("iteration,frames\n")
+    assert sweep.read_run(missing).status == sweep.MISSING
+    assert "no metrics.csv" in sweep.read_run(missing).problems
+    assert sweep.read_run(partial).status == sweep.PARTIAL
+    assert "7/20 rows" in sweep.read_run(partial).problems
+    assert sweep.read_run(no_final).status == sweep.NO_FINAL_EVAL
+    assert sweep.read_run(header_only).status == sweep.MISSING
+
+
+def test_read_run_invalid_config_does_not_raise(tmp_path):
+    run_dir = tmp_path / "bad"
+    (run_dir / ".hydra").mkdir(parents=True)
+    (run_dir / ".hydra" / "config.yaml").write_text("env:\n  name: X\nvariant:\n  name: ppo\nseed: 0\n"
+                                                     "reward_norm: maybe\ntotal_frames: 10\n")
+    run = sweep.read_run(run_dir)
+    assert run.status == sweep.INVALID
+    assert "config key frames_per_batch missing" in run.problems
+    assert any("reward_norm is not a bool" in p for p in run.problems)
+    (run_dir / ".hydra" / "config.yaml").write_text("env: [unclosed\n")
+    assert sweep.read_run(run_dir).status == sweep.INVALID
+
+
+def test_load_runs_identifies_runs_by_config_not_dir_names(tmp_path):
+    combos = make_sweep(tmp_path)
+    runs = sweep.load_runs([tmp_path])
+    assert len(runs) == len(combos) == 36
+    by_key = {(r.env_name, r.variant, r.reward_norm, r.seed): r for r in runs}
+    assert set(by_key) == set(combos)
+    run = by_key[("HalfCheetah-v5", "att_ppo", True, 2)]
+    assert run.final_eval == {"eval/episode_return": level("HalfCheetah-v5", "att_ppo", 2, True)}
+    assert by_key[MISSING].status == sweep.MISSING
+    assert by_key[PARTIAL].status == sweep.PARTIAL
+
+
+def test_select_runs_excludes_and_reports_missing_and_partial(tmp_path):
+    make_sweep(tmp_path)
+    runs = sweep.load_runs([tmp_path])
+    used, notes = sweep.select_runs(runs, metric="train/episode_return")
+    assert len(used) == 34
+    assert len(notes) == 2
+    assert any(n.startswith("excluded (missing") and "att_ppo / seed=2 / reward_norm=False" in n for n in notes)
+    assert any(n.startswith("excluded (partial") and "5/20 rows" in n for n in notes)
+    used, notes = sweep.select_runs(runs, metric="train/episode_return", include_partial=True)
+    assert len(used) == 35
+    assert any(n.startswith("used (partial") for n in notes)
+
+
+def test_select_runs_reports_duplicates_and_absent_metric(tmp_path):
+    for name in ("first", "second"):
+        write_metrics(_run_dir(tmp_path, name), 1.0)
+    no_values = _run_dir(tmp_path, "no_values", seed=1)
+    (no_values / "metrics.csv").write_text("iteration,frames,train/episode_return\n" +
+                                           "".join(f"{k},{50 * (k + 1)},\n" for k in range(20)))
+    used, notes = sweep.select_runs(sweep.load_runs([tmp_path]), metric="train/episode_return")
+    assert [r.path.name for r in used] == ["first"]
+    assert any("duplicate of" in n and "second" in n for n in notes)
+    assert any("no value of train/episode_return" in n for n in notes)
+
+
+def test_missing_combinations_lists_combos_without_run_dir(tmp_path):
+    for seed in (0, 1):
+        _run_dir(tmp_path, f"ppo{seed}", seed=seed)
+    _run_dir(tmp_path, "att", variant="att_ppo", seed=0)
+    assert sweep.missing_combinations(sweep.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]

@@ -1,0 +1,345 @@
+"""Results of a sweep: learning curves, per-task tables and aggregate scores over runs.
+
+Runs (from :mod:`torchrl_attention.sweep`) are grouped by
+``(reward_norm, env_name, variant)``; the runs of a group are its seeds.
+Runs with reward normalisation on and off are always separate groups, and
+every table is split by ``reward_norm``.
+
+Definitions (the numbers come from :mod:`torchrl_attention.stats`):
+
+- final return of a run: :func:`~torchrl_attention.stats.final_return`, the mean
+  of the metric over the rows in the last ``fraction`` (10%) of the run's
+  frames, rows without a value skipped (the last valued row if none is left);
+- AUC of a run: :func:`~torchrl_attention.stats.auc`, the trapezoid integral of
+  the metric over frames divided by the frame span (the mean of the metric
+  over training);
+- per group: mean and standard error (ddof=1) over seeds of both;
+- variant minus baseline (``ppo``): the difference of the final-return means,
+  with a percentile bootstrap interval resampling the two groups' seeds
+  independently;
+- aggregate: each run's final return is min-max normalised per task, over all
+  used runs of that task (every variant, both reward_norm values), so 0 is the
+  worst and 1 the best run of the task; per reward_norm and variant, the
+  interquartile mean of the pooled normalised scores over tasks with a
+  stratified bootstrap interval (runs resampled within each task);
+- curves: the seeds of a group put on one frame grid
+  (:func:`~torchrl_attention.stats.align_curves`: their common ``frames``, or
+  the union with linear interpolation if they differ) and averaged, with one
+  standard error; unsmoothed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from torchrl_attention import stats
+
+__all__ = [
+    "VARIANT_ORDER",
+    "aggregate_scores",
+    "group_curves",
+    "group_runs",
+    "results_markdown",
+    "run_scores",
+    "summarise_groups",
+    "variant_sort_key",
+    "write_csv",
+]
+
+#: Display order of the variants; others follow, sorted.
+VARIANT_ORDER = ("ppo", "att_critic", "att_ppo")
+
+
+def variant_sort_key(variant: str) -> tuple:
+    """Sort key putting the variants in :data:`VARIANT_ORDER` first, then the others by name."""
+    return (VARIANT_ORDER.index(variant), "") if variant in VARIANT_ORDER else (len(VARIANT_ORDER), variant)
+
+
+def _group_key(group: tuple) -> tuple:
+    reward_norm, env_name, variant = group
+    return (reward_norm, env_name, variant_sort_key(variant))
+
+
+def group_runs(runs) -> dict:
+    """Runs by ``(reward_norm, env_name, variant)``, groups sorted, seeds sorted within.
+
+    Args:
+        runs (sequence of Run): the used runs.
+
+    Returns:
+        dict: group tuple -> list of Run.
+    """
+    groups = {}
+    for run in runs:
+        groups.setdefault(run.group, []).append(run)
+    return {g: sorted(groups[g], key=lambda r: r.seed) for g in sorted(groups, key=_group_key)}
+
+
+def run_scores(run, *, metric: str, fraction: float = 0.1) -> tuple[float, float]:
+    """``(final return, AUC)`` of one run's ``metric`` over its ``frames``.
+
+    Args:
+        run (Run): a run with a ``frames`` and a ``metric`` column.
+
+    Keyword Args:
+        metric (str): metrics.csv column.
+        fraction (float): share of the frames that forms the final window.
+
+    Returns:
+        (final, auc): floats.
+    """
+    frames, values = run.metrics["frames"], run.metrics[metric]
+    return stats.final_return(frames, values, fraction=fraction), stats.auc(frames, values)
+
+
+def summarise_groups(
+    runs,
+    *,
+    metric: str,
+    baseline: str = "ppo",
+    fraction: float = 0.1,
+    num_resamples: int = 10_000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> list[dict]:
+    """One table row per group: final return and AUC over seeds, and the difference to ``baseline``.
+
+    Args:
+        runs (sequence of Run): the used runs.
+
+    Keyword Args:
+        metric (str): metrics.csv column.
+        baseline (str): variant the others are compared with (same task and reward_norm).
+        fraction (float): share of the frames that forms the final window.
+        num_resamples, confidence, seed: of the bootstrap.
+
+    Returns:
+        list[dict]: rows with keys ``reward_norm, env_name, variant, n_seeds, seeds,
+        final_mean, final_se, auc_mean, auc_se, baseline, n_baseline, final_diff,
+        final_diff_ci_low, final_diff_ci_high`` (the last five ``None`` for the
+        baseline itself, or where the baseline group is absent).
+    """
+    groups = group_runs(runs)
+    finals = {}
+    rows = []
+    for group, members in groups.items():
+        scores = np.array([run_scores(r, metric=metric, fraction=fraction) for r in members])
+        finals[group] = scores[:, 0]
+        final_mean, final_se, _ = stats.mean_se(scores[:, 0])
+        auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
+        rows.append(
+            {
+                "reward_norm": group[0],
+                "env_name": group[1],
+                "variant": group[2],
+                "n_seeds": len(members),
+                "seeds": " ".join(str(r.seed) for r in members),
+                "final_mean": final_mean,
+                "final_se": final_se,
+                "auc_mean": auc_mean,
+                "auc_se": auc_se,
+            }
+        )
+    for row in rows:
+        base = (row["reward_norm"], row["env_name"], baseline)
+        diff = dict.fromkeys(["baseline", "n_baseline", "final_diff", "final_diff_ci_low", "final_diff_ci_high"])
+        if row["variant"] != baseline and base in finals:
+            d, low, high = stats.bootstrap_diff_ci(
+                finals[(row["reward_norm"], row["env_name"], row["variant"])],
+                finals[base],
+                num_resamples=num_resamples,
+                confidence=confidence,
+                seed=seed,
+            )
+            diff.update(baseline=baseline, n_baseline=len(finals[base]), final_diff=d,
+                        final_diff_ci_low=low, final_diff_ci_high=high)
+        row.update(diff)
+    return rows
+
+
+def aggregate_scores(
+    runs,
+    *,
+    metric: str,
+    fraction: float = 0.1,
+    num_resamples: int = 10_000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> tuple[list[dict], list[str]]:
+    """IQM over tasks of min-max normalised final returns, per reward_norm and variant.
+
+    Each run's final return is normalised with the minimum and maximum final
+    return over all the given runs of its task (every variant, both
+    reward_norm values). A task whose runs all score the same cannot be
+    normalised and is left out (with a note).
+
+    Args:
+        runs (sequence of Run): the used runs.
+
+    Keyword Args:
+        metric (str): metrics.csv column.
+        fraction (float): share of the frames that forms the final window.
+        num_resamples, confidence, seed: of the stratified bootstrap.
+
+    Returns:
+        (rows, notes): rows with keys ``reward_norm, variant, n_tasks, n_runs,
+        tasks, iqm, iqm_ci_low, iqm_ci_high, normalisation``; notes on left-out tasks.
+    """
+    finals = {}
+    for run in runs:
+        finals.setdefault(run.env_name, []).append((run, run_scores(run, metric=metric, fraction=fraction)[0]))
+    normalised, notes = {}, []
+    for env_name in sorted(finals):
+        values = np.array([f for _, f in finals[env_name]])
+        low, high = float(values.min()), float(values.max())
+        if not high > low:
+            notes.append(f"aggregate: {env_name} left out, all its runs have final return {low}")
+            continue
+        for (run, _), score in zip(finals[env_name], stats.normalise_min_max(values, low=low, high=high)):
+            normalised.setdefault((run.reward_norm, run.variant), {}).setdefault(env_name, []).append(score)
+    rows = []
+    for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
+        per_task = normalised[key]
+        tasks = sorted(per_task)
+        value, low, high = stats.stratified_bootstrap_iqm_ci(
+            [per_task[t] for t in tasks], num_resamples=num_resamples, confidence=confidence, seed=seed
+        )
+        rows.append(
+            {
+                "reward_norm": key[0],
+                "variant": key[1],
+                "n_tasks": len(tasks),
+                "n_runs": sum(len(per_task[t]) for t in tasks),
+                "tasks": " ".join(tasks),
+                "iqm": value,
+                "iqm_ci_low": low,
+                "iqm_ci_high": high,
+                "normalisation": "min-max of final return over all used runs of the task",
+            }
+        )
+    return rows, notes
+
+
+def group_curves(runs, *, metric: str) -> dict:
+    """Mean learning curve of each group with one standard error, on the group's frame grid.
+
+    Args:
+        runs (sequence of Run): the used runs.
+
+    Keyword Args:
+        metric (str): metrics.csv column.
+
+    Returns:
+        dict: group -> ``(frames, mean, se, n)``, arrays of one length; ``n`` is
+        the number of seeds with a value at each frame (``se`` is ``NaN`` where
+        ``n < 2``).
+    """
+    curves = {}
+    for group, members in group_runs(runs).items():
+        grid, values = stats.align_curves([r.metrics["frames"] for r in members], [r.metrics[metric] for r in members])
+        mean, se, n = stats.mean_se(values, axis=0)
+        curves[group] = (grid, mean, se, n)
+    return curves
+
+
+def _fmt(x) -> str:
+    if x is None:
+        return ""
+    if isinstance(x, float):
+        return "nan" if np.isnan(x) else f"{x:.4g}"
+    return str(x)
+
+
+def _on_off(reward_norm: bool) -> str:
+    return "on" if reward_norm else "off"
+
+
+def write_csv(rows, path) -> None:
+    """Write dict rows (one key set) as a csv file; ``None`` becomes an empty cell.
+
+    Args:
+        rows (sequence of dict): the rows; the first row's keys are the columns.
+        path (path-like): the file to write.
+    """
+    import csv
+
+    with open(path, "w", newline="") as f:
+        if not rows:
+            return
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+
+
+def results_markdown(
+    table_rows,
+    aggregate_rows,
+    notes,
+    *,
+    metric: str,
+    fraction: float,
+    confidence: float,
+    num_resamples: int,
+    baseline: str = "ppo",
+) -> str:
+    """The results as Markdown: per reward_norm a per-task table and an aggregate table, then notes.
+
+    Args:
+        table_rows (list of dict): from :func:`summarise_groups`.
+        aggregate_rows (list of dict): from :func:`aggregate_scores`.
+        notes (list of str): one line per excluded or imperfect run, or left-out task.
+
+    Keyword Args:
+        metric, fraction, confidence, num_resamples, baseline: as used, for the text.
+
+    Returns:
+        str: the Markdown document.
+    """
+    level = f"{100 * confidence:g}%"
+    lines = [f"# Results: `{metric}`", ""]
+    for reward_norm in sorted({r["reward_norm"] for r in table_rows}):
+        lines += [
+            f"## reward_norm = {_on_off(reward_norm)}",
+            "",
+            f"| task | variant | seeds | final return (mean ± SE) | AUC (mean ± SE) | final − {baseline} [{level} CI] |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for r in (r for r in table_rows if r["reward_norm"] == reward_norm):
+            diff = ""
+            if r["final_diff"] is not None:
+                diff = f"{_fmt(r['final_diff'])} [{_fmt(r['final_diff_ci_low'])}, {_fmt(r['final_diff_ci_high'])}]"
+            lines.append(
+                f"| {r['env_name']} | {r['variant']} | {r['n_seeds']} | {_fmt(r['final_mean'])} ± {_fmt(r['final_se'])}"
+                f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diff} |"
+            )
+        agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm]
+        if agg:
+            lines += [
+                "",
+                f"Aggregate over tasks: IQM of min-max normalised final return [{level} stratified bootstrap CI]",
+                "",
+                "| variant | tasks | runs | IQM [CI] |",
+                "| --- | --- | --- | --- |",
+            ]
+            for a in agg:
+                lines.append(
+                    f"| {a['variant']} | {a['n_tasks']} | {a['n_runs']} "
+                    f"| {_fmt(a['iqm'])} [{_fmt(a['iqm_ci_low'])}, {_fmt(a['iqm_ci_high'])}] |"
+                )
+        lines.append("")
+    lines += [
+        "## Notes",
+        "",
+        f"- metric `{metric}`; rows with an empty value are skipped.",
+        f"- final return: mean of the metric over the rows in the last {100 * fraction:g}% of a run's frames "
+        "(the last valued row if none there); AUC: trapezoid integral over frames / frame span.",
+        "- mean ± SE over seeds (SE = std with ddof=1 / sqrt(n)).",
+        f"- final − {baseline}: difference of mean final returns, same task and reward_norm; percentile bootstrap, "
+        f"{num_resamples} resamples, seeds of the two groups resampled independently.",
+        "- aggregate: final returns min-max normalised per task over all used runs of the task (all variants, both "
+        "reward_norm values); IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
+        f"(runs resampled within each task), {num_resamples} resamples.",
+    ]
+    lines += [f"- {n}" for n in notes] if notes else ["- every run found was complete and used."]
+    return "\n".join(lines) + "\n"

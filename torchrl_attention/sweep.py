@@ -1,0 +1,334 @@
+"""Read training run directories into a tidy list of runs, and say which are unusable.
+
+A run is a Hydra run directory holding ``.hydra/config.yaml`` and, once it has
+logged, ``metrics.csv`` (one row per iteration, an empty cell where a value is
+absent) and, once it has finished, ``final_eval.json`` (the run conventions of
+``scripts/train.py``). Runs are found by walking the given directories for
+``.hydra/config.yaml``; what a run is (task, variant, seed, reward
+normalisation) is read from its config, never from directory names.
+
+The config keys read are ``env.name``, ``variant.name``, ``seed``,
+``reward_norm``, ``total_frames`` and ``frames_per_batch``. The statistics
+over the runs are in :mod:`torchrl_attention.results`; the numbers themselves
+in :mod:`torchrl_attention.stats`. Only the standard library, numpy and
+omegaconf (installed with Hydra) are used.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv", "read_run", "select_runs"]
+
+#: Status of a run, from best to worst.
+COMPLETE = "complete"  # all expected rows and final_eval.json
+NO_FINAL_EVAL = "no_final_eval"  # all expected rows, no final_eval.json (in its final eval, or crashed there)
+PARTIAL = "partial"  # fewer rows than total_frames / frames_per_batch (still running, or crashed)
+MISSING = "missing"  # no metrics.csv, or no data row in it
+INVALID = "invalid"  # config unreadable or lacking a key: cannot be grouped
+
+_CONFIG_KEYS = {
+    "env_name": ("env.name", str),
+    "variant": ("variant.name", str),
+    "seed": ("seed", int),
+    "reward_norm": ("reward_norm", bool),
+    "total_frames": ("total_frames", int),
+    "frames_per_batch": ("frames_per_batch", int),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """One training run: its config fields, its metrics and what is wrong with it.
+
+    Attributes:
+        path: the run directory.
+        env_name, variant, seed, reward_norm, total_frames, frames_per_batch:
+            from ``.hydra/config.yaml`` (``None`` when unreadable).
+        metrics: column name -> float64 array over rows (``NaN`` for an empty cell).
+        final_eval: the content of ``final_eval.json``, or ``None``.
+        status: one of ``complete``, ``no_final_eval``, ``partial``, ``missing``, ``invalid``.
+        problems: human-readable reasons behind a status other than ``complete``.
+    """
+
+    path: Path
+    env_name: str | None = None
+    variant: str | None = None
+    seed: int | None = None
+    reward_norm: bool | None = None
+    total_frames: int | None = None
+    frames_per_batch: int | None = None
+    metrics: dict = field(default_factory=dict)
+    final_eval: dict | None = None
+    status: str = INVALID
+    problems: tuple = ()
+
+    @property
+    def num_rows(self) -> int:
+        """Number of logged rows (iterations)."""
+        return int(self.metrics["frames"].size) if "frames" in self.metrics else 0
+
+    @property
+    def expected_rows(self) -> int | None:
+        """``ceil(total_frames / frames_per_batch)``, or ``None`` if unknown."""
+        if not self.total_frames or not self.frames_per_batch or self.total_frames <= 0 or self.frames_per_batch <= 0:
+            return None
+        return math.ceil(self.total_frames / self.frames_per_batch)
+
+    @property
+    def group(self) -> tuple:
+        """``(reward_norm, env_name, variant)``: the runs of a group differ only by seed."""
+        return (self.reward_norm, self.env_name, self.variant)
+
+    def describe(self) -> str:
+        """One line naming the run by its config and path."""
+        return (
+            f"{self.env_name} / {self.variant} / seed={self.seed} / reward_norm={self.reward_norm} ({self.path})"
+        )
+
+
+def find_run_dirs(sweep_dirs) -> list[Path]:
+    """Every directory under ``sweep_dirs`` (themselves included) holding ``.hydra/config.yaml``.
+
+    Args:
+        sweep_dirs (sequence of path-like): directories to walk (symlinks are not followed).
+
+    Returns:
+        list[Path]: the run directories, sorted, without duplicates.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     (Path(tmp) / "a" / "3" / ".hydra").mkdir(parents=True)
+        ...     _ = (Path(tmp) / "a" / "3" / ".hydra" / "config.yaml").write_text("seed: 3\\n")
+        ...     print([p.name for p in find_run_dirs([tmp])])
+        ['3']
+    """
+    if isinstance(sweep_dirs, (str, os.PathLike)):
+        raise ValueError("sweep_dirs must be a sequence of directories, not one path")
+    found = set()
+    for top in sweep_dirs:
+        top = Path(top)
+        if not top.is_dir():
+            raise ValueError(f"sweep_dirs: {top} is not a directory")
+        for dirpath, dirnames, _ in os.walk(top):
+            if (Path(dirpath) / ".hydra" / "config.yaml").is_file():
+                found.add(Path(dirpath).resolve())
+            dirnames[:] = sorted(d for d in dirnames if d != ".hydra")
+    return sorted(found)
+
+
+def read_metrics_csv(path) -> tuple[dict, list[str]]:
+    """Read ``metrics.csv`` into float64 columns (``NaN`` for an empty or unparsable cell).
+
+    A last line without a newline is being written by a live run and is
+    dropped; rows with no ``frames`` value are dropped.
+
+    Args:
+        path (path-like): the csv file; its first line names the columns.
+
+    Returns:
+        (columns, problems): column name -> array over the kept rows, and
+        notes on what was dropped.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     p = Path(tmp) / "metrics.csv"
+        ...     _ = p.write_text("iteration,frames,train/episode_return\\n0,100,\\n1,200,5.5\\n2,30")
+        ...     cols, problems = read_metrics_csv(p)
+        >>> print(cols["frames"].tolist(), cols["train/episode_return"].tolist())
+        [100.0, 200.0] [nan, 5.5]
+        >>> problems
+        ['dropped a last line still being written']
+    """
+    text = Path(path).read_text()
+    problems = []
+    lines = text.splitlines()
+    if text and not text.endswith("\n") and len(lines) > 1:
+        lines = lines[:-1]
+        problems.append("dropped a last line still being written")
+    reader = csv.reader(lines)
+    header = next(reader, None)
+    if not header:
+        return {}, problems + ["metrics.csv has no header"]
+    rows = []
+    for row in reader:
+        values = []
+        for i in range(len(header)):
+            cell = row[i].strip() if i < len(row) else ""
+            try:
+                values.append(float(cell) if cell else math.nan)
+            except ValueError:
+                values.append(math.nan)
+        rows.append(values)
+    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(header))
+    columns = {name: table[:, i].copy() for i, name in enumerate(header)}
+    if "frames" not in columns:
+        return {}, problems + ["metrics.csv has no 'frames' column"]
+    keep = ~np.isnan(columns["frames"])
+    if not keep.all():
+        problems.append(f"dropped {int((~keep).sum())} rows without a frames value")
+        columns = {name: col[keep] for name, col in columns.items()}
+    return columns, problems
+
+
+def _read_config(path: Path) -> tuple[dict, list[str]]:
+    from omegaconf import OmegaConf  # installed with hydra-core
+
+    try:
+        cfg = OmegaConf.load(path)
+    except Exception as err:  # any YAML or OmegaConf error makes the run unusable, not the analysis
+        return {}, [f"config.yaml unreadable: {type(err).__name__}: {err}"]
+    fields, problems = {}, []
+    for name, (key, kind) in _CONFIG_KEYS.items():
+        try:
+            value = OmegaConf.select(cfg, key, default=None)
+        except Exception as err:
+            problems.append(f"config key {key} unresolvable: {err}")
+            continue
+        if value is None:
+            problems.append(f"config key {key} missing")
+        elif kind is bool and not isinstance(value, bool):
+            problems.append(f"config key {key} is not a bool: {value!r}")
+        elif kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+            problems.append(f"config key {key} is not an int: {value!r}")
+        elif kind is str and not isinstance(value, str):
+            problems.append(f"config key {key} is not a string: {value!r}")
+        else:
+            fields[name] = value
+    return fields, problems
+
+
+def read_run(run_dir) -> Run:
+    """Read one run directory; never raises for a broken or unfinished run.
+
+    Args:
+        run_dir (path-like): a directory holding ``.hydra/config.yaml``.
+
+    Returns:
+        Run: with ``status`` and ``problems`` saying what is missing.
+    """
+    run_dir = Path(run_dir)
+    fields, problems = _read_config(run_dir / ".hydra" / "config.yaml")
+    metrics = {}
+    if (run_dir / "metrics.csv").is_file():
+        metrics, csv_problems = read_metrics_csv(run_dir / "metrics.csv")
+        problems += csv_problems
+    else:
+        problems.append("no metrics.csv")
+    final_eval = None
+    if (run_dir / "final_eval.json").is_file():
+        try:
+            final_eval = json.loads((run_dir / "final_eval.json").read_text())
+        except ValueError as err:
+            problems.append(f"final_eval.json unreadable: {err}")
+    else:
+        problems.append("no final_eval.json")
+    run = Run(path=run_dir, metrics=metrics, final_eval=final_eval, **fields)
+    if len(fields) < len(_CONFIG_KEYS):
+        status = INVALID
+    elif run.num_rows == 0:
+        status = MISSING
+        if metrics:
+            problems.append("metrics.csv has no data row")
+    elif run.expected_rows is not None and run.num_rows < run.expected_rows:
+        status = PARTIAL
+        problems.append(f"{run.num_rows}/{run.expected_rows} rows")
+    elif final_eval is None:
+        status = NO_FINAL_EVAL
+    else:
+        status = COMPLETE
+    return Run(path=run_dir, metrics=metrics, final_eval=final_eval, status=status, problems=tuple(problems), **fields)
+
+
+def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
+    """Find and read every run under ``sweep_dirs``.
+
+    Args:
+        sweep_dirs (sequence of path-like): directories to walk.
+
+    Keyword Args:
+        progress (bool): print a line every 50 runs read.
+
+    Returns:
+        list[Run]: in path order, broken runs included (see ``Run.status``).
+    """
+    dirs = find_run_dirs(sweep_dirs)
+    runs = []
+    for i, run_dir in enumerate(dirs):
+        runs.append(read_run(run_dir))
+        if progress and (i + 1) % 50 == 0:
+            print(f"read {i + 1}/{len(dirs)} runs", flush=True)
+    return runs
+
+
+def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[list[Run], list[str]]:
+    """The runs an analysis of ``metric`` can use, and a note for every other problem.
+
+    Used: runs whose status is ``complete`` or ``no_final_eval`` (training
+    rows all logged), plus ``partial`` ones if ``include_partial``, that have
+    at least one value of ``metric``. Of several runs with the same task,
+    variant, reward_norm and seed, the first in path order among the best
+    status is used and the others are reported as duplicates.
+
+    Args:
+        runs (sequence of Run): as from :func:`load_runs`.
+
+    Keyword Args:
+        metric (str): the metrics.csv column to analyse.
+        include_partial (bool): also use runs that have not logged all their rows.
+
+    Returns:
+        (used, notes): the used runs (path order) and one line per problem.
+    """
+    usable_status = {COMPLETE, NO_FINAL_EVAL} | ({PARTIAL} if include_partial else set())
+    order = [COMPLETE, NO_FINAL_EVAL, PARTIAL, MISSING, INVALID]
+    used, notes, seen = [], [], {}
+    for run in sorted(runs, key=lambda r: (order.index(r.status), str(r.path))):
+        if run.status not in usable_status:
+            if run.status == INVALID:
+                notes.append(f"excluded ({run.status}: {'; '.join(run.problems)}): {run.path}")
+            else:
+                notes.append(f"excluded ({run.status}: {'; '.join(run.problems)}): {run.describe()}")
+            continue
+        key = run.group + (run.seed,)
+        if key in seen:
+            notes.append(f"excluded (duplicate of {seen[key].path}): {run.describe()}")
+            continue
+        values = run.metrics.get(metric)
+        if values is None or np.isnan(values).all():
+            notes.append(f"excluded (no value of {metric}): {run.describe()}")
+            continue
+        seen[key] = run
+        used.append(run)
+        if run.status != COMPLETE:
+            notes.append(f"used ({run.status}: {'; '.join(run.problems)}): {run.describe()}")
+    return sorted(used, key=lambda r: str(r.path)), notes
+
+
+def missing_combinations(runs) -> list[tuple]:
+    """Task x variant x reward_norm x seed combinations of the values seen, with no run directory.
+
+    A sweep is usually a full cross product; a combination that no run
+    directory holds (whatever its status) was never started, or was lost.
+
+    Args:
+        runs (sequence of Run): every run found (invalid ones are ignored).
+
+    Returns:
+        list of ``(env_name, variant, reward_norm, seed)``, sorted.
+    """
+    valid = [r for r in runs if r.status != INVALID]
+    present = {(r.env_name, r.variant, r.reward_norm, r.seed) for r in valid}
+    axes = [sorted({k[i] for k in present}) for i in range(4)]
+    return sorted(
+        (e, v, n, s) for e in axes[0] for v in axes[1] for n in axes[2] for s in axes[3] if (e, v, n, s) not in present
+    )
