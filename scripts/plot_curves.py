@@ -62,7 +62,7 @@ def plot(curves: dict, *, metric: str, path: Path) -> None:
     others = [v for v in variants if v not in COLOURS]
     colours = {**COLOURS, **{v: f"C{i + len(COLOURS)}" for i, v in enumerate(others)}}
     fig, axes = plt.subplots(
-        len(reward_norms), len(envs), figsize=(4.5 * len(envs), 3.5 * len(reward_norms)), squeeze=False
+        len(reward_norms), len(envs), figsize=(max(4.5 * len(envs), 6.0), 3.5 * len(reward_norms) + 0.5), squeeze=False
     )
     for i, reward_norm in enumerate(reward_norms):
         for j, env_name in enumerate(envs):
@@ -79,7 +79,7 @@ def plot(curves: dict, *, metric: str, path: Path) -> None:
             ax.legend(fontsize="small")
     seed_counts = sorted({int(c[3].max()) for c in curves.values()})
     seeds = f"{seed_counts[0]}" if len(seed_counts) == 1 else f"{seed_counts[0]}-{seed_counts[-1]}"
-    fig.suptitle(f"{metric}: mean over {seeds} seeds, shaded ±1 standard error, unsmoothed")
+    fig.suptitle(f"{metric}\nmean over {seeds} seeds, shaded ±1 standard error, unsmoothed", fontsize="medium")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -105,3 +105,12 @@ def test_results_markdown_splits_by_reward_norm_and_lists_notes(used):
     assert text.count("| att_ppo |") == 6 and text.count("| att_critic |") == 6
     assert "- excluded (missing: no metrics.csv): X" in text
     assert f"| {A} | ppo | 3 | 98.48 ± 0.5629 |" in text
+
+
+def test_summarise_groups_single_seed_has_no_interval(used):
+    one = [r for r in used if r.env_name == A and not r.reward_norm and (r.variant == "ppo" or r.seed == 0)]
+    rows = results.summarise_groups(one, metric=METRIC, num_resamples=100)
+    att = _row(rows, False, A, "att_ppo")
+    assert att["n_seeds"] == 1 and att["final_diff"] == pytest.approx(0.975 * (106 - 101))
+    assert math.isnan(att["final_diff_ci_low"]) and math.isnan(att["final_diff_ci_high"])
+    assert math.isnan(att["final_se"])

@@ -117,7 +117,8 @@ def summarise_groups(
         list[dict]: rows with keys ``reward_norm, env_name, variant, n_seeds, seeds,
         final_mean, final_se, auc_mean, auc_se, baseline, n_baseline, final_diff,
         final_diff_ci_low, final_diff_ci_high`` (the last five ``None`` for the
-        baseline itself, or where the baseline group is absent).
+        baseline itself, or where the baseline group is absent; the interval
+        ``NaN`` where either group has a single seed).
     """
     groups = group_runs(runs)
     finals = {}
@@ -151,6 +152,8 @@ def summarise_groups(
                 confidence=confidence,
                 seed=seed,
             )
+            if min(len(finals[base]), row["n_seeds"]) < 2:  # one seed resamples to itself: no interval
+                low = high = float("nan")
             diff.update(baseline=baseline, n_baseline=len(finals[base]), final_diff=d,
                         final_diff_ci_low=low, final_diff_ci_high=high)
         row.update(diff)
