@@ -290,3 +290,14 @@ def test_attention_gae_empty_raises():
 def test_attention_value_bad_input_raises(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+@pytest.mark.parametrize("scale, sparse", [(0.05, False), (4.0, True)])
+def test_attention_gae_dense_and_sparse_storage_match_reference(scale, sparse):
+    data = _segments(80, seed=18, d=2, scale=scale)
+    adv, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=100.0, return_info=True)
+    assert info.sparse is sparse
+    want, _ = ref.attention_gae(*_lists(*data), 0.99, 0.95, 100.0)
+    want = torch.tensor(want, dtype=torch.float64)
+    assert (adv - want).abs().max() / want.abs().max() < 1e-6
+    assert info.dropped_mass.max() < 1e-12

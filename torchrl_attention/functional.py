@@ -14,6 +14,7 @@ float32 resolution, and avoids PyTorch's slow CPU path for very negative inputs.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import torch
@@ -77,6 +78,14 @@ def _sq_dist(a: Tensor, b: Tensor) -> Tensor:
     """Squared Euclidean distances [M, N] by one matrix product, clamped at 0."""
     d2 = torch.addmm((a * a).sum(-1, keepdim=True), a, b.T, alpha=-2.0)
     return (d2 + (b * b).sum(-1)).clamp_min(0.0)
+
+
+def _augment(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
+    """``(a', b')`` with ``a' @ b'.T = ||a_m - b_n||^2``: the whole distance matrix in one product
+    (``a' = [a, |a|^2, 1]``, ``b' = [-2 b, 1, |b|^2]``).  Entries may be rounded a hair below 0."""
+    one_a, one_b = a.new_ones(a.shape[0], 1), b.new_ones(b.shape[0], 1)
+    return (torch.cat([a, (a * a).sum(-1, keepdim=True), one_a], -1),
+            torch.cat([-2.0 * b, one_b, (b * b).sum(-1, keepdim=True)], -1))
 
 
 def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
@@ -248,75 +257,150 @@ class SolveInfo:
         solver: ``"gmres"``, ``"fixed_point"``, ``"dense"`` or ``"trajectory"``.
         iterations: matrix-vector products used by the iterative solver (0 otherwise).
         residual: final relative residual ``||delta - (I - gamma*lmbda*W_TT) A|| / ||delta||``.
-        dropped_mass: ``[N]`` softmax mass of each row outside its kept top-k keys
-            (zeros when ``topk`` is None: nothing is dropped).
+        dropped_mass: ``[N]`` softmax mass of each row of W' left out: outside its top-k keys
+            when ``topk`` is set, plus the bound on what ``prune`` skipped (see attention_gae).
+        nnz: weights of W' kept.
+        sparse: whether W' was held as a sparse (CSR) matrix rather than a dense one.
     """
 
     solver: str
     iterations: int
     residual: float
     dropped_mass: Tensor = field(repr=False)
+    nnz: int = 0
+    sparse: bool = False
 
 
-class _AttentionMatrix:
-    """The soft-transition matrix W' [N, N + D], dense or as top-k rows (index, weight)."""
+def _csr(rows: Tensor, cols: Tensor, vals: Tensor, n_rows: int, n_cols: int) -> Tensor:
+    """A CSR matrix from row-sorted triplets (PyTorch's CSR support is marked beta: silence that)."""
+    crow = torch.zeros(n_rows + 1, dtype=torch.long, device=vals.device)
+    crow[1:] = torch.bincount(rows, minlength=n_rows).cumsum(0)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
+        return torch.sparse_csr_tensor(crow, cols, vals, size=(n_rows, n_cols), check_invariants=False)
 
-    def __init__(self, next_embedding, keys, terminated, beta_ret, beta_ker, topk, chunk_size):
-        n, n_keys = next_embedding.shape[0], keys.shape[0]
-        self.n = n
-        rows = _chunk_rows(n, n_keys, chunk_size)
-        self.topk = None if topk is None else min(topk, n_keys)
-        if self.topk is None:
+
+class _SoftTransitions:
+    """The soft-transition matrix W' [N, N + D] of attention_gae, split into the block over
+    transition keys (``W'_TT``) and the block over dangling keys.
+
+    Rows are computed chunk by chunk from squared distances.  A weight that cannot reach
+    ``prune`` relative to its row's largest weight (``beta*(k - k_max) < log(prune)``) is never
+    exponentiated: that needs ``d^2`` above a per-row cut, found before any ``exp``.  The kept
+    weights are stored sparse (CSR) when few, dense otherwise.  The mass pruned from a row is
+    at most ``(number pruned) * prune / (row sum)``; ``dropped_mass`` reports that bound.
+    With ``topk``, each row keeps its ``topk`` nearest keys, renormalised, and ``dropped_mass``
+    is the softmax mass outside them (exact up to the same ``prune`` bound).
+    """
+
+    def __init__(self, next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size):
+        n_keys = keys.shape[0]
+        self.n, self.n_keys = n, n_keys
+        dtype, device = next_embedding.dtype, next_embedding.device
+        live = ~terminated
+        log_prune = math.log(prune)
+        topk = None if topk is None else min(topk, n_keys)
+        rows_per_chunk = _chunk_rows(n, n_keys, chunk_size)
+        self.dropped_mass = next_embedding.new_zeros(n)
+        tiny = torch.finfo(dtype).tiny
+        queries, keys_t = _augment(next_embedding, keys)
+        keys_t = keys_t.T.contiguous()
+        dense_rows, triplets, nnz = {}, [], 0
+        for start in range(0, n, rows_per_chunk):
+            stop = min(n, start + rows_per_chunk)
+            d2 = queries[start:stop] @ keys_t
+            if topk is not None:
+                near_d2, near = torch.topk(d2, topk, dim=-1, largest=False, sorted=False)
+                d2_min = near_d2.amin(-1, keepdim=True)
+            else:
+                d2_min = d2.amin(-1, keepdim=True)
+            k_max = torch.exp(-beta_ker * d2_min)
+            # keys that matter: beta*(k - k_max) >= log(prune) <=> d2 <= -log(k_max + log(prune)/beta)/beta_ker
+            k_cut = k_max + log_prune / beta_ret
+            d2_cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(tiny)) / beta_ker,
+                                 torch.full_like(k_cut, float("inf")))
+            if topk is not None:
+                kept = torch.exp(beta_ret * (torch.exp(-beta_ker * near_d2) - k_max))
+                kept_sum = kept.sum(-1)
+                row_sum = kept_sum.clone()
+                # rows whose k-th nearest key still matters have mass beyond the top k: sum it all
+                spill = torch.nonzero(near_d2.amax(-1) <= d2_cut.squeeze(-1)).flatten()
+                if spill.numel():
+                    sub = d2[spill]
+                    w = torch.exp(beta_ret * (torch.exp(-beta_ker * sub.clamp(max=-_EXP_FLOOR / beta_ker))
+                                              - k_max[spill]).clamp(min=_EXP_FLOOR))
+                    row_sum[spill] = w.masked_fill(sub > d2_cut[spill], 0.0).sum(-1)
+                n_kept = torch.full_like(kept_sum, float(topk))
+                n_kept[spill] = (d2[spill] <= d2_cut[spill]).sum(-1).to(dtype)
+                self.dropped_mass[start:stop] = ((1.0 - kept_sum / row_sum).clamp_min(0.0)
+                                                 + (n_keys - n_kept) * prune / row_sum)
+                order = torch.argsort(near, dim=-1)  # CSR wants sorted columns in each row
+                triplets.append((torch.arange(start, stop, device=device).repeat_interleave(topk),
+                                 torch.gather(near, -1, order).reshape(-1),
+                                 torch.gather(kept / kept_sum.unsqueeze(-1), -1, order).reshape(-1)))
+                nnz += kept.numel()
+                continue
+            r, c = (d2 <= d2_cut).nonzero(as_tuple=True)
+            if r.numel() > 0.25 * d2.numel():
+                # many weights matter: this chunk is computed densely (pruned entries set to zero)
+                keep = d2 <= d2_cut
+                w = d2.mul_(-beta_ker).clamp_(min=_EXP_FLOOR).exp_().sub_(k_max).mul_(beta_ret)
+                w = w.clamp_(min=_EXP_FLOOR).exp_().mul_(keep)
+                row_sum = w.sum(-1, keepdim=True)
+                dense_rows[start] = w.div_(row_sum)
+                n_kept = keep.sum(-1)
+                self.dropped_mass[start:stop] = (n_keys - n_kept) * prune / row_sum.squeeze(-1)
+                nnz += int(n_kept.sum())
+                continue
+            w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2[r, c].clamp_min(0.0)) - k_max[r, 0]))
+            row_sum = d2.new_zeros(stop - start).index_add_(0, r, w)
+            n_kept = torch.bincount(r, minlength=stop - start)
+            triplets.append((r + start, c, w / row_sum[r]))
+            self.dropped_mass[start:stop] = (n_keys - n_kept) * prune / row_sum
+            nnz += w.numel()
+        self.dropped_mass.mul_(live)
+        self.nnz = nnz
+        live_w = live.to(dtype)
+        if dense_rows:
             if n * n_keys > _MAX_DENSE_ELEMENTS:
                 raise ValueError(
-                    f"the exact attention matrix would hold {n}x{n_keys} weights; "
+                    f"the exact attention matrix has {n}x{n_keys} weights that matter; "
                     f"pass topk=<int> for memories this large"
                 )
-            self.dense = next_embedding.new_empty(n, n_keys)
+            full = next_embedding.new_zeros(n, n_keys)
+            for start, block in dense_rows.items():
+                full[start : start + block.shape[0]] = block
+            for r, c, v in triplets:
+                full[r, c] = v
+            full.mul_(live_w.unsqueeze(-1))
+            self.transitions = full[:, :n].contiguous()
+            self.dangling = full[:, n:].contiguous()
+            self.sparse = False
         else:
-            self.index = torch.empty(n, self.topk, dtype=torch.long, device=keys.device)
-            self.weight = next_embedding.new_empty(n, self.topk)
-        self.dropped_mass = next_embedding.new_zeros(n)
-        for start in range(0, n, rows):
-            stop = min(n, start + rows)
-            logw = _log_weights(next_embedding[start:stop], keys, beta_ret, beta_ker)
-            w = logw.exp_()
-            if self.topk is None:
-                self.dense[start:stop] = w.div_(w.sum(-1, keepdim=True))
+            if triplets:
+                r, c, v = (torch.cat(x) for x in zip(*triplets))
             else:
-                kept, idx = torch.topk(w, self.topk, dim=-1, sorted=False)
-                kept_sum = kept.sum(-1, keepdim=True)
-                self.dropped_mass[start:stop] = 1.0 - kept_sum.squeeze(-1) / w.sum(-1)
-                self.index[start:stop] = idx
-                self.weight[start:stop] = kept / kept_sum
-        live = (~terminated).to(next_embedding.dtype)
-        if self.topk is None:
-            self.dense.mul_(live.unsqueeze(-1))
-            self.transitions = self.dense[:, :n]
-        else:
-            self.weight.mul_(live.unsqueeze(-1))
-            self.dropped_mass.mul_(live)
-            self.in_transitions = self.index < n
-            self.index_t = torch.where(self.in_transitions, self.index, torch.zeros_like(self.index))
-            self.weight_t = self.weight * self.in_transitions
+                r = c = torch.zeros(0, dtype=torch.long, device=device)
+                v = next_embedding.new_zeros(0)
+            v = v * live_w[r]
+            in_t = c < n
+            self.transitions = _csr(r[in_t], c[in_t], v[in_t], n, n)
+            self.dangling = _csr(r[~in_t], c[~in_t] - n, v[~in_t], n, n_keys - n)
+            self.sparse = True
 
     def apply(self, key_values: Tensor) -> Tensor:
-        """``W' @ key_values`` over all N + D keys."""
-        if self.topk is None:
-            return self.dense @ key_values
-        return (self.weight * key_values[self.index]).sum(-1)
+        """``W' @ V(keys)`` over all N + D keys."""
+        out = self.transitions @ key_values[: self.n]
+        if self.n_keys > self.n:
+            out = out + self.dangling @ key_values[self.n :]
+        return out
 
     def apply_transitions(self, x: Tensor) -> Tensor:
         """``W'_TT @ x``: the block of W' over transition keys only."""
-        if self.topk is None:
-            return self.transitions @ x
-        return (self.weight_t * x[self.index_t]).sum(-1)
+        return self.transitions @ x
 
     def dense_transitions(self) -> Tensor:
-        if self.topk is None:
-            return self.transitions.clone()
-        out = self.weight_t.new_zeros(self.n, self.n)
-        return out.scatter_add_(1, self.index_t, self.weight_t)
+        return self.transitions.to_dense() if self.sparse else self.transitions.clone()
 
 
 def _default_tol(dtype: torch.dtype) -> float:
@@ -324,46 +408,51 @@ def _default_tol(dtype: torch.dtype) -> float:
 
 
 def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40):
-    """Restarted GMRES for ``(I - M) x = b``, ``matvec(x) = M x``.
+    """Restarted GMRES for ``(I - M) x = b``, ``matvec(x) = M x``, Givens-rotation residuals.
 
-    Stops when the relative residual ``||b - (I - M) x|| / ||b||`` is at most ``tol``
-    (checked on the true residual at each restart).  Returns (x, iterations, residual).
+    Stops when the relative residual ``||b - (I - M) x|| / ||b||`` is at most ``tol``, checked
+    on the true residual at each restart.  Returns (x, matrix-vector products, residual).
     """
-    b_norm = torch.linalg.vector_norm(b)
+    b_norm = float(torch.linalg.vector_norm(b))
     x = torch.zeros_like(b)
-    if b_norm == 0:
+    if b_norm == 0.0:
         return x, 0, 0.0
-    iterations = 0
-    r = b.clone()
+    iterations, r = 0, b.clone()
     while True:
-        r_norm = torch.linalg.vector_norm(r)
-        rel = float(r_norm / b_norm)
-        if rel <= tol or iterations >= max_iter:
-            return x, iterations, rel
+        r_norm = float(torch.linalg.vector_norm(r))
+        if r_norm <= tol * b_norm or iterations >= max_iter:
+            return x, iterations, r_norm / b_norm
         m = min(restart, max_iter - iterations)
         basis = b.new_zeros(m + 1, b.shape[0])
-        hess = torch.zeros(m + 1, m, dtype=torch.float64)
         basis[0] = r / r_norm
-        rhs = torch.zeros(m + 1, dtype=torch.float64)
-        rhs[0] = float(r_norm)
-        j_used = 0
+        hess = [[0.0] * m for _ in range(m + 1)]
+        cs, sn = [0.0] * m, [0.0] * m
+        g = [r_norm] + [0.0] * m
+        used = 0
         for j in range(m):
             w = basis[j] - matvec(basis[j])
             iterations += 1
-            # classical Gram-Schmidt, twice (as stable as modified, and two matrix products)
-            for _ in range(2):
+            for _ in range(2):  # classical Gram-Schmidt, twice
                 h = basis[: j + 1] @ w
                 w = w - h @ basis[: j + 1]
-                hess[: j + 1, j] += h.double()
-            h_next = torch.linalg.vector_norm(w)
-            hess[j + 1, j] = float(h_next)
-            j_used = j + 1
-            y = torch.linalg.lstsq(hess[: j + 2, : j + 1], rhs[: j + 2, None]).solution[:, 0]
-            est = torch.linalg.vector_norm(hess[: j + 2, : j + 1] @ y - rhs[: j + 2])
-            if float(h_next) <= 1e-14 * float(r_norm) or est <= 0.5 * tol * b_norm:
+                for i, hi in enumerate(h.tolist()):
+                    hess[i][j] += hi
+            h_next = float(torch.linalg.vector_norm(w))
+            for i in range(j):  # apply the earlier rotations to the new column
+                a, c = hess[i][j], hess[i + 1][j]
+                hess[i][j], hess[i + 1][j] = cs[i] * a + sn[i] * c, -sn[i] * a + cs[i] * c
+            denom = math.hypot(hess[j][j], h_next)
+            cs[j], sn[j] = hess[j][j] / denom, h_next / denom
+            hess[j][j] = denom
+            g[j], g[j + 1] = cs[j] * g[j], -sn[j] * g[j]
+            used = j + 1
+            if abs(g[j + 1]) <= 0.5 * tol * b_norm or h_next <= 1e-14 * r_norm:
                 break
             basis[j + 1] = w / h_next
-        x = x + y.to(b.dtype) @ basis[:j_used]
+        y = [0.0] * used  # back substitution on the rotated (upper-triangular) Hessenberg
+        for i in range(used - 1, -1, -1):
+            y[i] = (g[i] - sum(hess[i][k] * y[k] for k in range(i + 1, used))) / hess[i][i]
+        x = x + torch.tensor(y, dtype=b.dtype, device=b.device) @ basis[:used]
         r = b - (x - matvec(x))
         iterations += 1
 
@@ -420,6 +509,7 @@ def attention_gae(
     tol: float | None = None,
     max_iter: int = 5000,
     topk: int | None = None,
+    prune: float | None = None,
     chunk_size: int | None = None,
     return_info: bool = False,
 ):
@@ -467,10 +557,15 @@ def attention_gae(
         solver: ``"gmres"``, ``"fixed_point"`` or ``"dense"`` (implicit recursion only).
         tol: relative tolerance of the iterative solvers (see above).
         max_iter: most matrix-vector products of the iterative solvers.
-        topk: if set, each row of W' keeps only its ``topk`` largest weights, renormalised
-            (softmax over the kept keys); the full row is still computed chunk by chunk, so the
-            dropped softmax mass is known exactly (``SolveInfo.dropped_mass``) and no dense
-            N x N matrix is ever held.  ``None`` (default) is the exact dense answer.
+        topk: if set, each row of W' keeps only its ``topk`` nearest keys, renormalised
+            (softmax over the kept keys); the full row is still scanned chunk by chunk, so the
+            dropped softmax mass is known (``SolveInfo.dropped_mass``) and no dense N x N
+            matrix is ever held.  ``None`` (default) is the exact answer.
+        prune: a weight below ``prune`` times its row's largest is never computed (its key is
+            found too far by its distance alone, before any ``exp``).  A row then loses at most
+            ``(N + D) * prune`` of its mass: the default ``1e-3 * tol / (N + D)`` keeps that a
+            thousand times below ``tol``, so the default is the dense answer to solver precision.
+            The kept weights are held sparse (CSR) when at most a quarter of them matter.
         chunk_size: rows of W' computed at a time (default: about 4M weights per chunk).
         return_info: also return a :class:`SolveInfo`.
 
@@ -521,6 +616,8 @@ def attention_gae(
         raise ValueError(f"max_iter must be a positive int, got {max_iter!r}")
     if tol is not None:
         _check_positive("tol", tol)
+    if prune is not None and not (isinstance(prune, float) and 0.0 < prune < 1.0):
+        raise ValueError(f"prune must be a float in (0, 1), got {prune!r}")
     done = done.bool()
     terminated = terminated.bool()
     done = done | terminated
@@ -529,7 +626,9 @@ def attention_gae(
     dangling = done & ~terminated
     keys = torch.cat([embedding, next_embedding[dangling]])
     key_values = torch.cat([value, next_value[dangling]])
-    W = _AttentionMatrix(next_embedding, keys, terminated, beta_ret, beta_ker, topk, chunk_size)
+    if prune is None:
+        prune = 1e-3 * tol / keys.shape[0]
+    W = _SoftTransitions(next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size)
     delta = reward + gamma * W.apply(key_values) - value
     discount = gamma * lmbda
 
@@ -563,5 +662,5 @@ def attention_gae(
             )
     value_target = advantage + value
     if return_info:
-        return advantage, value_target, SolveInfo(name, iterations, residual, W.dropped_mass)
+        return advantage, value_target, SolveInfo(name, iterations, residual, W.dropped_mass, W.nnz, W.sparse)
     return advantage, value_target

@@ -1,0 +1,140 @@
+"""Benchmark attention_gae against its floor: one pass comparing every (next state, key) pair.
+
+    python scripts/bench_estimator.py            # 6000 + 2000 transitions, d = 16 and 64; then 100k sparse
+    python scripts/bench_estimator.py --quick    # smaller sizes, for a smoke run
+
+Data: trajectories of 200 steps, each a random walk in R^d (step 0.15 per coordinate, start
+N(0, 1)), the last step of every trajectory done (a quarter terminated).  This is the geometry an
+encoder of a continuous-control state produces: consecutive states close, trajectories overlapping.
+
+Floors: dense -- one ``torch.cdist`` of all next embeddings against all keys; sparse at 100k --
+``torch.cdist`` + ``torch.topk`` chunk by chunk (the least any top-k attention must do).
+Peak memory is the process's peak resident set size growth during the call (``ru_maxrss``), so
+only the first (largest) figure of a process is exact; each case runs in a fresh subprocess.
+"""
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import torch  # noqa: E402
+
+from torchrl_attention.functional import attention_gae  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+def make_data(n, d, seed=0, length=200):
+    g = torch.Generator().manual_seed(seed)
+    n_traj = -(-n // length)
+    steps = torch.randn(n_traj, length + 1, d, generator=g) * 0.15
+    steps[:, 0] = torch.randn(n_traj, d, generator=g)
+    walk = steps.cumsum(1)
+    emb = walk[:, :-1].reshape(-1, d)[:n].contiguous()
+    next_emb = walk[:, 1:].reshape(-1, d)[:n].contiguous()
+    done = torch.zeros(n_traj, length, dtype=torch.bool)
+    done[:, -1] = True
+    terminated = torch.zeros_like(done)
+    terminated[::4, -1] = True
+    done, terminated = done.reshape(-1)[:n].clone(), terminated.reshape(-1)[:n].clone()
+    done[-1] = True
+    reward = torch.randn(n, generator=g)
+    value = torch.randn(n, generator=g)
+    next_value = torch.randn(n, generator=g)
+    return emb, next_emb, reward, value, next_value, done, terminated
+
+
+def timed(fn, repeats):
+    fn()  # warm-up
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def run_case(case):
+    n, d, mode, topk, repeats = case["n"], case["d"], case["mode"], case.get("topk"), case["repeats"]
+    data = make_data(n, d)
+    emb, next_emb, *_, done, terminated = data
+    keys = torch.cat([emb, next_emb[done & ~terminated]])
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    if mode == "floor_dense":
+        t, _ = timed(lambda: torch.cdist(next_emb, keys), repeats)
+        info = {}
+    elif mode == "floor_sparse":
+        rows = max(1, (1 << 22) // keys.shape[0])
+
+        def floor():
+            for s in range(0, n, rows):
+                torch.topk(torch.cdist(next_emb[s : s + rows], keys), topk, dim=-1, largest=False, sorted=False)
+
+        t, _ = timed(floor, repeats)
+        info = {}
+    else:
+        t, (_, _, solve) = timed(
+            lambda: attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=100.0, topk=topk, return_info=True),
+            repeats,
+        )
+        dropped = solve.dropped_mass[~terminated]
+        info = {
+            "solver": solve.solver,
+            "iterations": solve.iterations,
+            "residual": solve.residual,
+            "dropped_mass_mean": float(dropped.mean()),
+            "dropped_mass_max": float(dropped.max()),
+        }
+    peak_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024.0
+    return {"seconds": t, "peak_mb": peak_mb, **info}
+
+
+def in_subprocess(case):
+    out = subprocess.run(
+        [sys.executable, __file__, "--case", json.dumps(case)], check=True, capture_output=True, text=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
+    parser.add_argument("--topk", type=int, default=64)
+    parser.add_argument("--case", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.case:
+        print(json.dumps(run_case(json.loads(args.case))))
+        return
+    dense_n, large_n, repeats = (2000, 20_000, 1) if args.quick else (8000, 100_000, 3)
+    print(f"attention_gae benchmark, one thread, gamma=0.99 lmbda=0.95 beta_ret=100, topk={args.topk}")
+    print(f"{'N':>7} {'d':>3} {'path':<22} {'seconds':>8} {'floor s':>8} {'ratio':>6} {'peak MB':>8}  notes")
+    for d in (16, 64):
+        floor = in_subprocess(dict(n=dense_n, d=d, mode="floor_dense", repeats=repeats))
+        for label, topk in (("exact (default)", None), (f"sparse top-{args.topk}", args.topk)):
+            r = in_subprocess(dict(n=dense_n, d=d, mode="gae", topk=topk, repeats=repeats))
+            notes = f"{r['solver']} {r['iterations']} it, residual {r['residual']:.1e}"
+            if topk:
+                notes += f", dropped mass mean {r['dropped_mass_mean']:.3f} max {r['dropped_mass_max']:.3f}"
+            print(f"{dense_n:>7} {d:>3} {label:<22} {r['seconds']:>8.3f} {floor['seconds']:>8.3f} "
+                  f"{r['seconds'] / floor['seconds']:>6.2f} {r['peak_mb']:>8.0f}  {notes}")
+        print(f"{dense_n:>7} {d:>3} {'floor: cdist':<22} {floor['seconds']:>8.3f} {'':>8} {'':>6} {floor['peak_mb']:>8.0f}")
+    for d in (16, 64):
+        floor = in_subprocess(dict(n=large_n, d=d, mode="floor_sparse", topk=args.topk, repeats=1))
+        r = in_subprocess(dict(n=large_n, d=d, mode="gae", topk=args.topk, repeats=1))
+        notes = (f"{r['solver']} {r['iterations']} it, dropped mass mean {r['dropped_mass_mean']:.3f} "
+                 f"max {r['dropped_mass_max']:.3f}")
+        print(f"{large_n:>7} {d:>3} {f'sparse top-{args.topk}':<22} {r['seconds']:>8.3f} {floor['seconds']:>8.3f} "
+              f"{r['seconds'] / floor['seconds']:>6.2f} {r['peak_mb']:>8.0f}  {notes}")
+        print(f"{large_n:>7} {d:>3} {'floor: cdist+topk':<22} {floor['seconds']:>8.3f} {'':>8} {'':>6} "
+              f"{floor['peak_mb']:>8.0f}")
+    print(f"(a dense {large_n}x{large_n} float32 matrix would need {large_n * large_n * 4 / 2**30:.0f} GiB)")
+
+
+if __name__ == "__main__":
+    main()
