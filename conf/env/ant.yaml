@@ -1,0 +1,1 @@
+name: Ant-v5

@@ -1,0 +1,1 @@
+name: Humanoid-v5

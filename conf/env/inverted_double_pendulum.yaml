@@ -1,0 +1,1 @@
+name: InvertedDoublePendulum-v5

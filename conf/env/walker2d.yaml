@@ -1,0 +1,1 @@
+name: Walker2d-v5

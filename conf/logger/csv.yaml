@@ -1,0 +1,2 @@
+# metrics.csv is always written; backend: the TorchRL logger that receives the same metrics.
+backend: csv

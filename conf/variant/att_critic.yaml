@@ -1,0 +1,16 @@
+# Attention critic (thesis 4.4) + TorchRL GAE.
+name: att_critic
+memory_capacity: 6000
+encoder:
+  _target_: torchrl_attention.critic.make_encoder
+  _partial_: true
+  embed_dim: 16
+  num_cells: [64, 64]
+critic:
+  _target_: torchrl_attention.critic.AttentionValueOperator
+  _partial_: true
+  beta: 10.0
+  beta_ker: 1.0
+estimator:
+  _target_: torchrl.objectives.value.GAE
+  _partial_: true

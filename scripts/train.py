@@ -1,0 +1,176 @@
+"""Train PPO / Attention-Augmented PPO on a MuJoCo task (Hydra app over ``conf/``).
+
+    python scripts/train.py                                   # att_ppo, InvertedPendulum-v5, 100k frames
+    python scripts/train.py env=hopper variant=ppo seed=3
+    python scripts/train.py -m env=hopper,swimmer variant=ppo,att_critic,att_ppo seed='range(5)'
+    python scripts/train.py resume=outputs/.../checkpoints     # continue a stopped run
+
+One iteration is the flat loop of thesis Algorithm 1: collect a batch, estimate
+advantages and value targets, optimise the PPO loss, store the batch in the
+attention memory (after the update), log. Everything is built by
+``torchrl_attention.agent.make_agent``; this file holds the loop only.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_attention.agent import (
+    evaluate,
+    finished_episode_returns,
+    make_agent,
+    mark_segment_ends,
+    max_episode_steps,
+    validate_config,
+)
+from torchrl_attention.checkpointing import TrainingCheckpoint, resumed_config
+from torchrl_attention.metrics_table import MetricsTable, make_backend_logger
+from torchrl_attention.progress import Progress
+
+#: metrics.csv columns (meanings in README, "Metrics").
+COLUMNS = [
+    "iteration", "frames",
+    "train/episode_return", "train/episodes", "eval/episode_return",
+    "loss/objective", "loss/critic", "loss/entropy", "loss/total",
+    "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
+    "train/advantage_std", "train/value_target_mean", "train/reward_scale",
+    "memory/size",
+    "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
+]
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.resume:
+        cfg = resumed_config(cfg, cfg.resume, run_dir)
+    try:
+        validate_config(cfg)
+    except ValueError as err:
+        sys.exit(f"train.py: bad configuration: {err}")
+    torch.set_num_threads(cfg.threads)
+    # distribution argument checks cost more than the math at minibatch 64
+    torch.distributions.Distribution.set_default_validate_args(False)
+
+    agent = make_agent(cfg)
+    iterations = cfg.total_frames // cfg.frames_per_batch
+    checkpoint = TrainingCheckpoint(agent, cfg, run_dir)
+    start, rows = checkpoint.restore() if cfg.resume else (0, [])
+    table = MetricsTable(run_dir / "metrics.csv", COLUMNS, rows=rows)
+    backend = make_backend_logger(cfg, run_dir)
+    progress = Progress(cfg.progress, total=cfg.total_frames, initial=start * cfg.frames_per_batch)
+    params = [p for group in agent.optimizer.param_groups for p in group["params"]]
+    log_prob_key = agent.loss.tensor_keys.sample_log_prob
+    loss_keys = ["observation", "action", log_prob_key, "advantage", "value_target"]
+    eval_steps = max_episode_steps(cfg.env.name)
+    wall_start = time.perf_counter() - (float(rows[-1]["time/wall_s"]) if rows else 0.0)
+    collector = iter(agent.collector)
+    last_eval = (None, None)
+
+    for iteration in range(start + 1, iterations + 1):
+        t0 = time.perf_counter()
+        # collect: a [num_envs, T] batch with the current policy (actor only)
+        batch = next(collector)
+        returns = finished_episode_returns(batch)
+        t1 = time.perf_counter()
+
+        # estimate: (optionally scaled) rewards, then advantage and value target once per batch;
+        # each env's segment ends at the batch end (SPEC: done = termination, truncation or batch end)
+        mark_segment_ends(batch)
+        if agent.reward_scaler is not None:
+            batch.set(("next", "reward"),
+                      agent.reward_scaler(batch.get(("next", "reward")), batch.get(("next", "done"))))
+        with torch.no_grad():
+            agent.estimator(batch)
+        t2 = time.perf_counter()
+
+        # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
+        data = batch.select(*loss_keys).reshape(-1)
+        n = data.shape[0]
+        sums = torch.zeros(8)
+        steps = 0
+        for _ in range(cfg.optim.epochs):
+            for idx in torch.randperm(n).split(cfg.optim.minibatch_size):
+                out = agent.loss(data[idx])
+                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                agent.optimizer.zero_grad(set_to_none=True)
+                total.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.optim.max_grad_norm)
+                agent.optimizer.step()
+                sums += torch.stack([
+                    out["loss_objective"].detach(), out["loss_critic"].detach(),
+                    out["loss_entropy"].detach(), total.detach(), out["entropy"].detach(),
+                    out["kl_approx"].detach(), out["clip_fraction"].detach(), grad_norm.detach(),
+                ])
+                steps += 1
+        t3 = time.perf_counter()
+
+        # store: the batch with its value targets joins the attention memory
+        if agent.memory is not None:
+            agent.memory.extend(batch)
+
+        # log
+        frames = iteration * cfg.frames_per_batch
+        means = (sums / steps).tolist()
+        metrics = {
+            "iteration": iteration, "frames": frames,
+            "train/episode_return": returns.mean().item() if returns.numel() else None,
+            "train/episodes": returns.numel(),
+            "loss/objective": means[0], "loss/critic": means[1], "loss/entropy": means[2],
+            "loss/total": means[3], "train/entropy": means[4], "train/kl_approx": means[5],
+            "train/clip_fraction": means[6], "train/grad_norm": means[7],
+            "train/advantage_std": batch.get("advantage").std().item(),
+            "train/value_target_mean": batch.get("value_target").mean().item(),
+            "train/reward_scale": (agent.reward_scaler.scale.item()
+                                   if agent.reward_scaler is not None else None),
+            "memory/size": len(agent.memory) if agent.memory is not None else None,
+        }
+        if cfg.eval_every and iteration % cfg.eval_every == 0:
+            last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,
+                                             seed=cfg.seed + 10_000 + iteration))
+            metrics["eval/episode_return"] = last_eval[1].mean().item()
+        t4 = time.perf_counter()
+        metrics.update({
+            "time/collect_s": t1 - t0, "time/estimate_s": t2 - t1, "time/optimise_s": t3 - t2,
+            "time/fps": cfg.frames_per_batch / (t4 - t0),
+            "time/wall_s": time.perf_counter() - wall_start,
+        })
+        table.log_metrics(metrics, step=frames)
+        if backend is not None:
+            backend.log_metrics({k: v for k, v in metrics.items() if v is not None}, step=frames)
+        progress.update(cfg.frames_per_batch, iteration=iteration, fps=metrics["time/fps"],
+                        ret=metrics["train/episode_return"])
+        checkpoint.save(iteration, table.rows, force=iteration == iterations)
+
+    progress.close()
+    table.close()
+    # final deterministic evaluation (the last row's, when that iteration was evaluated)
+    final = last_eval[1] if last_eval[0] == iterations else evaluate(
+        agent.eval_env, agent.actor, seed=cfg.seed + 10_000 + iterations, max_steps=eval_steps)
+    if backend is not None:
+        backend.close()
+    final_eval = {
+        "eval/episode_return": final.mean().item(),
+        "eval/episode_return_std": final.std().item() if final.numel() > 1 else 0.0,
+        "eval/episodes": final.numel(),
+        "frames": iterations * cfg.frames_per_batch,
+    }
+    (run_dir / "final_eval.json").write_text(json.dumps(final_eval, indent=2) + "\n")
+    agent.close()
+    print(f"metrics: {run_dir / 'metrics.csv'}")
+    print(f"final deterministic eval return: {final_eval['eval/episode_return']:.2f}")
+
+
+if __name__ == "__main__":
+    main()

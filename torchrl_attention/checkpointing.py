@@ -1,0 +1,227 @@
+"""Checkpoint and resume a training run with :mod:`torchrl.checkpoint`.
+
+A checkpoint is a ``torchrl.checkpoint`` directory (a JSON manifest plus one
+folder per component, tensors stored as TensorDict memmaps; loading never
+unpickles: ``StateDictCheckpointAdapter`` reads tensors and a JSON schema, the
+``torch`` payload format is not used). Its components:
+
+===================  ==========================================================
+``actor``            policy network (and its log-std)
+``critic``           MLP critic, or the attention critic's encoder
+``optimizer``        Adam state
+``memory``           the attention memory (attention variants)
+``obs_norm``         frozen observation-normalisation statistics (train and eval env)
+``reward_scaler``    running return statistics (when ``reward_norm``)
+``environments``     the simulator state of every environment copy (see
+                     :class:`EnvironmentState`) and the collector's carried step
+``rng``              Python, NumPy and torch global generators
+``run_state``        iteration and frame count
+``metrics``          the ``metrics.csv`` rows written so far
+``config``           the run's (unresolved) config, the base of ``resume=``
+===================  ==========================================================
+
+With the environments' simulator state, a run stopped after iteration ``k``
+and resumed continues the very same trajectories: its ``metrics.csv`` learning
+columns equal an uninterrupted run's (``tests/test_train.py`` checks it).
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDict
+from torchrl.checkpoint import Checkpoint, GlobalRNGState, RunCheckpointer, resume_config
+
+__all__ = ["EnvironmentState", "TrainingCheckpoint", "resumed_config"]
+
+#: Config groups: a group override cannot be applied to a saved config.
+_GROUPS = ("env", "variant", "logger", "experiment")
+
+# Derived simulator quantities that gymnasium's MuJoCo tasks read *before* the
+# next physics step (Ant's and Reacher's body positions, Humanoid's centre of
+# mass): mj_setState restores only the integration state, so these are put
+# back as they were when the checkpoint was taken.
+_DERIVED = ("xpos", "xquat", "xipos", "ximat", "xmat", "site_xpos", "cfrc_ext", "cinert",
+            "cvel", "qfrc_actuator", "sensordata", "subtree_com")
+
+
+def _sub_envs(env: Any) -> list:
+    """The gymnasium environments inside a TorchRL env over a SyncVectorEnv."""
+    base = env.base_env if hasattr(env, "base_env") else env
+    vec = base._env
+    return list(vec.envs)
+
+
+def _time_limit(gym_env: Any) -> Any:
+    wrapper = gym_env
+    while wrapper is not None:
+        if hasattr(wrapper, "_elapsed_steps"):
+            return wrapper
+        wrapper = getattr(wrapper, "env", None)
+    return None
+
+
+class EnvironmentState:
+    """The exact state of a collector's MuJoCo environment copies, as a state dict.
+
+    For every copy: MuJoCo's full integration state (``mj_getState`` with
+    ``mjSTATE_INTEGRATION``: time, positions, velocities, actuator state,
+    warm start, controls, ...), the derived quantities the tasks read before a
+    step, the time-limit counter, and the copy's NumPy generator (its resets).
+    For the collector: the carried tensordict of the next step (current
+    normalised observation, step counter, running episode return, flags).
+
+    Args:
+        env: the training environment (``agent.env``), over a gymnasium
+            ``SyncVectorEnv`` of MuJoCo tasks.
+        collector: the ``Collector`` stepping it.
+    """
+
+    def __init__(self, env: Any, collector: Any) -> None:
+        self.env = env
+        self.collector = collector
+
+    def state_dict(self) -> dict[str, Any]:
+        """Tensors and JSON strings only (loadable without unpickling)."""
+        copies = []
+        for gym_env in _sub_envs(self.env):
+            sim = gym_env.unwrapped
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            state = np.empty(mujoco.mj_stateSize(sim.model, spec), dtype=np.float64)
+            mujoco.mj_getState(sim.model, sim.data, state, spec)
+            limit = _time_limit(gym_env)
+            copies.append({
+                "integration": torch.from_numpy(state),
+                "derived": {name: torch.from_numpy(np.array(getattr(sim.data, name), copy=True))
+                            for name in _DERIVED if hasattr(sim.data, name)},
+                "elapsed_steps": torch.tensor(
+                    -1 if limit is None or limit._elapsed_steps is None else limit._elapsed_steps
+                ),
+                "np_random": json.dumps(sim.np_random.bit_generator.state),
+            })
+        carrier = self.collector._carrier.exclude("collector").to_dict()
+        return {"copies": copies, "carrier": carrier}
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> None:
+        """Put every copy and the collector's carried step back as saved."""
+        sub_envs = _sub_envs(self.env)
+        copies = state_dict["copies"]
+        if len(copies) != len(sub_envs):
+            raise ValueError(
+                f"the checkpoint holds {len(copies)} environment copies, this run has {len(sub_envs)}"
+            )
+        for gym_env, saved in zip(sub_envs, copies):
+            sim = gym_env.unwrapped
+            spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            mujoco.mj_setState(sim.model, sim.data, saved["integration"].numpy().astype(np.float64), spec)
+            for name, value in saved["derived"].items():
+                getattr(sim.data, name)[...] = value.numpy()
+            limit = _time_limit(gym_env)
+            steps = int(saved["elapsed_steps"])
+            if limit is not None:
+                limit._elapsed_steps = None if steps < 0 else steps
+            sim.np_random.bit_generator.state = json.loads(saved["np_random"])
+        carrier = TensorDict.from_dict(dict(state_dict["carrier"]), batch_size=self.collector._carrier.batch_size)
+        self.collector._carrier.update(carrier.to(self.collector._carrier.device))
+
+
+class TrainingCheckpoint:
+    """The components of a training run, saved every ``checkpoint_every`` iterations.
+
+    Args:
+        agent: the run's :class:`~torchrl_attention.agent.Agent`.
+        cfg (DictConfig): the run's config (saved unresolved, for ``resume=``).
+        run_dir (Path): the Hydra run directory; checkpoints go to
+            ``<run_dir>/checkpoints/`` (the last two are kept). A resumed run
+            keeps writing next to the checkpoint it resumed from.
+    """
+
+    def __init__(self, agent: Any, cfg: DictConfig, run_dir: str | Path) -> None:
+        self.run_state = {"iteration": 0, "frames": 0}
+        self.metrics: dict[str, Any] = {"rows": []}
+        components: dict[str, Any] = {
+            "actor": agent.actor,
+            "critic": agent.critic,
+            "optimizer": agent.optimizer,
+            "obs_norm": agent.obs_norm,
+            "eval_obs_norm": agent.eval_env.transform[-1],
+            "environments": EnvironmentState(agent.env, agent.collector),
+            "rng": GlobalRNGState(),
+            "run_state": self.run_state,
+            "metrics": self.metrics,
+            "config": OmegaConf.to_container(cfg, resolve=False),
+        }
+        if agent.memory is not None:
+            components["memory"] = agent.memory
+        if agent.reward_scaler is not None:
+            components["reward_scaler"] = agent.reward_scaler
+        self.checkpoint = Checkpoint(**components)
+        self.every = int(cfg.checkpoint_every)
+        self.frames_per_batch = int(cfg.frames_per_batch)
+        self.runner = RunCheckpointer(
+            self.checkpoint,
+            directory=Path(run_dir) / "checkpoints",
+            interval=self.every if self.every > 0 else 2**62,
+            keep_last=2,
+            optional=(),
+            resume_path=cfg.resume or None,
+        )
+
+    def save(self, iteration: int, rows: list, *, force: bool = False) -> Path | None:
+        """Save after ``iteration`` if due (or ``force``); return the path written."""
+        self.run_state.update(iteration=iteration, frames=iteration * self.frames_per_batch)
+        self.metrics["rows"] = [dict(r) for r in rows]
+        return self.runner.save(iteration, force=force)
+
+    def restore(self) -> tuple[int, list[dict[str, str]]]:
+        """Load every component from ``cfg.resume``; return (iteration, metrics rows)."""
+        self.runner.restore()
+        return int(self.run_state["iteration"]), [dict(r) for r in self.metrics["rows"]]
+
+
+def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path) -> DictConfig:
+    """The config of a resumed run: the checkpoint's, with this run's ``key=value`` overrides.
+
+    Config-group overrides (``env=``, ``variant=``, ...) cannot change a saved
+    run and are ignored with a warning; plain overrides apply on top (for
+    example ``total_frames=`` to extend a run). The effective config replaces
+    the run directory's ``.hydra/config.yaml``, so the run folder always says
+    what was run.
+
+    Args:
+        cfg (DictConfig): the config composed for this invocation.
+        resume: the checkpoint (or a ``checkpoints/`` folder: its latest).
+        run_dir: this run's Hydra directory.
+
+    Returns:
+        The config to run, with ``resume`` set to the resolved checkpoint path.
+    """
+    from hydra.core.hydra_config import HydraConfig
+    from torchrl.checkpoint import resolve_checkpoint_path
+
+    path = resolve_checkpoint_path(resume)
+    try:
+        task_overrides = list(HydraConfig.get().overrides.task)
+    except ValueError:
+        task_overrides = []
+    kept = []
+    for override in task_overrides:
+        key = override.partition("=")[0].lstrip("+~")
+        if key in _GROUPS or key.split("/")[0] in _GROUPS and "." not in key:
+            warnings.warn(f"resume: the group override {override!r} is ignored (the run keeps its own)",
+                          stacklevel=2)
+            continue
+        kept.append(override)
+    out = resume_config(cfg, path, overrides=kept)
+    out.resume = str(path)
+    hydra_dir = Path(run_dir) / ".hydra"
+    if hydra_dir.is_dir():
+        OmegaConf.save(out, hydra_dir / "config.yaml")
+    return out

@@ -1,0 +1,162 @@
+"""``metrics.csv``: a TorchRL logger that writes one row per training iteration.
+
+TorchRL's :class:`~torchrl.record.loggers.CSVLogger` writes one file per
+metric (``scalars/<name>.csv``). The analysis side of this project reads one
+table per run, one row per iteration, one column per metric, an empty cell
+where a value is absent (no episode finished, no evaluation that iteration).
+:class:`MetricsTable` is that table as a :class:`~torchrl.record.loggers.Logger`,
+so the training loop logs to it exactly as it logs to any TorchRL backend.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from torchrl.record.loggers import Logger
+
+__all__ = ["MetricsTable", "make_backend_logger"]
+
+
+class MetricsTable(Logger):
+    """One CSV row per logged step, columns fixed at construction.
+
+    Args:
+        path (str): the CSV file (``<run dir>/metrics.csv``); its folder is created.
+        columns (sequence of str): the column names, in order.
+
+    Keyword Args:
+        rows (sequence of mappings, optional): rows already logged (a resumed
+            run): the file is rewritten with them first. Defaults to none (a new
+            file with only the header).
+
+    :meth:`log_metrics` writes a row at once (and flushes); :meth:`log_scalar`
+    fills the row of its step, written when a later step is logged or at
+    :meth:`flush`. A metric that is not a column raises ``ValueError``; a
+    column with no value, or a NaN, is an empty cell. :attr:`rows` keeps every
+    row written (as strings), which is what a checkpoint stores.
+
+    Examples:
+        >>> import tempfile, os
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     table = MetricsTable(os.path.join(tmp, "metrics.csv"), ["frames", "loss/critic"])
+        ...     _ = table.log_metrics({"frames": 200, "loss/critic": 0.5}, step=1)
+        ...     _ = table.log_metrics({"frames": 400}, step=2)
+        ...     table.close()
+        ...     print(open(os.path.join(tmp, "metrics.csv")).read().strip())
+        frames,loss/critic
+        200,0.5
+        400,
+    """
+
+    def __init__(
+        self, path: str, columns: Sequence[str], *, rows: Sequence[Mapping[str, str]] = ()
+    ) -> None:
+        self.path = os.fspath(path)
+        self.columns = list(columns)
+        if len(set(self.columns)) != len(self.columns):
+            raise ValueError(f"columns must be distinct, got {self.columns}")
+        self.rows: list[dict[str, str]] = []
+        self._pending: dict[str, str] = {}
+        self._pending_step: int | None = None
+        super().__init__(exp_name=os.path.basename(self.path),
+                         log_dir=os.path.dirname(self.path) or ".")
+        for row in rows:
+            self._write_row({k: str(v) for k, v in row.items()})
+
+    def _create_experiment(self):
+        os.makedirs(self.log_dir, exist_ok=True)
+        self._file = open(self.path, "w", newline="")
+        self._writer = csv.DictWriter(self._file, fieldnames=self.columns)
+        self._writer.writeheader()
+        self._file.flush()
+        return self._file
+
+    @staticmethod
+    def _cell(value: Any) -> str:
+        if value is None:
+            return ""
+        if hasattr(value, "item"):
+            value = value.item()
+        if isinstance(value, float):
+            return "" if math.isnan(value) else repr(value)
+        return str(value)
+
+    def _write_row(self, row: Mapping[str, str]) -> None:
+        unknown = set(row) - set(self.columns)
+        if unknown:
+            raise ValueError(f"metrics {sorted(unknown)} are not columns of {self.path}")
+        full = {c: row.get(c, "") for c in self.columns}
+        self._writer.writerow(full)
+        self._file.flush()
+        self.rows.append(full)
+
+    def log_scalar(self, name: str, value: float, step: int | None = None) -> None:
+        """Set ``name`` in the row of ``step`` (written when another step begins)."""
+        if name not in self.columns:
+            raise ValueError(f"metric {name!r} is not a column of {self.path}")
+        if self._pending and step != self._pending_step:
+            self.flush()
+        self._pending_step = step
+        self._pending[name] = self._cell(value)
+
+    def log_metrics(self, metrics: Mapping[str, Any], step: int | None = None, **kwargs: Any) -> dict:
+        """Write one row with ``metrics`` (missing columns empty) and flush it."""
+        if self._pending:
+            self.flush()
+        row = {name: self._cell(value) for name, value in metrics.items()}
+        self._write_row(row)
+        return dict(metrics)
+
+    def flush(self, timeout: float | None = None) -> None:
+        """Write the pending :meth:`log_scalar` row, if any."""
+        if self._pending:
+            pending, self._pending = self._pending, {}
+            self._write_row(pending)
+        if not self._file.closed:
+            self._file.flush()
+
+    def shutdown(self, timeout: float | None = None) -> None:
+        """Flush and close the file."""
+        if not self._file.closed:
+            self.flush()
+            self._file.close()
+        self._service_shutdown = True
+
+    def log_video(self, name: str, video: Any, step: int | None = None, **kwargs: Any) -> None:
+        raise NotImplementedError("MetricsTable holds scalars only")
+
+    def log_histogram(self, name: str, data: Sequence, **kwargs: Any) -> None:
+        raise NotImplementedError("MetricsTable holds scalars only")
+
+    def log_hparams(self, cfg: Any) -> None:
+        """Hyperparameters live in Hydra's ``.hydra/config.yaml``; nothing to write."""
+
+    def __repr__(self) -> str:
+        return f"MetricsTable(path={self.path!r}, columns={len(self.columns)}, rows={len(self.rows)})"
+
+
+def make_backend_logger(cfg: Any, run_dir: str | os.PathLike) -> Logger | None:
+    """The TorchRL logger of ``cfg.logger.backend`` (csv, tensorboard, wandb, or none).
+
+    It receives the same metrics as ``metrics.csv``; ``csv`` writes TorchRL's
+    per-metric files under ``<run_dir>/torchrl_logs/``.
+
+    Examples:
+        >>> import tempfile
+        >>> from omegaconf import OmegaConf
+        >>> make_backend_logger(OmegaConf.create({"logger": {"backend": None}}), tempfile.gettempdir()) is None
+        True
+    """
+    from torchrl.record.loggers import get_logger
+
+    backend = cfg.logger.backend
+    if not backend:
+        return None
+    kwargs = {}
+    if backend == "wandb":
+        kwargs["wandb_kwargs"] = {"project": cfg.logger.get("project"), "dir": os.fspath(run_dir)}
+    return get_logger(backend, logger_name=os.path.join(os.fspath(run_dir), "torchrl_logs"),
+                      experiment_name=f"{cfg.env.name}_{cfg.variant.name}_seed{cfg.seed}", **kwargs)
