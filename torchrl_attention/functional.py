@@ -30,6 +30,16 @@ _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path re
 # --------------------------------------------------------------------------- checks
 
 
+_is_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda x: False)
+
+
+def _inspectable(x: Tensor) -> bool:
+    """False under ``torch.vmap`` / ``torch.func`` transforms, where a tensor's values cannot
+    drive Python control flow (TorchRL's GAE calls value networks under vmap): the NaN/inf
+    checks are skipped there, the shape checks still run."""
+    return not _is_wrapped(x)
+
+
 def _check_matrix(name: str, x: Tensor) -> None:
     if not isinstance(x, Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
@@ -37,7 +47,7 @@ def _check_matrix(name: str, x: Tensor) -> None:
         raise ValueError(f"{name} must have shape [N, d] (2 dims), got shape {tuple(x.shape)}")
     if not x.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
-    if not torch.isfinite(x).all():
+    if _inspectable(x) and not torch.isfinite(x).all():
         raise ValueError(f"{name} contains NaN or inf")
 
 
@@ -48,7 +58,7 @@ def _check_vector(name: str, x: Tensor, n: int, *, flag: bool = False) -> None:
         raise ValueError(f"{name} must be flat with shape [{n}], got shape {tuple(x.shape)}")
     if x.shape[0] != n:
         raise ValueError(f"{name} has length {x.shape[0]}, expected {n}")
-    if not flag and not (x.is_floating_point() and torch.isfinite(x).all()):
+    if not flag and not (x.is_floating_point() and (not _inspectable(x) or torch.isfinite(x).all())):
         raise ValueError(f"{name} must be a finite floating-point tensor (NaN, inf or {x.dtype} found)")
 
 
@@ -309,11 +319,13 @@ class _SoftTransitions:
         for start in range(0, n, rows_per_chunk):
             stop = min(n, start + rows_per_chunk)
             d2 = queries[start:stop] @ keys_t
+            # d2 may be rounded a hair below 0: every use below clamps it at 0 the same way
             if topk is not None:
                 near_d2, near = torch.topk(d2, topk, dim=-1, largest=False, sorted=False)
+                near_d2 = near_d2.clamp_min(0.0)
                 d2_min = near_d2.amin(-1, keepdim=True)
             else:
-                d2_min = d2.amin(-1, keepdim=True)
+                d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
             k_max = torch.exp(-beta_ker * d2_min)
             # keys that matter: beta*(k - k_max) >= log(prune) <=> d2 <= -log(k_max + log(prune)/beta)/beta_ker
             k_cut = k_max + log_prune / beta_ret
@@ -327,7 +339,7 @@ class _SoftTransitions:
                 spill = torch.nonzero(near_d2.amax(-1) <= d2_cut.squeeze(-1)).flatten()
                 if spill.numel():
                     sub = d2[spill]
-                    w = torch.exp(beta_ret * (torch.exp(-beta_ker * sub.clamp(max=-_EXP_FLOOR / beta_ker))
+                    w = torch.exp(beta_ret * (torch.exp(-beta_ker * sub.clamp(0.0, -_EXP_FLOOR / beta_ker))
                                               - k_max[spill]).clamp(min=_EXP_FLOOR))
                     row_sum[spill] = w.masked_fill(sub > d2_cut[spill], 0.0).sum(-1)
                 n_kept = torch.full_like(kept_sum, float(topk))
@@ -344,7 +356,7 @@ class _SoftTransitions:
             if r.numel() > 0.25 * d2.numel():
                 # many weights matter: this chunk is computed densely (pruned entries set to zero)
                 keep = d2 <= d2_cut
-                w = d2.mul_(-beta_ker).clamp_(min=_EXP_FLOOR).exp_().sub_(k_max).mul_(beta_ret)
+                w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
                 w = w.clamp_(min=_EXP_FLOOR).exp_().mul_(keep)
                 row_sum = w.sum(-1, keepdim=True)
                 dense_rows[start] = w.div_(row_sum)

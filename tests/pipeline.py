@@ -1,0 +1,44 @@
+"""A TorchRL user's own pipeline pieces for the tests: env, actor, a collected batch."""
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.envs import Compose, DoubleToFloat, GymEnv, StepCounter, TransformedEnv
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+
+
+def make_env(max_steps=7, seed=0):
+    """InvertedPendulum-v5 with a short time limit, so batches hold truncations and terminations."""
+    env = TransformedEnv(GymEnv("InvertedPendulum-v5"), Compose(DoubleToFloat(), StepCounter(max_steps=max_steps)))
+    env.set_seed(seed)
+    return env
+
+
+def make_actor(env, seed=0):
+    torch.manual_seed(seed)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    act_dim = env.action_spec.shape[-1]
+    net = nn.Sequential(nn.Linear(obs_dim, 32), nn.Tanh(), nn.Linear(32, 2 * act_dim), NormalParamExtractor())
+    module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
+    return ProbabilisticActor(module, in_keys=["loc", "scale"], distribution_class=TanhNormal,
+                              distribution_kwargs={"low": -2.0, "high": 2.0}, return_log_prob=True,
+                              spec=env.action_spec)
+
+
+def make_mlp_critic(env, seed=0):
+    torch.manual_seed(seed)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    return ValueOperator(nn.Sequential(nn.Linear(obs_dim, 32), nn.Tanh(), nn.Linear(32, 1)), in_keys=["observation"])
+
+
+def collect(env, actor, steps):
+    with torch.no_grad():
+        return env.rollout(steps, policy=actor, break_when_any_done=False)
+
+
+def with_targets(batch, seed=0):
+    """A copy of the batch with some value targets, ready for memory.extend."""
+    out = batch.clone()
+    g = torch.Generator().manual_seed(seed)
+    out["value_target"] = torch.randn(*batch.batch_size, 1, generator=g)
+    return out

@@ -1,0 +1,139 @@
+"""AttentionValueOperator: inside ClipPPOLoss and GAE, live memory, no self-leakage, empty memory."""
+
+import copy
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from pipeline import collect, make_actor, make_env, with_targets
+from torchrl_attention import AttentionMemory, AttentionValueOperator, attention_value, make_encoder
+
+
+def _setup(capacity=64, steps=40):
+    env = make_env()
+    actor = make_actor(env)
+    memory = AttentionMemory(capacity)
+    torch.manual_seed(1)
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, beta=10.0)
+    return env, actor, memory, critic, collect(env, actor, steps)
+
+
+def test_critic_value_is_attention_over_memory():
+    env, actor, memory, critic, batch = _setup()
+    memory.extend(with_targets(batch))
+    query = collect(env, actor, 10)
+    out = critic(query.clone())["state_value"]
+    stored = memory.read()
+    with torch.no_grad():
+        want = attention_value(critic.encoder(query["observation"]), critic.encoder(stored["observation"]),
+                               stored["value_target"].reshape(-1), beta=10.0)
+    torch.testing.assert_close(out.detach().reshape(-1), want)
+    assert out.shape == (10, 1)
+
+
+def test_critic_empty_memory_is_finite_and_defined():
+    _, _, _, critic, batch = _setup()
+    critic.empty_value = 0.5
+    out = critic(batch.clone())["state_value"]
+    assert torch.isfinite(out).all() and torch.all(out == 0.5)
+
+
+def test_critic_empty_memory_loss_runs_backward():
+    _, actor, _, critic, batch = _setup()
+    loss = ClipPPOLoss(actor, critic, loss_critic_type="l2")
+    batch["advantage"] = torch.randn(*batch.batch_size, 1)
+    batch["value_target"] = torch.randn(*batch.batch_size, 1)
+    out = loss(batch)
+    total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+    total.backward()
+    assert torch.isfinite(total)
+
+
+@pytest.mark.parametrize("separate_losses", [False, True])
+@pytest.mark.parametrize("clip_value", [None, 0.2])
+def test_critic_gradient_of_clipppo_critic_term_reaches_every_encoder_parameter(separate_losses, clip_value):
+    _, actor, memory, critic, batch = _setup()
+    memory.extend(with_targets(batch))
+    loss = ClipPPOLoss(actor, critic, loss_critic_type="l2", separate_losses=separate_losses, clip_value=clip_value)
+    td = batch.clone()
+    td["advantage"] = torch.randn(*td.batch_size, 1)
+    td["value_target"] = torch.randn(*td.batch_size, 1)
+    if clip_value is not None:
+        with torch.no_grad():
+            td["state_value"] = critic(td.clone())["state_value"]
+    loss(td)["loss_critic"].backward()
+    grads = list(loss.critic_network_params.values(include_nested=True, leaves_only=True))
+    n_params = len(list(critic.encoder.parameters()))
+    assert len(grads) == n_params
+    for p in grads:
+        assert p.grad is not None and p.grad.abs().sum() > 0
+
+
+def test_critic_memory_inside_loss_is_the_live_memory_after_growth_and_wrap():
+    env, actor, memory, critic, batch = _setup(capacity=30)
+    loss = ClipPPOLoss(actor, critic, loss_critic_type="l2")
+    for i in range(4):  # 4 x 20 transitions into 30 slots: grows, then wraps
+        memory.extend(with_targets(collect(env, actor, 20), seed=i))
+        assert loss.critic_network.memory is memory
+        query = collect(env, actor, 5)
+        with loss.critic_network_params.to_module(loss.critic_network):
+            inside = loss.critic_network(query.clone())["state_value"]
+        outside = critic(query.clone())["state_value"]
+        torch.testing.assert_close(inside, outside)
+    assert len(memory) == 30 and memory.write_count == 80
+
+
+def test_critic_deepcopy_shares_memory():
+    _, _, memory, critic, _ = _setup()
+    assert copy.deepcopy(critic).memory is memory
+
+
+def test_critic_no_self_leakage_batch_does_not_attend_to_itself():
+    # the batch being optimised is not in the memory, so its values come from the past only
+    env, actor, memory, critic, batch = _setup()
+    past = with_targets(collect(env, actor, 30), seed=3)
+    memory.extend(past)
+    current = with_targets(batch, seed=4)
+    before = critic(current.clone())["state_value"].detach()
+    stored = memory.read()
+    with torch.no_grad():
+        want = attention_value(critic.encoder(current["observation"]), critic.encoder(stored["observation"]),
+                               stored["value_target"].reshape(-1), beta=10.0)
+    torch.testing.assert_close(before.reshape(-1), want)
+    memory.extend(current)  # after the update the batch becomes keys, and the values move
+    assert not torch.allclose(critic(current.clone())["state_value"].detach(), before)
+
+
+def test_critic_under_stock_gae_vmap():
+    _, _, memory, critic, batch = _setup()
+    memory.extend(with_targets(batch))
+    gae = GAE(gamma=0.99, lmbda=0.95, value_network=critic)
+    out = gae(batch.clone())
+    want = critic(batch.clone())["state_value"]
+    torch.testing.assert_close(out["state_value"], want.detach())
+    assert torch.isfinite(out["advantage"]).all()
+
+
+def test_critic_bad_arguments_raise():
+    memory = AttentionMemory(10)
+    with pytest.raises(ValueError, match="encoder"):
+        AttentionValueOperator("not a module", memory)
+    with pytest.raises(ValueError, match="memory"):
+        AttentionValueOperator(nn.Identity(), memory=[])
+    with pytest.raises(ValueError, match="beta"):
+        AttentionValueOperator(nn.Identity(), memory, beta=0.0)
+    with pytest.raises(ValueError, match="beta_ker"):
+        AttentionValueOperator(nn.Identity(), memory, beta_ker=-1.0)
+    with pytest.raises(ValueError, match="in_keys"):
+        AttentionValueOperator(nn.Identity(), memory, in_keys=["a", "b"])
+
+
+def test_critic_configurable_keys():
+    memory = AttentionMemory(10)
+    critic = AttentionValueOperator(nn.Identity(), memory, in_keys=["obs"], out_keys=["v"])
+    td = critic(TensorDict({"obs": torch.zeros(3, 2)}, batch_size=[3]))
+    assert td["v"].shape == (3, 1)

@@ -1,0 +1,141 @@
+"""AttentionValueOperator: V(s) as an attention average of the value targets in a memory.
+
+The attention critic of the thesis (section 4.4, SPEC "Attention critic"): no value
+network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j))) v_j``
+over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import NestedKey, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+
+from torchrl_attention.functional import attention_value
+from torchrl_attention.memory import AttentionMemory
+
+__all__ = ["AttentionValueOperator", "make_encoder"]
+
+
+def make_encoder(obs_dim: int, embed_dim: int = 16, num_cells: Sequence[int] = (64, 64)) -> nn.Module:
+    """The default encoder phi: an MLP ``obs_dim -> num_cells (tanh) -> embed_dim`` (linear out).
+
+    Args:
+        obs_dim: observation size.
+        embed_dim: embedding size d.
+        num_cells: hidden layer widths.
+
+    Returns:
+        an ``nn.Sequential``.
+
+    Examples:
+        >>> make_encoder(4, embed_dim=8)(torch.zeros(3, 4)).shape
+        torch.Size([3, 8])
+    """
+    if not (isinstance(obs_dim, int) and obs_dim > 0):
+        raise ValueError(f"obs_dim must be a positive int, got {obs_dim!r}")
+    if not (isinstance(embed_dim, int) and embed_dim > 0):
+        raise ValueError(f"embed_dim must be a positive int, got {embed_dim!r}")
+    layers, width = [], obs_dim
+    for cells in num_cells:
+        layers += [nn.Linear(width, cells), nn.Tanh()]
+        width = cells
+    layers.append(nn.Linear(width, embed_dim))
+    return nn.Sequential(*layers)
+
+
+class AttentionValueOperator(TensorDictModuleBase):
+    """A TensorDict module writing ``"state_value"`` by attention over a memory of past transitions.
+
+    ``V(s) = attention_value(phi(s), phi(memory observations), memory value targets)``, with the
+    gradient flowing through the query and the key embeddings (phi is the only learned part).
+    The memory is held by reference (not a buffer, not a key) and read on every call, so the
+    keys are always the memory as it stands: add the current batch only after the update
+    (SPEC rule 1, no self-leakage).
+
+    Empty memory: before anything is stored there are no keys; V is then ``empty_value``
+    (default 0) for every state, still connected to the graph (its gradient is zero), so a loss
+    built on it runs and stays finite.
+
+    Args:
+        encoder: any ``nn.Module`` mapping observations ``[*B, *obs_shape]`` to ``[*B, d]``.
+        memory: the :class:`AttentionMemory` to attend over.
+
+    Keyword Args:
+        beta: softmax inverse temperature (beta_critic, thesis default 10).
+        beta_ker: RBF kernel inverse width (default 1).
+        in_keys: one observation key (default ``["observation"]``).
+        out_keys: one value key (default ``["state_value"]``).
+        empty_value: the value returned while the memory is empty.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> memory = AttentionMemory(capacity=100)
+        >>> critic = AttentionValueOperator(make_encoder(3), memory, beta=10.0)
+        >>> td = TensorDict({"observation": torch.randn(5, 3)}, batch_size=[5])
+        >>> critic(td)["state_value"].shape
+        torch.Size([5, 1])
+        >>> critic(td)["state_value"].abs().sum().item()  # empty memory: empty_value
+        0.0
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        memory: AttentionMemory,
+        *,
+        beta: float = 10.0,
+        beta_ker: float = 1.0,
+        in_keys: Sequence[NestedKey] = ("observation",),
+        out_keys: Sequence[NestedKey] = ("state_value",),
+        empty_value: float = 0.0,
+    ):
+        super().__init__()
+        if not isinstance(encoder, nn.Module):
+            raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
+        if not isinstance(memory, AttentionMemory):
+            raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
+        for name, value in (("beta", beta), ("beta_ker", beta_ker)):
+            if not (isinstance(value, (int, float)) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        in_keys, out_keys = list(in_keys), list(out_keys)
+        if len(in_keys) != 1 or len(out_keys) != 1:
+            raise ValueError(f"in_keys and out_keys must each hold one key, got {in_keys} and {out_keys}")
+        self.in_keys, self.out_keys = in_keys, out_keys
+        self.encoder = encoder
+        self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
+        self.beta = float(beta)
+        self.beta_ker = float(beta_ker)
+        self.empty_value = float(empty_value)
+
+    def memory_keys(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """``(phi(memory observations) [N, d], value targets [N])`` of the live memory, or None if empty."""
+        if len(self.memory) == 0:
+            return None
+        stored = self.memory.read(keys=[self.memory.tensor_keys.observation, self.memory.tensor_keys.value_target])
+        keys = self.encoder(stored.get(self.memory.tensor_keys.observation))
+        values = stored.get(self.memory.tensor_keys.value_target).reshape(-1).to(keys.dtype)
+        return keys, values
+
+    def value(self, embedding: torch.Tensor, memory_keys=None, exclude: torch.Tensor | None = None) -> torch.Tensor:
+        """V for query embeddings ``[M, d]`` (``exclude``: leave-one-out indices into the memory).
+
+        ``memory_keys`` is what :meth:`memory_keys` returns (computed here when not given).
+        """
+        if memory_keys is None:
+            memory_keys = self.memory_keys()
+        if memory_keys is None:
+            return embedding.sum(-1) * 0.0 + self.empty_value
+        keys, values = memory_keys
+        return attention_value(embedding, keys, values, beta=self.beta, beta_ker=self.beta_ker, exclude=exclude)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs = tensordict.get(self.in_keys[0])
+        batch_shape = tensordict.batch_size
+        embedding = self.encoder(obs.reshape(-1, *obs.shape[len(batch_shape):]))
+        value = self.value(embedding.reshape(-1, embedding.shape[-1]))
+        tensordict.set(self.out_keys[0], value.reshape(*batch_shape, 1))
+        return tensordict

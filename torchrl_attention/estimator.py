@@ -1,0 +1,269 @@
+"""AttentionGAE: TorchRL value estimator whose next states soft-transition over memory + batch.
+
+Keys and wiring only; the math is :func:`torchrl_attention.functional.attention_gae`.
+"""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+from dataclasses import dataclass
+
+import torch
+from tensordict import NestedKey, TensorDict, TensorDictBase
+from torch import nn
+from torchrl.objectives.utils import register_value_estimator
+from torchrl.objectives.value import ValueEstimatorBase
+
+from torchrl_attention.critic import AttentionValueOperator
+from torchrl_attention.functional import attention_gae
+from torchrl_attention.memory import AttentionMemory
+
+__all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
+
+VALUE_ESTIMATOR_NAME = "attention_gae"
+
+
+@register_value_estimator(VALUE_ESTIMATOR_NAME, default_kwargs={"gamma": 0.99, "lmbda": 0.95})
+class AttentionGAE(ValueEstimatorBase):
+    """Attention-GAE (thesis 4.3, SPEC "Attention-GAE"): advantages over memory + batch.
+
+    The next state of every transition soft-transitions to similar states among all the
+    transitions of the memory and the batch (and the dangling next states), with weights
+    ``softmax(beta_ret * k(phi(s'_i), phi(key_j)))``; the advantage solves the implicit-MDP
+    system exactly (``recursion="implicit"``) or runs along the real trajectory
+    (``recursion="trajectory"``).  Values: with an :class:`AttentionValueOperator` critic,
+    batch states (and dangling next states) are valued by attention over the memory and memory
+    states leave-one-out; with any other value network, by that network.  While the memory is
+    empty the critic's ``empty_value`` is used for every state.
+
+    ``forward`` writes ``"advantage"``, ``"value_target"`` and ``"state_value"`` for the batch
+    (shape ``[*B, T, 1]``, time last, like :class:`torchrl.objectives.value.GAE`); the last step
+    of every row is the end of its segment and bootstraps from its next state.  The batch is
+    not added to the memory: do that after the update (no self-leakage).
+
+    Three ways to use it: call it on the batch before the loss; ``loss.make_value_estimator(
+    estimator)`` (ClipPPOLoss, A2CLoss, ReinforceLoss), after which the loss calls it when the
+    batch has no ``"advantage"``; or by name, ``"attention_gae"``, through TorchRL's registry:
+    ``torchrl.objectives.utils.build_value_estimator(loss, "attention_gae", memory=...)`` then
+    ``loss.make_value_estimator(that)``.  (``loss.make_value_estimator("attention_gae")`` itself
+    is refused by the stock losses, which check ``SUPPORTED_VALUE_ESTIMATORS``.)
+
+    Keyword Args:
+        gamma: discount in [0, 1].
+        lmbda: GAE lambda in [0, 1].
+        value_network: the critic: an :class:`AttentionValueOperator` (its encoder and memory
+            are used unless given here) or any module writing the value key.
+        memory: the :class:`AttentionMemory` of past transitions (default: the critic's).
+        encoder: the embedding phi for the soft transitions (default: the critic's encoder;
+            required for other critics, ``nn.Identity()`` attends over raw observations).
+        beta_ret: softmax inverse temperature of the soft transitions (thesis default 100).
+        beta_ker: RBF kernel inverse width (default 1).
+        recursion: ``"implicit"`` (default) or ``"trajectory"``.
+        average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
+        observation_key: the observation key (default ``"observation"``).
+        solver_kwargs: extra keyword arguments for ``attention_gae`` (``topk``, ``tol``, ...).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> from torchrl_attention import AttentionMemory, AttentionValueOperator, make_encoder
+        >>> memory = AttentionMemory(capacity=100)
+        >>> critic = AttentionValueOperator(make_encoder(3), memory)
+        >>> estimator = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, beta_ret=100.0)
+        >>> n = 10
+        >>> batch = TensorDict({"observation": torch.randn(n, 3),
+        ...     "next": {"observation": torch.randn(n, 3), "reward": torch.ones(n, 1),
+        ...              "done": torch.zeros(n, 1, dtype=torch.bool),
+        ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)}}, batch_size=[n])
+        >>> batch = estimator(batch)
+        >>> sorted(k for k in ("advantage", "value_target", "state_value") if k in batch.keys())
+        ['advantage', 'state_value', 'value_target']
+        >>> memory.extend(batch)  # after the update
+        >>> len(memory)
+        10
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Configurable tensordict keys (``set_keys``), as in :class:`torchrl.objectives.value.GAE`.
+
+        Attributes:
+            advantage: where the advantage is written. Defaults to ``"advantage"``.
+            value_target: where the value target is written. Defaults to ``"value_target"``.
+            value: where the state value is written. Defaults to ``"state_value"``.
+            reward: reward, under ``"next"``. Defaults to ``"reward"``.
+            done: done flag, under ``"next"``. Defaults to ``"done"``.
+            terminated: terminated flag, under ``"next"``. Defaults to ``"terminated"``.
+            steps_to_next_obs: unused (no multi-step), kept for TorchRL compatibility.
+            sample_log_prob: unused, kept for TorchRL compatibility.
+        """
+
+        advantage: NestedKey = "advantage"
+        value_target: NestedKey = "value_target"
+        value: NestedKey = "state_value"
+        reward: NestedKey = "reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+        steps_to_next_obs: NestedKey = "steps_to_next_obs"
+        sample_log_prob: NestedKey = "action_log_prob"
+
+    default_keys = _AcceptedKeys
+
+    def __init__(
+        self,
+        *,
+        gamma: float,
+        lmbda: float,
+        value_network: nn.Module,
+        memory: AttentionMemory | None = None,
+        encoder: nn.Module | None = None,
+        beta_ret: float = 100.0,
+        beta_ker: float = 1.0,
+        recursion: str = "implicit",
+        average_gae: bool = False,
+        observation_key: NestedKey = "observation",
+        solver_kwargs: dict | None = None,
+        device: torch.device | None = None,
+        **kwargs,
+    ):
+        super().__init__(value_network=value_network, device=device, **kwargs)
+        for name, value in (("gamma", gamma), ("lmbda", lmbda)):
+            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
+                raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+        for name, value in (("beta_ret", beta_ret), ("beta_ker", beta_ker)):
+            if not (isinstance(value, (int, float)) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        if recursion not in ("implicit", "trajectory"):
+            raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
+        attention_critic = isinstance(value_network, AttentionValueOperator)
+        if memory is None:
+            if not attention_critic:
+                raise ValueError("memory is required when value_network is not an AttentionValueOperator")
+            memory = value_network.memory
+        if not isinstance(memory, AttentionMemory):
+            raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
+        if encoder is None:
+            if not attention_critic:
+                raise ValueError(
+                    "encoder is required when value_network is not an AttentionValueOperator "
+                    "(nn.Identity() attends over raw observations)"
+                )
+            encoder = value_network.encoder
+        self.gamma, self.lmbda = float(gamma), float(lmbda)
+        self.beta_ret, self.beta_ker = float(beta_ret), float(beta_ker)
+        self.recursion = recursion
+        self.average_gae = bool(average_gae)
+        self.observation_key = observation_key
+        self.solver_kwargs = dict(solver_kwargs or {})
+        self.__dict__["memory"] = memory  # by reference, like the critic's
+        self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
+        self.last_solve = None  # the functional SolveInfo of the latest call
+
+    @property
+    def in_keys(self):
+        obs = self.observation_key
+        k = self.tensor_keys
+        return [obs, ("next", obs), ("next", k.reward), ("next", k.done), ("next", k.terminated)]
+
+    @property
+    def out_keys(self):
+        return [self.tensor_keys.advantage, self.tensor_keys.value_target, self.tensor_keys.value]
+
+    def value_estimate(self, tensordict: TensorDictBase, target_params=None, next_value=None, **kwargs):
+        """The value target of every transition of ``tensordict`` (runs :meth:`forward` on a copy)."""
+        return self.forward(tensordict.clone(False)).get(self.tensor_keys.value_target)
+
+    # ----------------------------------------------------------------- values
+
+    def _values(self, obs: torch.Tensor, next_obs: torch.Tensor, n_memory: int, dangling: torch.Tensor):
+        """Embeddings and values of all N states, and values of the dangling next states."""
+        critic = self.value_network
+        embedding, next_embedding = self.encoder(obs), self.encoder(next_obs)
+        next_value = embedding.new_zeros(obs.shape[0])
+        if isinstance(critic, AttentionValueOperator):
+            if critic.encoder is self.encoder:
+                keys = (embedding[:n_memory], None)
+            else:
+                keys = (critic.encoder(obs[:n_memory]), None)
+            if n_memory == 0:
+                value = embedding.new_full((obs.shape[0],), critic.empty_value)
+                next_value[dangling] = critic.empty_value
+                return embedding, next_embedding, value, next_value
+            stored = self.memory.read(keys=[self.memory.tensor_keys.value_target])
+            memory_keys = (keys[0], stored.get(self.memory.tensor_keys.value_target).reshape(-1).to(embedding.dtype))
+            query = embedding if critic.encoder is self.encoder else critic.encoder(obs)
+            exclude = torch.full((obs.shape[0],), -1, dtype=torch.long, device=obs.device)
+            exclude[:n_memory] = torch.arange(n_memory, device=obs.device)  # leave-one-out
+            value = critic.value(query, memory_keys, exclude=exclude)
+            if dangling.any():
+                next_query = next_embedding[dangling] if critic.encoder is self.encoder else critic.encoder(
+                    next_obs[dangling])
+                next_value[dangling] = critic.value(next_query, memory_keys)
+            return embedding, next_embedding, value, next_value
+        value_key = self.tensor_keys.value
+        value = critic(TensorDict({self.observation_key: obs}, batch_size=obs.shape[:1])).get(value_key)
+        if dangling.any():
+            td = TensorDict({self.observation_key: next_obs[dangling]}, batch_size=[int(dangling.sum())])
+            next_value[dangling] = critic(td).get(value_key).reshape(-1).to(next_value.dtype)
+        return embedding, next_embedding, value.reshape(-1).to(embedding.dtype), next_value
+
+    # ---------------------------------------------------------------- forward
+
+    def forward(
+        self,
+        tensordict: TensorDictBase,
+        *,
+        params: TensorDictBase | None = None,
+        target_params: TensorDictBase | None = None,
+        time_dim: int | None = None,
+    ) -> TensorDictBase:
+        """Write advantage, value target and state value into ``tensordict`` (``[*B, T]``, time last)."""
+        if tensordict.batch_dims < 1:
+            raise ValueError(f"tensordict must have at least one batch dim (time), got {tensordict.batch_size}")
+        if time_dim is not None and time_dim not in (-1, tensordict.batch_dims - 1):
+            raise ValueError(f"time_dim must be the last batch dim, got {time_dim}")
+        k = self.tensor_keys
+        obs_key = self.observation_key
+        for key in (obs_key, ("next", obs_key), ("next", k.reward), ("next", k.done), ("next", k.terminated)):
+            if key not in tensordict.keys(include_nested=True):
+                raise ValueError(f"tensordict is missing the key {key!r}")
+        batch_shape = tensordict.batch_size
+        flat = tensordict.reshape(-1)
+        obs, next_obs = flat.get(obs_key), flat.get(("next", obs_key))
+        reward = flat.get(("next", k.reward)).reshape(-1)
+        terminated = flat.get(("next", k.terminated)).reshape(-1).bool()
+        done = flat.get(("next", k.done)).reshape(-1).bool().clone()
+        done.view(-1, batch_shape[-1])[:, -1] = True  # the end of each row ends its segment
+
+        stored = self.memory.read() if len(self.memory) else None
+        n_memory = 0 if stored is None else stored.batch_size[0]
+        if stored is not None:
+            m_keys = self.memory.tensor_keys
+            obs = torch.cat([stored.get(m_keys.observation).to(obs.dtype), obs])
+            next_obs = torch.cat([stored.get(("next", m_keys.observation)).to(obs.dtype), next_obs])
+            reward = torch.cat([stored.get(("next", m_keys.reward)).reshape(-1).to(reward.dtype), reward])
+            done = torch.cat([stored.get(("next", m_keys.done)).reshape(-1).bool(), done])
+            terminated = torch.cat([stored.get(("next", m_keys.terminated)).reshape(-1).bool(), terminated])
+        if self.recursion == "trajectory":
+            # the flat order is a trajectory only where the next state is the next row's state
+            jump = torch.ones_like(done)
+            jump[:-1] = (next_obs[:-1] != obs[1:]).reshape(obs.shape[0] - 1, -1).any(-1)
+            done = done | jump
+        dangling = done & ~terminated
+
+        context = params.to_module(self.value_network) if params is not None else nullcontext()
+        with torch.no_grad(), context:
+            embedding, next_embedding, value, next_value = self._values(obs, next_obs, n_memory, dangling)
+            reward = reward.to(embedding.dtype)
+            advantage, value_target, self.last_solve = attention_gae(
+                embedding.reshape(obs.shape[0], -1), next_embedding.reshape(obs.shape[0], -1),
+                reward, value, next_value, done, terminated,
+                gamma=self.gamma, lmbda=self.lmbda, beta_ret=self.beta_ret, beta_ker=self.beta_ker,
+                recursion=self.recursion, return_info=True, **self.solver_kwargs,
+            )
+        advantage, value_target, value = (x[n_memory:].reshape(*batch_shape, 1) for x in (advantage, value_target, value))
+        if self.average_gae:
+            advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)
+        tensordict.set(k.advantage, advantage)
+        tensordict.set(k.value_target, value_target)
+        tensordict.set(k.value, value)
+        return tensordict
