@@ -22,6 +22,12 @@ gamma: 0.99
 lmbda: 0.95
 reward_norm: false         # divide rewards by a running std of the discounted return (CleanRL / Tianshou)
 
+# attention (used by att_critic / att_ppo; thesis 5.3). Top level, so a sweep over all variants can set them.
+memory_capacity: 6000      # transitions the attention memory keeps (>= frames_per_batch)
+beta_critic: 10.0          # softmax temperature of the attention critic
+beta_ret: 100.0            # softmax temperature of attention-GAE's soft transitions
+beta_ker: 1.0              # RBF kernel inverse width
+
 obs_norm_warmup: 1000      # frames of random actions that fix (then freeze) the observation statistics
 
 network:

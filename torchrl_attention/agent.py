@@ -190,8 +190,8 @@ def validate_config(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if value is not None and not 0.0 <= value <= 1.0:
             raise ValueError(f"{key}={value!r} must be in [0, 1]")
-    for key in ("variant.critic.beta", "variant.critic.beta_ker", "variant.estimator.beta_ret",
-                "variant.estimator.beta_ker"):
+    for key in ("beta_critic", "beta_ret", "beta_ker", "variant.critic.beta",
+                "variant.critic.beta_ker", "variant.estimator.beta_ret", "variant.estimator.beta_ker"):
         value = OmegaConf.select(cfg, key)
         if value is not None and not value > 0:
             raise ValueError(f"{key}={value!r} must be positive")
@@ -199,7 +199,7 @@ def validate_config(cfg: DictConfig) -> None:
         capacity = OmegaConf.select(cfg, "variant.memory_capacity")
         if not isinstance(capacity, int) or capacity < cfg.frames_per_batch:
             raise ValueError(
-                f"variant.memory_capacity={capacity!r} must be an int >= "
+                f"memory_capacity={capacity!r} must be an int >= "
                 f"frames_per_batch={cfg.frames_per_batch} for variant {variant!r}"
             )
     optim = OmegaConf.select(cfg, "optim")

@@ -1,6 +1,6 @@
 # Attention critic (thesis 4.4) + TorchRL GAE.
 name: att_critic
-memory_capacity: 6000
+memory_capacity: ${memory_capacity}
 encoder:
   _target_: torchrl_attention.critic.make_encoder
   _partial_: true
@@ -9,8 +9,8 @@ encoder:
 critic:
   _target_: torchrl_attention.critic.AttentionValueOperator
   _partial_: true
-  beta: 10.0
-  beta_ker: 1.0
+  beta: ${beta_critic}
+  beta_ker: ${beta_ker}
 estimator:
   _target_: torchrl.objectives.value.GAE
   _partial_: true

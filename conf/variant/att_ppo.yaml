@@ -6,6 +6,6 @@ name: att_ppo
 estimator:
   _target_: torchrl_attention.estimator.AttentionGAE
   _partial_: true
-  beta_ret: 100.0
-  beta_ker: ${variant.critic.beta_ker}
+  beta_ret: ${beta_ret}
+  beta_ker: ${beta_ker}
   recursion: implicit

@@ -1,0 +1,115 @@
+"""Training speed: frames per second of ppo, att_critic and att_ppo (and SB3 PPO) on one task.
+
+    python scripts/bench_training.py                                  # InvertedPendulum-v5, 20k frames
+    python scripts/bench_training.py --env Hopper-v5 --frames 20000 --repeats 3
+
+Each run is a fresh process of ``scripts/train.py`` (one torch thread, no
+evaluation, no checkpoint, no logger backend); its frames/s is the run's frames
+over the summed iteration times that ``metrics.csv`` records (collect,
+estimate, optimise), so start-up is left out. When ``stable_baselines3`` is
+importable (it is not a dependency), Stable-Baselines3's PPO runs as a
+reference with the same hyperparameters (one env, n_steps = frames per batch,
+minibatch 64, 10 epochs, Adam 3e-4, clip 0.2, 64x64 tanh, gamma / lambda as
+ours), timed over ``model.learn``. Runs are interleaved over ``--repeats``
+rounds and the median is reported, so a machine busy with something else
+slows every row alike.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+VARIANTS = ("ppo", "att_critic", "att_ppo")
+
+SB3_CODE = """
+import os, sys, time
+os.environ["OMP_NUM_THREADS"] = "1"
+import torch
+torch.set_num_threads(1)
+from stable_baselines3 import PPO
+env, frames, fpb, gamma, lmbda = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5])
+model = PPO("MlpPolicy", env, n_steps=fpb, batch_size=64, n_epochs=10, learning_rate=3e-4,
+            gamma=gamma, gae_lambda=lmbda, clip_range=0.2, ent_coef=0.0, vf_coef=0.5,
+            max_grad_norm=0.5, seed=0, device="cpu", verbose=0)
+start = time.perf_counter()
+model.learn(frames)
+print("FPS", frames / (time.perf_counter() - start))
+"""
+
+
+def run_ours(variant: str, args: argparse.Namespace) -> float:
+    """Frames/s of one ``scripts/train.py`` run (iteration times from its metrics.csv)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [
+            sys.executable, str(ROOT / "scripts" / "train.py"),
+            f"variant={variant}", f"env.name={args.env}", f"total_frames={args.frames}",
+            f"frames_per_batch={args.frames_per_batch}", f"num_envs={args.num_envs}",
+            "eval_every=0", "checkpoint_every=0", "logger=none", "progress=none",
+            f"hydra.run.dir={tmp}",
+        ]
+        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+        with open(Path(tmp) / "metrics.csv") as f:
+            rows = list(csv.DictReader(f))
+    seconds = sum(float(r["time/collect_s"]) + float(r["time/estimate_s"]) + float(r["time/optimise_s"])
+                  for r in rows)
+    return int(rows[-1]["frames"]) / seconds
+
+
+def run_sb3(args: argparse.Namespace) -> float:
+    """Frames/s of Stable-Baselines3 PPO with the same hyperparameters."""
+    out = subprocess.run(
+        [sys.executable, "-c", SB3_CODE, args.env, str(args.frames), str(args.frames_per_batch),
+         "0.99", "0.95"],
+        check=True, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    return float(out.stdout.strip().split()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="InvertedPendulum-v5", help="gymnasium id")
+    parser.add_argument("--frames", type=int, default=20_000, help="frames per run")
+    parser.add_argument("--frames-per-batch", type=int, default=2000)
+    parser.add_argument("--num-envs", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=1, help="interleaved rounds (median reported)")
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    parser.add_argument("--no-sb3", action="store_true", help="skip the Stable-Baselines3 reference")
+    args = parser.parse_args()
+    try:
+        import stable_baselines3  # noqa: F401
+
+        with_sb3 = not args.no_sb3
+    except ImportError:
+        with_sb3 = False
+        print("stable_baselines3 is not installed: no reference row", file=sys.stderr)
+
+    names = list(args.variants) + (["sb3_ppo"] if with_sb3 else [])
+    fps: dict[str, list[float]] = {name: [] for name in names}
+    start = time.perf_counter()
+    for round_ in range(args.repeats):
+        for name in names:
+            fps[name].append(run_sb3(args) if name == "sb3_ppo" else run_ours(name, args))
+            print(f"round {round_ + 1}/{args.repeats} {name}: {fps[name][-1]:.0f} frames/s "
+                  f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
+
+    median = {name: statistics.median(values) for name, values in fps.items()}
+    print(f"\n{args.env}, {args.frames} frames, {args.frames_per_batch} per batch, "
+          f"num_envs={args.num_envs}, 1 thread, median of {args.repeats}")
+    print(f"| run | frames/s | vs ppo | vs sb3_ppo |\n|---|---:|---:|---:|")
+    for name in names:
+        vs_ppo = f"{median[name] / median['ppo']:.2f}x" if "ppo" in median else "-"
+        vs_sb3 = f"{median[name] / median['sb3_ppo']:.2f}x" if "sb3_ppo" in median else "-"
+        print(f"| {name} | {median[name]:.0f} | {vs_ppo} | {vs_sb3} |")
+
+
+if __name__ == "__main__":
+    main()
