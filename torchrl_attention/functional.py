@@ -158,17 +158,86 @@ def _check_attention_inputs(query, keys, beta, beta_ker, exclude) -> None:
             raise ValueError(f"exclude holds indices outside [-1, {keys.shape[0] - 1}]")
 
 
-def _unnormalised_weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude) -> Tensor:
-    """``exp(beta * k - row max)`` [M, N], differentiable, excluded entries exactly zero."""
-    logits = _sq_dist(query, keys).mul(-beta_ker).clamp(min=_EXP_FLOOR).exp().mul(beta)
-    if exclude is None:
-        row_max = logits.amax(-1, keepdim=True).detach()
-        return (logits - row_max).clamp(min=_EXP_FLOOR).exp()
-    cols = torch.arange(keys.shape[0], device=keys.device)
-    mask = (cols == exclude.unsqueeze(-1)) & (exclude.unsqueeze(-1) >= 0)
-    row_max = logits.detach().masked_fill(mask, float("-inf")).amax(-1, keepdim=True)
-    row_max = torch.where(torch.isfinite(row_max), row_max, torch.zeros_like(row_max))
-    return (logits - row_max).clamp(min=_EXP_FLOOR).exp().masked_fill(mask, 0.0)
+def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude) -> Tensor:
+    """Normalised attention weights [M, N], differentiable, excluded entries exactly zero.
+
+    ``-beta_ker * d^2`` comes from one matrix product of augmented vectors, the softmax is
+    PyTorch's fused (max-subtracting) one.  For ``beta > 80`` the max-shifted logits are clamped
+    at -87 first, to stay off the slow ``exp`` path.
+    """
+    q_aug, k_aug = _augment(query, keys)
+    kernel = (q_aug @ (-beta_ker * k_aug).T).clamp(_EXP_FLOOR, 0.0).exp()
+    logits = kernel * beta
+    mask = None
+    if exclude is not None:
+        cols = torch.arange(keys.shape[0], device=keys.device)
+        mask = (cols == exclude.unsqueeze(-1)) & (exclude.unsqueeze(-1) >= 0)
+    if beta > -_EXP_FLOOR:
+        shift = (logits if mask is None else logits.masked_fill(mask, 0.0)).amax(-1, keepdim=True).detach()
+        logits = (logits - shift).clamp(min=_EXP_FLOOR)
+    if mask is None:
+        return torch.softmax(logits, dim=-1)
+    w = torch.softmax(logits.masked_fill(mask, float("-inf")), dim=-1)
+    return torch.nan_to_num(w, nan=0.0) if keys.shape[0] == 1 else w
+
+
+class _AttentionValue(torch.autograd.Function):
+    """``softmax_j(beta * exp(-beta_ker * ||q - k_j||^2)) @ v`` with a hand-written backward.
+
+    Autograd through the generic ops keeps five [M, N] intermediates and runs a dozen passes
+    over them; the analytic gradient needs the weights ``w`` and kernel values ``kern`` only::
+
+        G      = -beta * beta_ker * g * w * kern * (v - out)        [M, N]
+        dL/dq  = 2 * (q * G.sum(1) - G @ keys),   dL/dkeys = 2 * (keys * G.sum(0) - G.T @ q)
+        dL/dv  = w.T @ g
+    """
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(query, keys, values, mask, beta, beta_ker):
+        q_aug, k_aug = _augment(query, keys)
+        kern = (q_aug @ (-beta_ker * k_aug).T).clamp(_EXP_FLOOR, 0.0).exp()
+        logits = kern * beta
+        if beta > -_EXP_FLOOR:  # stay off the slow exp path
+            logits = (logits - logits.amax(-1, keepdim=True)).clamp(min=_EXP_FLOOR)
+        if mask is not None:
+            logits = logits.masked_fill(mask, float("-inf"))
+        w = torch.softmax(logits, dim=-1)
+        if mask is not None and keys.shape[0] == 1:
+            w = torch.nan_to_num(w, nan=0.0)
+        return w @ values, w, kern
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        query, keys, values, _, beta, beta_ker = inputs
+        out, w, kern = output
+        ctx.save_for_backward(query, keys, values, out, w, kern)
+        ctx.scale = -beta * beta_ker
+        ctx.mark_non_differentiable(w, kern)
+        ctx.set_materialize_grads(False)
+
+    @staticmethod
+    def backward(ctx, grad_out, _grad_w, _grad_kern):
+        query, keys, values, out, w, kern = ctx.saved_tensors
+        grad_query = grad_keys = grad_values = None
+        if grad_out is None:
+            return None, None, None, None, None, None
+        if ctx.needs_input_grad[0] or ctx.needs_input_grad[1]:
+            # G = gc * (v_j - out_m) with gc = scale * g_m * w * kern; expand the products so that
+            # only gc is ever an [M, N] temporary (everything else is a matrix product with it)
+            gc = (w * kern).mul_((ctx.scale * grad_out).unsqueeze(-1))
+            if ctx.needs_input_grad[0]:
+                row = gc @ values - out * gc.sum(1)
+                grad_query = 2.0 * (query * row.unsqueeze(-1) - gc @ (values.unsqueeze(-1) * keys)
+                                    + out.unsqueeze(-1) * (gc @ keys))
+            if ctx.needs_input_grad[1]:
+                col = values * gc.sum(0) - gc.T @ out
+                grad_keys = 2.0 * (keys * col.unsqueeze(-1) - values.unsqueeze(-1) * (gc.T @ query)
+                                   + gc.T @ (out.unsqueeze(-1) * query))
+        if ctx.needs_input_grad[2]:
+            grad_values = w.T @ grad_out
+        return grad_query, grad_keys, grad_values, None, None, None
 
 
 def attention_weights(
@@ -200,8 +269,7 @@ def attention_weights(
         1.0
     """
     _check_attention_inputs(query, keys, beta, beta_ker, exclude)
-    w = _unnormalised_weights(query, keys, beta, beta_ker, exclude)
-    return w / w.sum(-1, keepdim=True).clamp_min(torch.finfo(w.dtype).tiny)
+    return _weights(query, keys, beta, beta_ker, exclude)
 
 
 def attention_value(
@@ -251,8 +319,11 @@ def attention_value(
     out = []
     for start in range(0, query.shape[0], rows):
         ex = None if exclude is None else exclude[start : start + rows]
-        w = _unnormalised_weights(query[start : start + rows], keys, beta, beta_ker, ex)
-        out.append((w @ values) / w.sum(-1).clamp_min(torch.finfo(w.dtype).tiny))
+        mask = None
+        if ex is not None:
+            cols = torch.arange(keys.shape[0], device=keys.device)
+            mask = (cols == ex.unsqueeze(-1)) & (ex.unsqueeze(-1) >= 0)
+        out.append(_AttentionValue.apply(query[start : start + rows], keys, values, mask, float(beta), float(beta_ker))[0])
     return torch.cat(out) if out else query.new_zeros(0)
 
 
