@@ -386,10 +386,13 @@ class _SoftTransitions:
         tiny = torch.finfo(dtype).tiny
         queries, keys_t = _augment(next_embedding, keys)
         keys_t = keys_t.T.contiguous()
-        dense_rows, triplets, nnz = {}, [], 0
+        full, triplets, nnz = None, [], 0  # full: the dense W', allocated at the first dense chunk
         for start in range(0, n, rows_per_chunk):
             stop = min(n, start + rows_per_chunk)
-            d2 = queries[start:stop] @ keys_t
+            if full is not None:  # compute the distances straight into W''s rows
+                d2 = torch.matmul(queries[start:stop], keys_t, out=full[start:stop])
+            else:
+                d2 = queries[start:stop] @ keys_t
             # d2 may be rounded a hair below 0: every use below clamps it at 0 the same way
             if topk is not None:
                 near_d2, near = torch.topk(d2, topk, dim=-1, largest=False, sorted=False)
@@ -423,18 +426,30 @@ class _SoftTransitions:
                                  torch.gather(kept / kept_sum.unsqueeze(-1), -1, order).reshape(-1)))
                 nnz += kept.numel()
                 continue
-            r, c = (d2 <= d2_cut).nonzero(as_tuple=True)
-            if r.numel() > 0.25 * d2.numel():
+            keep = d2 <= d2_cut
+            n_keep = int(torch.count_nonzero(keep))
+            if n_keep > 0.1 * d2.numel():
                 # many weights matter: this chunk is computed densely (pruned entries set to zero)
-                keep = d2 <= d2_cut
+                if n * n_keys > _MAX_DENSE_ELEMENTS:
+                    raise ValueError(
+                        f"the exact attention matrix has {n}x{n_keys} weights that matter; "
+                        f"pass topk=<int> for memories this large"
+                    )
+                if full is None:
+                    full = next_embedding.new_zeros(n, n_keys)
                 w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
-                w = w.clamp_(min=_EXP_FLOOR).exp_().mul_(keep)
+                w = w.clamp_(min=_EXP_FLOOR).exp_()
+                if n_keep < d2.numel():
+                    w.mul_(keep)
                 row_sum = w.sum(-1, keepdim=True)
-                dense_rows[start] = w.div_(row_sum)
-                n_kept = keep.sum(-1)
+                w.div_(row_sum)
+                if w.data_ptr() != full[start].data_ptr():
+                    full[start:stop] = w
+                n_kept = keep.sum(-1) if n_keep < d2.numel() else torch.full_like(row_sum.squeeze(-1), n_keys)
                 self.dropped_mass[start:stop] = (n_keys - n_kept) * prune / row_sum.squeeze(-1)
-                nnz += int(n_kept.sum())
+                nnz += n_keep
                 continue
+            r, c = keep.nonzero(as_tuple=True)
             w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2[r, c].clamp_min(0.0)) - k_max[r, 0]))
             row_sum = d2.new_zeros(stop - start).index_add_(0, r, w)
             n_kept = torch.bincount(r, minlength=stop - start)
@@ -444,20 +459,13 @@ class _SoftTransitions:
         self.dropped_mass.mul_(live)
         self.nnz = nnz
         live_w = live.to(dtype)
-        if dense_rows:
-            if n * n_keys > _MAX_DENSE_ELEMENTS:
-                raise ValueError(
-                    f"the exact attention matrix has {n}x{n_keys} weights that matter; "
-                    f"pass topk=<int> for memories this large"
-                )
-            full = next_embedding.new_zeros(n, n_keys)
-            for start, block in dense_rows.items():
-                full[start : start + block.shape[0]] = block
+        if full is not None:
             for r, c, v in triplets:
                 full[r, c] = v
-            full.mul_(live_w.unsqueeze(-1))
-            self.transitions = full[:, :n].contiguous()
-            self.dangling = full[:, n:].contiguous()
+            if not live.all():
+                full[~live] = 0.0
+            self.transitions = full[:, :n]  # views: gemv reads strided rows at full speed
+            self.dangling = full[:, n:]
             self.sparse = False
         else:
             if triplets:
