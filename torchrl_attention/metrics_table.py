@@ -39,13 +39,14 @@ class MetricsTable(Logger):
     row written (as strings), which is what a checkpoint stores.
 
     Examples:
-        >>> import tempfile, os
+        >>> import tempfile
+        >>> from pathlib import Path
         >>> with tempfile.TemporaryDirectory() as tmp:
-        ...     table = MetricsTable(os.path.join(tmp, "metrics.csv"), ["frames", "loss/critic"])
+        ...     table = MetricsTable(Path(tmp) / "metrics.csv", ["frames", "loss/critic"])
         ...     _ = table.log_metrics({"frames": 200, "loss/critic": 0.5}, step=1)
         ...     _ = table.log_metrics({"frames": 400}, step=2)
         ...     table.close()
-        ...     print(open(os.path.join(tmp, "metrics.csv")).read().strip())
+        ...     print((Path(tmp) / "metrics.csv").read_text().strip())
         frames,loss/critic
         200,0.5
         400,
