@@ -1,0 +1,24 @@
+"""README.md's promises: its pipeline example runs, its commands are the ones CI runs."""
+
+import pathlib
+import re
+
+README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _blocks(lang):
+    return re.findall(rf"```{lang}\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_readme_pipeline_example_runs(capsys):
+    (example,) = [b for b in _blocks("python") if "Collector(" in b]
+    exec(compile(example, "README.md", "exec"), {})
+    assert "3000 transitions in memory" in capsys.readouterr().out
+
+
+def test_readme_test_command_is_what_ci_runs():
+    ci = (README.parent / ".ci" / "run").read_text()
+    commands = [b.strip() for b in _blocks("bash")]
+    test_command = next(c for c in commands if "pytest" in c)
+    for part in test_command.split(" && "):
+        assert part.strip() in ci, part
