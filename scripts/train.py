@@ -53,8 +53,11 @@ COLUMNS = [
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    if cfg.resume:
-        cfg = resumed_config(cfg, cfg.resume, run_dir)
+    try:
+        if cfg.resume:
+            cfg = resumed_config(cfg, cfg.resume, run_dir)
+    except (OSError, ValueError, KeyError) as err:
+        sys.exit(f"train.py: cannot resume from {cfg.resume}: {err}")
     try:
         validate_config(cfg)
     except ValueError as err:

@@ -139,8 +139,8 @@ class TrainingCheckpoint:
         agent: the run's :class:`~torchrl_attention.agent.Agent`.
         cfg (DictConfig): the run's config (saved unresolved, for ``resume=``).
         run_dir (Path): the Hydra run directory; checkpoints go to
-            ``<run_dir>/checkpoints/`` (the last two are kept). A resumed run
-            keeps writing next to the checkpoint it resumed from.
+            ``<run_dir>/checkpoints/checkpoint-<iteration>`` (the last two are
+            kept), a resumed run's too (the run it resumed from is not touched).
     """
 
     def __init__(self, agent: Any, cfg: DictConfig, run_dir: str | Path) -> None:
@@ -165,24 +165,42 @@ class TrainingCheckpoint:
         self.checkpoint = Checkpoint(**components)
         self.every = int(cfg.checkpoint_every)
         self.frames_per_batch = int(cfg.frames_per_batch)
-        self.runner = RunCheckpointer(
-            self.checkpoint,
-            directory=Path(run_dir) / "checkpoints",
-            interval=self.every if self.every > 0 else 2**62,
-            keep_last=2,
-            optional=(),
-            resume_path=cfg.resume or None,
-        )
+        self.resume = cfg.resume or None
+        # saves go to this run's folder (also when resuming: the source run is left as it was)
+        self.saver = RunCheckpointer(self.checkpoint, directory=Path(run_dir) / "checkpoints",
+                                     interval=1, keep_last=2, optional=())
 
     def save(self, iteration: int, rows: list, *, force: bool = False) -> Path | None:
-        """Save after ``iteration`` if due (or ``force``); return the path written."""
+        """Save after ``iteration`` when it is a multiple of ``checkpoint_every`` (or ``force``).
+
+        Args:
+            iteration (int): the iteration just finished (1-based).
+            rows (list): the ``metrics.csv`` rows so far (stored with the checkpoint).
+
+        Keyword Args:
+            force (bool): save regardless of the schedule (the last iteration).
+
+        Returns:
+            The checkpoint path, or ``None`` when nothing was saved.
+        """
+        due = self.every > 0 and iteration % self.every == 0
+        if not (due or force):
+            return None
         self.run_state.update(iteration=iteration, frames=iteration * self.frames_per_batch)
         self.metrics["rows"] = [dict(r) for r in rows]
-        return self.runner.save(iteration, force=force)
+        return self.saver.save(iteration, force=True)
 
     def restore(self) -> tuple[int, list[dict[str, str]]]:
-        """Load every component from ``cfg.resume``; return (iteration, metrics rows)."""
-        self.runner.restore()
+        """Load every component from ``cfg.resume``; return (iteration, metrics rows).
+
+        All components but ``config`` and ``rng`` are loaded, then ``rng`` last
+        (``RunCheckpointer.restore``), strictly: a checkpoint of another variant
+        (no memory, say) is refused.
+        """
+        if not self.resume:
+            raise ValueError("restore needs cfg.resume, the checkpoint to continue from")
+        RunCheckpointer(self.checkpoint, directory=None, interval=1, optional=(),
+                        resume_path=self.resume).restore()
         return int(self.run_state["iteration"]), [dict(r) for r in self.metrics["rows"]]
 
 
