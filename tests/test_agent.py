@@ -85,6 +85,10 @@ def test_config_defaults_are_the_thesis_protocol():
         (["beta_critic=-1"], "beta_critic=-1 must be positive"),
         (["variant.critic.beta=0"], "variant.critic.beta=0 must be positive"),
         (["gamma=1.5"], r"gamma=1.5 must be in \[0, 1\]"),
+        (["device=tpu9"], "device='tpu9' is not a torch device"),
+        (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
+        (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
+        (["reward_norm=maybe"], "reward_norm='maybe' must be true or false"),
     ],
 )
 def test_validate_config_bad_config_raises_one_clear_message(overrides, match):

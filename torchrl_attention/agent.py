@@ -202,6 +202,25 @@ def validate_config(cfg: DictConfig) -> None:
                 f"memory_capacity={capacity!r} must be an int >= "
                 f"frames_per_batch={cfg.frames_per_batch} for variant {variant!r}"
             )
+    for key in ("eval_every", "checkpoint_every"):
+        value = OmegaConf.select(cfg, key)
+        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
+            raise ValueError(f"{key}={value!r} must be an int >= 0 (0: never)")
+    for key in ("eval_episodes", "obs_norm_warmup"):
+        value = OmegaConf.select(cfg, key)
+        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value <= 0):
+            raise ValueError(f"{key}={value!r} must be a positive int")
+    reward_norm = OmegaConf.select(cfg, "reward_norm")
+    if reward_norm is not None and not isinstance(reward_norm, bool):
+        raise ValueError(f"reward_norm={reward_norm!r} must be true or false")
+    device = OmegaConf.select(cfg, "device")
+    if device is not None:
+        try:
+            device = torch.device(device)
+        except (RuntimeError, TypeError) as err:
+            raise ValueError(f"device={cfg.device!r} is not a torch device ({err})") from None
+        if device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device={cfg.device!r}: CUDA is not available on this machine")
     optim = OmegaConf.select(cfg, "optim")
     if optim is not None:
         for key in ("epochs", "minibatch_size"):
