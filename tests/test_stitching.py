@@ -100,3 +100,13 @@ def test_path_distribution_counts_long_soft_steps_as_jumps():
 def test_stack_trajectories_rejects_empty():
     with pytest.raises(ValueError, match="trajectories"):
         stack_trajectories([])
+
+
+def test_tree_reach_known_chain():
+    # 0 -> 1 or 2 with 1/2 each; 1 comes back to itself with 1/2 (expected 2 visits once reached)
+    W = torch.tensor([[0.0, 0.5, 0.5], [0.0, 0.5, 0.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
+    visits, reach = tree_reach(W, 0)
+    assert visits.tolist() == pytest.approx([1.0, 1.0, 0.5])
+    assert reach.tolist() == pytest.approx([1.0, 0.5, 0.5])
+    with pytest.raises(ValueError, match="start"):
+        tree_reach(W, 3)
