@@ -40,6 +40,12 @@ def _inspectable(x: Tensor) -> bool:
     return not _is_wrapped(x)
 
 
+def _all_finite(x: Tensor) -> bool:
+    """One reduction instead of an elementwise test: a NaN or inf anywhere makes the sum non-finite
+    (the full test runs only then, to tell an overflowing sum from a bad entry)."""
+    return bool(torch.isfinite(x.sum())) or bool(torch.isfinite(x).all())
+
+
 def _check_matrix(name: str, x: Tensor) -> None:
     if not isinstance(x, Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
@@ -47,7 +53,7 @@ def _check_matrix(name: str, x: Tensor) -> None:
         raise ValueError(f"{name} must have shape [N, d] (2 dims), got shape {tuple(x.shape)}")
     if not x.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
-    if _inspectable(x) and not torch.isfinite(x).all():
+    if _inspectable(x) and not _all_finite(x):
         raise ValueError(f"{name} contains NaN or inf")
 
 
@@ -58,7 +64,7 @@ def _check_vector(name: str, x: Tensor, n: int, *, flag: bool = False) -> None:
         raise ValueError(f"{name} must be flat with shape [{n}], got shape {tuple(x.shape)}")
     if x.shape[0] != n:
         raise ValueError(f"{name} has length {x.shape[0]}, expected {n}")
-    if not flag and not (x.is_floating_point() and (not _inspectable(x) or torch.isfinite(x).all())):
+    if not flag and not (x.is_floating_point() and (not _inspectable(x) or _all_finite(x))):
         raise ValueError(f"{name} must be a finite floating-point tensor (NaN, inf or {x.dtype} found)")
 
 
