@@ -113,7 +113,7 @@ def main(argv=None) -> None:
     for run in runs:
         is_used = run.path in used_paths
         final, auc = results.run_scores(run, metric=args.metric, fraction=args.fraction) if is_used else (None, None)
-        per_run.append({"path": str(run.path), "env_name": run.env_name, "variant": run.variant, "seed": run.seed,
+        per_run.append({"path": run.display_path, "env_name": run.env_name, "variant": run.variant, "seed": run.seed,
                         "reward_norm": run.reward_norm, "status": run.status, "rows": run.num_rows,
                         "expected_rows": run.expected_rows, "used": is_used, "final": final, "auc": auc,
                         "problems": "; ".join(run.problems)})

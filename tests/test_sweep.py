@@ -133,3 +133,17 @@ def test_missing_combinations_lists_combos_without_run_dir(tmp_path):
         _run_dir(tmp_path, f"ppo{seed}", seed=seed)
     _run_dir(tmp_path, "att", variant="att_ppo", seed=0)
     assert sweep.missing_combinations(sweep.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]
+
+
+def test_run_paths_are_shown_relative_to_the_working_directory(tmp_path, monkeypatch):
+    make_sweep(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    runs = sweep.load_runs([tmp_path])
+    assert runs and all(not run.display_path.startswith("/") for run in runs)
+    assert all(f"({run.display_path})" in run.describe() for run in runs)
+    monkeypatch.chdir(tmp_path.parent.parent)  # above the sweep: still relative
+    assert not sweep.load_runs([tmp_path])[0].display_path.startswith("/")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)  # not below the working directory: absolute
+    assert sweep.load_runs([tmp_path])[0].display_path.startswith("/")

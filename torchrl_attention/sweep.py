@@ -87,10 +87,20 @@ class Run:
         """``(reward_norm, env_name, variant)``: the runs of a group differ only by seed."""
         return (self.reward_norm, self.env_name, self.variant)
 
+    @property
+    def display_path(self) -> str:
+        """The run directory relative to the working directory when below it (tables that get
+        committed name no machine's absolute paths), absolute otherwise."""
+        try:
+            return str(self.path.relative_to(Path.cwd().resolve()))
+        except ValueError:
+            return str(self.path)
+
     def describe(self) -> str:
         """One line naming the run by its config and path."""
         return (
-            f"{self.env_name} / {self.variant} / seed={self.seed} / reward_norm={self.reward_norm} ({self.path})"
+            f"{self.env_name} / {self.variant} / seed={self.seed} / reward_norm={self.reward_norm} "
+            f"({self.display_path})"
         )
 
 
