@@ -1,12 +1,10 @@
 """Agent assembly from the Hydra config: composition, validation, the pieces of the loop."""
-from pathlib import Path
-
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torchrl.objectives.value import GAE
 
+from configs import CONF, SMALL, compose_config
 from torchrl_attention.agent import (
     evaluate,
     finished_episode_returns,
@@ -16,25 +14,16 @@ from torchrl_attention.agent import (
 )
 from torchrl_attention.reward_norm import RewardScaler
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-SMALL = ["total_frames=400", "frames_per_batch=200", "num_envs=2", "obs_norm_warmup=100",
-         "eval_episodes=2", "memory_capacity=400"]
-
-
-def _cfg(*overrides):
-    with initialize_config_dir(str(CONF), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
-
 
 @pytest.mark.parametrize("env", sorted(p.stem for p in (CONF / "env").glob("*.yaml")))
 def test_config_env_group_composes_to_a_registered_v5_task(env):
-    cfg = _cfg(f"env={env}")
+    cfg = compose_config(f"env={env}")
     assert cfg.env.name.endswith("-v5")
     validate_config(cfg)
 
 
 def test_config_env_group_holds_the_ten_tasks():
-    names = {_cfg(f"env={p.stem}").env.name for p in (CONF / "env").glob("*.yaml")}
+    names = {compose_config(f"env={p.stem}").env.name for p in (CONF / "env").glob("*.yaml")}
     assert names == {f"{n}-v5" for n in ("InvertedPendulum", "InvertedDoublePendulum", "Hopper",
                                          "HalfCheetah", "Walker2d", "Swimmer", "Reacher", "Pusher",
                                          "Ant", "Humanoid")}
@@ -42,7 +31,7 @@ def test_config_env_group_holds_the_ten_tasks():
 
 @pytest.mark.parametrize("variant", ["ppo", "att_critic", "att_ppo"])
 def test_config_variant_group_composes(variant):
-    cfg = _cfg(f"variant={variant}")
+    cfg = compose_config(f"variant={variant}")
     assert cfg.variant.name == variant
     OmegaConf.resolve(cfg)
     validate_config(cfg)
@@ -50,20 +39,19 @@ def test_config_variant_group_composes(variant):
 
 @pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb", "none"])
 def test_config_logger_group_composes(logger):
-    assert "backend" in _cfg(f"logger={logger}").logger
+    assert "backend" in compose_config(f"logger={logger}").logger
 
 
 @pytest.mark.parametrize("launcher", ["local", "slurm"])
 def test_config_launcher_group_composes(launcher):
     pytest.importorskip({"local": "hydra_plugins.hydra_joblib_launcher",
                          "slurm": "hydra_plugins.hydra_submitit_launcher"}[launcher])
-    with initialize_config_dir(str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
+    cfg = compose_config(f"hydra/launcher={launcher}", return_hydra_config=True)
     assert cfg.hydra.launcher._target_.startswith("hydra_plugins.")
 
 
 def test_config_defaults_are_the_thesis_protocol():
-    cfg = _cfg()
+    cfg = compose_config()
     assert (cfg.env.name, cfg.variant.name) == ("InvertedPendulum-v5", "att_ppo")
     assert (cfg.total_frames, cfg.frames_per_batch, cfg.memory_capacity) == (100_000, 2000, 6000)
     assert (cfg.beta_ret, cfg.beta_critic, cfg.gamma, cfg.lmbda) == (100.0, 10.0, 0.99, 0.95)
@@ -93,17 +81,17 @@ def test_config_defaults_are_the_thesis_protocol():
 )
 def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
     with pytest.raises(ValueError, match=match):
-        validate_config(_cfg(*overrides))
+        validate_config(compose_config(*overrides))
 
 
 def test_validate_config_ppo_ignores_memory_capacity():
-    validate_config(_cfg("variant=ppo", "memory_capacity=10"))
+    validate_config(compose_config("variant=ppo", "memory_capacity=10"))
 
 
 @pytest.mark.parametrize("variant, estimator", [("ppo", "GAE"), ("att_critic", "GAE"),
                                                 ("att_ppo", "AttentionGAE")])
 def test_make_agent_variant_wires_critic_and_estimator(variant, estimator):
-    agent = make_agent(_cfg(f"variant={variant}", *SMALL))
+    agent = make_agent(compose_config(f"variant={variant}", *SMALL))
     try:
         assert type(agent.estimator).__name__ == estimator
         assert (agent.memory is None) == (variant == "ppo")
@@ -124,7 +112,7 @@ def test_make_agent_variant_wires_critic_and_estimator(variant, estimator):
 def test_make_agent_same_seed_same_first_batch():
     batches = []
     for _ in range(2):
-        agent = make_agent(_cfg("variant=ppo", *SMALL, "seed=3"))
+        agent = make_agent(compose_config("variant=ppo", *SMALL, "seed=3"))
         batches.append(next(iter(agent.collector)))
         agent.close()
     assert torch.equal(batches[0]["observation"], batches[1]["observation"])
@@ -132,7 +120,7 @@ def test_make_agent_same_seed_same_first_batch():
 
 
 def test_observation_norm_frozen_stored_state_embeds_alike_later():
-    agent = make_agent(_cfg("variant=att_ppo", *SMALL))
+    agent = make_agent(compose_config("variant=att_ppo", *SMALL))
     try:
         loc, scale = agent.obs_norm.loc.clone(), agent.obs_norm.scale.clone()
         collector = iter(agent.collector)
@@ -159,7 +147,7 @@ def test_observation_norm_frozen_stored_state_embeds_alike_later():
 
 
 def test_evaluate_same_seed_same_returns_and_no_global_rng_draw():
-    agent = make_agent(_cfg("variant=ppo", *SMALL))
+    agent = make_agent(compose_config("variant=ppo", *SMALL))
     try:
         state = torch.get_rng_state()
         first = evaluate(agent.eval_env, agent.actor, seed=5, max_steps=1000)
@@ -171,7 +159,7 @@ def test_evaluate_same_seed_same_returns_and_no_global_rng_draw():
 
 
 def test_finished_episode_returns_counts_only_done_steps():
-    agent = make_agent(_cfg("variant=ppo", *SMALL))
+    agent = make_agent(compose_config("variant=ppo", *SMALL))
     try:
         batch = next(iter(agent.collector))
         returns = finished_episode_returns(batch)

@@ -1,28 +1,18 @@
 """Checkpoints: exact environment round trip, every component restored, no pickle on load."""
 import json
-from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from torchrl.checkpoint import Checkpoint, GlobalRNGState
 
+from configs import SMALL, compose_config
 from torchrl_attention.agent import make_agent, mark_segment_ends
 from torchrl_attention.checkpointing import EnvironmentState, TrainingCheckpoint
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
-SMALL = ["total_frames=400", "frames_per_batch=200", "num_envs=2", "obs_norm_warmup=100",
-         "eval_episodes=2", "memory_capacity=400"]
-
-
-def _cfg(*overrides):
-    with initialize_config_dir(str(CONF), version_base="1.3"):
-        return compose("config", overrides=list(overrides))
 
 
 @pytest.mark.parametrize("env", ["inverted_pendulum", "hopper", "ant"])
 def test_environment_state_roundtrip_continues_the_same_trajectories(tmp_path, env):
-    agent = make_agent(_cfg("variant=ppo", f"env={env}", *SMALL))
+    agent = make_agent(compose_config("variant=ppo", f"env={env}", *SMALL))
     try:
         collector = iter(agent.collector)
         next(collector)
@@ -39,8 +29,8 @@ def test_environment_state_roundtrip_continues_the_same_trajectories(tmp_path, e
 
 
 def test_environment_state_wrong_number_of_copies_raises():
-    small = make_agent(_cfg("variant=ppo", *SMALL))
-    other = make_agent(_cfg("variant=ppo", *SMALL[:2], "num_envs=4", "obs_norm_warmup=100", "eval_episodes=2"))
+    small = make_agent(compose_config("variant=ppo", *SMALL))
+    other = make_agent(compose_config("variant=ppo", *SMALL[:2], "num_envs=4", "obs_norm_warmup=100", "eval_episodes=2"))
     try:
         state = EnvironmentState(small.env, small.collector).state_dict()
         with pytest.raises(ValueError, match="2 environment copies, this run has 4"):
@@ -51,7 +41,7 @@ def test_environment_state_wrong_number_of_copies_raises():
 
 
 def test_training_checkpoint_restores_every_component(tmp_path):
-    cfg = _cfg("variant=att_ppo", *SMALL, "reward_norm=true")
+    cfg = compose_config("variant=att_ppo", *SMALL, "reward_norm=true")
     agent = make_agent(cfg)
     batch = mark_segment_ends(next(iter(agent.collector)))
     agent.reward_scaler(batch["next", "reward"], batch["next", "done"])
@@ -81,7 +71,7 @@ def test_training_checkpoint_restores_every_component(tmp_path):
 
 
 def test_training_checkpoint_loads_without_unpickling(tmp_path):
-    cfg = _cfg("variant=att_ppo", *SMALL)
+    cfg = compose_config("variant=att_ppo", *SMALL)
     agent = make_agent(cfg)
     try:
         path = TrainingCheckpoint(agent, cfg, tmp_path).save(1, [], force=True)
