@@ -301,3 +301,40 @@ def test_attention_gae_dense_and_sparse_storage_match_reference(scale, sparse):
     want = torch.tensor(want, dtype=torch.float64)
     assert (adv - want).abs().max() / want.abs().max() < 1e-6
     assert info.dropped_mass.max() < 1e-12
+
+
+def _random_walk(n, d, seed, dtype, jitter=0.0):
+    """Trajectories of 50 steps of a random walk (close consecutive states), a quarter terminated."""
+    g = torch.Generator().manual_seed(seed)
+    steps = torch.randn(n // 50, 51, d, generator=g, dtype=dtype) * 0.15
+    steps[:, 0] = torch.randn(n // 50, d, generator=g, dtype=dtype)
+    walk = steps.cumsum(1)
+    emb, next_emb = walk[:, :-1].reshape(n, d), walk[:, 1:].reshape(n, d).clone()
+    next_emb += jitter * torch.randn(n, d, generator=g, dtype=dtype)  # successor no longer exact
+    done = torch.zeros(n // 50, 50, dtype=torch.bool)
+    done[:, -1] = True
+    terminated = torch.zeros_like(done)
+    terminated[::4, -1] = True
+    return emb, next_emb, done.reshape(n), terminated.reshape(n)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("jitter, beta_ret", [(0.0, 100.0), (0.3, 100.0), (0.0, 3.0), (2.0, 1000.0)])
+def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, beta_ret):
+    # the exact path cuts each row from an upper bound on its nearest key (the successor's
+    # distance) before any row minimum: it must give the very matrix the row-minimum cut gives
+    from torchrl_attention.functional import _SoftTransitions
+
+    emb, next_emb, done, terminated = _random_walk(600, 8, seed=3, dtype=dtype, jitter=jitter)
+    dangling = done & ~terminated
+    keys = torch.cat([emb, next_emb[dangling]])
+    successor = torch.full((600,), -1, dtype=torch.long)
+    successor[:-1][~done[:-1]] = torch.arange(1, 600)[~done[:-1]]
+    successor[dangling] = torch.arange(600, keys.shape[0])
+    args = (next_emb, keys, 600, terminated, beta_ret, 1.0, None, 1e-12, 128)
+    plain, bounded = _SoftTransitions(*args), _SoftTransitions(*args, successor=successor)
+    torch.testing.assert_close(bounded.dense_transitions(), plain.dense_transitions(), rtol=0, atol=0)
+    dangling_block = lambda w: w.dangling.to_dense() if w.sparse else w.dangling  # noqa: E731
+    torch.testing.assert_close(dangling_block(bounded), dangling_block(plain), rtol=0, atol=0)
+    torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)
+    assert torch.isfinite(bounded.dropped_mass).all()

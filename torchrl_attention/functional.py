@@ -358,6 +358,27 @@ class SolveInfo:
     sparse: bool = False
 
 
+def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune) -> Tensor:
+    """Per-row ``d^2`` cut ``[N, 1]`` that keeps every key that can matter, found before any row minimum.
+
+    The distance ``u`` to any one key (``successor``: the next transition's state, or the row's own
+    dangling key) bounds the row's smallest distance from above, so the cut computed from ``u``
+    is at least the exact one.  ``u`` gets a margin for the rounding of the augmented product
+    the distances are later computed with.  Rows without a successor keep everything (``inf``);
+    terminated rows keep nothing (``-inf``: they are zeroed anyway).
+    """
+    has = successor >= 0
+    other = keys[successor.clamp_min(0)]
+    u = (next_embedding - other).square().sum(-1)
+    scale = next_embedding.square().sum(-1) + other.square().sum(-1) + 1.0
+    u = u + 4.0 * (keys.shape[1] + 8) * torch.finfo(u.dtype).eps * scale
+    k_cut = torch.exp(-beta_ker * u) + log_prune / beta_ret
+    cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(u.dtype).tiny)) / beta_ker,
+                      torch.full_like(u, float("inf")))
+    cut = torch.where(has, cut, torch.full_like(u, float("inf")))
+    return torch.where(live, cut, torch.full_like(u, float("-inf"))).unsqueeze(-1)
+
+
 def _csr(rows: Tensor, cols: Tensor, vals: Tensor, n_rows: int, n_cols: int) -> Tensor:
     """A CSR matrix from row-sorted triplets (PyTorch's CSR support is marked beta: silence that)."""
     crow = torch.zeros(n_rows + 1, dtype=torch.long, device=vals.device)
@@ -380,7 +401,8 @@ class _SoftTransitions:
     is the softmax mass outside them (exact up to the same ``prune`` bound).
     """
 
-    def __init__(self, next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size):
+    def __init__(self, next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size,
+                 successor=None):
         n_keys = keys.shape[0]
         self.n, self.n_keys = n, n_keys
         dtype, device = next_embedding.dtype, next_embedding.device
@@ -392,6 +414,11 @@ class _SoftTransitions:
         tiny = torch.finfo(dtype).tiny
         queries, keys_t = _augment(next_embedding, keys)
         keys_t = keys_t.T.contiguous()
+        # exact path: a cut found before the distances, from an upper bound on each row's nearest
+        # key (its successor's distance), keeps a superset of the keys that matter; only rows whose
+        # superset is large need the full row minimum
+        d2_bound = None if topk is not None or successor is None else _bound_cut(
+            next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune)
         full, triplets, nnz = None, [], 0  # full: the dense W', allocated at the first dense chunk
         for start in range(0, n, rows_per_chunk):
             stop = min(n, start + rows_per_chunk)
@@ -405,6 +432,12 @@ class _SoftTransitions:
                 near_d2 = near_d2.clamp_min(0.0)
                 d2_min = near_d2.amin(-1, keepdim=True)
             else:
+                if d2_bound is not None:
+                    r, c = (d2 <= d2_bound[start:stop]).nonzero(as_tuple=True)
+                    if r.numel() <= 0.1 * d2.numel():
+                        nnz += self._sparse_rows(triplets, start, stop, r, c, d2[r, c].clamp_min_(0.0),
+                                                 n_keys, beta_ret, beta_ker, log_prune, prune)
+                        continue
                 d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
             k_max = torch.exp(-beta_ker * d2_min)
             # keys that matter: beta*(k - k_max) >= log(prune) <=> d2 <= -log(k_max + log(prune)/beta)/beta_ker
@@ -484,6 +517,26 @@ class _SoftTransitions:
             self.transitions = _csr(r[in_t], c[in_t], v[in_t], n, n)
             self.dangling = _csr(r[~in_t], c[~in_t] - n, v[~in_t], n, n_keys - n)
             self.sparse = True
+
+    def _sparse_rows(self, triplets, start, stop, r, c, d2, n_keys, beta_ret, beta_ker, log_prune, prune):
+        """Rows ``start:stop`` from candidate entries ``(r, c)`` with distances ``d2`` (a superset
+        of the kept keys holding each row's nearest): the exact row cut, then the weights."""
+        rows = stop - start
+        d2_min = d2.new_full((rows,), float("inf")).scatter_reduce_(0, r, d2, "amin")
+        k_max = torch.exp(-beta_ker * d2_min)
+        k_cut = k_max + log_prune / beta_ret
+        d2_cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(d2.dtype).tiny)) / beta_ker,
+                             torch.full_like(k_cut, float("inf")))
+        sel = d2 <= d2_cut[r]
+        r, c, d2 = r[sel], c[sel], d2[sel]
+        w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2) - k_max[r]))
+        row_sum = d2.new_zeros(rows).index_add_(0, r, w)
+        n_kept = torch.bincount(r, minlength=rows)
+        triplets.append((r + start, c, w / row_sum[r]))
+        # rows with no candidate are terminated ones (zeroed below): nothing dropped
+        self.dropped_mass[start:stop] = torch.where(
+            row_sum > 0, (n_keys - n_kept) * prune / row_sum.clamp_min(torch.finfo(d2.dtype).tiny), 0.0)
+        return w.numel()
 
     def apply(self, key_values: Tensor) -> Tensor:
         """``W' @ V(keys)`` over all N + D keys."""
@@ -725,7 +778,12 @@ def attention_gae(
     key_values = torch.cat([value, next_value[dangling]])
     if prune is None:
         prune = 1e-3 * tol / keys.shape[0]
-    W = _SoftTransitions(next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size)
+    # each row's likely nearest key: the next transition's state, or the row's own dangling key
+    successor = torch.full((n,), -1, dtype=torch.long, device=embedding.device)
+    successor[:-1][~done[:-1]] = torch.arange(1, n, device=embedding.device)[~done[:-1]]
+    successor[dangling] = torch.arange(n, keys.shape[0], device=embedding.device)
+    W = _SoftTransitions(next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size,
+                         successor=successor)
     delta = reward + gamma * W.apply(key_values) - value
     discount = gamma * lmbda
 
