@@ -338,3 +338,20 @@ def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, 
     torch.testing.assert_close(dangling_block(bounded), dangling_block(plain), rtol=0, atol=0)
     torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)
     assert torch.isfinite(bounded.dropped_mass).all()
+
+
+@pytest.mark.parametrize("dense_first", [True, False])
+def test_attention_gae_chunks_of_mixed_density_match_reference(dense_first):
+    # rows in a tight cluster (every weight matters: dense chunks) and rows spread far apart
+    # (sparse chunks) in one call, in small chunks: W' must not depend on which kind came first
+    near = _segments(60, seed=21, d=2, scale=0.05)
+    far = _segments(60, seed=22, d=2, scale=4.0)
+    parts = (near, far) if dense_first else (far, near)
+    data = [torch.cat([a, b]) for a, b in zip(*parts)]
+    for chunk_size in (16, None):
+        adv, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=100.0, chunk_size=chunk_size,
+                                     return_info=True)
+        want, _ = ref.attention_gae(*_lists(*data), 0.99, 0.95, 100.0)
+        want = torch.tensor(want, dtype=torch.float64)
+        assert (adv - want).abs().max() / want.abs().max() < 1e-6, chunk_size
+        assert info.residual < 1e-9

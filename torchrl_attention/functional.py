@@ -432,7 +432,7 @@ class _SoftTransitions:
                 near_d2 = near_d2.clamp_min(0.0)
                 d2_min = near_d2.amin(-1, keepdim=True)
             else:
-                if d2_bound is not None:
+                if d2_bound is not None and full is None:
                     r, c = (d2 <= d2_bound[start:stop]).nonzero(as_tuple=True)
                     if r.numel() <= 0.1 * d2.numel():
                         nnz += self._sparse_rows(triplets, start, stop, r, c, d2[r, c].clamp_min_(0.0),
@@ -467,8 +467,9 @@ class _SoftTransitions:
                 continue
             keep = d2 <= d2_cut
             n_keep = int(torch.count_nonzero(keep))
-            if n_keep > 0.1 * d2.numel():
-                # many weights matter: this chunk is computed densely (pruned entries set to zero)
+            if full is not None or n_keep > 0.1 * d2.numel():
+                # many weights matter (or W' is dense already and d2 sits in its rows): this chunk
+                # is computed densely, pruned entries set to zero
                 if n * n_keys > _MAX_DENSE_ELEMENTS:
                     raise ValueError(
                         f"the exact attention matrix has {n}x{n_keys} weights that matter; "
