@@ -334,8 +334,7 @@ def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, 
     args = (next_emb, keys, 600, terminated, beta_ret, 1.0, None, 1e-12, 128)
     plain, bounded = _SoftTransitions(*args), _SoftTransitions(*args, successor=successor)
     torch.testing.assert_close(bounded.dense_transitions(), plain.dense_transitions(), rtol=0, atol=0)
-    dangling_block = lambda w: w.dangling.to_dense() if w.sparse else w.dangling  # noqa: E731
-    torch.testing.assert_close(dangling_block(bounded), dangling_block(plain), rtol=0, atol=0)
+    torch.testing.assert_close(bounded.dense_dangling(), plain.dense_dangling(), rtol=0, atol=0)
     torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)
     assert torch.isfinite(bounded.dropped_mass).all()
 

@@ -25,6 +25,10 @@ __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae"
 _EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
 _CHUNK_ELEMENTS = 1 << 22  # ~16 MB of float32 per chunk of an attention matrix
 _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path refuses
+# W' is stored sparse (CSR, int32 indices) while at most this share of a chunk's weights matter.
+# A CSR matvec costs ~0.5 ns per kept weight here, a dense one ~0.23 ns per entry, but building
+# the CSR costs more than the dense rows: at 17% density (a training batch) the two broke even
+_SPARSE_DENSITY = 0.1
 
 
 # --------------------------------------------------------------------------- checks
@@ -380,9 +384,13 @@ def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_pr
 
 
 def _csr(rows: Tensor, cols: Tensor, vals: Tensor, n_rows: int, n_cols: int) -> Tensor:
-    """A CSR matrix from row-sorted triplets (PyTorch's CSR support is marked beta: silence that)."""
+    """A CSR matrix from row-sorted triplets (PyTorch's CSR support is marked beta: silence that).
+
+    Indices are int32 when they fit: PyTorch's CPU CSR matvec is ~10x faster with them."""
     crow = torch.zeros(n_rows + 1, dtype=torch.long, device=vals.device)
     crow[1:] = torch.bincount(rows, minlength=n_rows).cumsum(0)
+    if max(n_rows, n_cols, vals.numel()) < torch.iinfo(torch.int32).max:
+        crow, cols = crow.to(torch.int32), cols.to(torch.int32)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
         return torch.sparse_csr_tensor(crow, cols, vals, size=(n_rows, n_cols), check_invariants=False)
@@ -395,7 +403,7 @@ class _SoftTransitions:
     Rows are computed chunk by chunk from squared distances.  A weight that cannot reach
     ``prune`` relative to its row's largest weight (``beta*(k - k_max) < log(prune)``) is never
     exponentiated: that needs ``d^2`` above a per-row cut, found before any ``exp``.  The kept
-    weights are stored sparse (CSR) when few, dense otherwise.  The mass pruned from a row is
+    weights are stored sparse (CSR) when at most 10% of a chunk, dense otherwise.  The mass pruned from a row is
     at most ``(number pruned) * prune / (row sum)``; ``dropped_mass`` reports that bound.
     With ``topk``, each row keeps its ``topk`` nearest keys, renormalised, and ``dropped_mass``
     is the softmax mass outside them (exact up to the same ``prune`` bound).
@@ -433,9 +441,11 @@ class _SoftTransitions:
                 d2_min = near_d2.amin(-1, keepdim=True)
             else:
                 if d2_bound is not None and full is None:
-                    r, c = (d2 <= d2_bound[start:stop]).nonzero(as_tuple=True)
-                    if r.numel() <= 0.1 * d2.numel():
-                        nnz += self._sparse_rows(triplets, start, stop, r, c, d2[r, c].clamp_min_(0.0),
+                    flat = (d2 <= d2_bound[start:stop]).view(-1).nonzero().squeeze(-1)
+                    if flat.numel() <= _SPARSE_DENSITY * d2.numel():
+                        r = flat // n_keys
+                        nnz += self._sparse_rows(triplets, start, stop, r, flat - r * n_keys,
+                                                 d2.view(-1)[flat].clamp_min_(0.0),
                                                  n_keys, beta_ret, beta_ker, log_prune, prune)
                         continue
                 d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
@@ -467,7 +477,7 @@ class _SoftTransitions:
                 continue
             keep = d2 <= d2_cut
             n_keep = int(torch.count_nonzero(keep))
-            if full is not None or n_keep > 0.1 * d2.numel():
+            if full is not None or n_keep > _SPARSE_DENSITY * d2.numel():
                 # many weights matter (or W' is dense already and d2 sits in its rows): this chunk
                 # is computed densely, pruned entries set to zero
                 if n * n_keys > _MAX_DENSE_ELEMENTS:
@@ -489,8 +499,10 @@ class _SoftTransitions:
                 self.dropped_mass[start:stop] = (n_keys - n_kept) * prune / row_sum.squeeze(-1)
                 nnz += n_keep
                 continue
-            r, c = keep.nonzero(as_tuple=True)
-            w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2[r, c].clamp_min(0.0)) - k_max[r, 0]))
+            flat = keep.view(-1).nonzero().squeeze(-1)
+            r = flat // n_keys
+            c = flat - r * n_keys
+            w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2.view(-1)[flat].clamp_min(0.0)) - k_max[r, 0]))
             row_sum = d2.new_zeros(stop - start).index_add_(0, r, w)
             n_kept = torch.bincount(r, minlength=stop - start)
             triplets.append((r + start, c, w / row_sum[r]))
@@ -504,8 +516,7 @@ class _SoftTransitions:
                 full[r, c] = v
             if not live.all():
                 full[~live] = 0.0
-            self.transitions = full[:, :n]  # views: gemv reads strided rows at full speed
-            self.dangling = full[:, n:]
+            self.matrix = full
             self.sparse = False
         else:
             if triplets:
@@ -513,10 +524,9 @@ class _SoftTransitions:
             else:
                 r = c = torch.zeros(0, dtype=torch.long, device=device)
                 v = next_embedding.new_zeros(0)
-            v = v * live_w[r]
-            in_t = c < n
-            self.transitions = _csr(r[in_t], c[in_t], v[in_t], n, n)
-            self.dangling = _csr(r[~in_t], c[~in_t] - n, v[~in_t], n, n_keys - n)
+            if not live.all():
+                v = v * live_w[r]
+            self.matrix = _csr(r, c, v, n, n_keys)  # one matrix over all keys: no split copies
             self.sparse = True
 
     def _sparse_rows(self, triplets, start, stop, r, c, d2, n_keys, beta_ret, beta_ker, log_prune, prune):
@@ -529,7 +539,8 @@ class _SoftTransitions:
         d2_cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(d2.dtype).tiny)) / beta_ker,
                              torch.full_like(k_cut, float("inf")))
         sel = d2 <= d2_cut[r]
-        r, c, d2 = r[sel], c[sel], d2[sel]
+        if not bool(sel.all()):  # the bound was loose somewhere
+            r, c, d2 = r[sel], c[sel], d2[sel]
         w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2) - k_max[r]))
         row_sum = d2.new_zeros(rows).index_add_(0, r, w)
         n_kept = torch.bincount(r, minlength=rows)
@@ -541,17 +552,23 @@ class _SoftTransitions:
 
     def apply(self, key_values: Tensor) -> Tensor:
         """``W' @ V(keys)`` over all N + D keys."""
-        out = self.transitions @ key_values[: self.n]
-        if self.n_keys > self.n:
-            out = out + self.dangling @ key_values[self.n :]
-        return out
+        return self.matrix @ key_values
 
     def apply_transitions(self, x: Tensor) -> Tensor:
         """``W'_TT @ x``: the block of W' over transition keys only."""
-        return self.transitions @ x
+        if not self.sparse:
+            return self.matrix[:, : self.n] @ x  # a view: gemv reads strided rows at full speed
+        if self.n_keys > self.n:  # the dangling keys' columns meet zeros (D is small)
+            x = torch.cat([x, x.new_zeros(self.n_keys - self.n)])
+        return self.matrix @ x
 
     def dense_transitions(self) -> Tensor:
-        return self.transitions.to_dense() if self.sparse else self.transitions.clone()
+        dense = self.matrix.to_dense() if self.sparse else self.matrix
+        return dense[:, : self.n].clone()
+
+    def dense_dangling(self) -> Tensor:
+        dense = self.matrix.to_dense() if self.sparse else self.matrix
+        return dense[:, self.n :].clone()
 
 
 def _default_tol(dtype: torch.dtype) -> float:
