@@ -354,3 +354,23 @@ def test_attention_gae_chunks_of_mixed_density_match_reference(dense_first):
         want = torch.tensor(want, dtype=torch.float64)
         assert (adv - want).abs().max() / want.abs().max() < 1e-6, chunk_size
         assert info.residual < 1e-9
+
+
+@pytest.mark.parametrize("solver", ["gmres", "fixed_point"])
+def test_attention_gae_singular_system_raises_instead_of_returning(solver):
+    # two states that lead to each other, no termination, gamma * lambda = 1: I - W'_TT is singular
+    emb = torch.tensor([[0.0, 0.0], [5.0, 0.0]], dtype=torch.float64)
+    data = (emb, emb.flip(0), torch.ones(2, dtype=torch.float64), torch.zeros(2, dtype=torch.float64),
+            torch.zeros(2, dtype=torch.float64), torch.zeros(2, dtype=torch.bool), torch.zeros(2, dtype=torch.bool))
+    with pytest.raises(RuntimeError, match=f"{solver} did not converge"):
+        attention_gae(*data, gamma=1.0, lmbda=1.0, beta_ret=100.0, solver=solver, max_iter=500)
+    if solver == "gmres":  # a breakdown, then stagnation: it stops at once, not after max_iter
+        with pytest.raises(RuntimeError, match=r"gmres did not converge \(\d of at most 500"):
+            attention_gae(*data, gamma=1.0, lmbda=1.0, beta_ret=100.0, solver=solver, max_iter=500)
+
+
+def test_attention_gae_gmres_returns_nothing_unconverged():
+    # max_iter too small for the tolerance: an error, never a silently inaccurate advantage
+    data = _segments(120, seed=30, d=2, scale=0.3)
+    with pytest.raises(RuntimeError, match="did not converge"):
+        attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=10.0, max_iter=2)

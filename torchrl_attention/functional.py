@@ -579,17 +579,20 @@ def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40):
     """Restarted GMRES for ``(I - M) x = b``, ``matvec(x) = M x``, Givens-rotation residuals.
 
     Stops when the relative residual ``||b - (I - M) x|| / ||b||`` is at most ``tol``, checked
-    on the true residual at each restart.  Returns (x, matrix-vector products, residual).
+    on the true residual at each restart, or when a whole restart cycle no longer reduces it
+    (stagnation: rounding or a singular system), or after ``max_iter`` products.  Returns (x,
+    matrix-vector products, residual); the caller judges the residual.
     """
     b_norm = float(torch.linalg.vector_norm(b))
     x = torch.zeros_like(b)
     if b_norm == 0.0:
         return x, 0, 0.0
-    iterations, r = 0, b.clone()
+    iterations, r, previous = 0, b.clone(), float("inf")
     while True:
         r_norm = float(torch.linalg.vector_norm(r))
-        if r_norm <= tol * b_norm or iterations >= max_iter:
+        if r_norm <= tol * b_norm or iterations >= max_iter or r_norm > 0.999 * previous:
             return x, iterations, r_norm / b_norm
+        previous = r_norm
         m = min(restart, max_iter - iterations)
         basis = b.new_zeros(m + 1, b.shape[0])
         basis[0] = r / r_norm
@@ -610,6 +613,8 @@ def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40):
                 a, c = hess[i][j], hess[i + 1][j]
                 hess[i][j], hess[i + 1][j] = cs[i] * a + sn[i] * c, -sn[i] * a + cs[i] * c
             denom = math.hypot(hess[j][j], h_next)
+            if denom == 0.0:  # (I - M) is singular on the Krylov space: keep the columns before
+                break
             cs[j], sn[j] = hess[j][j] / denom, h_next / denom
             hess[j][j] = denom
             g[j], g[j + 1] = cs[j] * g[j], -sn[j] * g[j]
@@ -702,8 +707,11 @@ def attention_gae(
     is at most ``(1 + gamma*lmbda) / (1 - gamma*lmbda)``, so the relative error is at most that
     times ``tol``.  ``"fixed_point"`` iterates ``A <- delta + gamma*lmbda*W'_TT A`` until the
     contraction bound guarantees relative error ``tol``; ``"dense"`` is ``torch.linalg.solve``
-    (O(N^3): for tests and small N).  If ``gamma * lmbda == 1`` the system can be singular; the
-    iterative solvers then raise ``RuntimeError`` if they do not reach ``tol`` in ``max_iter``.
+    (O(N^3): for tests and small N).  GMRES also stops when a whole restart cycle no longer
+    reduces the residual (rounding, or a singular system: possible if ``gamma * lmbda == 1``).
+    Whatever stopped it, an iterative solve whose residual is above ``tol`` (or, in float32,
+    above 1e-5, the precision a float32 solve can reach) raises ``RuntimeError``: an inaccurate
+    advantage is never returned silently.
 
     Not differentiable: like TorchRL's value estimators it runs under ``torch.no_grad()``.
 
@@ -828,10 +836,10 @@ def attention_gae(
         else:
             advantage, iterations, residual = _fixed_point(matvec, delta, tol=tol, max_iter=max_iter, rate=discount)
         name = solver
-        if not residual <= max(tol, 10 * _default_tol(delta.dtype)) and iterations >= max_iter:
+        if not residual <= max(tol, 10 * _default_tol(delta.dtype)):
             raise RuntimeError(
-                f"attention_gae: {solver} did not converge in {max_iter} iterations "
-                f"(relative residual {residual:.2e}); gamma * lmbda = {discount} may make the system singular"
+                f"attention_gae: {solver} did not converge ({iterations} of at most {max_iter} iterations, "
+                f"relative residual {residual:.2e}); gamma * lmbda = {discount} may make the system singular"
             )
     value_target = advantage + value
     if return_info:
