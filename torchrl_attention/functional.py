@@ -709,9 +709,9 @@ def attention_gae(
     contraction bound guarantees relative error ``tol``; ``"dense"`` is ``torch.linalg.solve``
     (O(N^3): for tests and small N).  GMRES also stops when a whole restart cycle no longer
     reduces the residual (rounding, or a singular system: possible if ``gamma * lmbda == 1``).
-    Whatever stopped it, an iterative solve whose residual is above ``tol`` (or, in float32,
-    above 1e-5, the precision a float32 solve can reach) raises ``RuntimeError``: an inaccurate
-    advantage is never returned silently.
+    Whatever stopped it, an iterative solve whose residual is above ``max(tol, 10 * default
+    tol)`` (1e-9 in float64, 1e-5 in float32) raises ``RuntimeError``: an inaccurate advantage
+    is never returned silently.
 
     Not differentiable: like TorchRL's value estimators it runs under ``torch.no_grad()``.
 
