@@ -428,12 +428,15 @@ class _SoftTransitions:
         d2_bound = None if topk is not None or successor is None else _bound_cut(
             next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune)
         full, triplets, nnz = None, [], 0  # full: the dense W', allocated at the first dense chunk
+        buffer = None
         for start in range(0, n, rows_per_chunk):
             stop = min(n, start + rows_per_chunk)
             if full is not None:  # compute the distances straight into W''s rows
                 d2 = torch.matmul(queries[start:stop], keys_t, out=full[start:stop])
-            else:
-                d2 = queries[start:stop] @ keys_t
+            else:  # one buffer for every chunk: thousands of fresh 16 MB blocks fragment the heap
+                if buffer is None:
+                    buffer = next_embedding.new_empty(rows_per_chunk, n_keys)
+                d2 = torch.matmul(queries[start:stop], keys_t, out=buffer[: stop - start])
             # d2 may be rounded a hair below 0: every use below clamps it at 0 the same way
             if topk is not None:
                 near_d2, near = torch.topk(d2, topk, dim=-1, largest=False, sorted=False)
