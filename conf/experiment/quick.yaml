@@ -1,5 +1,5 @@
 # @package _global_
-# A first look, sized for about an hour on a 2-core laptop with the local launcher (two jobs at a time):
+# A first look for a 2-core laptop with the local launcher (two jobs at a time; measured: 2.4 core-hours, ~75 min):
 # the two inverted pendulums (the thesis's strongest claims) x {ppo, att_critic, att_ppo} x seeds 0-2,
 # reward normalisation off and on, at the thesis budget. 2 x 3 x 2 x 3 = 36 runs.
 #   python scripts/train.py -m experiment=quick hydra/launcher=local
