@@ -362,6 +362,17 @@ class SolveInfo:
     sparse: bool = False
 
 
+def _d2_cut(k_max: Tensor, beta_ret: float, beta_ker: float, log_prune: float) -> Tensor:
+    """The ``d^2`` beyond which a weight falls below ``prune`` relative to a row whose largest
+    kernel value is ``k_max`` (``inf`` when every key matters)::
+
+        beta * (k - k_max) >= log(prune)  <=>  d2 <= -log(k_max + log(prune) / beta) / beta_ker
+    """
+    k_cut = k_max + log_prune / beta_ret
+    return torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(k_max.dtype).tiny)) / beta_ker,
+                       torch.full_like(k_cut, float("inf")))
+
+
 def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune) -> Tensor:
     """Per-row ``d^2`` cut ``[N, 1]`` that keeps every key that can matter, found before any row minimum.
 
@@ -376,10 +387,8 @@ def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_pr
     u = (next_embedding - other).square().sum(-1)
     scale = next_embedding.square().sum(-1) + other.square().sum(-1) + 1.0
     u = u + 4.0 * (keys.shape[1] + 8) * torch.finfo(u.dtype).eps * scale
-    k_cut = torch.exp(-beta_ker * u) + log_prune / beta_ret
-    cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(u.dtype).tiny)) / beta_ker,
+    cut = torch.where(has, _d2_cut(torch.exp(-beta_ker * u), beta_ret, beta_ker, log_prune),
                       torch.full_like(u, float("inf")))
-    cut = torch.where(has, cut, torch.full_like(u, float("inf")))
     return torch.where(live, cut, torch.full_like(u, float("-inf"))).unsqueeze(-1)
 
 
@@ -419,7 +428,6 @@ class _SoftTransitions:
         topk = None if topk is None else min(topk, n_keys)
         rows_per_chunk = _chunk_rows(n, n_keys, chunk_size)
         self.dropped_mass = next_embedding.new_zeros(n)
-        tiny = torch.finfo(dtype).tiny
         queries, keys_t = _augment(next_embedding, keys)
         keys_t = keys_t.T.contiguous()
         # exact path: a cut found before the distances, from an upper bound on each row's nearest
@@ -453,10 +461,7 @@ class _SoftTransitions:
                         continue
                 d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
             k_max = torch.exp(-beta_ker * d2_min)
-            # keys that matter: beta*(k - k_max) >= log(prune) <=> d2 <= -log(k_max + log(prune)/beta)/beta_ker
-            k_cut = k_max + log_prune / beta_ret
-            d2_cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(tiny)) / beta_ker,
-                                 torch.full_like(k_cut, float("inf")))
+            d2_cut = _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
             if topk is not None:
                 kept = torch.exp(beta_ret * (torch.exp(-beta_ker * near_d2) - k_max))
                 kept_sum = kept.sum(-1)
@@ -504,13 +509,8 @@ class _SoftTransitions:
                 continue
             flat = keep.view(-1).nonzero().squeeze(-1)
             r = flat // n_keys
-            c = flat - r * n_keys
-            w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2.view(-1)[flat].clamp_min(0.0)) - k_max[r, 0]))
-            row_sum = d2.new_zeros(stop - start).index_add_(0, r, w)
-            n_kept = torch.bincount(r, minlength=stop - start)
-            triplets.append((r + start, c, w / row_sum[r]))
-            self.dropped_mass[start:stop] = (n_keys - n_kept) * prune / row_sum
-            nnz += w.numel()
+            nnz += self._sparse_rows(triplets, start, stop, r, flat - r * n_keys, d2.view(-1)[flat].clamp_min_(0.0),
+                                     n_keys, beta_ret, beta_ker, log_prune, prune)
         self.dropped_mass.mul_(live)
         self.nnz = nnz
         live_w = live.to(dtype)
@@ -533,15 +533,13 @@ class _SoftTransitions:
             self.sparse = True
 
     def _sparse_rows(self, triplets, start, stop, r, c, d2, n_keys, beta_ret, beta_ker, log_prune, prune):
-        """Rows ``start:stop`` from candidate entries ``(r, c)`` with distances ``d2`` (a superset
-        of the kept keys holding each row's nearest): the exact row cut, then the weights."""
+        """Rows ``start:stop`` from candidate entries ``(r, c)`` with distances ``d2`` (the kept
+        keys, or a superset of them holding each row's nearest): the exact row cut, then the
+        weights, as CSR triplets.  Returns the number of weights kept."""
         rows = stop - start
         d2_min = d2.new_full((rows,), float("inf")).scatter_reduce_(0, r, d2, "amin")
         k_max = torch.exp(-beta_ker * d2_min)
-        k_cut = k_max + log_prune / beta_ret
-        d2_cut = torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(d2.dtype).tiny)) / beta_ker,
-                             torch.full_like(k_cut, float("inf")))
-        sel = d2 <= d2_cut[r]
+        sel = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)[r]
         if not bool(sel.all()):  # the bound was loose somewhere
             r, c, d2 = r[sel], c[sel], d2[sel]
         w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2) - k_max[r]))
