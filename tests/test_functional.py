@@ -374,3 +374,48 @@ def test_attention_gae_gmres_returns_nothing_unconverged():
     data = _segments(120, seed=30, d=2, scale=0.3)
     with pytest.raises(RuntimeError, match="did not converge"):
         attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=10.0, max_iter=2)
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 64, 1000])
+def test_backward_recurrence_matches_loop(n):
+    from torchrl_attention.functional import _backward_recurrence
+
+    g = torch.Generator().manual_seed(n)
+    b = torch.randn(n, generator=g, dtype=torch.float64)
+    a = torch.rand(n, generator=g, dtype=torch.float64)
+    a[torch.rand(n, generator=g) < 0.05] = 0.0  # segment ends
+    want, acc = [0.0] * n, 0.0
+    for t in range(n - 1, -1, -1):
+        acc = b[t].item() + (a[t].item() * acc if t + 1 < n else 0.0)
+        want[t] = acc
+    torch.testing.assert_close(_backward_recurrence(b, a), torch.tensor(want, dtype=torch.float64),
+                               rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("scale, sparse", [(0.05, False), (4.0, True)])
+def test_soft_transitions_successor_weight_is_the_successor_entry(scale, sparse):
+    from torchrl_attention.functional import _SoftTransitions
+
+    emb, next_emb, _, _, _, done, terminated = _segments(80, seed=19, d=2, scale=scale)
+    dangling = done & ~terminated
+    keys = torch.cat([emb, next_emb[dangling]])
+    successor = torch.full((80,), -1, dtype=torch.long)
+    successor[:-1][~done[:-1]] = torch.arange(1, 80)[~done[:-1]]
+    successor[dangling] = torch.arange(80, keys.shape[0])  # dangling keys: not on the diagonal
+    w = _SoftTransitions(next_emb, keys, 80, terminated, 100.0, 1.0, None, 1e-15, None, successor=successor)
+    assert w.sparse is sparse
+    dense = w.dense_transitions()
+    on = (successor >= 0) & (successor < 80)
+    want = torch.where(on, dense[torch.arange(80), successor.clamp(0, 79)], 0.0)
+    torch.testing.assert_close(w.successor_weight, want, rtol=0, atol=0)
+    assert (w.successor_weight[on] > (0.5 if sparse else 0.0)).all()  # far apart: the successor carries the row
+    assert (w.successor_weight[~on] == 0).all()
+
+
+def test_attention_gae_gmres_preconditioner_solves_the_hard_limit_at_once():
+    # one-hot soft transitions: the successor-diagonal preconditioner is the exact inverse, so
+    # GMRES needs one product and the check of its residual (unpreconditioned: one per step of
+    # the longest chain)
+    data = _segments(200, seed=12, d=2, scale=3.0)
+    _, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=1e6, return_info=True)
+    assert info.iterations <= 2 and info.residual < 1e-10, info

@@ -24,6 +24,7 @@ __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae"
 
 _EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
 _CHUNK_ELEMENTS = 1 << 22  # ~16 MB of float32 per chunk of an attention matrix
+_W_CHUNK_ELEMENTS = 1 << 20  # ~4 MB per chunk of W': its dozen passes stay in cache (~20% faster)
 _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path refuses
 # W' is stored sparse (CSR, int32 indices) while at most this share of a chunk's weights matter.
 # A CSR matvec costs ~0.5 ns per kept weight here, a dense one ~0.23 ns per entry, but building
@@ -140,12 +141,12 @@ def _log_weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float) -> T
     return logits.sub_(logits.amax(-1, keepdim=True)).clamp_(min=_EXP_FLOOR)
 
 
-def _chunk_rows(n_rows: int, n_cols: int, chunk_size: int | None) -> int:
+def _chunk_rows(n_rows: int, n_cols: int, chunk_size: int | None, elements: int = _CHUNK_ELEMENTS) -> int:
     if chunk_size is not None:
         if not (isinstance(chunk_size, int) and chunk_size > 0):
             raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
         return chunk_size
-    return max(1, min(n_rows, _CHUNK_ELEMENTS // max(n_cols, 1)))
+    return max(1, min(n_rows, elements // max(n_cols, 1)))
 
 
 # --------------------------------------------------------------------------- attention value
@@ -412,10 +413,15 @@ class _SoftTransitions:
     Rows are computed chunk by chunk from squared distances.  A weight that cannot reach
     ``prune`` relative to its row's largest weight (``beta*(k - k_max) < log(prune)``) is never
     exponentiated: that needs ``d^2`` above a per-row cut, found before any ``exp``.  The kept
-    weights are stored sparse (CSR) when at most 10% of a chunk, dense otherwise.  The mass pruned from a row is
-    at most ``(number pruned) * prune / (row sum)``; ``dropped_mass`` reports that bound.
+    weights are stored sparse (CSR) while they are at most 10% of each chunk; from the first
+    chunk where more matter, W' is dense and its remaining rows keep every weight (computing
+    them all is then cheaper than finding the few to skip).  The mass pruned from a row is at
+    most ``(number pruned) * prune / (row sum)``; ``dropped_mass`` reports that bound.
     With ``topk``, each row keeps its ``topk`` nearest keys, renormalised, and ``dropped_mass``
     is the softmax mass outside them (exact up to the same ``prune`` bound).
+
+    ``successor_weight[t]`` is ``W'[t, successor[t]]`` where the successor is a transition key
+    (0 elsewhere): the diagonal that GMRES's preconditioner inverts.
     """
 
     def __init__(self, next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size,
@@ -426,7 +432,7 @@ class _SoftTransitions:
         live = ~terminated
         log_prune = math.log(prune)
         topk = None if topk is None else min(topk, n_keys)
-        rows_per_chunk = _chunk_rows(n, n_keys, chunk_size)
+        rows_per_chunk = _chunk_rows(n, n_keys, chunk_size, _W_CHUNK_ELEMENTS)
         self.dropped_mass = next_embedding.new_zeros(n)
         queries, keys_t = _augment(next_embedding, keys)
         keys_t = keys_t.T.contiguous()
@@ -439,19 +445,21 @@ class _SoftTransitions:
         buffer = None
         for start in range(0, n, rows_per_chunk):
             stop = min(n, start + rows_per_chunk)
-            if full is not None:  # compute the distances straight into W''s rows
+            if full is not None:  # W' is dense: the distances go straight into its rows, all kept
                 d2 = torch.matmul(queries[start:stop], keys_t, out=full[start:stop])
-            else:  # one buffer for every chunk: thousands of fresh 16 MB blocks fragment the heap
-                if buffer is None:
-                    buffer = next_embedding.new_empty(rows_per_chunk, n_keys)
-                d2 = torch.matmul(queries[start:stop], keys_t, out=buffer[: stop - start])
+                self._dense_rows(d2, beta_ret, beta_ker)
+                nnz += d2.numel()
+                continue
+            if buffer is None:  # one buffer for every chunk: thousands of fresh blocks fragment the heap
+                buffer = next_embedding.new_empty(rows_per_chunk, n_keys)
+            d2 = torch.matmul(queries[start:stop], keys_t, out=buffer[: stop - start])
             # d2 may be rounded a hair below 0: every use below clamps it at 0 the same way
             if topk is not None:
                 near_d2, near = torch.topk(d2, topk, dim=-1, largest=False, sorted=False)
                 near_d2 = near_d2.clamp_min(0.0)
                 d2_min = near_d2.amin(-1, keepdim=True)
             else:
-                if d2_bound is not None and full is None:
+                if d2_bound is not None:
                     flat = (d2 <= d2_bound[start:stop]).view(-1).nonzero().squeeze(-1)
                     if flat.numel() <= _SPARSE_DENSITY * d2.numel():
                         r = flat // n_keys
@@ -485,27 +493,20 @@ class _SoftTransitions:
                 continue
             keep = d2 <= d2_cut
             n_keep = int(torch.count_nonzero(keep))
-            if full is not None or n_keep > _SPARSE_DENSITY * d2.numel():
-                # many weights matter (or W' is dense already and d2 sits in its rows): this chunk
-                # is computed densely, pruned entries set to zero
+            if n_keep > _SPARSE_DENSITY * d2.numel():
+                # many weights matter: W' becomes dense from this chunk on (rows before it are
+                # sparse ones, zero but for the triplets scattered in at the end)
                 if n * n_keys > _MAX_DENSE_ELEMENTS:
                     raise ValueError(
                         f"the exact attention matrix has {n}x{n_keys} weights that matter; "
                         f"pass topk=<int> for memories this large"
                     )
-                if full is None:
-                    full = next_embedding.new_zeros(n, n_keys)
-                w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
-                w = w.clamp_(min=_EXP_FLOOR).exp_()
-                if n_keep < d2.numel():
-                    w.mul_(keep)
-                row_sum = w.sum(-1, keepdim=True)
-                w.div_(row_sum)
-                if w.data_ptr() != full[start].data_ptr():
-                    full[start:stop] = w
-                n_kept = keep.sum(-1) if n_keep < d2.numel() else torch.full_like(row_sum.squeeze(-1), n_keys)
-                self.dropped_mass[start:stop] = (n_keys - n_kept) * prune / row_sum.squeeze(-1)
-                nnz += n_keep
+                full = next_embedding.new_empty(n, n_keys)
+                full[:start].zero_()
+                full[start:stop] = d2
+                self._dense_rows(full[start:stop], beta_ret, beta_ker)
+                buffer = None
+                nnz += d2.numel()
                 continue
             flat = keep.view(-1).nonzero().squeeze(-1)
             r = flat // n_keys
@@ -514,13 +515,17 @@ class _SoftTransitions:
         self.dropped_mass.mul_(live)
         self.nnz = nnz
         live_w = live.to(dtype)
+        rows = torch.arange(n, device=device)
+        on_transition = (successor >= 0) & (successor < n) if successor is not None else None
         if full is not None:
             for r, c, v in triplets:
                 full[r, c] = v
             if not live.all():
-                full[~live] = 0.0
+                full.index_fill_(0, rows[~live], 0.0)
             self.matrix = full
             self.sparse = False
+            if successor is not None:
+                self.successor_weight = torch.where(on_transition, full[rows, successor.clamp(0, n - 1)], 0.0)
         else:
             if triplets:
                 r, c, v = (torch.cat(x) for x in zip(*triplets))
@@ -531,6 +536,20 @@ class _SoftTransitions:
                 v = v * live_w[r]
             self.matrix = _csr(r, c, v, n, n_keys)  # one matrix over all keys: no split copies
             self.sparse = True
+            if successor is not None:  # at most one entry per row is its successor's
+                hit = (c == successor[r]) & on_transition[r]
+                self.successor_weight = next_embedding.new_zeros(n).index_put_((r[hit],), v[hit])
+        if successor is None:
+            self.successor_weight = None
+
+    @staticmethod
+    def _dense_rows(d2, beta_ret, beta_ker):
+        """Rows of W' from their squared distances, in place, every weight kept (exp arguments
+        floored at -87: a weight below e^-87 of its row's largest is rounded up, not dropped)."""
+        k_max = torch.exp(-beta_ker * d2.amin(-1, keepdim=True).clamp_min(0.0))
+        w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
+        w = w.clamp_(min=_EXP_FLOOR).exp_()
+        w.div_(w.sum(-1, keepdim=True))
 
     def _sparse_rows(self, triplets, start, stop, r, c, d2, n_keys, beta_ret, beta_ker, log_prune, prune):
         """Rows ``start:stop`` from candidate entries ``(r, c)`` with distances ``d2`` (the kept
@@ -576,23 +595,30 @@ def _default_tol(dtype: torch.dtype) -> float:
     return 1e-10 if dtype == torch.float64 else 1e-6
 
 
-def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40):
+def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40, precondition=None):
     """Restarted GMRES for ``(I - M) x = b``, ``matvec(x) = M x``, Givens-rotation residuals.
 
-    Stops when the relative residual ``||b - (I - M) x|| / ||b||`` is at most ``tol``, checked
-    on the true residual at each restart, or when a whole restart cycle no longer reduces it
-    (stagnation: rounding or a singular system), or after ``max_iter`` products.  Returns (x,
-    matrix-vector products, residual); the caller judges the residual.
+    ``precondition(y)`` (optional) applies an approximate inverse P of ``I - M``; GMRES then
+    solves ``(I - M) P y = b`` and returns ``x = P y`` (right preconditioning: the residual it
+    measures is the true one, ``b - (I - M) x``).  Stops when the relative residual
+    ``||b - (I - M) x|| / ||b||`` is at most ``tol``, checked on the true residual at each
+    restart, or when a whole restart cycle no longer reduces it (stagnation: rounding or a
+    singular system), or after ``max_iter`` products.  Returns (x, matrix-vector products,
+    residual); the caller judges the residual.
     """
+    def operator(y):
+        x = y if precondition is None else precondition(y)
+        return x - matvec(x)
+
     b_norm = float(torch.linalg.vector_norm(b))
-    x = torch.zeros_like(b)
+    y = torch.zeros_like(b)
     if b_norm == 0.0:
-        return x, 0, 0.0
+        return y, 0, 0.0
     iterations, r, previous = 0, b.clone(), float("inf")
     while True:
         r_norm = float(torch.linalg.vector_norm(r))
         if r_norm <= tol * b_norm or iterations >= max_iter or r_norm > 0.999 * previous:
-            return x, iterations, r_norm / b_norm
+            return (y if precondition is None else precondition(y)), iterations, r_norm / b_norm
         previous = r_norm
         m = min(restart, max_iter - iterations)
         basis = b.new_zeros(m + 1, b.shape[0])
@@ -602,7 +628,7 @@ def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40):
         g = [r_norm] + [0.0] * m
         used = 0
         for j in range(m):
-            w = basis[j] - matvec(basis[j])
+            w = operator(basis[j])
             iterations += 1
             for _ in range(2):  # classical Gram-Schmidt, twice
                 h = basis[: j + 1] @ w
@@ -623,11 +649,11 @@ def _gmres(matvec, b: Tensor, *, tol: float, max_iter: int, restart: int = 40):
             if abs(g[j + 1]) <= 0.5 * tol * b_norm or h_next <= 1e-14 * r_norm:
                 break
             basis[j + 1] = w / h_next
-        y = [0.0] * used  # back substitution on the rotated (upper-triangular) Hessenberg
+        coef = [0.0] * used  # back substitution on the rotated (upper-triangular) Hessenberg
         for i in range(used - 1, -1, -1):
-            y[i] = (g[i] - sum(hess[i][k] * y[k] for k in range(i + 1, used))) / hess[i][i]
-        x = x + torch.tensor(y, dtype=b.dtype, device=b.device) @ basis[:used]
-        r = b - (x - matvec(x))
+            coef[i] = (g[i] - sum(hess[i][k] * coef[k] for k in range(i + 1, used))) / hess[i][i]
+        y = y + torch.tensor(coef, dtype=b.dtype, device=b.device) @ basis[:used]
+        r = b - operator(y)
         iterations += 1
 
 
@@ -652,16 +678,23 @@ def _fixed_point(matvec, b: Tensor, *, tol: float, max_iter: int, rate: float):
     return x, it, float(residual)
 
 
-def _trajectory_recursion(delta: Tensor, done: Tensor, discount: float) -> Tensor:
-    """``A_t = delta_t + discount * (1 - done_t) * A_{t+1}`` backwards along the flat order."""
-    d = delta.detach().cpu().double().tolist()
-    cut = done.detach().cpu().tolist()
-    out = [0.0] * len(d)
-    acc = 0.0
-    for t in range(len(d) - 1, -1, -1):
-        acc = d[t] + (0.0 if cut[t] else discount * acc)
-        out[t] = acc
-    return torch.tensor(out, dtype=delta.dtype, device=delta.device)
+def _backward_recurrence(b: Tensor, a: Tensor) -> Tensor:
+    """``x_t = b_t + a_t * x_{t+1}`` for every t (``x_N = 0``), by recursive doubling.
+
+    After the pass of stride s, ``x_t`` sums the terms ``b_u * a_t...a_{u-1}`` for ``u < t + 2s``
+    and ``a_t`` is the product over that window: ``log2`` of the longest chain of nonzero
+    ``a`` passes of vector operations instead of a Python loop over N.  A zero ``a_t`` (a
+    segment end) cuts the chain, so segments never mix.
+    """
+    x, a = b.clone(), a.clone()
+    n, stride = x.shape[0], 1
+    a[-1:] = 0.0
+    while stride < n and bool(a.any()):
+        x[:-stride] += a[:-stride] * x[stride:]
+        a[:-stride] = a[:-stride] * a[stride:]
+        a[-stride:] = 0.0  # their windows reach past the end: finished
+        stride *= 2
+    return x
 
 
 @torch.no_grad()
@@ -815,7 +848,7 @@ def attention_gae(
     discount = gamma * lmbda
 
     if recursion == "trajectory":
-        advantage = _trajectory_recursion(delta, done, discount)
+        advantage = _backward_recurrence(delta, discount * (~done).to(delta.dtype))
         name, iterations, residual = "trajectory", 0, 0.0
     elif discount == 0.0:
         advantage, name, iterations, residual = delta.clone(), solver, 0, 0.0
@@ -833,7 +866,11 @@ def attention_gae(
             return discount * W.apply_transitions(x)
 
         if solver == "gmres":
-            advantage, iterations, residual = _gmres(matvec, delta, tol=tol, max_iter=max_iter)
+            # preconditioner: the exact inverse of I - gamma*lmbda*(each row's weight on its own
+            # successor), one backward recurrence (3x fewer iterations on training batches)
+            along = discount * W.successor_weight
+            advantage, iterations, residual = _gmres(matvec, delta, tol=tol, max_iter=max_iter,
+                                                     precondition=lambda y: _backward_recurrence(y, along))
         else:
             advantage, iterations, residual = _fixed_point(matvec, delta, tol=tol, max_iter=max_iter, rate=discount)
         name = solver

@@ -298,7 +298,7 @@ def attention_returns(batch: dict[str, Tensor], *, gamma: float, beta: float, be
         ...       "next_observation": np.array([[5.0, 0.0], [10.0, 0.0]]),
         ...       "reward": np.array([1.0, 1.0]), "terminated": np.array([False, True]),
         ...       "truncated": np.array([False, False])}
-        >>> attention_returns(stack_trajectories([tr]), gamma=0.5, beta=1000.0).tolist()
+        >>> attention_returns(stack_trajectories([tr]), gamma=0.5, beta=1000.0).round(decimals=9).tolist()
         [1.5, 1.0]
     """
     zeros = torch.zeros_like(batch["reward"])
