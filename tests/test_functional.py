@@ -419,3 +419,15 @@ def test_attention_gae_gmres_preconditioner_solves_the_hard_limit_at_once():
     data = _segments(200, seed=12, d=2, scale=3.0)
     _, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=1e6, return_info=True)
     assert info.iterations <= 2 and info.residual < 1e-10, info
+
+
+def test_attention_value_leave_one_out_at_large_beta():
+    # the excluded key is the query itself (kernel 1); the others have kernel 0.5 and 0.4: at
+    # beta 1000 the answer is the first of them. A max shift taken over the excluded key too
+    # would push both below exp's floor and average them.
+    keys = torch.tensor([[0.0], [math.sqrt(math.log(2.0))], [math.sqrt(math.log(2.5))]], dtype=torch.float64)
+    values = torch.tensor([9.0, 1.0, 3.0], dtype=torch.float64)
+    out = attention_value(keys[:1], keys, values, beta=1000.0, exclude=torch.tensor([0]))
+    want = ref.attention_value(keys[:1].tolist(), keys.tolist(), values.tolist(), 1000.0, 1.0, [0])
+    torch.testing.assert_close(out, torch.tensor(want, dtype=torch.float64), rtol=1e-10, atol=1e-12)
+    assert abs(out.item() - 1.0) < 1e-12

@@ -23,8 +23,7 @@ from torch import Tensor
 __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "SolveInfo"]
 
 _EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
-_CHUNK_ELEMENTS = 1 << 22  # ~16 MB of float32 per chunk of an attention matrix
-_W_CHUNK_ELEMENTS = 1 << 20  # ~4 MB per chunk of W': its dozen passes stay in cache (~20% faster)
+_CHUNK_ELEMENTS = 1 << 20  # ~4 MB of float32 per chunk of an attention matrix: its passes stay in cache
 _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path refuses
 # W' is stored sparse (CSR, int32 indices) while at most this share of a chunk's weights matter.
 # A CSR matvec costs ~0.5 ns per kept weight here, a dense one ~0.23 ns per entry, but building
@@ -141,12 +140,12 @@ def _log_weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float) -> T
     return logits.sub_(logits.amax(-1, keepdim=True)).clamp_(min=_EXP_FLOOR)
 
 
-def _chunk_rows(n_rows: int, n_cols: int, chunk_size: int | None, elements: int = _CHUNK_ELEMENTS) -> int:
+def _chunk_rows(n_rows: int, n_cols: int, chunk_size: int | None) -> int:
     if chunk_size is not None:
         if not (isinstance(chunk_size, int) and chunk_size > 0):
             raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
         return chunk_size
-    return max(1, min(n_rows, elements // max(n_cols, 1)))
+    return max(1, min(n_rows, _CHUNK_ELEMENTS // max(n_cols, 1)))
 
 
 # --------------------------------------------------------------------------- attention value
@@ -206,16 +205,20 @@ class _AttentionValue(torch.autograd.Function):
     generate_vmap_rule = True
 
     @staticmethod
-    def forward(query, keys, values, mask, beta, beta_ker):
+    def forward(query, keys, values, exclude, beta, beta_ker):
         q_aug, k_aug = _augment(query, keys)
-        kern = (q_aug @ (-beta_ker * k_aug).T).clamp(_EXP_FLOOR, 0.0).exp()
+        kern = (q_aug @ (-beta_ker * k_aug).T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
         logits = kern * beta
+        if exclude is not None:  # the (row, key) pairs left out: one entry per row, not an [M, N] mask
+            rows = torch.nonzero(exclude >= 0).squeeze(-1)
+            left_out = (rows, exclude[rows])
+            logits.index_put_(left_out, logits.new_zeros(()))  # logits >= 0: 0 never raises the max
         if beta > -_EXP_FLOOR:  # stay off the slow exp path
             logits = (logits - logits.amax(-1, keepdim=True)).clamp(min=_EXP_FLOOR)
-        if mask is not None:
-            logits = logits.masked_fill(mask, float("-inf"))
+        if exclude is not None:
+            logits.index_put_(left_out, logits.new_full((), float("-inf")))
         w = torch.softmax(logits, dim=-1)
-        if mask is not None and keys.shape[0] == 1:
+        if exclude is not None and keys.shape[0] == 1:
             w = torch.nan_to_num(w, nan=0.0)
         return w @ values, w, kern
 
@@ -309,7 +312,7 @@ def attention_value(
         exclude: optional ``[M]`` integer tensor, ``exclude[m]`` = index of a key that query m
             must not attend to (leave-one-out), ``-1`` for none.  A query left with no key
             (N = 1 and that key excluded) gets the value 0.
-        chunk_size: query rows per chunk (default: about 4M weights per chunk).
+        chunk_size: query rows per chunk (default: about 1M weights per chunk).
 
     Returns:
         ``[M]`` attention values.
@@ -330,11 +333,7 @@ def attention_value(
     out = []
     for start in range(0, query.shape[0], rows):
         ex = None if exclude is None else exclude[start : start + rows]
-        mask = None
-        if ex is not None:
-            cols = torch.arange(keys.shape[0], device=keys.device)
-            mask = (cols == ex.unsqueeze(-1)) & (ex.unsqueeze(-1) >= 0)
-        out.append(_AttentionValue.apply(query[start : start + rows], keys, values, mask, float(beta), float(beta_ker))[0])
+        out.append(_AttentionValue.apply(query[start : start + rows], keys, values, ex, float(beta), float(beta_ker))[0])
     return torch.cat(out) if out else query.new_zeros(0)
 
 
@@ -432,7 +431,7 @@ class _SoftTransitions:
         live = ~terminated
         log_prune = math.log(prune)
         topk = None if topk is None else min(topk, n_keys)
-        rows_per_chunk = _chunk_rows(n, n_keys, chunk_size, _W_CHUNK_ELEMENTS)
+        rows_per_chunk = _chunk_rows(n, n_keys, chunk_size)
         self.dropped_mass = next_embedding.new_zeros(n)
         queries, keys_t = _augment(next_embedding, keys)
         keys_t = keys_t.T.contiguous()
@@ -776,7 +775,7 @@ def attention_gae(
             ``(N + D) * prune`` of its mass: the default ``1e-3 * tol / (N + D)`` keeps that a
             thousand times below ``tol``, so the default is the dense answer to solver precision.
             The kept weights are held sparse (CSR) when at most a quarter of them matter.
-        chunk_size: rows of W' computed at a time (default: about 4M weights per chunk).
+        chunk_size: rows of W' computed at a time (default: about 1M weights per chunk).
         return_info: also return a :class:`SolveInfo`.
 
     Returns:
