@@ -137,3 +137,19 @@ def test_critic_configurable_keys():
     critic = AttentionValueOperator(nn.Identity(), memory, in_keys=["obs"], out_keys=["v"])
     td = critic(TensorDict({"obs": torch.zeros(3, 2)}, batch_size=[3]))
     assert td["v"].shape == (3, 1)
+
+
+def test_fast_tanh_is_tanh_with_tanh_gradient():
+    from torchrl_attention.critic import FastTanh
+
+    x = torch.linspace(-12.0, 12.0, 100_001, requires_grad=True)
+    y = FastTanh()(x)
+    want = torch.tanh(x.detach().double())
+    assert (y.detach().double() - want).abs().max() < 3e-7
+    assert torch.isfinite(FastTanh()(torch.tensor([-1e4, 1e4]))).all()
+    (grad,) = torch.autograd.grad(y, x, torch.ones_like(y))
+    torch.testing.assert_close(grad.double(), 1.0 - want.square(), rtol=0, atol=1e-6)
+    enc = make_encoder(3, num_cells=(5,))
+    assert isinstance(enc[1], FastTanh)
+    x3 = torch.randn(4, 3, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda z: FastTanh()(z), (x3,))

@@ -68,6 +68,8 @@ def test_attention_value_gradient_reaches_query_keys_values():
     k = torch.randn(6, 2, generator=g, dtype=torch.float64, requires_grad=True)
     v = torch.randn(6, generator=g, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=3.0), (q, k, v))
+    exclude = torch.tensor([1, -1, 0, 5])
+    assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=3.0, exclude=exclude), (q, k, v))
 
 
 def test_attention_value_all_excluded_is_zero_not_nan():

@@ -207,7 +207,7 @@ class _AttentionValue(torch.autograd.Function):
     @staticmethod
     def forward(query, keys, values, exclude, beta, beta_ker):
         q_aug, k_aug = _augment(query, keys)
-        kern = (q_aug @ (-beta_ker * k_aug).T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
+        kern = ((-beta_ker * q_aug) @ k_aug.T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
         logits = kern * beta
         if exclude is not None:  # the (row, key) pairs left out: one entry per row, not an [M, N] mask
             rows = torch.nonzero(exclude >= 0).squeeze(-1)
@@ -238,17 +238,14 @@ class _AttentionValue(torch.autograd.Function):
         if grad_out is None:
             return None, None, None, None, None, None
         if ctx.needs_input_grad[0] or ctx.needs_input_grad[1]:
-            # G = gc * (v_j - out_m) with gc = scale * g_m * w * kern; expand the products so that
-            # only gc is ever an [M, N] temporary (everything else is a matrix product with it)
-            gc = (w * kern).mul_((ctx.scale * grad_out).unsqueeze(-1))
+            # G itself, then one matrix product per side (a third of the FLOPs of expanding G's
+            # product with the keys into w-products: these [M, d] products are most of the cost)
+            grad = (w * kern).mul_((ctx.scale * grad_out).unsqueeze(-1))
+            grad.mul_(values.unsqueeze(0) - out.unsqueeze(-1))
             if ctx.needs_input_grad[0]:
-                row = gc @ values - out * gc.sum(1)
-                grad_query = 2.0 * (query * row.unsqueeze(-1) - gc @ (values.unsqueeze(-1) * keys)
-                                    + out.unsqueeze(-1) * (gc @ keys))
+                grad_query = 2.0 * (query * grad.sum(1, keepdim=True) - grad @ keys)
             if ctx.needs_input_grad[1]:
-                col = values * gc.sum(0) - gc.T @ out
-                grad_keys = 2.0 * (keys * col.unsqueeze(-1) - values.unsqueeze(-1) * (gc.T @ query)
-                                   + gc.T @ (out.unsqueeze(-1) * query))
+                grad_keys = 2.0 * (keys * grad.sum(0).unsqueeze(-1) - grad.T @ query)
         if ctx.needs_input_grad[2]:
             grad_values = w.T @ grad_out
         return grad_query, grad_keys, grad_values, None, None, None
