@@ -28,6 +28,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = ("ppo", "att_critic", "att_ppo")
+PHASES = ("collect", "estimate", "optimise")
 
 SB3_CODE = """
 import os, sys, time
@@ -45,8 +46,9 @@ print("FPS", frames / (time.perf_counter() - start))
 """
 
 
-def run_ours(variant: str, args: argparse.Namespace) -> float:
-    """Frames/s of one ``scripts/train.py`` run (iteration times from its metrics.csv)."""
+def run_ours(variant: str, args: argparse.Namespace) -> tuple[float, dict[str, float]]:
+    """Frames/s of one ``scripts/train.py`` run (iteration times from its metrics.csv), and the
+    mean seconds of each phase per iteration once the memory is full."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable, str(ROOT / "scripts" / "train.py"),
@@ -59,9 +61,13 @@ def run_ours(variant: str, args: argparse.Namespace) -> float:
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
         with open(Path(tmp) / "metrics.csv") as f:
             rows = list(csv.DictReader(f))
-    seconds = sum(float(r["time/collect_s"]) + float(r["time/estimate_s"]) + float(r["time/optimise_s"])
-                  for r in rows)
-    return int(rows[-1]["frames"]) / seconds
+    seconds = sum(float(r[f"time/{phase}_s"]) for r in rows for phase in PHASES)
+    # where an iteration's time goes once the attention memory is full (every iteration for ppo);
+    # memory/size is logged after the store, so an iteration ran on a full memory if the one before it ended full
+    size = rows[-1]["memory/size"]
+    full = rows if size == "" else [r for prev, r in zip(rows, rows[1:]) if prev["memory/size"] == size]
+    phases = {phase: statistics.mean(float(r[f"time/{phase}_s"]) for r in full) for phase in PHASES}
+    return int(rows[-1]["frames"]) / seconds, phases
 
 
 def run_sb3(args: argparse.Namespace) -> float:
@@ -94,21 +100,31 @@ def main() -> None:
 
     names = list(args.variants) + (["sb3_ppo"] if with_sb3 else [])
     fps: dict[str, list[float]] = {name: [] for name in names}
+    phases: dict[str, list[dict[str, float]]] = {name: [] for name in args.variants}
     start = time.perf_counter()
     for round_ in range(args.repeats):
         for name in names:
-            fps[name].append(run_sb3(args) if name == "sb3_ppo" else run_ours(name, args))
+            if name == "sb3_ppo":
+                fps[name].append(run_sb3(args))
+            else:
+                value, split = run_ours(name, args)
+                fps[name].append(value)
+                phases[name].append(split)
             print(f"round {round_ + 1}/{args.repeats} {name}: {fps[name][-1]:.0f} frames/s "
                   f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
 
     median = {name: statistics.median(values) for name, values in fps.items()}
     print(f"\n{args.env}, {args.frames} frames, {args.frames_per_batch} per batch, "
-          f"num_envs={args.num_envs}, 1 thread, median of {args.repeats}")
-    print(f"| run | frames/s | vs ppo | vs sb3_ppo |\n|---|---:|---:|---:|")
+          f"num_envs={args.num_envs}, 1 thread, median of {args.repeats}; phases: mean seconds per "
+          f"iteration once the memory is full")
+    print("| run | frames/s | vs ppo | vs sb3_ppo | collect s | estimate s | optimise s |\n"
+          "|---|---:|---:|---:|---:|---:|---:|")
     for name in names:
         vs_ppo = f"{median[name] / median['ppo']:.2f}x" if "ppo" in median else "-"
         vs_sb3 = f"{median[name] / median['sb3_ppo']:.2f}x" if "sb3_ppo" in median else "-"
-        print(f"| {name} | {median[name]:.0f} | {vs_ppo} | {vs_sb3} |")
+        split = " | ".join(f"{statistics.median(p[phase] for p in phases[name]):.3f}" for phase in PHASES) \
+            if name in phases else "- | - | -"
+        print(f"| {name} | {median[name]:.0f} | {vs_ppo} | {vs_sb3} | {split} |")
 
 
 if __name__ == "__main__":
