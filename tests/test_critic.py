@@ -33,6 +33,13 @@ def test_critic_value_is_attention_over_memory():
                                stored["value_target"].reshape(-1), beta=10.0)
     torch.testing.assert_close(out.detach().reshape(-1), want)
     assert out.shape == (10, 1)
+    # and its gradient is that of the same attention, through the query and the key embeddings
+    params = list(critic.encoder.parameters())
+    got = torch.autograd.grad(out.square().sum(), params)
+    again = attention_value(critic.encoder(query["observation"]), critic.encoder(stored["observation"]),
+                            stored["value_target"].reshape(-1), beta=10.0)
+    for g, w in zip(got, torch.autograd.grad(again.square().sum(), params)):
+        torch.testing.assert_close(g, w)
 
 
 def test_critic_empty_memory_is_finite_and_defined():

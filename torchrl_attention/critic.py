@@ -153,14 +153,19 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.beta_ker = float(beta_ker)
         self.empty_value = float(empty_value)
 
+    def _stored(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(observations [N, *obs], value targets [N])`` of the live (non-empty) memory."""
+        keys = self.memory.tensor_keys
+        stored = self.memory.read(keys=[keys.observation, keys.value_target])
+        return stored.get(keys.observation), stored.get(keys.value_target).reshape(-1)
+
     def memory_keys(self) -> tuple[torch.Tensor, torch.Tensor] | None:
         """``(phi(memory observations) [N, d], value targets [N])`` of the live memory, or None if empty."""
         if len(self.memory) == 0:
             return None
-        stored = self.memory.read(keys=[self.memory.tensor_keys.observation, self.memory.tensor_keys.value_target])
-        keys = self.encoder(stored.get(self.memory.tensor_keys.observation))
-        values = stored.get(self.memory.tensor_keys.value_target).reshape(-1).to(keys.dtype)
-        return keys, values
+        obs, values = self._stored()
+        keys = self.encoder(obs)
+        return keys, values.to(keys.dtype)
 
     def value(self, embedding: torch.Tensor, memory_keys=None, exclude: torch.Tensor | None = None) -> torch.Tensor:
         """V for query embeddings ``[M, d]`` (``exclude``: leave-one-out indices into the memory).
@@ -177,7 +182,13 @@ class AttentionValueOperator(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get(self.in_keys[0])
         batch_shape = tensordict.batch_size
-        embedding = self.encoder(obs.reshape(-1, *obs.shape[len(batch_shape):]))
-        value = self.value(embedding.reshape(-1, embedding.shape[-1]))
+        obs = obs.reshape(-1, *obs.shape[len(batch_shape):])
+        if len(self.memory) == 0:
+            value = self.value(self.encoder(obs))
+        else:  # queries and memory keys through the encoder in one call (one pass per layer)
+            stored_obs, values = self._stored()
+            embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
+            n = obs.shape[0]
+            value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)))
         tensordict.set(self.out_keys[0], value.reshape(*batch_shape, 1))
         return tensordict
