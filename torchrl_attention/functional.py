@@ -732,8 +732,11 @@ def attention_gae(
     is one-hot on the true next state (``beta_ret -> inf``) this is TorchRL's GAE.
 
     Solver (implicit recursion): ``"gmres"`` (default) is restarted GMRES(40) on
-    ``(I - gamma*lmbda*W'_TT) A = delta``; it stops when the true relative residual is below
-    ``tol`` (default 1e-10 in float64, 1e-6 in float32).  The system's inf-norm condition number
+    ``(I - gamma*lmbda*W'_TT) A = delta``, right-preconditioned by the exact inverse of
+    ``I - gamma*lmbda*S``, S the part of W' on each row's true successor (one backward
+    recurrence: in the hard-transition limit this is GAE itself and GMRES needs one product);
+    it stops when the true relative residual is below ``tol`` (default 1e-10 in float64, 1e-6
+    in float32).  ``SolveInfo.iterations`` counts its matrix-vector products.  The system's inf-norm condition number
     is at most ``(1 + gamma*lmbda) / (1 - gamma*lmbda)``, so the relative error is at most that
     times ``tol``.  ``"fixed_point"`` iterates ``A <- delta + gamma*lmbda*W'_TT A`` until the
     contraction bound guarantees relative error ``tol``; ``"dense"`` is ``torch.linalg.solve``
@@ -771,7 +774,8 @@ def attention_gae(
             found too far by its distance alone, before any ``exp``).  A row then loses at most
             ``(N + D) * prune`` of its mass: the default ``1e-3 * tol / (N + D)`` keeps that a
             thousand times below ``tol``, so the default is the dense answer to solver precision.
-            The kept weights are held sparse (CSR) when at most a quarter of them matter.
+            The kept weights are held sparse (CSR) while at most 10% of a chunk's matter; once
+            W' is dense, its rows keep every weight (nothing pruned, nothing dropped).
         chunk_size: rows of W' computed at a time (default: about 1M weights per chunk).
         return_info: also return a :class:`SolveInfo`.
 
