@@ -47,8 +47,7 @@ print("FPS", frames / (time.perf_counter() - start))
 
 
 def run_ours(variant: str, args: argparse.Namespace) -> tuple[float, dict[str, float]]:
-    """Frames/s of one ``scripts/train.py`` run (iteration times from its metrics.csv), and the
-    mean seconds of each phase per iteration once the memory is full."""
+    """Frames/s of one ``scripts/train.py`` run and its seconds per phase (:func:`summarise`)."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable, str(ROOT / "scripts" / "train.py"),
@@ -60,13 +59,18 @@ def run_ours(variant: str, args: argparse.Namespace) -> tuple[float, dict[str, f
         subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
         with open(Path(tmp) / "metrics.csv") as f:
-            rows = list(csv.DictReader(f))
+            return summarise(list(csv.DictReader(f)))
+
+
+def summarise(rows: list[dict[str, str]]) -> tuple[float, dict[str, float]]:
+    """Frames/s over the summed phase times of a run's ``metrics.csv`` rows, and each phase's
+    mean seconds per iteration over the iterations that ran on the memory at its final size
+    (every iteration for ppo; the last one if the memory was still growing)."""
     seconds = sum(float(r[f"time/{phase}_s"]) for r in rows for phase in PHASES)
-    # where an iteration's time goes once the attention memory is full (every iteration for ppo);
-    # memory/size is logged after the store, so an iteration ran on a full memory if the one before it ended full
+    # memory/size is logged after the store: an iteration ran on the final-size memory if the one before ended so
     size = rows[-1]["memory/size"]
     full = rows if size == "" else [r for prev, r in zip(rows, rows[1:]) if prev["memory/size"] == size]
-    phases = {phase: statistics.mean(float(r[f"time/{phase}_s"]) for r in full) for phase in PHASES}
+    phases = {phase: statistics.mean(float(r[f"time/{phase}_s"]) for r in full or rows[-1:]) for phase in PHASES}
     return int(rows[-1]["frames"]) / seconds, phases
 
 

@@ -1,0 +1,59 @@
+"""The benchmark scripts: bench_training's summary of a run, and both scripts end to end (tiny sizes)."""
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(script):
+    spec = importlib.util.spec_from_file_location(f"_script_{Path(script).stem}", ROOT / "scripts" / script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _row(frames, size, collect, estimate, optimise):
+    return {"frames": str(frames), "memory/size": size, "time/collect_s": str(collect),
+            "time/estimate_s": str(estimate), "time/optimise_s": str(optimise)}
+
+
+def test_bench_training_summarise_uses_iterations_on_the_full_memory():
+    bench = _load("bench_training.py")
+    rows = [_row(2000, "2000", 1.0, 0.0, 1.0), _row(4000, "4000", 1.0, 1.0, 2.0),
+            _row(6000, "4000", 1.0, 3.0, 4.0), _row(8000, "4000", 1.0, 5.0, 6.0)]
+    fps, phases = bench.summarise(rows)
+    assert fps == pytest.approx(8000 / 26.0)  # frames over all phase seconds
+    # the third and fourth iterations ran on the 4000-transition memory the second one left
+    assert phases == pytest.approx({"collect": 1.0, "estimate": 4.0, "optimise": 5.0})
+    # ppo (no memory): every iteration; a memory still growing at the end: the last iteration
+    assert bench.summarise([_row(2000, "", 1.0, 0.0, 1.0), _row(4000, "", 3.0, 0.0, 3.0)])[1]["collect"] == 2.0
+    assert bench.summarise(rows[:2])[1]["optimise"] == 2.0
+
+
+@pytest.mark.slow
+def test_bench_training_runs_and_prints_the_table():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_training.py"), "--frames", "4000", "--num-envs", "4",
+         "--no-sb3", "--variants", "ppo", "att_ppo"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    lines = {line.split("|")[1].strip(): line for line in out.splitlines() if line.startswith("| ")}
+    assert "| ppo |" in lines["ppo"] and "1.00x" in lines["ppo"]
+    cells = [c.strip() for c in lines["att_ppo"].split("|")[1:-1]]
+    assert float(cells[1]) > 0 and cells[2].endswith("x") and all(float(c) >= 0 for c in cells[4:7])
+
+
+def test_bench_estimator_case_reports_time_memory_and_solve():
+    bench = _load("bench_estimator.py")
+    exact = bench.run_case({"n": 1000, "d": 8, "mode": "exact", "repeats": 1})
+    assert exact["seconds"] > 0 and exact["solver"] == "gmres" and exact["residual"] < 1e-5
+    sparse = bench.run_case({"n": 1000, "d": 8, "mode": "exact", "topk": 16, "repeats": 1})
+    assert 0.0 <= sparse["dropped_mass_max"] < 1.0
+    for mode in ("floor_dense", "floor_sparse"):
+        assert bench.run_case({"n": 1000, "d": 8, "mode": mode, "topk": 16, "repeats": 1})["seconds"] > 0
