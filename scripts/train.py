@@ -45,7 +45,7 @@ COLUMNS = [
     "loss/objective", "loss/critic", "loss/entropy", "loss/total",
     "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
     "train/advantage_std", "train/value_target_mean", "train/reward_scale",
-    "memory/size",
+    "memory/size", "estimate/solver_iterations", "estimate/solver_residual",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
 ]
 
@@ -96,6 +96,7 @@ def main(cfg: DictConfig) -> None:
                       agent.reward_scaler(batch.get(("next", "reward")), batch.get(("next", "done"))))
         with torch.no_grad():
             agent.estimator(batch)
+        solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
         t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
@@ -138,6 +139,8 @@ def main(cfg: DictConfig) -> None:
             "train/reward_scale": (agent.reward_scaler.scale.item()
                                    if agent.reward_scaler is not None else None),
             "memory/size": len(agent.memory) if agent.memory is not None else None,
+            "estimate/solver_iterations": solve.iterations if solve is not None else None,
+            "estimate/solver_residual": solve.residual if solve is not None else None,
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:
             last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,

@@ -48,6 +48,10 @@ def test_train_variant_writes_metrics_config_and_final_eval(tmp_path, variant):
         for key in ("loss/objective", "loss/critic", "loss/entropy", "time/fps", "time/wall_s"):
             float(r[key])
     assert (rows[0]["memory/size"] == "") == (variant == "ppo")
+    for r in rows:  # attention-GAE's solve, reported per iteration
+        assert (r["estimate/solver_iterations"] == "") == (variant != "att_ppo")
+        if variant == "att_ppo":
+            assert int(r["estimate/solver_iterations"]) >= 0 and float(r["estimate/solver_residual"]) <= 1e-5
     final = json.loads((tmp_path / "final_eval.json").read_text())
     assert final["eval/episode_return"] == float(rows[-1]["eval/episode_return"])
     config = yaml.safe_load((tmp_path / ".hydra" / "config.yaml").read_text())
