@@ -22,3 +22,14 @@ def test_readme_test_command_is_what_ci_runs():
     test_command = next(c for c in commands if "pytest" in c)
     for part in test_command.split(" && "):
         assert part.strip() in ci, part
+
+
+def test_readme_lists_every_metrics_column():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_script_train", README.parent / "scripts" / "train.py")
+    train = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(train)
+    table = README.read_text().split("| `iteration`, `frames` |", 1)[1].split("\n\n", 1)[0]
+    missing = [c for c in train.COLUMNS if c not in ("iteration", "frames") and f"`{c}`" not in table]
+    assert not missing, f"metrics.csv columns without a line in README's metric table: {missing}"
