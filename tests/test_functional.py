@@ -70,6 +70,9 @@ def test_attention_value_gradient_reaches_query_keys_values():
     assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=3.0), (q, k, v))
     exclude = torch.tensor([1, -1, 0, 5])
     assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=3.0, exclude=exclude), (q, k, v))
+    for beta in (3.0, 100.0):  # attention_weights: plain autograd through the same forward
+        assert torch.autograd.gradcheck(
+            lambda q, k: attention_weights(q, k, beta=beta, exclude=exclude), (q * 0.1, k * 0.1))
 
 
 def test_attention_value_all_excluded_is_zero_not_nan():

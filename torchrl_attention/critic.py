@@ -14,12 +14,10 @@ from tensordict import NestedKey, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from torchrl_attention.functional import attention_value
+from torchrl_attention.functional import _is_wrapped, attention_value
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionValueOperator", "FastTanh", "make_encoder"]
-
-_is_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda x: False)
 
 
 class _TanhFunction(torch.autograd.Function):

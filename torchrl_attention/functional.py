@@ -27,7 +27,7 @@ _CHUNK_ELEMENTS = 1 << 20  # ~4 MB of float32 per chunk of an attention matrix: 
 _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path refuses
 # W' is stored sparse (CSR, int32 indices) while at most this share of a chunk's weights matter.
 # A CSR matvec costs ~0.5 ns per kept weight here, a dense one ~0.23 ns per entry, but building
-# the CSR costs more than the dense rows: at 17% density (a training batch) the two broke even
+# the CSR costs more than the dense rows: on training batches (15% dense) CSR took 1.4-3.2 s, dense 0.9-1.2 s
 _SPARSE_DENSITY = 0.1
 
 
@@ -168,27 +168,30 @@ def _check_attention_inputs(query, keys, beta, beta_ker, exclude) -> None:
             raise ValueError(f"exclude holds indices outside [-1, {keys.shape[0] - 1}]")
 
 
-def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude) -> Tensor:
-    """Normalised attention weights [M, N], differentiable, excluded entries exactly zero.
+def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude) -> tuple[Tensor, Tensor]:
+    """Normalised attention weights [M, N] (excluded entries exactly zero) and the kernel values.
 
     ``-beta_ker * d^2`` comes from one matrix product of augmented vectors, the softmax is
-    PyTorch's fused (max-subtracting) one.  For ``beta > 80`` the max-shifted logits are clamped
-    at -87 first, to stay off the slow ``exp`` path.
+    PyTorch's fused one.  For ``beta > 87`` the logits are shifted by their row max (the excluded
+    key left out of it) and clamped at -87, to stay off the slow ``exp`` path.  ``exclude`` is
+    applied by index, one entry per row, not as an [M, N] mask.  Differentiable by autograd
+    (:func:`attention_weights`); :class:`_AttentionValue` uses it as its forward.
     """
     q_aug, k_aug = _augment(query, keys)
-    kernel = (q_aug @ (-beta_ker * k_aug).T).clamp(_EXP_FLOOR, 0.0).exp()
-    logits = kernel * beta
-    mask = None
+    kern = ((-beta_ker * q_aug) @ k_aug.T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
+    logits = kern * beta
     if exclude is not None:
-        cols = torch.arange(keys.shape[0], device=keys.device)
-        mask = (cols == exclude.unsqueeze(-1)) & (exclude.unsqueeze(-1) >= 0)
+        rows = torch.nonzero(exclude >= 0).squeeze(-1)
+        left_out = (rows, exclude[rows])
+        logits.index_put_(left_out, logits.new_zeros(()))  # logits >= 0: 0 never raises the max
     if beta > -_EXP_FLOOR:
-        shift = (logits if mask is None else logits.masked_fill(mask, 0.0)).amax(-1, keepdim=True).detach()
-        logits = (logits - shift).clamp(min=_EXP_FLOOR)
-    if mask is None:
-        return torch.softmax(logits, dim=-1)
-    w = torch.softmax(logits.masked_fill(mask, float("-inf")), dim=-1)
-    return torch.nan_to_num(w, nan=0.0) if keys.shape[0] == 1 else w
+        logits = (logits - logits.amax(-1, keepdim=True).detach()).clamp(min=_EXP_FLOOR)
+    if exclude is not None:
+        logits.index_put_(left_out, logits.new_full((), float("-inf")))
+    w = torch.softmax(logits, dim=-1)
+    if exclude is not None and keys.shape[0] == 1:
+        w = torch.nan_to_num(w, nan=0.0)
+    return w, kern
 
 
 class _AttentionValue(torch.autograd.Function):
@@ -206,20 +209,7 @@ class _AttentionValue(torch.autograd.Function):
 
     @staticmethod
     def forward(query, keys, values, exclude, beta, beta_ker):
-        q_aug, k_aug = _augment(query, keys)
-        kern = ((-beta_ker * q_aug) @ k_aug.T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
-        logits = kern * beta
-        if exclude is not None:  # the (row, key) pairs left out: one entry per row, not an [M, N] mask
-            rows = torch.nonzero(exclude >= 0).squeeze(-1)
-            left_out = (rows, exclude[rows])
-            logits.index_put_(left_out, logits.new_zeros(()))  # logits >= 0: 0 never raises the max
-        if beta > -_EXP_FLOOR:  # stay off the slow exp path
-            logits = (logits - logits.amax(-1, keepdim=True)).clamp(min=_EXP_FLOOR)
-        if exclude is not None:
-            logits.index_put_(left_out, logits.new_full((), float("-inf")))
-        w = torch.softmax(logits, dim=-1)
-        if exclude is not None and keys.shape[0] == 1:
-            w = torch.nan_to_num(w, nan=0.0)
+        w, kern = _weights(query, keys, beta, beta_ker, exclude)
         return w @ values, w, kern
 
     @staticmethod
@@ -280,7 +270,7 @@ def attention_weights(
         1.0
     """
     _check_attention_inputs(query, keys, beta, beta_ker, exclude)
-    return _weights(query, keys, beta, beta_ker, exclude)
+    return _weights(query, keys, beta, beta_ker, exclude)[0]
 
 
 def attention_value(
@@ -736,9 +726,9 @@ def attention_gae(
     ``I - gamma*lmbda*S``, S the part of W' on each row's true successor (one backward
     recurrence: in the hard-transition limit this is GAE itself and GMRES needs one product);
     it stops when the true relative residual is below ``tol`` (default 1e-10 in float64, 1e-6
-    in float32).  ``SolveInfo.iterations`` counts its matrix-vector products.  The system's inf-norm condition number
-    is at most ``(1 + gamma*lmbda) / (1 - gamma*lmbda)``, so the relative error is at most that
-    times ``tol``.  ``"fixed_point"`` iterates ``A <- delta + gamma*lmbda*W'_TT A`` until the
+    in float32).  ``SolveInfo.iterations`` counts its matrix-vector products.  The system's
+    inf-norm condition number is at most ``(1 + gamma*lmbda) / (1 - gamma*lmbda)``, so the
+    relative error is at most that times ``tol``.  ``"fixed_point"`` iterates ``A <- delta + gamma*lmbda*W'_TT A`` until the
     contraction bound guarantees relative error ``tol``; ``"dense"`` is ``torch.linalg.solve``
     (O(N^3): for tests and small N).  GMRES also stops when a whole restart cycle no longer
     reduces the residual (rounding, or a singular system: possible if ``gamma * lmbda == 1``).
