@@ -29,6 +29,7 @@ beta_ret: 100.0            # softmax temperature of attention-GAE's soft transit
 beta_ker: 1.0              # RBF kernel inverse width
 
 obs_norm_warmup: 1000      # frames of random actions that fix (then freeze) the observation statistics
+obs_clip: null             # clamp normalised observations to [-obs_clip, obs_clip] (null: no clamp)
 
 network:
   num_cells: [64, 64]      # actor and MLP critic hidden layers (tanh)
@@ -37,6 +38,7 @@ optim:
   lr: 3.0e-4
   eps: 1.0e-5
   max_grad_norm: 0.5
+  clip_grad: joint         # per_module: actor and critic each clipped to max_grad_norm | joint: all together
   epochs: 10
   minibatch_size: 64
 

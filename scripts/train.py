@@ -27,10 +27,11 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_attention.agent import (
+    clip_gradients,
+    estimate,
     evaluate,
     finished_episode_returns,
     make_agent,
-    mark_segment_ends,
     max_episode_steps,
     validate_config,
 )
@@ -44,6 +45,7 @@ COLUMNS = [
     "train/episode_return", "train/episodes", "eval/episode_return",
     "loss/objective", "loss/critic", "loss/entropy", "loss/total",
     "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
+    "train/grad_norm_actor", "train/grad_norm_critic",
     "train/advantage_std", "train/value_target_mean", "train/reward_scale",
     "memory/size", "estimate/solver_iterations", "estimate/solver_residual",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
@@ -73,7 +75,8 @@ def main(cfg: DictConfig) -> None:
     table = MetricsTable(run_dir / "metrics.csv", COLUMNS, rows=rows)
     backend = make_backend_logger(cfg, run_dir)
     progress = Progress(cfg.progress, total=cfg.total_frames, initial=start * cfg.frames_per_batch)
-    params = [p for group in agent.optimizer.param_groups for p in group["params"]]
+    groups = [group["params"] for group in agent.optimizer.param_groups]  # actor, critic
+    per_module = cfg.optim.clip_grad == "per_module"
     log_prob_key = agent.loss.tensor_keys.sample_log_prob
     loss_keys = ["observation", "action", log_prob_key, "advantage", "value_target"]
     eval_steps = max_episode_steps(cfg.env.name)
@@ -90,19 +93,14 @@ def main(cfg: DictConfig) -> None:
 
         # estimate: (optionally scaled) rewards, then advantage and value target once per batch;
         # each env's segment ends at the batch end (SPEC: done = termination, truncation or batch end)
-        mark_segment_ends(batch)
-        if agent.reward_scaler is not None:
-            batch.set(("next", "reward"),
-                      agent.reward_scaler(batch.get(("next", "reward")), batch.get(("next", "done"))))
-        with torch.no_grad():
-            agent.estimator(batch)
+        estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
         t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
         data = batch.select(*loss_keys).reshape(-1)
         n = data.shape[0]
-        sums = torch.zeros(8)
+        sums = torch.zeros(10)
         steps = 0
         for _ in range(cfg.optim.epochs):
             for idx in torch.randperm(n).split(cfg.optim.minibatch_size):
@@ -110,12 +108,12 @@ def main(cfg: DictConfig) -> None:
                 total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                 agent.optimizer.zero_grad(set_to_none=True)
                 total.backward()
-                grad_norm = torch.nn.utils.clip_grad_norm_(params, cfg.optim.max_grad_norm)
+                norms = clip_gradients(groups, cfg.optim.max_grad_norm, per_module=per_module)
                 agent.optimizer.step()
                 sums += torch.stack([
                     out["loss_objective"].detach(), out["loss_critic"].detach(),
                     out["loss_entropy"].detach(), total.detach(), out["entropy"].detach(),
-                    out["kl_approx"].detach(), out["clip_fraction"].detach(), grad_norm.detach(),
+                    out["kl_approx"].detach(), out["clip_fraction"].detach(), norms.norm(), norms[0], norms[1],
                 ])
                 steps += 1
         t3 = time.perf_counter()
@@ -134,6 +132,7 @@ def main(cfg: DictConfig) -> None:
             "loss/objective": means[0], "loss/critic": means[1], "loss/entropy": means[2],
             "loss/total": means[3], "train/entropy": means[4], "train/kl_approx": means[5],
             "train/clip_fraction": means[6], "train/grad_norm": means[7],
+            "train/grad_norm_actor": means[8], "train/grad_norm_critic": means[9],
             "train/advantage_std": batch.get("advantage").std().item(),
             "train/value_target_mean": batch.get("value_target").mean().item(),
             "train/reward_scale": (agent.reward_scaler.scale.item()

@@ -39,6 +39,7 @@ from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs import (
+    ClipTransform,
     Compose,
     DoubleToFloat,
     ExplorationType,
@@ -68,7 +69,14 @@ __all__ = [
     "observation_stats",
     "validate_config",
     "seed_everything",
+    "clip_gradients",
+    "estimate",
+    "GRAD_CLIP_MODES",
 ]
+
+#: ``optim.clip_grad``: clip the actor's and the critic's gradients each to ``max_grad_norm``
+#: on its own (thesis Algorithm 1, lines 10-11: two updates), or all of them together.
+GRAD_CLIP_MODES = ("per_module", "joint")
 
 #: The variants of the thesis experiments and what each one needs.
 VARIANTS = ("ppo", "att_critic", "att_ppo")
@@ -206,6 +214,10 @@ def validate_config(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
             raise ValueError(f"{key}={value!r} must be an int >= 0 (0: never)")
+    obs_clip = OmegaConf.select(cfg, "obs_clip")
+    if obs_clip is not None and (isinstance(obs_clip, bool) or not isinstance(obs_clip, (int, float))
+                                 or not obs_clip > 0):
+        raise ValueError(f"obs_clip={obs_clip!r} must be a positive number or null (no clipping)")
     for key in ("eval_episodes", "obs_norm_warmup"):
         value = OmegaConf.select(cfg, key)
         if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value <= 0):
@@ -225,8 +237,11 @@ def validate_config(cfg: DictConfig) -> None:
     if optim is not None:
         for key in ("epochs", "minibatch_size"):
             value = optim.get(key)
-            if not isinstance(value, int) or value <= 0:
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise ValueError(f"optim.{key}={value!r} must be a positive int")
+        clip = optim.get("clip_grad", "per_module")
+        if clip not in GRAD_CLIP_MODES:
+            raise ValueError(f"optim.clip_grad={clip!r} is not one of {list(GRAD_CLIP_MODES)}")
         if optim.minibatch_size > cfg.frames_per_batch:
             raise ValueError(
                 f"optim.minibatch_size={optim.minibatch_size} must not exceed "
@@ -260,13 +275,16 @@ def make_env(
     device: str | torch.device = "cpu",
     obs_loc: torch.Tensor | None = None,
     obs_scale: torch.Tensor | None = None,
+    obs_clip: float | None = None,
 ) -> TransformedEnv:
     """A seeded MuJoCo environment with the training transforms.
 
     Transforms: ``DoubleToFloat`` (MuJoCo observations are float64),
     ``StepCounter`` (``"step_count"``), ``RewardSum`` (``"episode_reward"``, the
     raw undiscounted return of the running episode), and, when ``obs_loc`` and
-    ``obs_scale`` are given, ``ObservationNorm`` with those fixed statistics.
+    ``obs_scale`` are given, ``ObservationNorm`` with those fixed statistics,
+    followed, when ``obs_clip`` is given, by a clamp of the normalised
+    observation to ``[-obs_clip, obs_clip]``.
 
     Args:
         env_name (str): a gymnasium id, e.g. ``"InvertedPendulum-v5"``.
@@ -276,6 +294,7 @@ def make_env(
         seed (int): seed of the copies (gymnasium seeds copy ``i`` with ``seed + i``).
         device: where the env's tensors live.
         obs_loc, obs_scale (Tensor, optional): normalisation statistics.
+        obs_clip (float, optional): bound of the normalised observation (no clamp if None).
 
     Returns:
         The :class:`~torchrl.envs.TransformedEnv`.
@@ -296,6 +315,8 @@ def make_env(
                 in_keys=["observation"], standard_normal=True,
             )
         )
+        if obs_clip is not None:
+            transforms.append(ClipTransform(in_keys=["observation"], low=-obs_clip, high=obs_clip))
     env = TransformedEnv(base, Compose(*transforms))
     env.set_seed(seed)
     return env
@@ -432,10 +453,11 @@ def make_agent(cfg: DictConfig) -> Agent:
     warmup = make_env(env_name, num_envs=cfg.num_envs, seed=cfg.seed, device=device)
     loc, scale = observation_stats(warmup, cfg.obs_norm_warmup)
     warmup.close()
+    obs_clip = cfg.get("obs_clip")
     env = make_env(env_name, num_envs=cfg.num_envs, seed=cfg.seed, device=device,
-                   obs_loc=loc, obs_scale=scale)
+                   obs_loc=loc, obs_scale=scale, obs_clip=obs_clip)
     eval_env = make_env(env_name, num_envs=cfg.eval_episodes, seed=cfg.seed + 10_000,
-                        device=device, obs_loc=loc, obs_scale=scale)
+                        device=device, obs_loc=loc, obs_scale=scale, obs_clip=obs_clip)
     obs_dim = env.observation_spec["observation"].shape[-1]
     num_cells = tuple(cfg.network.num_cells)
 
@@ -452,8 +474,15 @@ def make_agent(cfg: DictConfig) -> Agent:
         functional=False,
         log_explained_variance=False,
     )
-    # fused: one kernel per step for all parameters (CPU and CUDA), no per-tensor loop
-    optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.optim.lr, eps=cfg.optim.eps, fused=True)
+    # one Adam, one parameter group per module (Adam is per parameter, so this is the same as
+    # Algorithm 1's two optimisers); fused: one kernel per step, no per-tensor loop
+    groups = [list(actor.parameters()), list(critic.parameters())]
+    if {id(p) for g in groups for p in g} != {id(p) for p in loss.parameters()}:
+        raise RuntimeError("the loss's parameters are not exactly the actor's and the critic's")
+    optimizer = torch.optim.Adam(
+        [{"params": groups[0], "name": "actor"}, {"params": groups[1], "name": "critic"}],
+        lr=cfg.optim.lr, eps=cfg.optim.eps, fused=True,
+    )
     reward_scaler = (
         RewardScaler(cfg.num_envs, gamma=cfg.gamma).to(device) if cfg.reward_norm else None
     )
@@ -476,6 +505,68 @@ def make_agent(cfg: DictConfig) -> Agent:
 
 
 # --------------------------------------------------------------- loop pieces
+def estimate(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
+    """The estimate phase: scale the rewards (``reward_norm``), end the segments, run the estimator.
+
+    Order matters: the reward scaler reads ``("next", "done")`` *before*
+    :func:`mark_segment_ends` sets it at the batch end, so its running
+    discounted return is reset at episode ends only and runs on across
+    batches; the estimator then sees every row's last step as a segment end.
+
+    Args:
+        agent: the :class:`Agent` (its ``reward_scaler`` may be ``None``).
+        batch: a collected ``[num_envs, T]`` batch.
+
+    Returns:
+        ``batch``, with scaled rewards and ``"advantage"``, ``"value_target"``
+        and ``"state_value"`` written in place.
+    """
+    if agent.reward_scaler is not None:
+        batch.set(("next", "reward"),
+                  agent.reward_scaler(batch.get(("next", "reward")), batch.get(("next", "done"))))
+    mark_segment_ends(batch)
+    with torch.no_grad():
+        agent.estimator(batch)
+    return batch
+
+
+def clip_gradients(groups: list[list[torch.Tensor]], max_norm: float, *, per_module: bool) -> torch.Tensor:
+    """Clip gradients in place to ``max_norm``, per group or over all; return each group's norm.
+
+    Args:
+        groups: lists of parameters (here: the actor's, the critic's).
+        max_norm: the bound of the gradient norm.
+
+    Keyword Args:
+        per_module: clip each group on its own (one group's large gradient
+            does not shrink another's step) or all groups as one vector (the
+            ``clip_grad_norm_`` of all parameters).
+
+    Returns:
+        The ``[len(groups)]`` gradient norms before clipping.
+
+    Examples:
+        >>> a, b = torch.zeros(2, requires_grad=True), torch.zeros(1, requires_grad=True)
+        >>> a.grad, b.grad = torch.tensor([3.0, 4.0]), torch.tensor([0.1])
+        >>> clip_gradients([[a], [b]], 1.0, per_module=True)
+        tensor([5.0000, 0.1000])
+        >>> a.grad, b.grad
+        (tensor([0.6000, 0.8000]), tensor([0.1000]))
+    """
+    with_grad = [[p for p in g if p.grad is not None] for g in groups]
+    norms = torch.stack([
+        torch.nn.utils.get_total_norm([p.grad for p in g]) if g else torch.zeros(()) for g in with_grad
+    ])
+    if per_module:
+        for g, norm in zip(with_grad, norms):
+            if g:
+                torch.nn.utils.clip_grads_with_norm_(g, max_norm, norm)
+    else:
+        flat = [p for g in with_grad for p in g]
+        torch.nn.utils.clip_grads_with_norm_(flat, max_norm, torch.nn.utils.get_total_norm([p.grad for p in flat]))
+    return norms
+
+
 def finished_episode_returns(batch: TensorDictBase) -> torch.Tensor:
     """Undiscounted (raw-reward) returns of the episodes that end in ``batch``.
 

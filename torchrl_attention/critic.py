@@ -7,6 +7,7 @@ over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -58,7 +59,9 @@ class FastTanh(nn.Module):
 
 
 
-def make_encoder(obs_dim: int, embed_dim: int = 16, num_cells: Sequence[int] = (64, 64)) -> nn.Module:
+def make_encoder(
+    obs_dim: int, embed_dim: int = 16, num_cells: Sequence[int] = (64, 64), init: str = "default"
+) -> nn.Module:
     """The default encoder phi: an MLP ``obs_dim -> num_cells (tanh) -> embed_dim`` (linear out).
 
     The hidden activation is :class:`FastTanh` (tanh to float32 rounding, twice as fast).
@@ -67,6 +70,8 @@ def make_encoder(obs_dim: int, embed_dim: int = 16, num_cells: Sequence[int] = (
         obs_dim: observation size.
         embed_dim: embedding size d.
         num_cells: hidden layer widths.
+        init: ``"default"`` (PyTorch's ``nn.Linear`` initialisation) or ``"orthogonal"``
+            (orthogonal weights of gain sqrt(2) on every layer, the output included, zero biases).
 
     Returns:
         an ``nn.Sequential``.
@@ -84,6 +89,13 @@ def make_encoder(obs_dim: int, embed_dim: int = 16, num_cells: Sequence[int] = (
         layers += [nn.Linear(width, cells), FastTanh()]
         width = cells
     layers.append(nn.Linear(width, embed_dim))
+    if init == "orthogonal":
+        for layer in layers:
+            if isinstance(layer, nn.Linear):
+                nn.init.orthogonal_(layer.weight, gain=math.sqrt(2.0))
+                nn.init.zeros_(layer.bias)
+    elif init != "default":
+        raise ValueError(f"init must be 'default' or 'orthogonal', got {init!r}")
     return nn.Sequential(*layers)
 
 

@@ -6,6 +6,7 @@ encoder:
   _partial_: true
   embed_dim: 16
   num_cells: [64, 64]
+  init: default            # default (PyTorch's) | orthogonal (gain sqrt(2), every layer)
 critic:
   _target_: torchrl_attention.critic.AttentionValueOperator
   _partial_: true
