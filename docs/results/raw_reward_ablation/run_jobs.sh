@@ -4,6 +4,7 @@
 #   bash docs/results/raw_reward_ablation/run_jobs.sh docs/results/raw_reward_ablation/jobs_wave1.txt
 set -u
 export OMP_NUM_THREADS=1
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"   # this checkout's package, not an editable install elsewhere
 grep -v '^#' "$1" | xargs -P "${JOBS:-2}" -L 1 bash -c '
   dir=$0
   [ -f "$dir/final_eval.json" ] && exit 0
