@@ -2,10 +2,13 @@
 import pytest
 import torch
 from omegaconf import OmegaConf
+from tensordict import TensorDict
 from torchrl.objectives.value import GAE
 
 from configs import CONF, SMALL, compose_config
 from torchrl_attention.agent import (
+    clip_gradients,
+    estimate,
     evaluate,
     finished_episode_returns,
     make_agent,
@@ -77,6 +80,9 @@ def test_config_defaults_are_the_thesis_protocol():
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
         (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
         (["reward_norm=maybe"], "reward_norm='maybe' must be true or false"),
+        (["optim.epochs=true"], "optim.epochs=True must be a positive int"),
+        (["optim.clip_grad=global"], "optim.clip_grad='global' is not one of"),
+        (["obs_clip=0"], "obs_clip=0 must be a positive number or null"),
     ],
 )
 def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
@@ -197,3 +203,74 @@ def test_reward_scaler_bad_shape_raises():
         RewardScaler(2, gamma=0.9)(torch.zeros(3, 4), torch.zeros(3, 4, dtype=torch.bool))
     with pytest.raises(ValueError, match="gamma"):
         RewardScaler(2, gamma=1.5)
+
+
+def test_estimate_reward_scaler_return_runs_across_a_batch_boundary():
+    """The scaler reads the episode's done, not the batch end that the estimator needs."""
+    from types import SimpleNamespace
+
+    gamma = 0.9
+    seen = []
+    agent = SimpleNamespace(reward_scaler=RewardScaler(2, gamma=gamma),
+                            estimator=lambda b: seen.append(b.get(("next", "done")).clone()))
+    rewards = torch.arange(1.0, 13.0).reshape(2, 6, 1)
+    for t in (slice(0, 3), slice(3, 6)):  # one 6-step episode per env, collected as two batches
+        batch = TensorDict({"next": {"reward": rewards[:, t].clone(),
+                                     "done": torch.zeros(2, 3, 1, dtype=torch.bool)}}, [2, 3])
+        estimate(agent, batch)
+    expected = torch.zeros(2, dtype=torch.float64)
+    for t in range(6):
+        expected = gamma * expected + rewards[:, t, 0].double()
+    torch.testing.assert_close(agent.reward_scaler.running_return, expected)
+    assert all(bool(d[:, -1].all()) for d in seen)  # the estimator still sees the segment ends
+
+
+def test_clip_gradients_per_module_leaves_a_small_module_unscaled():
+    actor, critic = torch.nn.Linear(3, 2), torch.nn.Linear(3, 1)
+    for p in actor.parameters():
+        p.grad = torch.full_like(p, 0.01)
+    for p in critic.parameters():
+        p.grad = torch.full_like(p, 100.0)
+    groups = [list(actor.parameters()), list(critic.parameters())]
+    before = [p.grad.clone() for p in groups[0]]
+    norms = clip_gradients(groups, 0.5, per_module=True)
+    assert all(torch.equal(p.grad, g) for p, g in zip(groups[0], before))
+    critic_norm = torch.nn.utils.get_total_norm([p.grad for p in groups[1]])
+    torch.testing.assert_close(critic_norm, torch.tensor(0.5))
+    torch.testing.assert_close(norms[1], torch.tensor(100.0 * 4 ** 0.5))
+
+
+def test_clip_gradients_joint_equals_clip_grad_norm_of_all_parameters():
+    torch.manual_seed(0)
+    modules = [torch.nn.Linear(3, 2), torch.nn.Linear(3, 1)]
+    for m, scale in zip(modules, (0.1, 50.0)):
+        for p in m.parameters():
+            p.grad = torch.randn_like(p) * scale
+    copies = [[p.grad.clone() for p in m.parameters()] for m in modules]
+    clip_gradients([list(m.parameters()) for m in modules], 0.5, per_module=False)
+    params = [torch.nn.Parameter(torch.zeros_like(g)) for c in copies for g in c]
+    for p, g in zip(params, (g for c in copies for g in c)):
+        p.grad = g
+    torch.nn.utils.clip_grad_norm_(params, 0.5)
+    clipped = [p.grad for m in modules for p in m.parameters()]
+    assert all(torch.equal(a, b.grad) for a, b in zip(clipped, params))
+
+
+def test_make_agent_optimizer_groups_are_actor_then_critic():
+    agent = make_agent(compose_config("variant=att_ppo", *SMALL))
+    try:
+        groups = agent.optimizer.param_groups
+        assert [g["name"] for g in groups] == ["actor", "critic"]
+        assert {id(p) for p in groups[0]["params"]} == {id(p) for p in agent.actor.parameters()}
+        assert {id(p) for p in groups[1]["params"]} == {id(p) for p in agent.encoder.parameters()}
+    finally:
+        agent.close()
+
+
+def test_make_agent_obs_clip_bounds_collected_observations():
+    agent = make_agent(compose_config("variant=ppo", "obs_clip=0.5", *SMALL))
+    try:
+        obs = next(iter(agent.collector))["observation"]
+        assert obs.abs().max() <= 0.5 and bool((obs.abs() == 0.5).any())
+    finally:
+        agent.close()

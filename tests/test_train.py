@@ -129,3 +129,42 @@ def test_train_bad_config_fails_at_start_with_one_message(tmp_path, overrides, m
     assert message in out.stderr
     assert "Traceback" not in out.stderr
     assert not (tmp_path / "metrics.csv").exists()
+
+
+@pytest.mark.slow
+def test_train_critic_update_attends_over_the_memory_before_the_batch(tmp_path, monkeypatch):
+    """Algorithm 1's order (SPEC rule 1): optimise over the old memory, then store the batch."""
+    import runpy
+
+    import torch
+
+    from torchrl_attention.critic import AttentionValueOperator
+    from torchrl_attention.memory import AttentionMemory
+
+    events = []
+    extend, forward = AttentionMemory.extend, AttentionValueOperator.forward
+
+    def spy_extend(self, data):
+        out = extend(self, data)
+        events.append(("stored", len(self)))
+        return out
+
+    def spy_forward(self, tensordict):
+        if torch.is_grad_enabled():  # the loss's critic term (the estimator runs under no_grad)
+            events.append(("critic", len(self.memory)))
+        return forward(self, tensordict)
+
+    monkeypatch.setattr(AttentionMemory, "extend", spy_extend)
+    monkeypatch.setattr(AttentionValueOperator, "forward", spy_forward)
+    monkeypatch.setattr(sys, "argv", ["train.py", "variant=att_ppo", "total_frames=600", *TINY,
+                                      "checkpoint_every=0", "progress=none", f"hydra.run.dir={tmp_path}"])
+    runpy.run_path(str(ROOT / "scripts" / "train.py"), run_name="__main__")
+
+    size, seen = 0, []
+    for kind, n in events:
+        if kind == "stored":
+            assert seen and set(seen) == {size}, f"critic saw memory sizes {set(seen)}, expected {size}"
+            size, seen = n, []
+        else:
+            seen.append(n)
+    assert [n for kind, n in events if kind == "stored"] == [200, 400, 400]
