@@ -103,3 +103,11 @@ def gae(reward, value, next_value, done, terminated, gamma, lmbda):
         acc = delta + (0.0 if (done[t] or terminated[t]) else gamma * lmbda * acc)
         adv[t] = acc
     return adv
+
+
+def segment_returns(reward, done, gamma):
+    out, g = [0.0] * len(reward), 0.0
+    for i in reversed(range(len(reward))):
+        g = reward[i] + (0.0 if done[i] else gamma * g)
+        out[i] = g
+    return out

@@ -67,7 +67,8 @@ def test_estimator_values_come_from_memory_leave_one_out():
     dangling = torch.zeros(obs.shape[0], dtype=torch.bool)
     dangling[-1] = True
     with torch.no_grad():
-        _, _, value, next_value = estimator._values(obs, next_obs, 50, dangling)
+        flags = torch.zeros_like(dangling)
+        _, _, value, next_value = estimator._values(obs, next_obs, 50, dangling, obs[:, 0], flags)
         keys = critic.encoder(memory.read()["observation"])
         v = memory.read()["value_target"].reshape(-1)
         loo = attention_value(keys, keys, v, beta=10.0, exclude=torch.arange(50))
@@ -97,6 +98,33 @@ def test_estimator_empty_memory_is_finite():
     for key in ("advantage", "value_target", "state_value"):
         assert torch.isfinite(out[key]).all()
     assert torch.all(out["state_value"] == 0.0)
+
+
+def test_estimator_empty_memory_batch_returns_is_leave_one_out_over_the_batch_returns():
+    import reference as ref
+
+    _, _, batch = _batch_with_ends()
+    critic = AttentionValueOperator(make_encoder(4), AttentionMemory(100), beta=10.0,
+                                    empty_memory="batch_returns")
+    out = AttentionGAE(gamma=0.9, lmbda=0.95, value_network=critic)(batch.clone())
+    flat = batch.reshape(-1)
+    done = flat["next", "done"].reshape(-1).clone()
+    done[-1] = True  # the batch end ends its segment
+    returns = ref.segment_returns(flat["next", "reward"].reshape(-1).tolist(), done.tolist(), 0.9)
+    with torch.no_grad():
+        emb = critic.encoder(flat["observation"]).double()
+    expected = ref.attention_value(emb.tolist(), emb.tolist(), returns, beta=10.0,
+                                   exclude=list(range(len(returns))))
+    torch.testing.assert_close(out["state_value"].reshape(-1).double(), torch.tensor(expected, dtype=torch.float64),
+                               atol=1e-4, rtol=1e-4)
+    assert len(critic.memory) == 0 and out["state_value"].std() > 0
+
+
+def test_critic_empty_memory_batch_returns_keeps_the_loss_value_constant():
+    critic = AttentionValueOperator(make_encoder(4), AttentionMemory(100), empty_memory="batch_returns")
+    from tensordict import TensorDict
+    td = TensorDict({"observation": torch.randn(6, 4), "value_target": torch.randn(6, 1)}, [6])
+    assert torch.all(critic(td)["state_value"] == 0.0)  # no batch keys in its own regression
 
 
 def test_estimator_average_gae_normalises():

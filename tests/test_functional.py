@@ -6,7 +6,13 @@ import pytest
 import torch
 
 import reference as ref
-from torchrl_attention.functional import attention_gae, attention_value, attention_weights, rbf_kernel
+from torchrl_attention.functional import (
+    attention_gae,
+    attention_value,
+    attention_weights,
+    rbf_kernel,
+    segment_returns,
+)
 
 
 def _segments(n, seed, *, d=2, scale=1.0):
@@ -436,3 +442,23 @@ def test_attention_value_leave_one_out_at_large_beta():
     want = ref.attention_value(keys[:1].tolist(), keys.tolist(), values.tolist(), 1000.0, 1.0, [0])
     torch.testing.assert_close(out, torch.tensor(want, dtype=torch.float64), rtol=1e-10, atol=1e-12)
     assert abs(out.item() - 1.0) < 1e-12
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.9, 1.0])
+def test_segment_returns_matches_reference(gamma):
+    g = torch.Generator().manual_seed(0)
+    reward = torch.randn(40, generator=g, dtype=torch.float64)
+    done = torch.rand(40, generator=g) < 0.2
+    expected = ref.segment_returns(reward.tolist(), done.tolist(), gamma)
+    torch.testing.assert_close(segment_returns(reward, done, gamma=gamma), torch.tensor(expected, dtype=torch.float64))
+
+
+@pytest.mark.parametrize("reward, done, gamma, match", [
+    (torch.ones(3, 1), torch.zeros(3, dtype=torch.bool), 0.9, "reward must be a flat"),
+    (torch.tensor([1.0, float("nan")]), torch.zeros(2, dtype=torch.bool), 0.9, "reward must be a finite"),
+    (torch.ones(3), torch.zeros(2, dtype=torch.bool), 0.9, "done has length 2, expected 3"),
+    (torch.ones(3), torch.zeros(3, dtype=torch.bool), 1.5, r"gamma must be in \[0, 1\]"),
+])
+def test_segment_returns_bad_input_raises(reward, done, gamma, match):
+    with pytest.raises(ValueError, match=match):
+        segment_returns(reward, done, gamma=gamma)

@@ -110,7 +110,11 @@ class AttentionValueOperator(TensorDictModuleBase):
 
     Empty memory: before anything is stored there are no keys; V is then ``empty_value``
     (default 0) for every state, still connected to the graph (its gradient is zero), so a loss
-    built on it runs and stays finite.
+    built on it runs and stays finite.  With ``empty_memory="batch_returns"``, an estimator
+    that has the batch (:class:`~torchrl_attention.estimator.AttentionGAE`) values its states
+    instead by leave-one-out attention over the batch's own Monte Carlo returns
+    (:meth:`batch_values`); the critic's own forward, which the loss calls, keeps
+    ``empty_value``: the batch never serves as keys for its own critic regression (SPEC).
 
     Args:
         encoder: any ``nn.Module`` mapping observations ``[*B, *obs_shape]`` to ``[*B, d]``.
@@ -122,6 +126,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         in_keys: one observation key (default ``["observation"]``).
         out_keys: one value key (default ``["state_value"]``).
         empty_value: the value returned while the memory is empty.
+        empty_memory: what an estimator uses while the memory is empty: ``"constant"``
+            (``empty_value``) or ``"batch_returns"`` (see above).
 
     Examples:
         >>> from tensordict import TensorDict
@@ -144,6 +150,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         in_keys: Sequence[NestedKey] = ("observation",),
         out_keys: Sequence[NestedKey] = ("state_value",),
         empty_value: float = 0.0,
+        empty_memory: str = "constant",
     ):
         super().__init__()
         if not isinstance(encoder, nn.Module):
@@ -162,6 +169,9 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.beta = float(beta)
         self.beta_ker = float(beta_ker)
         self.empty_value = float(empty_value)
+        if empty_memory not in ("constant", "batch_returns"):
+            raise ValueError(f"empty_memory must be 'constant' or 'batch_returns', got {empty_memory!r}")
+        self.empty_memory = empty_memory
 
     def _stored(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations [N, *obs], value targets [N])`` of the live (non-empty) memory."""
@@ -188,6 +198,29 @@ class AttentionValueOperator(TensorDictModuleBase):
             return embedding.sum(-1) * 0.0 + self.empty_value
         keys, values = memory_keys
         return attention_value(embedding, keys, values, beta=self.beta, beta_ker=self.beta_ker, exclude=exclude)
+
+    def batch_values(self, embedding: torch.Tensor, returns: torch.Tensor,
+                     next_embedding: torch.Tensor | None = None):
+        """Values while the memory is empty, by the ``empty_memory`` rule.
+
+        Args:
+            embedding: ``[N, d]`` embeddings of a batch's states.
+            returns: ``[N]`` their Monte Carlo returns (used by ``"batch_returns"`` only).
+            next_embedding: ``[K, d]`` embeddings of other states to value (dangling next states).
+
+        Returns:
+            ``(values [N], next values [K])``: ``empty_value`` everywhere (``"constant"``), or
+            leave-one-out attention of the batch states over ``(embedding, returns)`` and plain
+            attention of the other states over it (``"batch_returns"``, needs ``N >= 2``).
+        """
+        k = 0 if next_embedding is None else next_embedding.shape[0]
+        n = embedding.shape[0]
+        if self.empty_memory == "constant" or n < 2:
+            return (embedding.new_full((n,), self.empty_value), embedding.new_full((k,), self.empty_value))
+        keys = (embedding, returns.to(embedding.dtype))
+        value = self.value(embedding, keys, exclude=torch.arange(n, device=embedding.device))
+        next_value = self.value(next_embedding, keys) if k else embedding.new_zeros(0)
+        return value, next_value
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get(self.in_keys[0])

@@ -15,7 +15,7 @@ from torchrl.objectives.utils import register_value_estimator
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
-from torchrl_attention.functional import attention_gae
+from torchrl_attention.functional import attention_gae, segment_returns
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
@@ -34,7 +34,9 @@ class AttentionGAE(ValueEstimatorBase):
     (``recursion="trajectory"``).  Values: with an :class:`AttentionValueOperator` critic,
     batch states (and dangling next states) are valued by attention over the memory and memory
     states leave-one-out; with any other value network, by that network.  While the memory is
-    empty the critic's ``empty_value`` is used for every state.
+    empty the critic's empty-memory rule values the batch: its ``empty_value``, or leave-one-out
+    attention over the batch's own Monte Carlo returns
+    (:meth:`~torchrl_attention.critic.AttentionValueOperator.batch_values`).
 
     ``forward`` writes ``"advantage"``, ``"value_target"`` and ``"state_value"`` for the batch
     (shape ``[*B, T, 1]``, time last, like :class:`torchrl.objectives.value.GAE`); the last step
@@ -174,7 +176,8 @@ class AttentionGAE(ValueEstimatorBase):
 
     # ----------------------------------------------------------------- values
 
-    def _values(self, obs: torch.Tensor, next_obs: torch.Tensor, n_memory: int, dangling: torch.Tensor):
+    def _values(self, obs: torch.Tensor, next_obs: torch.Tensor, n_memory: int, dangling: torch.Tensor,
+                reward: torch.Tensor, done: torch.Tensor):
         """Embeddings and values of all N states, and values of the dangling next states."""
         critic = self.value_network
         embedding, next_embedding = self.encoder(obs), self.encoder(next_obs)
@@ -184,9 +187,11 @@ class AttentionGAE(ValueEstimatorBase):
                 keys = (embedding[:n_memory], None)
             else:
                 keys = (critic.encoder(obs[:n_memory]), None)
-            if n_memory == 0:
-                value = embedding.new_full((obs.shape[0],), critic.empty_value)
-                next_value[dangling] = critic.empty_value
+            if n_memory == 0:  # the critic's empty-memory rule, over the batch and its returns
+                query = embedding if critic.encoder is self.encoder else critic.encoder(obs)
+                next_query = (next_embedding if critic.encoder is self.encoder else critic.encoder(next_obs))
+                returns = segment_returns(reward.to(query.dtype), done, gamma=self.gamma)
+                value, next_value[dangling] = critic.batch_values(query, returns, next_query[dangling])
                 return embedding, next_embedding, value, next_value
             stored = self.memory.read(keys=[self.memory.tensor_keys.value_target])
             memory_keys = (keys[0], stored.get(self.memory.tensor_keys.value_target).reshape(-1).to(embedding.dtype))
@@ -252,7 +257,8 @@ class AttentionGAE(ValueEstimatorBase):
 
         context = params.to_module(self.value_network) if params is not None else nullcontext()
         with torch.no_grad(), context:
-            embedding, next_embedding, value, next_value = self._values(obs, next_obs, n_memory, dangling)
+            embedding, next_embedding, value, next_value = self._values(
+                obs, next_obs, n_memory, dangling, reward, done)
             reward = reward.to(embedding.dtype)
             advantage, value_target, self.last_solve = attention_gae(
                 embedding.reshape(obs.shape[0], -1), next_embedding.reshape(obs.shape[0], -1),

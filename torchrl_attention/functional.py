@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-__all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "SolveInfo"]
+__all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
+           "SolveInfo"]
 
 _EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
 _CHUNK_ELEMENTS = 1 << 20  # ~4 MB of float32 per chunk of an attention matrix: its passes stay in cache
@@ -681,6 +682,35 @@ def _backward_recurrence(b: Tensor, a: Tensor) -> Tensor:
         a[-stride:] = 0.0  # their windows reach past the end: finished
         stride *= 2
     return x
+
+
+def segment_returns(reward: Tensor, done: Tensor, *, gamma: float) -> Tensor:
+    """Discounted reward-to-go within segments: ``G_i = r_i + gamma * G_{i+1}``, cut where ``done_i``.
+
+    The Monte Carlo return of every transition of a flat batch whose rows run in time order
+    within each segment; a segment's last transition (``done``) returns its reward alone (no
+    bootstrap).
+
+    Args:
+        reward (Tensor): ``[N]`` rewards.
+        done (Tensor): ``[N]`` flags, the segment ends after this transition.
+
+    Keyword Args:
+        gamma (float): discount in ``[0, 1]``.
+
+    Returns:
+        ``[N]`` returns, ``reward``'s dtype.
+
+    Examples:
+        >>> segment_returns(torch.ones(4), torch.tensor([False, True, False, False]), gamma=0.5)
+        tensor([1.5000, 1.0000, 1.5000, 1.0000])
+    """
+    if not isinstance(reward, Tensor) or reward.ndim != 1:
+        raise ValueError(f"reward must be a flat [N] tensor, got {getattr(reward, 'shape', reward)!r}")
+    _check_vector("reward", reward, reward.shape[0])
+    _check_vector("done", done, reward.shape[0], flag=True)
+    _check_unit("gamma", gamma)
+    return _backward_recurrence(reward, gamma * (~done.bool()).to(reward.dtype))
 
 
 @torch.no_grad()

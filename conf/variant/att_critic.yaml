@@ -12,6 +12,7 @@ critic:
   _partial_: true
   beta: ${beta_critic}
   beta_ker: ${beta_ker}
+  empty_memory: constant   # first batch: constant (0) | batch_returns (leave-one-out over its own returns)
 estimator:
   _target_: torchrl.objectives.value.GAE
   _partial_: true
