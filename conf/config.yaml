@@ -29,6 +29,7 @@ beta_ret: 100.0            # softmax temperature of attention-GAE's soft transit
 beta_ker: 1.0              # RBF kernel inverse width
 
 obs_norm_warmup: 1000      # frames of random actions that fix (then freeze) the observation statistics
+obs_norm: frozen           # frozen (after the warm-up, in the env) | running (updated every iteration, raw obs stored)
 obs_clip: null             # clamp normalised observations to [-obs_clip, obs_clip] (null: no clamp)
 
 network:

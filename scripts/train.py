@@ -118,6 +118,10 @@ def main(cfg: DictConfig) -> None:
                 steps += 1
         t3 = time.perf_counter()
 
+        # normalise: the batch joins the running observation statistics (obs_norm=running)
+        if cfg.obs_norm == "running":
+            agent.obs_norm.update(batch.get("observation"))
+
         # store: the batch with its value targets joins the attention memory
         if agent.memory is not None:
             agent.memory.extend(batch)

@@ -52,6 +52,7 @@ from torchrl.envs import (
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
+from torchrl_attention.obs_norm import RunningObservationNorm
 from torchrl_attention.reward_norm import RewardScaler
 
 __all__ = [
@@ -72,11 +73,16 @@ __all__ = [
     "clip_gradients",
     "estimate",
     "GRAD_CLIP_MODES",
+    "OBS_NORM_MODES",
 ]
 
 #: ``optim.clip_grad``: clip the actor's and the critic's gradients each to ``max_grad_norm``
 #: on its own (thesis Algorithm 1, lines 10-11: two updates), or all of them together.
 GRAD_CLIP_MODES = ("per_module", "joint")
+
+#: ``obs_norm``: statistics fixed after the warm-up (in the env), or updated after every
+#: iteration (in the networks, raw observations stored: :mod:`torchrl_attention.obs_norm`).
+OBS_NORM_MODES = ("frozen", "running")
 
 #: The variants of the thesis experiments and what each one needs.
 VARIANTS = ("ppo", "att_critic", "att_ppo")
@@ -124,7 +130,11 @@ class Agent:
         loss: ``ClipPPOLoss`` over ``actor`` and ``critic``.
         optimizer: Adam over the loss parameters (actor and critic / encoder).
         collector: ``torchrl.collectors.Collector`` over ``env`` and ``actor``.
-        obs_norm: the environment's (frozen) ``ObservationNorm`` transform.
+        obs_norm: the observation normalisation: the environment's frozen
+            ``ObservationNorm`` (``obs_norm=frozen``), or the networks' shared
+            :class:`RunningObservationNorm` (``obs_norm=running``: raw observations
+            in the env and the memory; call its ``update`` after each optimise phase).
+        eval_obs_norm: the evaluation environment's (the same module when running).
         memory: the attention memory (``None`` for ``ppo``).
         encoder: the attention encoder (``None`` for ``ppo``).
         reward_scaler: a :class:`RewardScaler` when ``reward_norm`` is on.
@@ -138,7 +148,8 @@ class Agent:
     loss: ClipPPOLoss
     optimizer: torch.optim.Optimizer
     collector: Collector
-    obs_norm: ObservationNorm
+    obs_norm: nn.Module
+    eval_obs_norm: nn.Module
     memory: Any = None
     encoder: nn.Module | None = None
     reward_scaler: RewardScaler | None = None
@@ -222,6 +233,9 @@ def validate_config(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key)
         if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value <= 0):
             raise ValueError(f"{key}={value!r} must be a positive int")
+    obs_norm = OmegaConf.select(cfg, "obs_norm")
+    if obs_norm is not None and obs_norm not in OBS_NORM_MODES:
+        raise ValueError(f"obs_norm={obs_norm!r} is not one of {list(OBS_NORM_MODES)}")
     reward_norm = OmegaConf.select(cfg, "reward_norm")
     if reward_norm is not None and not isinstance(reward_norm, bool):
         raise ValueError(f"reward_norm={reward_norm!r} must be true or false")
@@ -358,14 +372,16 @@ def _orthogonal_init(module: nn.Module, last_gain: float) -> None:
         nn.init.zeros_(layer.bias)
 
 
-def make_actor(obs_dim: int, action_spec: Any, *, num_cells: tuple[int, ...] = (64, 64)) -> ProbabilisticActor:
+def make_actor(obs_dim: int, action_spec: Any, *, num_cells: tuple[int, ...] = (64, 64),
+               preprocess: nn.Module | None = None) -> ProbabilisticActor:
     """Gaussian MLP policy with a state-independent scale (SB3 / CleanRL style).
 
     ``observation -> MLP(tanh) -> loc``; ``scale = exp(log_std)`` with
     ``log_std`` a free parameter initialised at 0; the action is an
     :class:`~torchrl.modules.IndependentNormal` sample (not squashed: MuJoCo
     clamps controls to their range, as SB3 clips them). The log-probability is
-    written under the key ``ClipPPOLoss`` reads.
+    written under the key ``ClipPPOLoss`` reads. ``preprocess`` (a
+    :class:`~torchrl_attention.obs_norm.RunningObservationNorm`, say) runs first.
 
     Examples:
         >>> from torchrl.data import Bounded
@@ -379,8 +395,9 @@ def make_actor(obs_dim: int, action_spec: Any, *, num_cells: tuple[int, ...] = (
     net = MLP(in_features=obs_dim, out_features=action_dim, num_cells=list(num_cells),
               activation_class=nn.Tanh)
     _orthogonal_init(net, last_gain=0.01)
+    layers = [net, AddStateIndependentNormalScale(action_dim, scale_mapping="exp")]
     module = TensorDictModule(
-        nn.Sequential(net, AddStateIndependentNormalScale(action_dim, scale_mapping="exp")),
+        nn.Sequential(*([preprocess] if preprocess is not None else []), *layers),
         in_keys=["observation"], out_keys=["loc", "scale"],
     )
     return ProbabilisticActor(
@@ -390,8 +407,9 @@ def make_actor(obs_dim: int, action_spec: Any, *, num_cells: tuple[int, ...] = (
     )
 
 
-def make_mlp_critic(obs_dim: int, *, num_cells: tuple[int, ...] = (64, 64)) -> ValueOperator:
-    """The ``ppo`` critic: ``observation -> MLP(tanh) -> "state_value"``.
+def make_mlp_critic(obs_dim: int, *, num_cells: tuple[int, ...] = (64, 64),
+                    preprocess: nn.Module | None = None) -> ValueOperator:
+    """The ``ppo`` critic: ``observation -> [preprocess] -> MLP(tanh) -> "state_value"``.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -402,16 +420,18 @@ def make_mlp_critic(obs_dim: int, *, num_cells: tuple[int, ...] = (64, 64)) -> V
     net = MLP(in_features=obs_dim, out_features=1, num_cells=list(num_cells),
               activation_class=nn.Tanh)
     _orthogonal_init(net, last_gain=1.0)
-    return ValueOperator(net, in_keys=["observation"])
+    return ValueOperator(nn.Sequential(preprocess, net) if preprocess is not None else net,
+                         in_keys=["observation"])
 
 
-def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device):
-    """The variant's critic, estimator, memory and encoder."""
+def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device,
+                          preprocess: nn.Module | None = None):
+    """The variant's critic, estimator, memory and encoder (``preprocess``: a first layer)."""
     from hydra.utils import instantiate
 
     variant = cfg.variant
     if variant.name == "ppo":
-        critic = instantiate(variant.critic)(obs_dim)
+        critic = instantiate(variant.critic)(obs_dim, preprocess=preprocess)
         estimator = instantiate(variant.estimator)(
             gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic
         )
@@ -419,7 +439,10 @@ def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device):
     from torchrl_attention.memory import AttentionMemory
 
     memory = AttentionMemory(variant.memory_capacity, device=device)
-    encoder = instantiate(variant.encoder)(obs_dim).to(device)
+    encoder = instantiate(variant.encoder)(obs_dim)
+    if preprocess is not None:
+        encoder = nn.Sequential(preprocess, encoder)
+    encoder = encoder.to(device)
     critic = instantiate(variant.critic)(encoder, memory)
     estimator_kwargs = {}
     if variant.estimator.get("_target_", "").endswith("AttentionGAE"):
@@ -431,6 +454,11 @@ def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device):
 
 
 # --------------------------------------------------------------- the agent
+def _observation_norm(env: TransformedEnv) -> ObservationNorm:
+    """The ``ObservationNorm`` among ``env``'s transforms."""
+    return next(t for t in env.transform if isinstance(t, ObservationNorm))
+
+
 def make_agent(cfg: DictConfig) -> Agent:
     """Build the whole agent of a training config, seeded by ``cfg.seed``.
 
@@ -454,15 +482,20 @@ def make_agent(cfg: DictConfig) -> Agent:
     loc, scale = observation_stats(warmup, cfg.obs_norm_warmup)
     warmup.close()
     obs_clip = cfg.get("obs_clip")
-    env = make_env(env_name, num_envs=cfg.num_envs, seed=cfg.seed, device=device,
-                   obs_loc=loc, obs_scale=scale, obs_clip=obs_clip)
+    if cfg.get("obs_norm", "frozen") == "frozen":  # the env normalises; the memory stores normalised
+        norm = {"obs_loc": loc, "obs_scale": scale, "obs_clip": obs_clip}
+        normalizer = None
+    else:  # raw observations everywhere; the networks normalise with the running statistics
+        norm = {}
+        normalizer = RunningObservationNorm(loc, scale, count=cfg.obs_norm_warmup, clip=obs_clip).to(device)
+    env = make_env(env_name, num_envs=cfg.num_envs, seed=cfg.seed, device=device, **norm)
     eval_env = make_env(env_name, num_envs=cfg.eval_episodes, seed=cfg.seed + 10_000,
-                        device=device, obs_loc=loc, obs_scale=scale, obs_clip=obs_clip)
+                        device=device, **norm)
     obs_dim = env.observation_spec["observation"].shape[-1]
     num_cells = tuple(cfg.network.num_cells)
 
-    actor = make_actor(obs_dim, env.action_spec, num_cells=num_cells).to(device)
-    critic, estimator, memory, encoder = _critic_and_estimator(cfg, obs_dim, device)
+    actor = make_actor(obs_dim, env.action_spec, num_cells=num_cells, preprocess=normalizer).to(device)
+    critic, estimator, memory, encoder = _critic_and_estimator(cfg, obs_dim, device, normalizer)
     loss = ClipPPOLoss(
         actor, critic,
         clip_epsilon=cfg.loss.clip_epsilon,
@@ -499,7 +532,9 @@ def make_agent(cfg: DictConfig) -> Agent:
     return Agent(
         env=env, eval_env=eval_env, actor=actor, critic=critic, estimator=estimator,
         loss=loss, optimizer=optimizer, collector=collector,
-        obs_norm=env.transform[-1], memory=memory, encoder=encoder,
+        obs_norm=normalizer if normalizer is not None else _observation_norm(env),
+        eval_obs_norm=normalizer if normalizer is not None else _observation_norm(eval_env),
+        memory=memory, encoder=encoder,
         reward_scaler=reward_scaler,
     )
 

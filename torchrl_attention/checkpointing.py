@@ -151,7 +151,7 @@ class TrainingCheckpoint:
             "critic": agent.critic,
             "optimizer": agent.optimizer,
             "obs_norm": agent.obs_norm,
-            "eval_obs_norm": agent.eval_env.transform[-1],
+            "eval_obs_norm": agent.eval_obs_norm,
             "environments": EnvironmentState(agent.env, agent.collector),
             "rng": GlobalRNGState(),
             "run_state": self.run_state,
