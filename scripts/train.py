@@ -27,6 +27,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_attention.agent import (
+    adam_step_ratio,
     clip_gradients,
     estimate,
     evaluate,
@@ -45,7 +46,7 @@ COLUMNS = [
     "train/episode_return", "train/episodes", "eval/episode_return",
     "loss/objective", "loss/critic", "loss/entropy", "loss/total",
     "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
-    "train/grad_norm_actor", "train/grad_norm_critic",
+    "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
     "train/advantage_std", "train/value_target_mean", "train/reward_scale",
     "memory/size", "estimate/solver_iterations", "estimate/solver_residual",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
@@ -129,6 +130,7 @@ def main(cfg: DictConfig) -> None:
         # log
         frames = iteration * cfg.frames_per_batch
         means = (sums / steps).tolist()
+        adam_steps = adam_step_ratio(agent.optimizer).tolist()  # actor, critic
         metrics = {
             "iteration": iteration, "frames": frames,
             "train/episode_return": returns.mean().item() if returns.numel() else None,
@@ -137,6 +139,7 @@ def main(cfg: DictConfig) -> None:
             "loss/total": means[3], "train/entropy": means[4], "train/kl_approx": means[5],
             "train/clip_fraction": means[6], "train/grad_norm": means[7],
             "train/grad_norm_actor": means[8], "train/grad_norm_critic": means[9],
+            "train/adam_step_actor": adam_steps[0], "train/adam_step_critic": adam_steps[1],
             "train/advantage_std": batch.get("advantage").std().item(),
             "train/value_target_mean": batch.get("value_target").mean().item(),
             "train/reward_scale": (agent.reward_scaler.scale.item()

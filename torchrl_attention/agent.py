@@ -70,6 +70,7 @@ __all__ = [
     "observation_stats",
     "validate_config",
     "seed_everything",
+    "adam_step_ratio",
     "clip_gradients",
     "estimate",
     "GRAD_CLIP_MODES",
@@ -563,6 +564,42 @@ def estimate(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
     with torch.no_grad():
         agent.estimator(batch)
     return batch
+
+
+@torch.no_grad()
+def adam_step_ratio(optimizer: torch.optim.Adam) -> torch.Tensor:
+    """Adam's latest step of each parameter group, relative to the learning rate.
+
+    Per element, Adam moves a parameter by ``lr * m_hat / (sqrt(v_hat) + eps)``; this returns,
+    per group, the mean over its elements of ``|m_hat| / (sqrt(v_hat) + eps)``. A ratio near 1
+    is a full step of ``lr``; a ratio far below 1 means the gradient's sign keeps changing, or
+    that ``sqrt(v_hat)`` is small next to ``eps`` (gradients scaled down by a clip).
+
+    Returns:
+        ``[len(param_groups)]`` ratios (0 for a group not stepped yet).
+
+    Examples:
+        >>> w = torch.nn.Parameter(torch.zeros(3))
+        >>> opt = torch.optim.Adam([w], lr=0.1, eps=1e-5)
+        >>> w.grad = torch.full((3,), 1e-6); opt.step()
+        >>> round(adam_step_ratio(opt).item(), 3)  # a gradient far below eps: a tenth of a step
+        0.091
+    """
+    out = []
+    for group in optimizer.param_groups:
+        beta1, beta2 = group["betas"]
+        total, count = 0.0, 0
+        for p in group["params"]:
+            state = optimizer.state.get(p, {})
+            if "step" not in state:
+                continue
+            t = float(state["step"])
+            m_hat = state["exp_avg"] / (1 - beta1 ** t)
+            v_hat = state["exp_avg_sq"] / (1 - beta2 ** t)
+            total += float((m_hat.abs() / (v_hat.sqrt() + group["eps"])).sum())
+            count += p.numel()
+        out.append(total / count if count else 0.0)
+    return torch.tensor(out)
 
 
 def clip_gradients(groups: list[list[torch.Tensor]], max_norm: float, *, per_module: bool) -> torch.Tensor:
