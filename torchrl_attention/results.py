@@ -36,6 +36,8 @@ from torchrl_attention import stats
 
 __all__ = [
     "VARIANT_ORDER",
+    "ablation_cells",
+    "summarise_cells",
     "aggregate_scores",
     "group_curves",
     "group_runs",
@@ -157,6 +159,73 @@ def summarise_groups(
             diff.update(baseline=baseline, n_baseline=len(finals[base]), final_diff=d,
                         final_diff_ci_low=low, final_diff_ci_high=high)
         row.update(diff)
+    return rows
+
+
+def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict:
+    """Group runs into ablation cells: the overrides in which runs differ, seed and variant aside.
+
+    An override set on every run with the same value (the task, the budget) names no cell;
+    ``variant`` is kept apart so that each cell compares variants.
+
+    Args:
+        runs (sequence of Run): the runs.
+        overrides (sequence of dict): each run's overrides (:func:`~torchrl_attention.sweep.run_overrides`).
+
+    Keyword Args:
+        ignore: override keys that never name a cell.
+
+    Returns:
+        dict: ``(cell, variant) -> [Run]``, ``cell`` a string such as ``"optim.clip_grad=joint"``
+        (``"-"`` where a run has none of the varying overrides), in the order first seen.
+
+    Examples:
+        >>> from types import SimpleNamespace as R
+        >>> runs = [R(variant="ppo"), R(variant="ppo"), R(variant="att_ppo")]
+        >>> ov = [{"env": "idp", "seed": "0", "obs_clip": "10"}, {"env": "idp", "seed": "1"},
+        ...       {"env": "idp", "seed": "0"}]
+        >>> {k: len(v) for k, v in ablation_cells(runs, ov).items()}
+        {('obs_clip=10', 'ppo'): 1, ('-', 'ppo'): 1, ('-', 'att_ppo'): 1}
+    """
+    skip = set(ignore) | {"variant"}
+    keys = {k for o in overrides for k in o} - skip
+    common = {k for k in keys if all(k in o for o in overrides) and len({o[k] for o in overrides}) == 1}
+    cells: dict = {}
+    for run, o in zip(runs, overrides):
+        parts = [f"{k}={o[k]}" for k in sorted(o) if k in keys - common]
+        cells.setdefault((" ".join(parts) or "-", run.variant), []).append(run)
+    return cells
+
+
+def summarise_cells(cells: dict, *, metric: str, fraction: float = 0.1,
+                    extra: tuple = ()) -> list[dict]:
+    """One row per ablation cell: final return and AUC (mean, SE over seeds), and means of ``extra``.
+
+    Args:
+        cells (dict): ``(cell, variant) -> [Run]`` (:func:`ablation_cells`).
+
+    Keyword Args:
+        metric (str): metrics.csv column scored.
+        fraction (float): share of the frames that forms the final window.
+        extra (tuple of str): other columns reported as their mean over rows and seeds.
+
+    Returns:
+        list[dict]: keys ``cell, variant, n_seeds, seeds, final_mean, final_se, auc_mean,
+        auc_se`` and one per ``extra`` column (``NaN`` where a run lacks it).
+    """
+    rows = []
+    for (cell, variant), members in cells.items():
+        scores = np.array([run_scores(r, metric=metric, fraction=fraction) for r in members])
+        final_mean, final_se, _ = stats.mean_se(scores[:, 0])
+        auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
+        row = {"cell": cell, "variant": variant, "n_seeds": len(members),
+               "seeds": " ".join(str(r.seed) for r in sorted(members, key=lambda r: r.seed)),
+               "final_mean": final_mean, "final_se": final_se, "auc_mean": auc_mean, "auc_se": auc_se}
+        for column in extra:
+            per_run = [float(np.nanmean(r.metrics[column])) if column in r.metrics and
+                       np.isfinite(r.metrics[column]).any() else float("nan") for r in members]
+            row[column] = stats.mean_se(per_run)[0]
+        rows.append(row)
     return rows
 
 

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv", "read_run", "select_runs"]
+__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv", "read_run",
+           "run_overrides", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -257,6 +258,32 @@ def read_run(run_dir) -> Run:
     else:
         status = COMPLETE
     return Run(path=run_dir, metrics=metrics, final_eval=final_eval, status=status, problems=tuple(problems), **fields)
+
+
+def run_overrides(run_dir) -> dict[str, str]:
+    """The command-line overrides a run was started with (``.hydra/overrides.yaml``), as key -> value.
+
+    Hydra writes them next to the composed config; ``+``/``~`` prefixes are kept in the key.
+    An unreadable or absent file gives ``{}``.
+
+    Examples:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
+        >>> _ = (d / ".hydra" / "overrides.yaml").write_text("[seed=3, optim.clip_grad=joint]")
+        >>> run_overrides(d)
+        {'seed': '3', 'optim.clip_grad': 'joint'}
+    """
+    from omegaconf import OmegaConf
+
+    try:
+        items = OmegaConf.to_container(OmegaConf.load(Path(run_dir) / ".hydra" / "overrides.yaml"))
+    except (OSError, ValueError):
+        return {}
+    out = {}
+    for item in items or []:
+        key, _, value = str(item).partition("=")
+        out[key] = value
+    return out
 
 
 def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
