@@ -39,7 +39,7 @@ optim:
   lr: 3.0e-4
   eps: 1.0e-5
   max_grad_norm: 0.5
-  clip_grad: joint         # per_module: actor and critic each clipped to max_grad_norm | joint: all together
+  clip_grad: per_module    # per_module: actor and critic each clipped to max_grad_norm (Algorithm 1) | joint: all together
   epochs: 10
   minibatch_size: 64
 

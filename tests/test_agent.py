@@ -62,6 +62,10 @@ def test_config_defaults_are_the_thesis_protocol():
     assert cfg.variant.critic.beta == 10.0 and cfg.variant.estimator.beta_ret == 100.0
     assert (cfg.optim.lr, cfg.optim.epochs, cfg.optim.minibatch_size, cfg.loss.clip_epsilon) == (
         3e-4, 10, 64, 0.2)
+    # the raw-reward fix (docs/results/raw_reward_ablation), the same for every variant
+    assert cfg.optim.clip_grad == "per_module" and cfg.optim.max_grad_norm == 0.5
+    assert (cfg.obs_norm, cfg.obs_clip, cfg.num_envs) == ("frozen", None, 8)
+    assert cfg.variant.encoder.init == "default" and cfg.variant.critic.empty_memory == "constant"
 
 
 @pytest.mark.parametrize(
