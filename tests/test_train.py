@@ -168,3 +168,16 @@ def test_train_critic_update_attends_over_the_memory_before_the_batch(tmp_path, 
         else:
             seen.append(n)
     assert [n for kind, n in events if kind == "stored"] == [200, 400, 400]
+
+
+@pytest.mark.slow
+def test_checkpoint_adam_script_reads_each_module_of_a_run(att_ppo_runs):
+    base, _ = att_ppo_runs
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "checkpoint_adam.py"), str(base / "full")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line.split(" | ") for line in out.stdout.splitlines() if line.startswith(str(base))]
+    assert [r[1] for r in rows] == ["actor", "critic"]
+    for r in rows:
+        assert float(r[2]) > 0 and r[3] == "1e-05" and 0 < float(r[4]) <= 1.0
