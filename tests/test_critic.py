@@ -160,3 +160,21 @@ def test_fast_tanh_is_tanh_with_tanh_gradient():
     assert isinstance(enc[1], FastTanh)
     x3 = torch.randn(4, 3, dtype=torch.float64, requires_grad=True)
     assert torch.autograd.gradcheck(lambda z: FastTanh()(z), (x3,))
+
+
+def test_make_encoder_orthogonal_init_has_gain_sqrt2_on_every_layer():
+    encoder = make_encoder(5, embed_dim=4, num_cells=(8, 8), init="orthogonal")
+    for layer in (m for m in encoder if isinstance(m, nn.Linear)):
+        w = layer.weight.detach().double()
+        small = w @ w.T if w.shape[0] <= w.shape[1] else w.T @ w  # orthogonal rows or columns, scaled
+        torch.testing.assert_close(small, 2.0 * torch.eye(small.shape[0], dtype=torch.float64), atol=1e-5, rtol=0)
+        assert torch.all(layer.bias == 0)
+    default = make_encoder(5, embed_dim=4, num_cells=(8, 8))
+    assert not torch.all(default[0].bias == 0)
+
+
+def test_make_encoder_and_critic_bad_choices_raise():
+    with pytest.raises(ValueError, match="init must be 'default' or 'orthogonal'"):
+        make_encoder(3, init="xavier")
+    with pytest.raises(ValueError, match="empty_memory must be 'constant' or 'batch_returns'"):
+        AttentionValueOperator(make_encoder(3), AttentionMemory(10), empty_memory="zeros")
