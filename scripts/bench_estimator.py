@@ -2,6 +2,14 @@
 
     python scripts/bench_estimator.py            # 6000 + 2000 transitions, d = 16 and 64; then 100k sparse
     python scripts/bench_estimator.py --quick    # smaller sizes, for a smoke run
+    python scripts/bench_estimator.py --late SNAPSHOT.npz    # the estimator on a trained run's memory
+    python scripts/bench_estimator.py --snapshot RUN_DIR SNAPSHOT.npz  # make one from a run's last checkpoint
+
+Late training: a snapshot holds a trained att_ppo run's memory (as its last checkpoint stored
+it), its encoder, and the next batch its restored agent collects (rewards scaled, segment ends
+marked: what the estimator sees in training). ``--late`` times the whole ``AttentionGAE`` call on
+it (encoder over memory + batch, the critic's values, attention-GAE's solve) against one
+``torch.cdist`` of the same shapes (all next embeddings against all keys).
 
 Data: trajectories of 200 steps, each a random walk in R^d (step 0.15 per coordinate, start
 N(0, 1)), the last step of every trajectory done (a quarter terminated).  This is the geometry an
@@ -95,6 +103,97 @@ def run_case(case):
     return {"seconds": t, "peak_mb": peak_mb, **info}
 
 
+def make_snapshot(run_dir, out):
+    """Write the late-training snapshot of ``run_dir``'s last checkpoint to ``out`` (npz)."""
+    import numpy as np
+    from omegaconf import OmegaConf
+    from torchrl.checkpoint import resolve_checkpoint_path
+
+    from torchrl_attention.agent import make_agent, mark_segment_ends
+    from torchrl_attention.checkpointing import TrainingCheckpoint
+    import tempfile
+
+    cfg = OmegaConf.load(os.path.join(run_dir, ".hydra", "config.yaml"))
+    if cfg.variant.name != "att_ppo":
+        raise SystemExit(f"bench_estimator: {run_dir} is a {cfg.variant.name} run, not att_ppo")
+    cfg.resume = str(resolve_checkpoint_path(os.path.join(run_dir, "checkpoints")))
+    agent = make_agent(cfg)
+    with tempfile.TemporaryDirectory() as scratch:
+        TrainingCheckpoint(agent, cfg, scratch).restore()
+    batch = next(iter(agent.collector))
+    if agent.reward_scaler is not None:
+        batch.set(("next", "reward"), agent.reward_scaler(batch["next", "reward"], batch["next", "done"]))
+    mark_segment_ends(batch)
+    arrays = {}
+    for prefix, td in (("memory", agent.memory.read()), ("batch", batch)):
+        for key in ("observation", ("next", "observation"), ("next", "reward"), ("next", "done"),
+                    ("next", "terminated"), "value_target"):
+            if key in td.keys(include_nested=True):
+                name = "/".join((prefix,) + (key if isinstance(key, tuple) else (key,)))
+                arrays[name] = td.get(key).numpy()
+    for name, tensor in agent.encoder.state_dict().items():
+        arrays[f"encoder/{name}"] = tensor.numpy()
+    meta = {"config": OmegaConf.to_container(cfg.variant.encoder), "obs_dim": int(batch["observation"].shape[-1]),
+            "beta_critic": float(cfg.variant.critic.beta), "beta_ret": float(cfg.variant.estimator.beta_ret),
+            "beta_ker": float(cfg.beta_ker), "gamma": float(cfg.gamma), "lmbda": float(cfg.lmbda),
+            "capacity": int(cfg.memory_capacity), "checkpoint": os.path.relpath(cfg.resume)}
+    np.savez_compressed(out, meta=np.array(json.dumps(meta)), **arrays)
+    agent.close()
+
+
+def load_snapshot(path):
+    """``(estimator, batch)`` rebuilt from a snapshot written by :func:`make_snapshot`."""
+    import numpy as np
+    from tensordict import TensorDict
+
+    from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
+
+    data = np.load(path)
+    meta = json.loads(str(data["meta"]))
+    enc = meta["config"]
+    encoder = make_encoder(meta["obs_dim"], embed_dim=enc["embed_dim"], num_cells=enc["num_cells"])
+    encoder.load_state_dict({k[len("encoder/"):]: torch.from_numpy(data[k]) for k in data.files
+                             if k.startswith("encoder/")})
+
+    def tensordict(prefix, batch_dims):
+        tree = {}
+        for k in data.files:
+            if k.startswith(prefix + "/"):
+                *parents, leaf = k[len(prefix) + 1:].split("/")
+                node = tree
+                for p in parents:
+                    node = node.setdefault(p, {})
+                node[leaf] = torch.from_numpy(data[k])
+        shape = tree["observation"].shape[:batch_dims]
+        return TensorDict(tree, batch_size=shape)
+
+    memory = AttentionMemory(meta["capacity"])
+    memory.extend(tensordict("memory", 1))
+    critic = AttentionValueOperator(encoder, memory, beta=meta["beta_critic"], beta_ker=meta["beta_ker"])
+    estimator = AttentionGAE(gamma=meta["gamma"], lmbda=meta["lmbda"], value_network=critic,
+                             beta_ret=meta["beta_ret"], beta_ker=meta["beta_ker"])
+    return estimator, tensordict("batch", 2)
+
+
+def run_late(path, repeats):
+    """Seconds of the whole estimator call on a snapshot, its floor, and its solve."""
+    estimator, batch = load_snapshot(path)
+    with torch.no_grad():
+        t, _ = timed(lambda: estimator(batch.clone()), repeats)
+        solve = estimator.last_solve
+        stored, flat = estimator.memory.read(), batch.reshape(-1)
+        obs = torch.cat([stored["observation"], flat["observation"]])
+        next_obs = torch.cat([stored["next", "observation"], flat["next", "observation"]])
+        done = torch.cat([stored["next", "done"], flat["next", "done"]]).reshape(-1)
+        dangling = done & ~torch.cat([stored["next", "terminated"], flat["next", "terminated"]]).reshape(-1)
+        emb, next_emb = estimator.encoder(obs), estimator.encoder(next_obs)
+        keys = torch.cat([emb, next_emb[dangling]])  # the shapes attention-GAE compares
+        floor, _ = timed(lambda: torch.cdist(next_emb, keys), repeats)
+    return {"seconds": t, "floor": floor, "iterations": solve.iterations, "residual": solve.residual,
+            "nnz_share": solve.nnz / (obs.shape[0] * keys.shape[0]), "n": obs.shape[0], "n_keys": keys.shape[0],
+            "d": emb.shape[1]}
+
+
 def in_subprocess(case):
     out = subprocess.run(
         [sys.executable, __file__, "--case", json.dumps(case)], check=True, capture_output=True, text=True
@@ -106,10 +205,25 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
     parser.add_argument("--topk", type=int, default=64)
+    parser.add_argument("--late", metavar="SNAPSHOT", help="benchmark the estimator on a late-training snapshot")
+    parser.add_argument("--snapshot", nargs=2, metavar=("RUN_DIR", "OUT"), help="write a snapshot of a run")
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--case", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.case:
         print(json.dumps(run_case(json.loads(args.case))))
+        return
+    if args.snapshot:
+        make_snapshot(*args.snapshot)
+        print(f"wrote {args.snapshot[1]}")
+        return
+    if args.late:
+        r = run_late(args.late, args.repeats)
+        print(f"late-training estimator ({args.late}): N={r['n']} keys={r['n_keys']} d={r['d']}, best of {args.repeats}")
+        print(f"| case | seconds | floor: cdist s | ratio | GMRES products | residual | W' nonzero share |\n"
+              f"|---|---:|---:|---:|---:|---:|---:|\n"
+              f"| late training | {r['seconds']:.3f} | {r['floor']:.3f} | {r['seconds'] / r['floor']:.2f}x | "
+              f"{r['iterations']} | {r['residual']:.1e} | {r['nnz_share']:.2f} |")
         return
     dense_n, large_n, repeats = (2000, 20_000, 1) if args.quick else (8000, 100_000, 3)
     print(f"attention_gae benchmark, one thread, gamma=0.99 lmbda=0.95 beta_ret=100, topk={args.topk}")

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -181,3 +182,25 @@ def test_checkpoint_adam_script_reads_each_module_of_a_run(att_ppo_runs):
     assert [r[1] for r in rows] == ["actor", "critic"]
     for r in rows:
         assert float(r[2]) > 0 and r[3] == "1e-05" and 0 < float(r[4]) <= 1.0
+
+
+@pytest.mark.slow
+def test_bench_estimator_late_snapshot_round_trip(att_ppo_runs, tmp_path):
+    """A trained run's memory, encoder and next batch, written and benchmarked by bench_estimator."""
+    base, _ = att_ppo_runs
+    script = str(ROOT / "scripts" / "bench_estimator.py")
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    snap = tmp_path / "late.npz"
+    made = subprocess.run([sys.executable, script, "--snapshot", str(base / "full"), str(snap)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    assert made.returncode == 0, made.stderr[-2000:]
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_bench_estimator", script)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    estimator, batch = bench.load_snapshot(snap)
+    assert len(estimator.memory) == 400 and batch.batch_size == torch.Size([2, 100])
+    assert bool(batch["next", "done"][:, -1].all())  # segment ends marked, as in training
+    r = bench.run_late(snap, 1)
+    assert r["seconds"] > 0 and r["floor"] > 0 and r["n"] == 600 and r["n_keys"] >= 600 and r["residual"] < 1e-5
