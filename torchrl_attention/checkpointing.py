@@ -23,10 +23,25 @@ unpickles: ``StateDictCheckpointAdapter`` reads tensors and a JSON schema, the
 With the environments' simulator state, a run stopped after iteration ``k``
 and resumed continues the very same trajectories: its ``metrics.csv`` learning
 columns equal an uninterrupted run's (``tests/test_train.py`` checks it).
+
+**Integrity.** The manifest's ``metadata.integrity`` records the size and
+SHA-256 of every file of the checkpoint (``manifest.json`` aside), and a restore
+verifies them all before loading anything: a truncated or altered file is
+refused with one line naming it (:func:`verify_checkpoint`), never loaded as
+zeros. A save is written to a hidden ``.checkpoint-<n>.partial-<id>`` folder,
+its files flushed to disk, and renamed to ``checkpoint-<n>`` only when complete
+(:func:`save_checkpoint`): a process killed mid-save leaves the previous
+checkpoint as it was and no ``checkpoint-<n>`` folder, so ``resume=<run>/checkpoints``
+picks the last complete one. The next save in that folder removes the leftovers.
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import logging
+import os
+import shutil
+import uuid
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -37,9 +52,19 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
-from torchrl.checkpoint import Checkpoint, GlobalRNGState, RunCheckpointer, resume_config
+from torchrl.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    CheckpointRotation,
+    GlobalRNGState,
+    RunCheckpointer,
+    resolve_checkpoint_path,
+    resume_config,
+)
 
-__all__ = ["EnvironmentState", "TrainingCheckpoint", "resumed_config"]
+__all__ = ["EnvironmentState", "TrainingCheckpoint", "resumed_config", "save_checkpoint", "verify_checkpoint"]
+
+log = logging.getLogger(__name__)
 
 #: Config groups: a group override cannot be applied to a saved config.
 _GROUPS = ("env", "variant", "logger", "experiment")
@@ -132,6 +157,171 @@ class EnvironmentState:
         self.collector._carrier.update(carrier.to(self.collector._carrier.device))
 
 
+# --------------------------------------------------------------------------- integrity
+
+_MANIFEST = "manifest.json"
+_PREFIX = "checkpoint"
+
+
+def _digest(path: Path) -> dict[str, Any]:
+    """Size and SHA-256 of one file, after flushing it to disk (``fsync``)."""
+    sha = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            sha.update(block)
+            size += len(block)
+        os.fsync(file.fileno())
+    return {"size": size, "sha256": sha.hexdigest()}
+
+
+def _checkpoint_files(root: Path) -> list[str]:
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
+                  if p.is_file() and p.relative_to(root).as_posix() != _MANIFEST)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _publish(partial: Path, final: Path) -> None:
+    """Rename a complete checkpoint folder to its final name (one ``rename``: atomic)."""
+    if final.exists():  # the same step saved again: the old one goes first
+        old = final.with_name(f".{final.name}.replaced-{uuid.uuid4().hex}")
+        os.replace(final, old)
+        shutil.rmtree(old, ignore_errors=True)
+    os.replace(partial, final)
+    _fsync_dir(final.parent)
+
+
+def save_checkpoint(checkpoint: Checkpoint, directory: str | Path, step: int, *, keep_last: int = 2) -> Path:
+    """Save ``checkpoint`` as ``<directory>/checkpoint-<step>``, complete or not at all.
+
+    The components are written by :meth:`torchrl.checkpoint.Checkpoint.save` into a hidden
+    ``.checkpoint-<step>.partial-<id>`` folder; then the size and SHA-256 of every file go into
+    the manifest (``metadata.integrity``), every file is flushed to disk, and the folder is
+    renamed to ``checkpoint-<step>``. Only then are checkpoints beyond the last ``keep_last``
+    removed, with whatever an earlier, killed save left behind in ``directory``.
+
+    Args:
+        checkpoint (Checkpoint): the components to save.
+        directory (str or Path): the rotation folder (``<run>/checkpoints``).
+        step (int): the step (iteration) the checkpoint is named after.
+
+    Keyword Args:
+        keep_last (int): checkpoints kept in ``directory``. Defaults to 2.
+
+    Returns:
+        The checkpoint's path.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = save_checkpoint(Checkpoint(net=torch.nn.Linear(2, 1)), tmp, 3)
+        ...     verify_checkpoint(path)
+        ...     print(path.name, sorted(p.name for p in Path(tmp).iterdir()))
+        checkpoint-000000000003 ['checkpoint-000000000003']
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    for leftover in directory.glob(f".{_PREFIX}-*"):  # a killed save's partial folder or tombstone
+        shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
+    final = directory / f"{_PREFIX}-{step:012d}"
+    partial = directory / f".{final.name}.partial-{uuid.uuid4().hex}"
+    try:
+        checkpoint.save(partial, metadata={"step": step})
+        manifest = json.loads((partial / _MANIFEST).read_text())
+        manifest["metadata"]["integrity"] = {
+            "algorithm": "sha256",
+            "files": {name: _digest(partial / name) for name in _checkpoint_files(partial)},
+        }
+        staged = partial / f".{_MANIFEST}.tmp"
+        with open(staged, "w", encoding="utf-8") as file:
+            json.dump(manifest, file, indent=2, sort_keys=True)
+            file.write("\n")
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(staged, partial / _MANIFEST)
+        _fsync_dir(partial)
+        _publish(partial, final)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    CheckpointRotation(directory, keep_last=keep_last, prefix=_PREFIX).prune()
+    return final
+
+
+def verify_checkpoint(path: str | Path) -> None:
+    """Check every file of a checkpoint against the sizes and SHA-256 in its manifest.
+
+    Args:
+        path (str or Path): a checkpoint folder.
+
+    Raises:
+        ValueError: one line naming the checkpoint and the first file that is missing, has
+            another size, or another checksum (or an unreadable manifest).
+
+    A checkpoint written before integrity records existed (no ``metadata.integrity``) cannot be
+    verified: it is loaded with a warning saying so.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     path = save_checkpoint(Checkpoint(net=torch.nn.Linear(2, 1)), tmp, 1)
+        ...     weight = sorted((path / "components").rglob("*.memmap"))[0]
+        ...     _ = weight.write_bytes(weight.read_bytes()[:3])
+        ...     verify_checkpoint(path)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: checkpoint .../checkpoint-000000000001 is damaged: components/0000-net/state/tensor_00000000.memmap has 3 bytes, its manifest says 8
+    """
+    path = Path(path)
+    try:
+        manifest = Checkpoint.manifest(path)
+    except (CheckpointError, OSError, ValueError, TypeError) as err:
+        raise ValueError(f"checkpoint {path}: its {_MANIFEST} cannot be read ({err})") from None
+    integrity = (manifest.get("metadata") or {}).get("integrity")
+    if integrity is None:
+        warnings.warn(f"checkpoint {path} has no integrity record (saved before checksums were kept): "
+                      "its files cannot be verified", stacklevel=2)
+        return
+    damaged = f"checkpoint {path} is damaged:"
+    recorded = integrity.get("files", {})
+    for name in sorted(set(_checkpoint_files(path)) - set(recorded)):
+        raise ValueError(f"{damaged} {name} is not in its manifest's integrity record")
+    for name, want in sorted(recorded.items()):
+        file = path / name
+        if not file.is_file():
+            raise ValueError(f"{damaged} {name} is missing")
+        size = file.stat().st_size
+        if size != want["size"]:
+            raise ValueError(f"{damaged} {name} has {size} bytes, its manifest says {want['size']}")
+        got = _digest(file)["sha256"]
+        if got != want["sha256"]:
+            raise ValueError(f"{damaged} {name} does not match the SHA-256 in its manifest "
+                             f"({got[:12]}... instead of {want['sha256'][:12]}...)")
+
+
+def _resolve(resume: str | Path) -> Path:
+    """The checkpoint ``resume`` names (a checkpoint, or a rotation folder: its latest), verified.
+
+    A damaged latest checkpoint is refused, not skipped: the error names the previous one.
+    """
+    path = resolve_checkpoint_path(resume)
+    try:
+        verify_checkpoint(path)
+    except ValueError as err:
+        ordered = list(CheckpointRotation(path.parent, keep_last=1, prefix=_PREFIX).checkpoints())
+        earlier = ordered[:ordered.index(path)] if path in ordered else []
+        hint = f"; the previous checkpoint is {earlier[-1]}" if earlier else ""
+        raise ValueError(f"{err}{hint}") from None
+    return path
+
+
 class TrainingCheckpoint:
     """The components of a training run, saved every ``checkpoint_every`` iterations.
 
@@ -167,8 +357,7 @@ class TrainingCheckpoint:
         self.frames_per_batch = int(cfg.frames_per_batch)
         self.resume = cfg.resume or None
         # saves go to this run's folder (also when resuming: the source run is left as it was)
-        self.saver = RunCheckpointer(self.checkpoint, directory=Path(run_dir) / "checkpoints",
-                                     interval=1, keep_last=2, optional=())
+        self.directory = Path(run_dir) / "checkpoints"
 
     def save(self, iteration: int, rows: list, *, force: bool = False) -> Path | None:
         """Save after ``iteration`` when it is a multiple of ``checkpoint_every`` (or ``force``).
@@ -188,19 +377,24 @@ class TrainingCheckpoint:
             return None
         self.run_state.update(iteration=iteration, frames=iteration * self.frames_per_batch)
         self.metrics["rows"] = [dict(r) for r in rows]
-        return self.saver.save(iteration, force=True)
+        path = save_checkpoint(self.checkpoint, self.directory, iteration, keep_last=2)
+        log.info("saved checkpoint %s", path)
+        return path
 
     def restore(self) -> tuple[int, list[dict[str, str]]]:
         """Load every component from ``cfg.resume``; return (iteration, metrics rows).
 
-        All components but ``config`` and ``rng`` are loaded, then ``rng`` last
+        Every file is first checked against the manifest's sizes and checksums
+        (:func:`verify_checkpoint`; a ``ValueError`` names a damaged file). Then
+        all components but ``config`` and ``rng`` are loaded, then ``rng`` last
         (``RunCheckpointer.restore``), strictly: a checkpoint of another variant
         (no memory, say) is refused.
         """
         if not self.resume:
             raise ValueError("restore needs cfg.resume, the checkpoint to continue from")
-        RunCheckpointer(self.checkpoint, directory=None, interval=1, optional=(),
-                        resume_path=self.resume).restore()
+        path = _resolve(self.resume)
+        RunCheckpointer(self.checkpoint, directory=None, interval=1, optional=(), resume_path=path).restore()
+        log.info("restored checkpoint %s at iteration %s", path, self.run_state["iteration"])
         return int(self.run_state["iteration"]), [dict(r) for r in self.metrics["rows"]]
 
 
@@ -215,16 +409,19 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path) -> 
 
     Args:
         cfg (DictConfig): the config composed for this invocation.
-        resume: the checkpoint (or a ``checkpoints/`` folder: its latest).
+        resume: the checkpoint (or a ``checkpoints/`` folder: its latest complete one).
         run_dir: this run's Hydra directory.
 
     Returns:
         The config to run, with ``resume`` set to the resolved checkpoint path.
+
+    Raises:
+        ValueError: the checkpoint fails :func:`verify_checkpoint` (the message names the file).
+        FileNotFoundError: no checkpoint at ``resume``.
     """
     from hydra.core.hydra_config import HydraConfig
-    from torchrl.checkpoint import resolve_checkpoint_path
 
-    path = resolve_checkpoint_path(resume)
+    path = _resolve(resume)
     try:
         task_overrides = list(HydraConfig.get().overrides.task)
     except ValueError:
