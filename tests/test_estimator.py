@@ -7,15 +7,9 @@ from torchrl.objectives import A2CLoss, ClipPPOLoss, ReinforceLoss
 from torchrl.objectives.utils import build_value_estimator
 from torchrl.objectives.value import GAE
 
+import reference as ref
 from pipeline import collect, make_actor, make_env, make_mlp_critic, with_targets
 from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, attention_value, make_encoder
-
-
-class _Scaled(nn.Module):
-    """Identity embedding scaled up, so distinct states are far apart in kernel units."""
-
-    def forward(self, x):
-        return x * 30.0
 
 
 def _batch_with_ends(steps=120, seed=0):
@@ -31,11 +25,15 @@ def test_estimator_hard_limit_equals_torchrl_gae(recursion, with_memory):
     env, actor, batch = _batch_with_ends()
     assert batch["next", "terminated"].any() and (batch["next", "truncated"] & ~batch["next", "terminated"]).any()
     critic = make_mlp_critic(env)
-    memory = AttentionMemory(200)
+    # the drop-in constructor, GAE's arguments and the hard-limit temperature: the batch alone,
+    # identity embedding of the observation
+    kwargs = dict(gamma=0.99, lmbda=0.95, value_network=critic, beta_ret=1e7, recursion=recursion)
     if with_memory:  # other, earlier transitions must not pull the soft transitions in the hard limit
+        memory = AttentionMemory(200)
         memory.extend(with_targets(collect(env, actor, 60)))
-    estimator = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, memory=memory, encoder=_Scaled(),
-                             beta_ret=1e7, recursion=recursion)
+        kwargs["memory"] = memory
+    estimator = AttentionGAE(**kwargs)
+    assert isinstance(estimator.encoder, nn.Identity) and (estimator.memory is None) == (not with_memory)
     ours = estimator(batch.clone())
     stock = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(batch.clone())
     torch.testing.assert_close(ours["advantage"], stock["advantage"], rtol=1e-5, atol=1e-5)
@@ -48,8 +46,7 @@ def test_estimator_hard_limit_batched_env_rows():
     rows = torch.stack([_batch_with_ends(steps=20, seed=seed)[2] for seed in range(3)])
     env = make_env()
     critic = make_mlp_critic(env)
-    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, memory=AttentionMemory(10),
-                             encoder=_Scaled(), beta_ret=1e7)
+    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, beta_ret=1e7)
     ours = estimator(rows.clone())
     stock = GAE(gamma=0.9, lmbda=0.8, value_network=critic)(rows.clone())
     torch.testing.assert_close(ours["advantage"], stock["advantage"], rtol=1e-5, atol=1e-5)
@@ -189,12 +186,31 @@ def test_estimator_bad_arguments_raise(kwargs, match):
         AttentionGAE(**base)
 
 
-def test_estimator_plain_critic_needs_memory_and_encoder():
-    critic = make_mlp_critic(make_env())
-    with pytest.raises(ValueError, match="memory"):
-        AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic)
-    with pytest.raises(ValueError, match="encoder"):
-        AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, memory=AttentionMemory(10))
+def test_estimator_plain_critic_defaults_to_the_batch_alone_and_identity_embedding():
+    env, actor, batch = _batch_with_ends()
+    critic = make_mlp_critic(env)
+    plain = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic)  # written as one writes GAE
+    assert plain.memory is None and isinstance(plain.encoder, nn.Identity) and plain.beta_ret == 100.0
+    # the same as an explicit empty memory and nn.Identity() (the documented long form)
+    explicit = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, memory=AttentionMemory(10),
+                            encoder=nn.Identity())
+    torch.testing.assert_close(plain(batch.clone())["advantage"], explicit(batch.clone())["advantage"],
+                               rtol=0, atol=0)
+    # memory and encoder stay optional arguments that are used when given
+    memory = AttentionMemory(200)
+    memory.extend(with_targets(collect(env, actor, 60)))
+    over_memory = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, memory=memory)
+    assert over_memory.memory is memory
+    assert not torch.allclose(over_memory(batch.clone())["advantage"], plain(batch.clone())["advantage"])
+    encoder = make_encoder(4)
+    assert AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, encoder=encoder).encoder is encoder
+
+
+@pytest.mark.parametrize("kwargs, match", [(dict(memory=[]), "memory must be an AttentionMemory or None"),
+                                           (dict(encoder=lambda x: x), "encoder must be an nn.Module")])
+def test_estimator_bad_memory_or_encoder_raises(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AttentionGAE(gamma=0.99, lmbda=0.95, value_network=make_mlp_critic(make_env()), **kwargs)
 
 
 def test_estimator_missing_key_raises():
@@ -203,3 +219,67 @@ def test_estimator_missing_key_raises():
     estimator = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic)
     with pytest.raises(ValueError, match="reward"):
         estimator(batch.exclude(("next", "reward")))
+
+
+def _reference_over_memory(estimator, past, batch, *, leave_one_out=True, stored_done=True):
+    """advantage, value_target, state_value of the batch by reference.py, in float64, from the raw
+    inputs: memory transitions first, then the batch (its last step ends its segment)."""
+    critic = estimator.value_network
+    mem_obs, obs = past["observation"], batch["observation"]
+    all_obs = torch.cat([mem_obs, obs])
+    all_next = torch.cat([past["next", "observation"], batch["next", "observation"]])
+    reward = torch.cat([past["next", "reward"], batch["next", "reward"]]).reshape(-1)
+    batch_done = batch["next", "done"].reshape(-1).clone()
+    batch_done[-1] = True
+    mem_done = past["next", "done"].reshape(-1) if stored_done else torch.zeros(len(past), dtype=torch.bool)
+    done = torch.cat([mem_done, batch_done])
+    terminated = torch.cat([past["next", "terminated"], batch["next", "terminated"]]).reshape(-1)
+    assert done.dtype == terminated.dtype == torch.bool
+    if estimator.recursion == "trajectory":  # the flat order is a trajectory only where states chain
+        done[:-1] |= (all_next[:-1] != all_obs[1:]).any(-1)
+    with torch.no_grad():
+        emb = critic.encoder(all_obs).double().tolist()
+        next_emb = critic.encoder(all_next).double().tolist()
+    n_mem = len(past)
+    keys, v_mem = emb[:n_mem], past["value_target"].reshape(-1).double().tolist()
+    beta = critic.beta
+    value = (ref.attention_value(keys, keys, v_mem, beta, exclude=list(range(n_mem)) if leave_one_out else None)
+             + ref.attention_value(emb[n_mem:], keys, v_mem, beta))
+    next_value = [ref.attention_value([next_emb[i]], keys, v_mem, beta)[0] if done[i] and not terminated[i] else 0.0
+                  for i in range(len(emb))]
+    adv, target = ref.attention_gae(emb, next_emb, reward.double().tolist(), value, next_value, done.tolist(),
+                                    terminated.tolist(), estimator.gamma, estimator.lmbda, estimator.beta_ret,
+                                    recursion=estimator.recursion)
+    as_batch = lambda x: torch.tensor(x[n_mem:], dtype=torch.float64).reshape(-1, 1)  # noqa: E731
+    return as_batch(adv), as_batch(target), as_batch(value)
+
+
+def _float64(td):
+    return td.apply(lambda x: x.double() if x.is_floating_point() else x)
+
+
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+def test_estimator_over_memory_matches_reference_at_finite_beta_ret(recursion):
+    env, actor, batch = _batch_with_ends(steps=40)
+    past = _float64(with_targets(collect(env, actor, 30)))  # stored transitions: truncations, terminations
+    batch = _float64(batch)  # float64 end to end: the reference's own precision, a tight tolerance
+    assert past["next", "done"].any() and not past["next", "done"][-1]
+    memory = AttentionMemory(100)
+    memory.extend(past)
+    torch.manual_seed(0)
+    encoder = nn.Linear(4, 3).double()  # spreads the states about a kernel width apart: weights not uniform
+    with torch.no_grad():
+        encoder.weight.mul_(10.0)
+    critic = AttentionValueOperator(encoder, memory, beta=10.0)
+    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, beta_ret=5.0, recursion=recursion)
+    out = estimator(batch.clone())
+    want = _reference_over_memory(estimator, past, batch)
+    for key, expected in zip(("advantage", "value_target", "state_value"), want):
+        assert out[key].dtype == torch.float64
+        torch.testing.assert_close(out[key], expected, rtol=1e-8, atol=1e-8, msg=key)
+    # the comparison can fail: a critic that does not leave memory states out of their own
+    # attention, or memory done flags lost (implicit: the trajectory recursion cuts wherever the
+    # states do not chain anyway), moves the batch's advantages far beyond the tolerance
+    for wrong in [dict(leave_one_out=False)] + [dict(stored_done=False)] * (recursion == "implicit"):
+        off = _reference_over_memory(estimator, past, batch, **wrong)[0]
+        assert (off - out["advantage"]).abs().max() > 1e-4, wrong

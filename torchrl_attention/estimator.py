@@ -36,6 +36,12 @@ class AttentionGAE(ValueEstimatorBase):
     states leave-one-out; with any other value network, by that network.  While the memory is
     empty the critic's ``empty_value`` is used for every state.
 
+    A drop-in for :class:`torchrl.objectives.value.GAE`: ``AttentionGAE(gamma=, lmbda=,
+    value_network=)`` with any value network and nothing else attends over **the batch alone**
+    (no memory) with the **identity embedding** of the observation (``nn.Identity()``); in the
+    hard-transition limit (large ``beta_ret``, or ``beta_ker``, on distinct states) it is GAE.
+    With an :class:`AttentionValueOperator` the defaults are the critic's memory and encoder.
+
     ``forward`` writes ``"advantage"``, ``"value_target"`` and ``"state_value"`` for the batch
     (shape ``[*B, T, 1]``, time last, like :class:`torchrl.objectives.value.GAE`); the last step
     of every row is the end of its segment and bootstraps from its next state.  The batch is
@@ -53,9 +59,10 @@ class AttentionGAE(ValueEstimatorBase):
         lmbda: GAE lambda in [0, 1].
         value_network: the critic: an :class:`AttentionValueOperator` (its encoder and memory
             are used unless given here) or any module writing the value key.
-        memory: the :class:`AttentionMemory` of past transitions (default: the critic's).
-        encoder: the embedding phi for the soft transitions (default: the critic's encoder;
-            required for other critics, ``nn.Identity()`` attends over raw observations).
+        memory: the :class:`AttentionMemory` of past transitions (default: the critic's for an
+            attention critic; none for any other value network: the batch alone).
+        encoder: the embedding phi for the soft transitions (default: the critic's encoder for
+            an attention critic; ``nn.Identity()``, the observation itself, for any other).
         beta_ret: softmax inverse temperature of the soft transitions (thesis default 100).
         beta_ker: RBF kernel inverse width (default 1).
         recursion: ``"implicit"`` (default) or ``"trajectory"``.
@@ -80,6 +87,16 @@ class AttentionGAE(ValueEstimatorBase):
         >>> memory.extend(batch)  # after the update
         >>> len(memory)
         10
+
+        As a drop-in for ``GAE``, over the batch alone and the raw observations:
+
+        >>> from torchrl.modules import ValueOperator
+        >>> mlp = ValueOperator(torch.nn.Linear(3, 1), in_keys=["observation"])
+        >>> plain = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=mlp)
+        >>> plain.memory is None, type(plain.encoder).__name__
+        (True, 'Identity')
+        >>> plain(batch)["advantage"].shape
+        torch.Size([10, 1])
     """
 
     @dataclass
@@ -135,26 +152,21 @@ class AttentionGAE(ValueEstimatorBase):
         if recursion not in ("implicit", "trajectory"):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
         attention_critic = isinstance(value_network, AttentionValueOperator)
-        if memory is None:
-            if not attention_critic:
-                raise ValueError("memory is required when value_network is not an AttentionValueOperator")
+        if memory is None and attention_critic:
             memory = value_network.memory
-        if not isinstance(memory, AttentionMemory):
-            raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
+        if memory is not None and not isinstance(memory, AttentionMemory):
+            raise ValueError(f"memory must be an AttentionMemory or None, got {type(memory).__name__}")
         if encoder is None:
-            if not attention_critic:
-                raise ValueError(
-                    "encoder is required when value_network is not an AttentionValueOperator "
-                    "(nn.Identity() attends over raw observations)"
-                )
-            encoder = value_network.encoder
+            encoder = value_network.encoder if attention_critic else nn.Identity()
+        if not isinstance(encoder, nn.Module):
+            raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         self.gamma, self.lmbda = float(gamma), float(lmbda)
         self.beta_ret, self.beta_ker = float(beta_ret), float(beta_ker)
         self.recursion = recursion
         self.average_gae = bool(average_gae)
         self.observation_key = observation_key
         self.solver_kwargs = dict(solver_kwargs or {})
-        self.__dict__["memory"] = memory  # by reference, like the critic's
+        self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
 
@@ -234,7 +246,7 @@ class AttentionGAE(ValueEstimatorBase):
         done = flat.get(("next", k.done)).reshape(-1).bool().clone()
         done.view(-1, batch_shape[-1])[:, -1] = True  # the end of each row ends its segment
 
-        stored = self.memory.read() if len(self.memory) else None
+        stored = self.memory.read() if self.memory is not None and len(self.memory) else None
         n_memory = 0 if stored is None else stored.batch_size[0]
         if stored is not None:
             m_keys = self.memory.tensor_keys
