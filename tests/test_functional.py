@@ -75,6 +75,21 @@ def test_attention_value_gradient_reaches_query_keys_values():
             lambda q, k: attention_weights(q, k, beta=beta, exclude=exclude), (q * 0.1, k * 0.1))
 
 
+@pytest.mark.parametrize("beta", [100.0, 1e3])  # beta > 87: the row-max shift and the -87 clamp
+def test_attention_value_gradcheck_above_the_max_shift_threshold(beta):
+    g = torch.Generator().manual_seed(7)
+    # kernel values spread over ~0.02 so beta * k spans a few units (gradients neither zero nor saturated)
+    scale = 0.1 if beta == 100.0 else 0.03
+    q = (torch.randn(4, 2, generator=g, dtype=torch.float64) * scale).requires_grad_()
+    k = (torch.randn(6, 2, generator=g, dtype=torch.float64) * scale).requires_grad_()
+    v = torch.randn(6, generator=g, dtype=torch.float64, requires_grad=True)
+    w = attention_weights(q.detach(), k.detach(), beta=beta)
+    assert 0.02 < float(w.max()) < 0.98  # the regime tested is the shifted one, not a one-hot softmax
+    assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=beta), (q, k, v))
+    exclude = torch.tensor([1, -1, 0, 5])
+    assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=beta, exclude=exclude), (q, k, v))
+
+
 def test_attention_value_all_excluded_is_zero_not_nan():
     out = attention_value(torch.zeros(1, 2), torch.zeros(1, 2), torch.ones(1), beta=10.0, exclude=torch.tensor([0]))
     assert out.tolist() == [0.0]
@@ -295,6 +310,65 @@ def test_attention_gae_empty_raises():
 def test_attention_value_bad_input_raises(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def _with(x, index, value):
+    x = x.clone()
+    x.view(-1)[index] = value
+    return x
+
+
+_Q, _K, _V = torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4)
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: attention_value(_Q, _with(_K, 1, math.nan), _V, beta=1.0), "keys contains NaN or inf"),
+        (lambda: attention_value(_Q, _with(_K, 1, math.inf), _V, beta=1.0), "keys contains NaN or inf"),
+        (lambda: attention_value(_with(_Q, 0, -math.inf), _K, _V, beta=1.0), "query contains NaN or inf"),
+        (lambda: attention_value(_Q, _K, _with(_V, 2, math.nan), beta=1.0), "values contains NaN or inf"),
+        (lambda: attention_value(_Q, _K, _with(_V, 2, -math.inf), beta=1.0), "values contains NaN or inf"),
+        (lambda: attention_value(_Q, _K, _V, beta=-1.0), r"beta must be a finite number > 0, got -1.0"),
+        (lambda: attention_value(_Q, _K, _V, beta=math.inf), r"beta must be a finite number > 0, got inf"),
+        (lambda: attention_value(_Q, _K, _V, beta=1.0, beta_ker=-2.0), r"beta_ker must be a finite number > 0"),
+        (lambda: attention_value(_Q.double(), _K, _V, beta=1.0),
+         r"query and keys have different dtypes \(torch.float64 and torch.float32\)"),
+        (lambda: attention_value(_Q, _K, _V.double(), beta=1.0), "values has dtype torch.float64, keys has torch.float32"),
+        (lambda: attention_value(_Q, _K, _V.long(), beta=1.0), "values must be a floating-point tensor, got torch.int64"),
+        (lambda: rbf_kernel(_Q, _K.double()), "a and b have different dtypes"),
+    ],
+)
+def test_attention_value_nonfinite_negative_beta_or_dtype_mismatch_raises(call, message):
+    with pytest.raises(ValueError, match=f"^{message}"):
+        call()
+
+
+@pytest.mark.parametrize(
+    "index, bad, message",
+    [
+        (2, lambda x: _with(x, 0, math.nan), "reward contains NaN or inf"),
+        (2, lambda x: _with(x, 3, math.inf), "reward contains NaN or inf"),
+        (0, lambda x: _with(x, 0, math.nan), "embedding contains NaN or inf"),
+        (0, lambda x: _with(x, 5, math.inf), "embedding contains NaN or inf"),
+        (1, lambda x: _with(x, 0, -math.inf), "next_embedding contains NaN or inf"),
+        (3, lambda x: _with(x, 1, math.nan), "value contains NaN or inf"),
+        (2, lambda x: x.float(), "reward has dtype torch.float32, embedding has torch.float64"),
+        (1, lambda x: x.float(), r"embedding and next_embedding have different dtypes \(torch.float64 and torch.float32\)"),
+        (4, lambda x: x.float(), "next_value has dtype torch.float32, embedding has torch.float64"),
+    ],
+)
+def test_attention_gae_nonfinite_or_dtype_mismatch_raises(index, bad, message):
+    data = list(_segments(6, seed=0))
+    data[index] = bad(data[index])
+    with pytest.raises(ValueError, match=f"^{message}"):
+        attention_gae(*data, **_kwargs())
+
+
+@pytest.mark.parametrize("beta_ret", [-1.0, -math.inf, math.nan])
+def test_attention_gae_negative_or_nan_beta_ret_raises(beta_ret):
+    with pytest.raises(ValueError, match="^beta_ret must be a finite number > 0"):
+        attention_gae(*_segments(5, seed=0), **_kwargs(beta_ret=beta_ret))
 
 
 @pytest.mark.parametrize("scale, sparse", [(0.05, False), (4.0, True)])
