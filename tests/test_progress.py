@@ -31,3 +31,26 @@ def test_progress_auto_is_lines_when_not_a_terminal():
 def test_progress_bad_mode_raises():
     with pytest.raises(ValueError, match="progress mode"):
         Progress("fancy", total=10)
+
+
+def test_log_to_file_sends_info_to_the_file_and_warnings_to_both(tmp_path, capsys):
+    import logging
+
+    from torchrl_attention.progress import log_to_file
+
+    torchrl_logger = logging.getLogger("torchrl")
+    handlers_before = list(torchrl_logger.handlers)
+    with log_to_file(tmp_path / "train.log"):
+        torchrl_logger.info("Initialized LazyTensorStorage")
+        logging.getLogger("torchrl_attention.checkpointing").info("saved checkpoint c-1")
+        torchrl_logger.warning("version skew")
+    out = capsys.readouterr()
+    assert "LazyTensorStorage" not in out.out + out.err and "saved checkpoint" not in out.out + out.err
+    assert out.err.strip() == "[torchrl][WARNING] version skew"
+    log = (tmp_path / "train.log").read_text()
+    assert "[torchrl][INFO] - Initialized LazyTensorStorage" in log
+    assert "[torchrl_attention.checkpointing][INFO] - saved checkpoint c-1" in log
+    assert "[torchrl][WARNING] - version skew" in log
+    # put back as it was: TorchRL's own terminal handler, no propagation
+    assert torchrl_logger.handlers == handlers_before and torchrl_logger.propagate is False
+    assert logging.getLogger("torchrl_attention").propagate is True
