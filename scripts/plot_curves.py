@@ -14,7 +14,8 @@ by directory names. Writes into ``--out`` (default: the first sweep dir):
 - ``results.md`` / ``results.csv``: per reward_norm, task and variant, the
   final return and AUC (mean ± SE over seeds), seed count, and each variant
   minus the baseline with a bootstrap CI; the Markdown adds aggregate tables
-  and notes listing every missing, partial or excluded run;
+  and notes listing every missing, partial, failed (``failed.json``, with its
+  error) or excluded run;
 - ``aggregate.csv``: IQM over tasks of min-max normalised final returns, with
   a stratified bootstrap CI, per reward_norm and variant;
 - ``runs.csv``: every run found, its status and (if used) its scores.
@@ -97,7 +98,9 @@ def main(argv=None) -> None:
         f"not found (expected from the cross product of values seen): {e} / {v} / seed={s} / reward_norm={n}"
         for e, v, n, s in sweep.missing_combinations(runs)
     ]
-    print(f"found {len(runs)} runs, using {len(used)} for {args.metric}")
+    failed = sum(run.status == sweep.FAILED for run in runs)
+    print(f"found {len(runs)} runs, using {len(used)} for {args.metric}"
+          + (f"; {failed} failed (failed.json), listed below" if failed else ""))
     if not used:
         raise SystemExit(f"no usable run with a value of {args.metric} under {[str(d) for d in args.sweep_dirs]}")
 

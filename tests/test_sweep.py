@@ -147,3 +147,65 @@ def test_run_paths_are_shown_relative_to_the_working_directory(tmp_path, monkeyp
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)  # not below the working directory: absolute
     assert sweep.load_runs([tmp_path])[0].display_path.startswith("/")
+
+
+def test_read_run_failed_json_is_failed_with_its_error(tmp_path):
+    run_dir = _run_dir(tmp_path)
+    write_metrics(run_dir, 10.0, num_rows=20)  # every row logged, then it failed
+    (run_dir / sweep.FAILED_FILE).write_text(json.dumps({"error": "RuntimeError: simulator exploded"}))
+    run = sweep.read_run(run_dir)
+    assert run.status == sweep.FAILED
+    assert run.problems[0] == "RuntimeError: simulator exploded"
+    (run_dir / sweep.FAILED_FILE).write_text("{not json")
+    assert sweep.read_run(run_dir).problems[0] == "failed.json unreadable"
+
+
+def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
+    good, bad = _run_dir(tmp_path, "good"), _run_dir(tmp_path, "bad", seed=1)
+    write_metrics(good, 1.0)
+    (good / "final_eval.json").write_text(json.dumps({"eval/episode_return": 1.0}))
+    write_metrics(bad, 1.0, num_rows=4)
+    (bad / sweep.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))
+    for include_partial in (False, True):
+        used, notes = sweep.select_runs(sweep.load_runs([tmp_path]), metric="train/episode_return",
+                                        include_partial=include_partial)
+        assert [r.path.name for r in used] == ["good"]
+        assert notes == [f"excluded (failed: ValueError: boom; no final_eval.json; 4/20 rows): "
+                         f"InvertedPendulum-v5 / ppo / seed=1 / reward_norm=False ({bad.resolve()})"]
+
+
+def test_record_failure_writes_failed_json_and_raises_unless_keep_going(tmp_path, capsys):
+    marker = tmp_path / sweep.FAILED_FILE
+    with pytest.raises(RuntimeError, match="boom"):
+        with sweep.record_failure(tmp_path, keep_going=False):
+            raise RuntimeError("boom\nsecond line")
+    failed = json.loads(marker.read_text())
+    assert failed["error"] == "RuntimeError: boom" and failed["type"] == "RuntimeError"
+    assert failed["traceback"].startswith("Traceback (most recent call last)")
+    with sweep.record_failure(tmp_path, keep_going=True):  # a multirun job: reported, not raised
+        raise SystemExit("train.py: bad configuration: beta_ret=-1 must be positive")
+    assert json.loads(marker.read_text())["error"] == "train.py: bad configuration: beta_ret=-1 must be positive"
+    assert capsys.readouterr().err == (f"train.py: bad configuration: beta_ret=-1 must be positive (this job failed and "
+                                       f"left {marker}; the sweep goes on)\n")
+    with sweep.record_failure(tmp_path, keep_going=True):  # success: the stale marker goes
+        pass
+    assert not marker.exists()
+    for quiet in (SystemExit(0), KeyboardInterrupt()):  # a clean exit, an interrupt: not failures
+        with pytest.raises(type(quiet)):
+            with sweep.record_failure(tmp_path, keep_going=True):
+                raise quiet
+        assert not marker.exists()
+
+
+def test_failed_jobs_report_lists_failed_jobs_and_exits_1(tmp_path):
+    from omegaconf import OmegaConf
+
+    config = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}})
+    for name in ("0", "1", "2"):
+        _run_dir(tmp_path, name, seed=int(name))
+    report = sweep.FailedJobsReport()
+    report.on_multirun_end(config)  # no failure: nothing happens
+    (tmp_path / "1" / sweep.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))
+    with pytest.raises(SystemExit) as exit_info:
+        report.on_multirun_end(config)
+    assert exit_info.value.code == f"1 of 3 jobs failed (the others' results are kept):\n  {tmp_path / '1'}: ValueError: boom"

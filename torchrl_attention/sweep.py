@@ -10,29 +10,51 @@ normalisation) is read from its config, never from directory names.
 The config keys read are ``env.name``, ``variant.name``, ``seed``,
 ``reward_norm``, ``total_frames`` and ``frames_per_batch``. The statistics
 over the runs are in :mod:`torchrl_attention.results`; the numbers themselves
-in :mod:`torchrl_attention.stats`. Only the standard library, numpy and
-omegaconf (installed with Hydra) are used.
+in :mod:`torchrl_attention.stats`. Only the standard library, numpy,
+omegaconf and Hydra's callback base class are used.
+
+**Failed runs.** A run that fails leaves ``failed.json`` in its directory
+(:func:`record_failure`: the error, its traceback). In a multirun the failing
+job does not raise, so Hydra goes on with the other jobs and keeps their
+results; at the end of the sweep :class:`FailedJobsReport` (a Hydra callback,
+``conf/config.yaml``) lists the failed jobs and the sweep exits with status 1.
+:func:`read_run` gives such a run the status ``failed``.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 import os
+import sys
+import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from hydra.experimental.callback import Callback
 
-__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv", "read_run", "select_runs"]
+__all__ = ["FailedJobsReport", "Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv",
+           "read_run", "record_failure", "select_runs"]
+
+log = logging.getLogger(__name__)
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
 NO_FINAL_EVAL = "no_final_eval"  # all expected rows, no final_eval.json (in its final eval, or crashed there)
-PARTIAL = "partial"  # fewer rows than total_frames / frames_per_batch (still running, or crashed)
+PARTIAL = "partial"  # fewer rows than total_frames / frames_per_batch (still running, or killed)
+FAILED = "failed"  # failed.json: the run raised (its error is in the file)
 MISSING = "missing"  # no metrics.csv, or no data row in it
 INVALID = "invalid"  # config unreadable or lacking a key: cannot be grouped
+
+#: The marker a failed run leaves in its directory.
+FAILED_FILE = "failed.json"
 
 _CONFIG_KEYS = {
     "env_name": ("env.name", str),
@@ -242,9 +264,20 @@ def read_run(run_dir) -> Run:
             problems.append(f"final_eval.json unreadable: {err}")
     else:
         problems.append("no final_eval.json")
+    failure = None
+    if (run_dir / FAILED_FILE).is_file():
+        try:
+            failure = json.loads((run_dir / FAILED_FILE).read_text()).get("error", "unknown error")
+        except (ValueError, AttributeError):
+            failure = f"{FAILED_FILE} unreadable"
+        problems.insert(0, failure)
     run = Run(path=run_dir, metrics=metrics, final_eval=final_eval, **fields)
     if len(fields) < len(_CONFIG_KEYS):
         status = INVALID
+    elif failure is not None:
+        status = FAILED
+        if run.expected_rows is not None and run.num_rows < run.expected_rows:
+            problems.append(f"{run.num_rows}/{run.expected_rows} rows")
     elif run.num_rows == 0:
         status = MISSING
         if metrics:
@@ -284,7 +317,8 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
     """The runs an analysis of ``metric`` can use, and a note for every other problem.
 
     Used: runs whose status is ``complete`` or ``no_final_eval`` (training
-    rows all logged), plus ``partial`` ones if ``include_partial``, that have
+    rows all logged), plus ``partial`` ones if ``include_partial`` (never
+    ``failed`` ones: they are listed with their error), that have
     at least one value of ``metric``. Of several runs with the same task,
     variant, reward_norm and seed, the first in path order among the best
     status is used and the others are reported as duplicates.
@@ -300,7 +334,7 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
         (used, notes): the used runs (path order) and one line per problem.
     """
     usable_status = {COMPLETE, NO_FINAL_EVAL} | ({PARTIAL} if include_partial else set())
-    order = [COMPLETE, NO_FINAL_EVAL, PARTIAL, MISSING, INVALID]
+    order = [COMPLETE, NO_FINAL_EVAL, PARTIAL, FAILED, MISSING, INVALID]
     used, notes, seen = [], [], {}
     for run in sorted(runs, key=lambda r: (order.index(r.status), str(r.path))):
         if run.status not in usable_status:
@@ -342,3 +376,83 @@ def missing_combinations(runs) -> list[tuple]:
     return sorted(
         (e, v, n, s) for e in axes[0] for v in axes[1] for n in axes[2] for s in axes[3] if (e, v, n, s) not in present
     )
+
+
+# ------------------------------------------------------------------ failed runs
+
+
+@contextmanager
+def record_failure(run_dir: str | os.PathLike, *, keep_going: bool) -> Iterator[None]:
+    """Leave ``failed.json`` in ``run_dir`` when the body fails; with ``keep_going``, do not raise.
+
+    A stale ``failed.json`` (from an earlier attempt in the same directory) is removed on
+    entry. A failure is an exception or a ``SystemExit`` with a non-zero status (a script's
+    ``sys.exit("message")``); ``failed.json`` holds its one-line ``error``, its ``type``,
+    the ``traceback`` and the ``time``, and the traceback is also logged at INFO (the run's
+    log file under :func:`torchrl_attention.progress.log_to_file`). Then it is re-raised,
+    or, with ``keep_going`` (a multirun job: the sweep goes on), the error is printed on one
+    line to stderr and the context exits normally. ``KeyboardInterrupt`` always propagates.
+
+    Args:
+        run_dir (path-like): the run directory.
+
+    Keyword Args:
+        keep_going (bool): report the failure instead of raising it.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     with record_failure(tmp, keep_going=True):
+        ...         raise RuntimeError("simulator exploded")
+        ...     print(json.loads((Path(tmp) / FAILED_FILE).read_text())["error"])
+        RuntimeError: simulator exploded
+    """
+    marker = Path(run_dir) / FAILED_FILE
+    marker.unlink(missing_ok=True)
+    try:
+        yield
+    except (Exception, SystemExit) as err:
+        if isinstance(err, SystemExit) and err.code in (None, 0):
+            raise
+        if isinstance(err, SystemExit):
+            error = str(err.code)
+        else:
+            error = f"{type(err).__name__}: {err}"
+        error = error.strip().splitlines()[0] if error.strip() else type(err).__name__
+        trace = traceback.format_exc()
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(json.dumps({
+            "error": error, "type": type(err).__name__, "traceback": trace,
+            "time": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }, indent=2) + "\n")
+        log.info("the run failed:\n%s", trace)
+        if not keep_going:
+            raise
+        print(f"{error} (this job failed and left {marker}; the sweep goes on)", file=sys.stderr, flush=True)
+
+
+class FailedJobsReport(Callback):
+    """Hydra callback: at the end of a multirun, list the jobs that left ``failed.json`` and exit 1.
+
+    Hydra's sweeper raises the first failed job's exception once the whole batch has run, and
+    a job's ``sys.exit`` stops a sweep at once; the training script instead catches its own
+    failure (:func:`record_failure` with ``keep_going=True``), so every job runs and keeps its
+    results. This callback, named in ``conf/config.yaml`` under ``hydra.callbacks``, then makes
+    the failures impossible to miss: one line per failed job (its folder and error) on stderr,
+    and exit status 1. A sweep without failures ends normally.
+    """
+
+    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+        sweep_dir = Path(config.hydra.sweep.dir)
+        failed = sorted(sweep_dir.rglob(FAILED_FILE)) if sweep_dir.is_dir() else []
+        if not failed:
+            return
+        jobs = len(find_run_dirs([sweep_dir]))
+        lines = [f"{len(failed)} of {jobs} jobs failed (the others' results are kept):"]
+        for marker in failed:
+            try:
+                error = json.loads(marker.read_text()).get("error", "?")
+            except (ValueError, AttributeError):
+                error = "?"
+            lines.append(f"  {marker.parent}: {error}")
+        sys.exit("\n".join(lines))
