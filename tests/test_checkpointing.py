@@ -242,11 +242,15 @@ def test_verify_checkpoint_without_record_warns(tmp_path):
 def test_save_checkpoint_keeps_last_two_and_clears_a_killed_saves_leftovers(tmp_path):
     for step in (1, 2):
         _small_checkpoint(tmp_path, step)
-    (tmp_path / ".checkpoint-000000000003.partial-dead").mkdir()  # what a killed save leaves
-    (tmp_path / ".checkpoint-000000000003.partial-dead" / "half.memmap").write_bytes(b"\0" * 10)
+    # what a killed save leaves: our partial folder, torchrl's stage folder inside the same parent
+    for leftover in (".checkpoint-000000000003.partial-dead", "..checkpoint-000000000003.partial-dead.stage-0"):
+        (tmp_path / leftover).mkdir()
+        (tmp_path / leftover / "half.memmap").write_bytes(b"\0" * 10)
+    (tmp_path / "notes.txt").write_text("not ours")
     assert Checkpoint.is_checkpoint(tmp_path / "checkpoint-000000000002")
     _small_checkpoint(tmp_path, 3)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint-000000000002", "checkpoint-000000000003"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint-000000000002", "checkpoint-000000000003",
+                                                          "notes.txt"]
 
 
 def test_save_checkpoint_failing_save_leaves_the_previous_one(tmp_path):

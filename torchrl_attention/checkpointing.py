@@ -228,8 +228,9 @@ def save_checkpoint(checkpoint: Checkpoint, directory: str | Path, step: int, *,
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    for leftover in directory.glob(f".{_PREFIX}-*"):  # a killed save's partial folder or tombstone
-        shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
+    for leftover in directory.iterdir():  # a killed save's partial or stage folder, or a tombstone
+        if leftover.name.startswith(".") and leftover.name.lstrip(".").startswith(f"{_PREFIX}-"):
+            shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
     final = directory / f"{_PREFIX}-{step:012d}"
     partial = directory / f".{final.name}.partial-{uuid.uuid4().hex}"
     try:
