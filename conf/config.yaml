@@ -67,3 +67,6 @@ hydra:
     subdir: ${env.name}/${variant.name}/seed${seed}
   job:
     chdir: false
+  callbacks:
+    failed_jobs:           # end of a multirun: list the jobs that left failed.json, exit status 1
+      _target_: torchrl_attention.sweep.FailedJobsReport

@@ -9,6 +9,10 @@ One iteration is the flat loop of thesis Algorithm 1: collect a batch, estimate
 advantages and value targets, optimise the PPO loss, store the batch in the
 attention memory (after the update), log. Everything is built by
 ``torchrl_attention.agent.make_agent``; this file holds the loop only.
+
+TorchRL's log lines go to the run's ``train.log``, not the terminal (warnings
+still show). A failing run leaves ``failed.json`` in its folder; in a multirun
+the other jobs go on and the sweep ends listing the failed ones (exit status 1).
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from pathlib import Path
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_attention.agent import (
@@ -37,7 +42,8 @@ from torchrl_attention.agent import (
 )
 from torchrl_attention.checkpointing import TrainingCheckpoint, resumed_config
 from torchrl_attention.metrics_table import MetricsTable, make_backend_logger
-from torchrl_attention.progress import Progress
+from torchrl_attention.progress import Progress, log_to_file
+from torchrl_attention.sweep import record_failure
 
 #: metrics.csv columns (meanings in README, "Metrics").
 COLUMNS = [
@@ -54,7 +60,15 @@ COLUMNS = [
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    hydra_cfg = HydraConfig.get()
+    run_dir = Path(hydra_cfg.runtime.output_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    # library logs to <run_dir>/train.log; a failure leaves failed.json (a multirun job goes on)
+    with log_to_file(run_dir / "train.log"), record_failure(run_dir, keep_going=hydra_cfg.mode == RunMode.MULTIRUN):
+        train(cfg, run_dir)
+
+
+def train(cfg: DictConfig, run_dir: Path) -> None:
     try:
         if cfg.resume:
             cfg = resumed_config(cfg, cfg.resume, run_dir)

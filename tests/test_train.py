@@ -1,13 +1,20 @@
-"""scripts/train.py end to end: outputs, resume equality, determinism, bad-config messages."""
+"""scripts/train.py end to end: outputs, resume equality and determinism for every variant, a run killed
+mid-save, a damaged checkpoint, a sweep with failing jobs, quiet output. (Bad-config messages:
+tests/test_bad_inputs.py, over docs/bad_inputs.md.)"""
 import csv
 import json
 import os
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import yaml
+
+from torchrl_attention.checkpointing import verify_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["frames_per_batch=200", "num_envs=2", "obs_norm_warmup=100", "eval_every=2",
@@ -62,35 +69,54 @@ def test_train_variant_writes_metrics_config_and_final_eval(tmp_path, variant):
     assert list((tmp_path / "torchrl_logs").rglob("*.csv"))  # the TorchRL CSV backend
 
 
+_RUNS = {}
+
+
+def _variant_runs(variant, tmp_path_factory, *, stopped_and_resumed=False):
+    """One variant with reward normalisation and a checkpoint per iteration: twice the same
+    uninterrupted 4 iterations; with ``stopped_and_resumed`` also one stopped after 2 and resumed.
+
+    Returns (folder, {run name: its CompletedProcess}, variant)."""
+    if variant not in _RUNS:
+        base = tmp_path_factory.mktemp(f"runs_{variant}")
+        common = [f"variant={variant}", "reward_norm=true", "checkpoint_every=1", *TINY]
+        _RUNS[variant] = (base, {name: _train(base / name, *common, "total_frames=800")
+                                 for name in ("full", "again")}, variant)
+    base, outputs, _ = _RUNS[variant]
+    if stopped_and_resumed and "resumed" not in outputs:
+        common = [f"variant={variant}", "reward_norm=true", "checkpoint_every=1", *TINY]
+        outputs["first"] = _train(base / "first", *common, "total_frames=400")
+        # resume from the run folder's checkpoints (the latest) and extend the budget
+        outputs["resumed"] = _train(base / "resumed", "total_frames=800", f"resume={base / 'first' / 'checkpoints'}")
+    return _RUNS[variant]
+
+
+@pytest.fixture(scope="module", params=["ppo", "att_critic", "att_ppo"])
+def variant_runs(request, tmp_path_factory):
+    return _variant_runs(request.param, tmp_path_factory)
+
+
 @pytest.fixture(scope="module")
 def att_ppo_runs(tmp_path_factory):
-    """att_ppo with reward normalisation: twice uninterrupted, once stopped after 2 of 4 and resumed."""
-    base = tmp_path_factory.mktemp("runs")
-    common = ["variant=att_ppo", "reward_norm=true", "checkpoint_every=1", *TINY]
-    _train(base / "full", *common, "total_frames=800")
-    _train(base / "again", *common, "total_frames=800")
-    _train(base / "first", *common, "total_frames=400")
-    # resume from the run folder's checkpoints (the latest) and extend the budget
-    resumed = _train(base / "resumed", "total_frames=800", f"resume={base / 'first' / 'checkpoints'}")
-    return base, resumed
+    return _variant_runs("att_ppo", tmp_path_factory, stopped_and_resumed=True)
 
 
 @pytest.mark.slow
 def test_train_resume_equals_uninterrupted_run(att_ppo_runs):
-    base, resumed = att_ppo_runs
+    base, outputs, variant = att_ppo_runs
     full, rows = _rows(base / "full"), _rows(base / "resumed")
     assert len(rows) == len(full) == 4
     assert _learning(rows) == _learning(full)
-    assert "frames 800/800" in resumed.stdout
+    assert "frames 800/800" in outputs["resumed"].stdout
     # the resumed run's folder says what was run: the checkpoint's config
     config = yaml.safe_load((base / "resumed" / ".hydra" / "config.yaml").read_text())
-    assert config["variant"]["name"] == "att_ppo" and config["reward_norm"] is True
-    assert config["total_frames"] == 800
+    assert config["variant"]["name"] == variant
+    assert config["reward_norm"] is True and config["total_frames"] == 800
 
 
 @pytest.mark.slow
-def test_train_resume_from_a_mid_run_checkpoint_as_after_a_kill(tmp_path, att_ppo_runs):
-    base, _ = att_ppo_runs
+def test_train_resume_from_a_mid_run_checkpoint_as_after_a_kill(tmp_path, variant_runs):
+    base, _, _ = variant_runs
     checkpoint = base / "full" / "checkpoints" / "checkpoint-000000000003"
     assert checkpoint.is_dir()  # the run went on after it, as a killed run's last checkpoint
     _train(tmp_path, f"resume={checkpoint}")
@@ -98,34 +124,161 @@ def test_train_resume_from_a_mid_run_checkpoint_as_after_a_kill(tmp_path, att_pp
 
 
 @pytest.mark.slow
-def test_train_same_seed_same_learning_columns(att_ppo_runs):
-    base, _ = att_ppo_runs
+def test_train_same_seed_same_learning_columns(variant_runs):
+    base, _, _ = variant_runs
     assert _learning(_rows(base / "full")) == _learning(_rows(base / "again"))
 
 
 @pytest.mark.slow
 def test_train_other_seed_other_learning_columns(tmp_path, att_ppo_runs):
-    base, _ = att_ppo_runs
-    _train(tmp_path, "variant=att_ppo", "reward_norm=true", *TINY, "total_frames=400", "seed=1")
+    base, _, variant = att_ppo_runs
+    _train(tmp_path, f"variant={variant}", "reward_norm=true", *TINY, "total_frames=400", "seed=1")
     assert _learning(_rows(tmp_path)) != _learning(_rows(base / "full"))[:2]
 
 
-@pytest.mark.parametrize(
-    "overrides, message",
-    [
-        (["total_frames=1000", "frames_per_batch=2000"],
-         "bad configuration: frames_per_batch=2000 must not exceed total_frames=1000"),
-        (["env.name=Nope-v5"], "bad configuration: env.name='Nope-v5' is not a registered gymnasium environment"),
-        (["variant=att_ppo", "memory_capacity=100"],
-         "bad configuration: memory_capacity=100 must be an int >= frames_per_batch=2000"),
-        (["beta_ret=-1"], "bad configuration: beta_ret=-1 must be positive"),
-        (["env=nope"], "Could not find 'env/nope'"),
-        (["variant=nope"], "Could not find 'variant/nope'"),
-    ],
-)
-def test_train_bad_config_fails_at_start_with_one_message(tmp_path, overrides, message):
-    out = _train(tmp_path, *overrides, check=False)
-    assert out.returncode != 0
-    assert message in out.stderr
+@pytest.mark.slow
+def test_train_library_logs_go_to_train_log_not_the_terminal(att_ppo_runs):
+    base, outputs, _ = att_ppo_runs
+    for name in ("first", "resumed"):  # 2 checkpoint saves each, with checkpoint_every=1
+        terminal = outputs[name].stdout + outputs[name].stderr
+        assert "[torchrl]" not in terminal and "checkpoint" not in terminal, name
+        assert "/800 (100%) | iteration 4 |" in terminal or "/400 (100%) | iteration 2 |" in terminal  # progress stays
+        log = (base / name / "train.log").read_text()
+        assert log.count("[torchrl_attention.checkpointing][INFO] - saved checkpoint") == 2, name
+    assert "[torchrl][INFO] - Initialized LazyTensorStorage" in (base / "first" / "train.log").read_text()
+    assert "[torchrl][INFO] - Resumed from" in (base / "resumed" / "train.log").read_text()
+
+
+# A run killed by a real signal in the middle of a checkpoint save. The child is the real
+# train.py; the driver only stops it (SIGSTOP) at a chosen point of the second save, and the
+# test kills it there with SIGKILL, as a scheduler's time limit or the OOM killer would.
+_KILL_DRIVER = """
+import os, runpy, signal, sys
+import torchrl.checkpoint._checkpoint as torchrl_checkpoint
+import torchrl_attention.checkpointing as checkpointing
+
+where, train_py, args = sys.argv[1], sys.argv[2], sys.argv[3:]
+count = {"saved": 0, "components": 0}
+publish, save_component = checkpointing._publish, torchrl_checkpoint.StateDictCheckpointAdapter.save
+
+def stop_here():
+    os.kill(os.getpid(), signal.SIGSTOP)
+
+def counted_publish(partial, final):
+    if where == "before_rename" and count["saved"] == 1:
+        stop_here()  # every file written and flushed, the manifest complete, not yet renamed
+    publish(partial, final)
+    count["saved"] += 1
+    count["components"] = 0
+
+def counted_component(self, *args, **kwargs):
+    out = save_component(self, *args, **kwargs)
+    count["components"] += 1
+    if where == "writing_components" and count["saved"] == 1 and count["components"] == 3:
+        stop_here()  # three tensor components of the second save written, the rest not
+    return out
+
+checkpointing._publish = counted_publish
+torchrl_checkpoint.StateDictCheckpointAdapter.save = counted_component
+sys.argv = [train_py, *args]
+runpy.run_path(train_py, run_name="__main__")
+"""
+
+
+def _run_until_stopped_then_kill(cmd, timeout=300):
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            pid, status = os.waitpid(proc.pid, os.WUNTRACED | os.WNOHANG)
+            if pid:
+                break
+            assert time.monotonic() < deadline, "the run never reached the kill point"
+            time.sleep(0.05)
+        assert os.WIFSTOPPED(status), f"the run ended before the kill point: {proc.stderr.read()[-2000:]}"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+        proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("where", ["writing_components", "before_rename"])
+def test_train_killed_during_a_save_resumes_from_the_last_complete_checkpoint(tmp_path, att_ppo_runs, where):
+    base, _, _ = att_ppo_runs
+    driver = tmp_path / "kill_driver.py"
+    driver.write_text(_KILL_DRIVER)
+    killed = tmp_path / "killed"
+    common = ["variant=att_ppo", "reward_norm=true", "checkpoint_every=1", *TINY]
+    _run_until_stopped_then_kill([sys.executable, str(driver), where, str(ROOT / "scripts" / "train.py"),
+                                  *common, "total_frames=800", f"hydra.run.dir={killed}"])
+    folder = killed / "checkpoints"
+    names = sorted(p.name for p in folder.iterdir())
+    assert [n for n in names if not n.startswith(".")] == ["checkpoint-000000000001"]
+    assert any(".checkpoint-000000000002.partial-" in n for n in names)  # the kill was mid-save
+    verify_checkpoint(folder / "checkpoint-000000000001")
+    # resume=<run>/checkpoints picks the last complete checkpoint and the run ends as if never killed
+    _train(tmp_path / "resumed", "total_frames=800", f"resume={folder}")
+    assert _learning(_rows(tmp_path / "resumed")) == _learning(_rows(base / "full"))
+
+
+@pytest.mark.slow
+def test_train_resume_from_a_damaged_checkpoint_fails_naming_the_file(tmp_path, att_ppo_runs):
+    base, _, _ = att_ppo_runs
+    source = tmp_path / "source"
+    shutil.copytree(base / "first" / "checkpoints", source)
+    latest = source / "checkpoint-000000000002"
+    weight = max((latest / "components").glob("*-actor/state/*.memmap"), key=lambda p: p.stat().st_size)
+    weight.write_bytes(weight.read_bytes()[:100])
+    out = _train(tmp_path / "resumed", f"resume={source}", check=False)
+    assert out.returncode != 0 and "Traceback" not in out.stderr
+    line = out.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"train.py: cannot resume from {source}: checkpoint {latest} is damaged: ")
+    assert f"{weight.relative_to(latest)} has 100 bytes" in line
+    assert line.endswith(f"the previous checkpoint is {source / 'checkpoint-000000000001'}")
+    assert not (tmp_path / "resumed" / "metrics.csv").exists()
+
+
+@pytest.mark.slow
+def test_train_multirun_one_failing_job_keeps_the_others(tmp_path):
+    """Three jobs: one bad config, one that fails at runtime (its checkpoints/ is a file), one good."""
+    sweep = tmp_path / "sweep"
+    (sweep / "m401").mkdir(parents=True)
+    (sweep / "m401" / "checkpoints").write_text("not a folder")
+    out = _train(sweep, "-m", "hydra/launcher=local", "hydra.launcher.n_jobs=2", "variant=att_critic",
+                 "memory_capacity=100,400,401", "total_frames=400", *[o for o in TINY if "memory" not in o],
+                 f"hydra.sweep.dir={sweep}", "hydra.sweep.subdir=m${memory_capacity}", check=False)
+    assert out.returncode == 1, out.stderr[-3000:]
     assert "Traceback" not in out.stderr
+    assert "2 of 3 jobs failed (the others' results are kept):" in out.stderr
+    assert f"{sweep / 'm100'}: train.py: bad configuration: memory_capacity=100 must be an int >= " in out.stderr
+    assert f"{sweep / 'm401'}: FileExistsError: " in out.stderr
+    assert len(_rows(sweep / "m400")) == 2 and (sweep / "m400" / "final_eval.json").is_file()
+    assert not (sweep / "m400" / "failed.json").exists()
+    failed = json.loads((sweep / "m401" / "failed.json").read_text())
+    assert failed["type"] == "FileExistsError" and "checkpoints" in failed["error"]
+    assert "Traceback (most recent call last)" in failed["traceback"]
+    assert "the run failed" in (sweep / "m401" / "train.log").read_text()
+    # plot_curves lists the failed runs with their errors and uses the good one
+    plot = subprocess.run([sys.executable, str(ROOT / "scripts" / "plot_curves.py"), str(sweep), "--num-resamples",
+                           "100"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"})
+    assert plot.returncode == 0, plot.stderr[-3000:]
+    assert "found 3 runs, using 1 for train/episode_return; 2 failed (failed.json), listed below" in plot.stdout
+    assert "excluded (failed: FileExistsError: " in plot.stdout and "(sweep/m401)" in plot.stdout
+    assert "excluded (failed: train.py: bad configuration: memory_capacity=100" in plot.stdout
+    assert "excluded (failed: FileExistsError: " in (sweep / "results.md").read_text()
+
+
+def test_train_bad_config_exits_1_with_one_line(tmp_path):
+    # one case in a real process (exit status as a shell sees it); every case: tests/test_bad_inputs.py
+    out = _train(tmp_path, "optim.epochs=true", check=False)
+    assert out.returncode == 1
+    assert out.stderr == "train.py: bad configuration: optim.epochs=True must be a positive int\n"
     assert not (tmp_path / "metrics.csv").exists()
