@@ -7,6 +7,7 @@ terminated = (id % 6 == 0), value_target = -id.
 """
 import copy
 import io
+import re
 from collections import deque
 
 import pytest
@@ -323,3 +324,13 @@ def test_memory_is_not_a_module():
     holder.memory = memory
     assert not isinstance(memory, nn.Module)
     assert list(holder.buffers()) == [] and list(holder.state_dict()) == []
+
+
+@pytest.mark.parametrize("key", ["observation", ("next", "observation"), ("next", "reward"), "value_target"])
+def test_memory_extend_nonfinite_raises_and_stores_nothing(key):
+    memory = AttentionMemory(10)
+    batch = _batch(torch.arange(4))
+    batch.get(key).view(-1)[1] = float("nan")
+    with pytest.raises(ValueError, match=rf"^{re.escape(repr(key))} contains NaN or inf"):
+        memory.extend(batch)
+    assert len(memory) == 0

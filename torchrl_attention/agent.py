@@ -52,6 +52,7 @@ from torchrl.envs import (
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
+from torchrl_attention.progress import MODES as PROGRESS_MODES
 from torchrl_attention.reward_norm import RewardScaler
 
 __all__ = [
@@ -247,6 +248,37 @@ def validate_config(cfg: DictConfig) -> None:
                 f"optim.minibatch_size={optim.minibatch_size} must not exceed "
                 f"frames_per_batch={cfg.frames_per_batch}"
             )
+    # the remaining keys: each absent key is skipped, each present one checked for type and range
+    for key, ok, rule in _KEY_RULES:
+        value = OmegaConf.select(cfg, key)
+        if value is not None and not ok(value):
+            raise ValueError(f"{key}={value!r} {rule}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_positive(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+
+
+#: (key, check, what the value must be): keys whose bad values would otherwise fail deep inside a run
+_KEY_RULES = (
+    ("seed", _is_int, "must be an int"),
+    ("threads", lambda v: _is_int(v) and v > 0, "must be a positive int"),
+    ("optim.lr", _is_positive, "must be a positive number"),
+    ("optim.eps", _is_positive, "must be a positive number"),
+    ("optim.max_grad_norm", _is_positive, "must be a positive number"),
+    ("loss.clip_epsilon", _is_positive, "must be a positive number"),
+    ("loss.critic_coeff", lambda v: _is_positive(v) or v == 0, "must be a number >= 0"),
+    ("loss.loss_critic_type", lambda v: v in ("l1", "l2", "smooth_l1"), "is not one of ['l1', 'l2', 'smooth_l1']"),
+    ("network.num_cells", lambda v: len(v) > 0 and all(_is_int(c) and c > 0 for c in v),
+     "must be a non-empty list of positive ints"),
+    ("progress", lambda v: v in PROGRESS_MODES, f"is not one of {list(PROGRESS_MODES)}"),
+    ("variant.encoder.embed_dim", lambda v: _is_int(v) and v > 0, "must be a positive int"),
+    ("variant.encoder.init", lambda v: v in ("default", "orthogonal"), "is not one of ['default', 'orthogonal']"),
+)
 
 
 def seed_everything(seed: int) -> None:

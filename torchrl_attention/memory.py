@@ -255,8 +255,10 @@ class AttentionMemory:
         Raises:
             ValueError: a key is missing; reward, done, terminated or value
                 target lack the trailing ``[..., 1]`` dim; the next observation
-                differs in shape or dtype from the observation; or a key's
-                per-transition shape or dtype differs from what is stored.
+                differs in shape or dtype from the observation; a key's
+                per-transition shape or dtype differs from what is stored; or a
+                floating-point key holds NaN or inf (stored, it would make every
+                later attention over the memory fail).
 
         Examples:
             >>> import torch
@@ -305,6 +307,10 @@ class AttentionMemory:
                     f"{key!r} must have a trailing [..., 1] dim (batch shape + (1,)), "
                     f"got per-transition shape {tuple(batch.get(key).shape[1:])}"
                 )
+        for key in keys:
+            value = batch.get(key)
+            if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                raise ValueError(f"{key!r} contains NaN or inf: the memory does not store it")
         obs, next_obs = batch.get(obs_key), batch.get(next_obs_key)
         if obs.shape != next_obs.shape or obs.dtype != next_obs.dtype:
             raise ValueError(
