@@ -1,0 +1,48 @@
+"""Run ``scripts/train.py`` once per case in one Python process, as ``python scripts/train.py <case>``
+would (the script's module code and Hydra's ``main``, with ``sys.argv`` set), and print, as JSON,
+each case's exit status, stdout and stderr. Starting Python, torch and TorchRL once instead of per
+case keeps ``tests/test_bad_inputs.py`` fast.
+
+A case that passes validation would start a real run: ``make_agent`` is replaced here (in this
+test process only) by one that raises, so such a case fails its row instead of training.
+
+    python tests/train_cases.py <run_root> '[["optim.epochs=true"], ["env=nope"]]'
+"""
+import contextlib
+import io
+import json
+import runpy
+import sys
+from pathlib import Path
+
+TRAIN = Path(__file__).resolve().parents[1] / "scripts" / "train.py"
+
+
+def _refuse_to_train(cfg):
+    raise RuntimeError("this configuration passed validation: a run would start")
+
+
+def run_cases(run_root: str, cases: list) -> list:
+    import torchrl_attention.agent
+
+    torchrl_attention.agent.make_agent = _refuse_to_train
+    results = []
+    for i, overrides in enumerate(cases):
+        out, err = io.StringIO(), io.StringIO()
+        sys.argv = [str(TRAIN), *overrides, f"hydra.run.dir={run_root}/{i}"]
+        code = 0
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                runpy.run_path(str(TRAIN), run_name="__main__")
+            except SystemExit as exit_:
+                code = exit_.code
+        if isinstance(code, str):  # what the interpreter does with sys.exit("message")
+            err.write(code + "\n")
+            code = 1
+        results.append({"case": overrides, "code": code or 0, "stdout": out.getvalue(), "stderr": err.getvalue(),
+                        "run_dir": f"{run_root}/{i}"})
+    return results
+
+
+if __name__ == "__main__":
+    print(json.dumps(run_cases(sys.argv[1], json.loads(sys.argv[2]))))
