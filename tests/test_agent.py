@@ -77,18 +77,32 @@ def test_config_defaults_are_the_thesis_protocol():
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
         (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
         (["reward_norm=maybe"], "reward_norm='maybe' must be true or false"),
-        (["optim.epochs=true"], "optim.epochs=True must be a positive int"),  # a bool is not an int (was: 1 epoch)
-        (["optim.minibatch_size=false"], "optim.minibatch_size=False must be a positive int"),
-        (["seed=abc"], "seed='abc' must be an int"),
-        (["optim.lr=-1"], "optim.lr=-1 must be a positive number"),
-        (["network.num_cells=[]"], r"network.num_cells=\[\] must be a non-empty list of positive ints"),
-        (["progress=fancy"], "progress='fancy' is not one of"),
-        (["variant=att_ppo", "variant.encoder.init=xavier"], "variant.encoder.init='xavier' is not one of"),
     ],
 )
 def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
     with pytest.raises(ValueError, match=match):
         validate_config(compose_config(*overrides))
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["optim.epochs=true"], "optim.epochs=True must be a positive int"),  # a bool is not an int (was: 1 epoch)
+        (["optim.minibatch_size=false"], "optim.minibatch_size=False must be a positive int"),
+        (["seed=abc"], "seed='abc' must be an int"),
+        (["threads=0"], "threads=0 must be a positive int"),
+        (["optim.lr=-1"], "optim.lr=-1 must be a positive number"),
+        (["optim.max_grad_norm=0"], "optim.max_grad_norm=0 must be a positive number"),
+        (["loss.critic_coeff=nan"], "loss.critic_coeff=nan must be a number >= 0"),
+        (["network.num_cells=[]"], "network.num_cells=[] must be a non-empty list of positive ints"),
+        (["progress=fancy"], "progress='fancy' is not one of ['auto', 'bar', 'lines', 'none']"),
+        (["variant=att_ppo", "variant.encoder.embed_dim=0"], "variant.encoder.embed_dim=0 must be a positive int"),
+    ],
+)
+def test_validate_config_keys_that_failed_inside_a_run_raise_at_start(overrides, message):
+    with pytest.raises(ValueError) as info:
+        validate_config(compose_config(*overrides))
+    assert str(info.value) == message
 
 
 def test_validate_config_ppo_ignores_memory_capacity():

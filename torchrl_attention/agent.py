@@ -52,7 +52,6 @@ from torchrl.envs import (
 from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
-from torchrl_attention.progress import MODES as PROGRESS_MODES
 from torchrl_attention.reward_norm import RewardScaler
 
 __all__ = [
@@ -249,7 +248,10 @@ def validate_config(cfg: DictConfig) -> None:
                 f"frames_per_batch={cfg.frames_per_batch}"
             )
     # the remaining keys: each absent key is skipped, each present one checked for type and range
-    for key, ok, rule in _KEY_RULES:
+    from torchrl_attention.progress import MODES as progress_modes
+
+    for key, ok, rule in _KEY_RULES + (("progress", lambda v: v in progress_modes,
+                                        f"is not one of {list(progress_modes)}"),):
         value = OmegaConf.select(cfg, key)
         if value is not None and not ok(value):
             raise ValueError(f"{key}={value!r} {rule}")
@@ -275,7 +277,6 @@ _KEY_RULES = (
     ("loss.loss_critic_type", lambda v: v in ("l1", "l2", "smooth_l1"), "is not one of ['l1', 'l2', 'smooth_l1']"),
     ("network.num_cells", lambda v: len(v) > 0 and all(_is_int(c) and c > 0 for c in v),
      "must be a non-empty list of positive ints"),
-    ("progress", lambda v: v in PROGRESS_MODES, f"is not one of {list(PROGRESS_MODES)}"),
     ("variant.encoder.embed_dim", lambda v: _is_int(v) and v > 0, "must be a positive int"),
     ("variant.encoder.init", lambda v: v in ("default", "orthogonal"), "is not one of ['default', 'orthogonal']"),
 )

@@ -40,10 +40,7 @@ from typing import Any
 import numpy as np
 from hydra.experimental.callback import Callback
 
-__all__ = ["FailedJobsReport", "Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv",
-           "read_run", "record_failure", "select_runs"]
-
-log = logging.getLogger(__name__)
+__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv", "read_run", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -379,6 +376,10 @@ def missing_combinations(runs) -> list[tuple]:
 
 
 # ------------------------------------------------------------------ failed runs
+
+__all__ += ["FailedJobsReport", "record_failure"]
+
+log = logging.getLogger(__name__)
 
 
 @contextmanager
