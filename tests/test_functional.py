@@ -319,6 +319,7 @@ def _with(x, index, value):
 
 
 _Q, _K, _V = torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4)
+_NONFINITE = " must be a finite floating-point tensor: it contains NaN or inf"  # after a vector's name
 
 
 @pytest.mark.parametrize(
@@ -327,15 +328,15 @@ _Q, _K, _V = torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4)
         (lambda: attention_value(_Q, _with(_K, 1, math.nan), _V, beta=1.0), "keys contains NaN or inf"),
         (lambda: attention_value(_Q, _with(_K, 1, math.inf), _V, beta=1.0), "keys contains NaN or inf"),
         (lambda: attention_value(_with(_Q, 0, -math.inf), _K, _V, beta=1.0), "query contains NaN or inf"),
-        (lambda: attention_value(_Q, _K, _with(_V, 2, math.nan), beta=1.0), "values contains NaN or inf"),
-        (lambda: attention_value(_Q, _K, _with(_V, 2, -math.inf), beta=1.0), "values contains NaN or inf"),
+        (lambda: attention_value(_Q, _K, _with(_V, 2, math.nan), beta=1.0), "values" + _NONFINITE),
+        (lambda: attention_value(_Q, _K, _with(_V, 2, -math.inf), beta=1.0), "values" + _NONFINITE),
         (lambda: attention_value(_Q, _K, _V, beta=-1.0), r"beta must be a finite number > 0, got -1.0"),
         (lambda: attention_value(_Q, _K, _V, beta=math.inf), r"beta must be a finite number > 0, got inf"),
         (lambda: attention_value(_Q, _K, _V, beta=1.0, beta_ker=-2.0), r"beta_ker must be a finite number > 0"),
         (lambda: attention_value(_Q.double(), _K, _V, beta=1.0),
          r"query and keys have different dtypes \(torch.float64 and torch.float32\)"),
         (lambda: attention_value(_Q, _K, _V.double(), beta=1.0), "values has dtype torch.float64, keys has torch.float32"),
-        (lambda: attention_value(_Q, _K, _V.long(), beta=1.0), "values must be a floating-point tensor, got torch.int64"),
+        (lambda: attention_value(_Q, _K, _V.long(), beta=1.0), "values must be a finite floating-point tensor, got torch.int64"),
         (lambda: rbf_kernel(_Q, _K.double()), "a and b have different dtypes"),
     ],
 )
@@ -347,12 +348,12 @@ def test_attention_value_nonfinite_negative_beta_or_dtype_mismatch_raises(call, 
 @pytest.mark.parametrize(
     "index, bad, message",
     [
-        (2, lambda x: _with(x, 0, math.nan), "reward contains NaN or inf"),
-        (2, lambda x: _with(x, 3, math.inf), "reward contains NaN or inf"),
+        (2, lambda x: _with(x, 0, math.nan), "reward" + _NONFINITE),
+        (2, lambda x: _with(x, 3, math.inf), "reward" + _NONFINITE),
         (0, lambda x: _with(x, 0, math.nan), "embedding contains NaN or inf"),
         (0, lambda x: _with(x, 5, math.inf), "embedding contains NaN or inf"),
         (1, lambda x: _with(x, 0, -math.inf), "next_embedding contains NaN or inf"),
-        (3, lambda x: _with(x, 1, math.nan), "value contains NaN or inf"),
+        (3, lambda x: _with(x, 1, math.nan), "value" + _NONFINITE),
         (2, lambda x: x.float(), "reward has dtype torch.float32, embedding has torch.float64"),
         (1, lambda x: x.float(), r"embedding and next_embedding have different dtypes \(torch.float64 and torch.float32\)"),
         (4, lambda x: x.float(), "next_value has dtype torch.float32, embedding has torch.float64"),

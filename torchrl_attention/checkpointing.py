@@ -278,7 +278,7 @@ def verify_checkpoint(path: str | Path) -> None:
         ...     verify_checkpoint(path)  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        ValueError: checkpoint .../checkpoint-000000000001 is damaged: components/0000-net/state/tensor_00000000.memmap has 3 bytes, its manifest says 8
+        ValueError: checkpoint .../checkpoint-000000000001 is damaged: .../tensor_00000000.memmap has 3 bytes, its manifest says 8
     """
     path = Path(path)
     try:

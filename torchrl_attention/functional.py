@@ -69,9 +69,9 @@ def _check_vector(name: str, x: Tensor, n: int, *, flag: bool = False) -> None:
     if x.shape[0] != n:
         raise ValueError(f"{name} has length {x.shape[0]}, expected {n}")
     if not flag and not x.is_floating_point():
-        raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
+        raise ValueError(f"{name} must be a finite floating-point tensor, got {x.dtype}")
     if not flag and _inspectable(x) and not _all_finite(x):
-        raise ValueError(f"{name} contains NaN or inf")
+        raise ValueError(f"{name} must be a finite floating-point tensor: it contains NaN or inf")
 
 
 def _check_positive(name: str, value: float) -> None:
