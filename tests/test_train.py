@@ -76,47 +76,54 @@ def _variant_runs(variant, tmp_path_factory, *, stopped_and_resumed=False):
     """One variant with reward normalisation and a checkpoint per iteration: twice the same
     uninterrupted 4 iterations; with ``stopped_and_resumed`` also one stopped after 2 and resumed.
 
-    Returns (folder, {run name: its CompletedProcess}, variant)."""
+    Returns (folder, {run name: its CompletedProcess})."""
+    common = [f"variant={variant}", "reward_norm=true", "checkpoint_every=1", *TINY]
     if variant not in _RUNS:
         base = tmp_path_factory.mktemp(f"runs_{variant}")
-        common = [f"variant={variant}", "reward_norm=true", "checkpoint_every=1", *TINY]
-        _RUNS[variant] = (base, {name: _train(base / name, *common, "total_frames=800")
-                                 for name in ("full", "again")}, variant)
-    base, outputs, _ = _RUNS[variant]
+        _RUNS[variant] = (base, {name: _train(base / name, *common, "total_frames=800") for name in ("full", "again")})
+    base, outputs = _RUNS[variant]
     if stopped_and_resumed and "resumed" not in outputs:
-        common = [f"variant={variant}", "reward_norm=true", "checkpoint_every=1", *TINY]
         outputs["first"] = _train(base / "first", *common, "total_frames=400")
         # resume from the run folder's checkpoints (the latest) and extend the budget
         outputs["resumed"] = _train(base / "resumed", "total_frames=800", f"resume={base / 'first' / 'checkpoints'}")
-    return _RUNS[variant]
+    return base, outputs
 
 
 @pytest.fixture(scope="module", params=["ppo", "att_critic", "att_ppo"])
 def variant_runs(request, tmp_path_factory):
-    return _variant_runs(request.param, tmp_path_factory)
+    """(folder, variant) of each variant's two uninterrupted runs."""
+    return _variant_runs(request.param, tmp_path_factory)[0], request.param
 
 
 @pytest.fixture(scope="module")
 def att_ppo_runs(tmp_path_factory):
-    return _variant_runs("att_ppo", tmp_path_factory, stopped_and_resumed=True)
+    """(folder, the resumed run's CompletedProcess) of att_ppo's four runs."""
+    base, outputs = _variant_runs("att_ppo", tmp_path_factory, stopped_and_resumed=True)
+    return base, outputs["resumed"]
+
+
+@pytest.fixture(scope="module")
+def att_ppo_outputs(att_ppo_runs, tmp_path_factory):
+    """{run name: CompletedProcess} of att_ppo's four runs."""
+    return _variant_runs("att_ppo", tmp_path_factory, stopped_and_resumed=True)[1]
 
 
 @pytest.mark.slow
 def test_train_resume_equals_uninterrupted_run(att_ppo_runs):
-    base, outputs, variant = att_ppo_runs
+    base, resumed = att_ppo_runs
     full, rows = _rows(base / "full"), _rows(base / "resumed")
     assert len(rows) == len(full) == 4
     assert _learning(rows) == _learning(full)
-    assert "frames 800/800" in outputs["resumed"].stdout
+    assert "frames 800/800" in resumed.stdout
     # the resumed run's folder says what was run: the checkpoint's config
     config = yaml.safe_load((base / "resumed" / ".hydra" / "config.yaml").read_text())
-    assert config["variant"]["name"] == variant
+    assert config["variant"]["name"] == "att_ppo"
     assert config["reward_norm"] is True and config["total_frames"] == 800
 
 
 @pytest.mark.slow
 def test_train_resume_from_a_mid_run_checkpoint_as_after_a_kill(tmp_path, variant_runs):
-    base, _, _ = variant_runs
+    base, _ = variant_runs
     checkpoint = base / "full" / "checkpoints" / "checkpoint-000000000003"
     assert checkpoint.is_dir()  # the run went on after it, as a killed run's last checkpoint
     _train(tmp_path, f"resume={checkpoint}")
@@ -125,20 +132,20 @@ def test_train_resume_from_a_mid_run_checkpoint_as_after_a_kill(tmp_path, varian
 
 @pytest.mark.slow
 def test_train_same_seed_same_learning_columns(variant_runs):
-    base, _, _ = variant_runs
+    base, _ = variant_runs
     assert _learning(_rows(base / "full")) == _learning(_rows(base / "again"))
 
 
 @pytest.mark.slow
 def test_train_other_seed_other_learning_columns(tmp_path, att_ppo_runs):
-    base, _, variant = att_ppo_runs
-    _train(tmp_path, f"variant={variant}", "reward_norm=true", *TINY, "total_frames=400", "seed=1")
+    base, _ = att_ppo_runs
+    _train(tmp_path, "variant=att_ppo", "reward_norm=true", *TINY, "total_frames=400", "seed=1")
     assert _learning(_rows(tmp_path)) != _learning(_rows(base / "full"))[:2]
 
 
 @pytest.mark.slow
-def test_train_library_logs_go_to_train_log_not_the_terminal(att_ppo_runs):
-    base, outputs, _ = att_ppo_runs
+def test_train_library_logs_go_to_train_log_not_the_terminal(att_ppo_runs, att_ppo_outputs):
+    base, outputs = att_ppo_runs[0], att_ppo_outputs
     for name in ("first", "resumed"):  # 2 checkpoint saves each, with checkpoint_every=1
         terminal = outputs[name].stdout + outputs[name].stderr
         assert "[torchrl]" not in terminal and "checkpoint" not in terminal, name
@@ -211,7 +218,7 @@ def _run_until_stopped_then_kill(cmd, timeout=300):
 @pytest.mark.slow
 @pytest.mark.parametrize("where", ["writing_components", "before_rename"])
 def test_train_killed_during_a_save_resumes_from_the_last_complete_checkpoint(tmp_path, att_ppo_runs, where):
-    base, _, _ = att_ppo_runs
+    base, _ = att_ppo_runs
     driver = tmp_path / "kill_driver.py"
     driver.write_text(_KILL_DRIVER)
     killed = tmp_path / "killed"
@@ -230,7 +237,7 @@ def test_train_killed_during_a_save_resumes_from_the_last_complete_checkpoint(tm
 
 @pytest.mark.slow
 def test_train_resume_from_a_damaged_checkpoint_fails_naming_the_file(tmp_path, att_ppo_runs):
-    base, _, _ = att_ppo_runs
+    base, _ = att_ppo_runs
     source = tmp_path / "source"
     shutil.copytree(base / "first" / "checkpoints", source)
     latest = source / "checkpoint-000000000002"
