@@ -78,6 +78,8 @@ def main(argv=None) -> None:
             ax.fill_between(frames, mean - np.nan_to_num(se), mean + np.nan_to_num(se), alpha=0.2)
         ax.set(title=variant, xlabel="frames", ylabel=args.metric)
         ax.legend(fontsize=7)
+    fig.suptitle(f"{args.metric}: mean ± 1 standard error over seeds (n per cell in the legend), unsmoothed",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(args.out / "ablation.png", dpi=110)
     print(f"{len(done)} complete runs of {len(runs)}; wrote {args.out}/ablation.md")
