@@ -91,7 +91,9 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
     backend = make_backend_logger(cfg, run_dir)
     progress = Progress(cfg.progress, total=cfg.total_frames, initial=start * cfg.frames_per_batch)
     groups = [group["params"] for group in agent.optimizer.param_groups]  # actor, critic
-    per_module = cfg.optim.clip_grad == "per_module"
+    # a config saved before these keys existed (resuming an old run) keeps what that run did
+    per_module = cfg.optim.get("clip_grad", "joint") == "per_module"
+    running_obs_norm = cfg.get("obs_norm", "frozen") == "running"
     log_prob_key = agent.loss.tensor_keys.sample_log_prob
     loss_keys = ["observation", "action", log_prob_key, "advantage", "value_target"]
     eval_steps = max_episode_steps(cfg.env.name)
@@ -134,7 +136,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         t3 = time.perf_counter()
 
         # normalise: the batch joins the running observation statistics (obs_norm=running)
-        if cfg.obs_norm == "running":
+        if running_obs_norm:
             agent.obs_norm.update(batch.get("observation"))
 
         # store: the batch with its value targets joins the attention memory

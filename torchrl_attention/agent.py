@@ -254,8 +254,8 @@ def validate_config(cfg: DictConfig) -> None:
             value = optim.get(key)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise ValueError(f"optim.{key}={value!r} must be a positive int")
-        clip = optim.get("clip_grad", "per_module")
-        if clip not in GRAD_CLIP_MODES:
+        clip = optim.get("clip_grad")
+        if clip is not None and clip not in GRAD_CLIP_MODES:
             raise ValueError(f"optim.clip_grad={clip!r} is not one of {list(GRAD_CLIP_MODES)}")
         if optim.minibatch_size > cfg.frames_per_batch:
             raise ValueError(
