@@ -351,3 +351,26 @@ def test_running_observation_norm_bad_arguments_raise():
         RunningObservationNorm(torch.zeros(3), torch.ones(2), count=1)
     with pytest.raises(ValueError, match="count must be positive"):
         RunningObservationNorm(torch.zeros(3), torch.ones(3), count=0)
+
+
+def test_one_adam_with_a_group_per_module_equals_two_adams():
+    """README's claim: per-module clipping with one Adam is Algorithm 1's two optimisers."""
+    torch.manual_seed(0)
+    a, b = torch.nn.Linear(3, 2), torch.nn.Linear(3, 1)
+    a2, b2 = torch.nn.Linear(3, 2), torch.nn.Linear(3, 1)
+    a2.load_state_dict(a.state_dict()), b2.load_state_dict(b.state_dict())
+    one = torch.optim.Adam([{"params": list(a.parameters())}, {"params": list(b.parameters())}],
+                           lr=1e-2, eps=1e-5, fused=True)
+    two = [torch.optim.Adam(m.parameters(), lr=1e-2, eps=1e-5, fused=True) for m in (a2, b2)]
+    for step in range(5):
+        x = torch.randn(8, 3)
+        for modules, opts in (((a, b), [one]), ((a2, b2), two)):
+            loss = modules[0](x).square().sum() * 100.0 + modules[1](x).sum()
+            for o in opts:
+                o.zero_grad()
+            loss.backward()
+            clip_gradients([list(modules[0].parameters()), list(modules[1].parameters())], 0.5, per_module=True)
+            for o in opts:
+                o.step()
+    for p, q in zip([*a.parameters(), *b.parameters()], [*a2.parameters(), *b2.parameters()]):
+        assert torch.equal(p, q)
