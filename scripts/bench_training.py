@@ -2,6 +2,14 @@
 
     python scripts/bench_training.py                                  # InvertedPendulum-v5, 20k frames
     python scripts/bench_training.py --env Hopper-v5 --frames 20000 --repeats 3
+    python scripts/bench_training.py --whole-run                      # IDP, reward_norm, 100k: ppo vs att_ppo
+
+``--whole-run`` times what a sweep pays: ppo and att_ppo, interleaved, on
+InvertedDoublePendulum-v5 with reward normalisation for 100,000 frames (the
+thesis budget; the policy converges, the memory's states cluster, and late
+iterations cost the most). It prints each phase's mean seconds per iteration
+over iterations 1-10, 20-30 and 40-50, and the whole-run ratio of att_ppo's
+summed iteration time to ppo's.
 
 Each run is a fresh process of ``scripts/train.py`` (one torch thread, no
 evaluation, no checkpoint, no logger backend); its frames/s is the run's frames
@@ -46,20 +54,63 @@ print("FPS", frames / (time.perf_counter() - start))
 """
 
 
-def run_ours(variant: str, args: argparse.Namespace) -> tuple[float, dict[str, float]]:
-    """Frames/s of one ``scripts/train.py`` run and its seconds per phase (:func:`summarise`)."""
+def run_rows(variant: str, args: argparse.Namespace, *extra: str) -> list[dict[str, str]]:
+    """The ``metrics.csv`` rows of one ``scripts/train.py`` run (no eval, checkpoint or logger)."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable, str(ROOT / "scripts" / "train.py"),
             f"variant={variant}", f"env.name={args.env}", f"total_frames={args.frames}",
             f"frames_per_batch={args.frames_per_batch}", f"num_envs={args.num_envs}",
             "eval_every=0", "checkpoint_every=0", "logger=none", "progress=none",
-            f"hydra.run.dir={tmp}",
+            f"hydra.run.dir={tmp}", *extra,
         ]
         subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
         with open(Path(tmp) / "metrics.csv") as f:
-            return summarise(list(csv.DictReader(f)))
+            return list(csv.DictReader(f))
+
+
+def run_ours(variant: str, args: argparse.Namespace) -> tuple[float, dict[str, float]]:
+    """Frames/s of one ``scripts/train.py`` run and its seconds per phase (:func:`summarise`)."""
+    return summarise(run_rows(variant, args))
+
+
+#: ``--whole-run``'s stages: 1-based iteration ranges, inclusive.
+STAGES = ((1, 10), (20, 30), (40, 50))
+
+
+def stage_phases(rows: list[dict[str, str]], stages=STAGES) -> dict[tuple[int, int], dict[str, float]]:
+    """Each phase's mean seconds per iteration over each stage's iterations (those the run has)."""
+    out = {}
+    for first, last in stages:
+        chosen = [r for r in rows if first <= int(r["iteration"]) <= last]
+        if chosen:
+            out[(first, last)] = {p: statistics.mean(float(r[f"time/{p}_s"]) for r in chosen) for p in PHASES}
+    return out
+
+
+def whole_run(args: argparse.Namespace) -> None:
+    """ppo and att_ppo interleaved over ``--repeats`` rounds: phases per stage, whole-run ratio."""
+    seconds: dict[str, list[float]] = {"ppo": [], "att_ppo": []}
+    stages: dict[str, list[dict]] = {"ppo": [], "att_ppo": []}
+    start = time.perf_counter()
+    for round_ in range(args.repeats):
+        for variant in seconds:
+            rows = run_rows(variant, args, "reward_norm=true")
+            seconds[variant].append(sum(float(r[f"time/{p}_s"]) for r in rows for p in PHASES))
+            stages[variant].append(stage_phases(rows))
+            print(f"round {round_ + 1}/{args.repeats} {variant}: {seconds[variant][-1]:.0f} s "
+                  f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
+    print(f"\n{args.env}, reward_norm=true, {args.frames} frames, {args.frames_per_batch} per batch, "
+          f"1 thread, median of {args.repeats} interleaved rounds; seconds per iteration")
+    print("| run | iterations | collect s | estimate s | optimise s |\n|---|---|---:|---:|---:|")
+    for variant in seconds:
+        for stage in stages[variant][0]:
+            cells = " | ".join(f"{statistics.median(s[stage][p] for s in stages[variant]):.2f}" for p in PHASES)
+            print(f"| {variant} | {stage[0]}-{stage[1]} | {cells} |")
+    ppo, att = statistics.median(seconds["ppo"]), statistics.median(seconds["att_ppo"])
+    print(f"\nwhole run (summed iteration seconds): ppo {ppo:.0f} s, att_ppo {att:.0f} s, "
+          f"att_ppo / ppo = {att / ppo:.2f}x")
 
 
 def summarise(rows: list[dict[str, str]]) -> tuple[float, dict[str, float]]:
@@ -93,7 +144,16 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="interleaved rounds (median reported)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     parser.add_argument("--no-sb3", action="store_true", help="skip the Stable-Baselines3 reference")
+    parser.add_argument("--whole-run", action="store_true",
+                        help="ppo vs att_ppo on InvertedDoublePendulum-v5, reward_norm, 100k frames, per stage")
     args = parser.parse_args()
+    if args.whole_run:
+        if args.env == parser.get_default("env"):
+            args.env = "InvertedDoublePendulum-v5"
+        if args.frames == parser.get_default("frames"):
+            args.frames = 100_000
+        whole_run(args)
+        return
     try:
         import stable_baselines3  # noqa: F401
 

@@ -57,3 +57,25 @@ def test_bench_estimator_case_reports_time_memory_and_solve():
     assert 0.0 <= sparse["dropped_mass_max"] < 1.0
     for mode in ("floor_dense", "floor_sparse"):
         assert bench.run_case({"n": 1000, "d": 8, "mode": mode, "topk": 16, "repeats": 1})["seconds"] > 0
+
+
+def test_bench_training_stage_phases_averages_each_stage():
+    bench = _load("bench_training.py")
+    rows = [dict(_row(2000 * i, "", 1.0, float(i), 2.0), iteration=str(i)) for i in range(1, 13)]
+    stages = bench.stage_phases(rows, stages=((1, 2), (11, 20), (40, 50)))
+    assert stages[(1, 2)] == pytest.approx({"collect": 1.0, "estimate": 1.5, "optimise": 2.0})
+    assert stages[(11, 20)]["estimate"] == pytest.approx(11.5)  # the iterations the run has
+    assert (40, 50) not in stages
+
+
+@pytest.mark.slow
+def test_bench_training_whole_run_prints_stages_and_the_ratio():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_training.py"), "--whole-run", "--frames", "2000",
+         "--frames-per-batch", "200", "--num-envs", "2"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    assert "InvertedDoublePendulum-v5, reward_norm=true, 2000 frames" in out
+    assert "| ppo | 1-10 |" in out and "| att_ppo | 1-10 |" in out
+    ratio = float(out.split("att_ppo / ppo = ")[1].split("x")[0])
+    assert ratio > 0
