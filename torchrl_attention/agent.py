@@ -188,7 +188,11 @@ def validate_config(cfg: DictConfig) -> None:
     """
     name = OmegaConf.select(cfg, "env.name")
     if name not in gym.registry:
-        close = [k for k in gym.registry if k.split("-")[0].lower() == str(name).split("-")[0].lower()]
+        # the same id but for case, else the newest version of the same task
+        same = [k for k in gym.registry if k.lower() == str(name).lower()]
+        close = same or sorted((k for k in gym.registry
+                                if k.split("-")[0].lower() == str(name).split("-")[0].lower()),
+                               key=lambda k: (len(k), k))[-1:]
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(f"env.name={name!r} is not a registered gymnasium environment{hint}")
     variant = OmegaConf.select(cfg, "variant.name")
