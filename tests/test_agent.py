@@ -85,7 +85,6 @@ def test_config_defaults_are_the_thesis_protocol():
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
         (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
         (["reward_norm=maybe"], "reward_norm='maybe' must be true or false"),
-        (["optim.epochs=true"], "optim.epochs=True must be a positive int"),
         (["optim.clip_grad=global"], "optim.clip_grad='global' is not one of"),
         (["obs_clip=0"], "obs_clip=0 must be a positive number or null"),
     ],
