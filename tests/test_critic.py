@@ -178,3 +178,78 @@ def test_make_encoder_and_critic_bad_choices_raise():
         make_encoder(3, init="xavier")
     with pytest.raises(ValueError, match="empty_memory must be 'constant' or 'batch_returns'"):
         AttentionValueOperator(make_encoder(3), AttentionMemory(10), empty_memory="zeros")
+
+
+def test_critic_reads_the_memory_again_after_every_write_and_load():
+    # the critic caches what it read per memory version: a write or a load must be seen
+    memory = AttentionMemory(8)
+    critic = AttentionValueOperator(make_encoder(3), memory, beta=10.0)
+    obs = TensorDict({"observation": torch.randn(4, 3)}, batch_size=[4])
+
+    def batch(value):
+        n = 8
+        return TensorDict({
+            "observation": torch.randn(n, 3), "value_target": torch.full((n, 1), value),
+            "next": {"observation": torch.randn(n, 3), "reward": torch.zeros(n, 1),
+                     "done": torch.zeros(n, 1, dtype=torch.bool), "terminated": torch.zeros(n, 1, dtype=torch.bool)},
+        }, batch_size=[n])
+
+    memory.extend(batch(1.0))
+    torch.testing.assert_close(critic(obs.clone())["state_value"], torch.ones(4, 1))
+    memory.extend(batch(2.0))
+    torch.testing.assert_close(critic(obs.clone())["state_value"], torch.full((4, 1), 2.0))
+    other = AttentionMemory(8)
+    other.extend(batch(3.0))
+    other.extend(batch(-5.0))  # the same write count as memory's
+    memory.load_state_dict(other.state_dict())
+    torch.testing.assert_close(critic(obs.clone())["state_value"], torch.full((4, 1), -5.0))
+
+
+@pytest.mark.parametrize("num_cells", [(64, 64), (5,), ()])
+@pytest.mark.parametrize("obs_dim", [3, 70])  # narrow first layer (transposed weight gradient) and wide
+def test_tanh_mlp_fused_node_matches_the_layers(num_cells, obs_dim):
+    from torchrl_attention.critic import TanhMLP
+
+    torch.manual_seed(0)
+    enc = make_encoder(obs_dim, embed_dim=6, num_cells=num_cells).double()
+    assert isinstance(enc, TanhMLP)
+    x = torch.randn(2, 50, obs_dim, dtype=torch.float64, requires_grad=True)
+    outputs = []
+    for forward in (enc, lambda z: nn.Sequential.forward(enc, z)):
+        enc.zero_grad(set_to_none=True)
+        x.grad = None
+        y = forward(x)
+        y.backward(torch.linspace(-1, 1, y.numel(), dtype=torch.float64).reshape(y.shape))
+        outputs.append([y.detach(), x.grad] + [p.grad for p in enc.parameters()])
+    for fused, layered in zip(*outputs):
+        torch.testing.assert_close(fused, layered, rtol=1e-12, atol=1e-12)
+    assert torch.autograd.gradcheck(lambda z, *p: enc(z), (x[0, :4].detach().requires_grad_(),))
+    params = [p.detach().clone().requires_grad_() for p in enc.parameters()]
+    from torchrl_attention.critic import _TanhMLPFunction
+
+    assert torch.autograd.gradcheck(_TanhMLPFunction.apply, (x[0, :4].detach(), *params))
+
+
+def test_tanh_mlp_forward_is_bitwise_the_layers_in_float32():
+    torch.manual_seed(1)
+    enc = make_encoder(9, embed_dim=16)
+    x = torch.randn(300, 9)
+    assert torch.equal(enc(x), nn.Sequential.forward(enc, x))
+
+
+def test_tanh_mlp_falls_back_to_the_layers_when_not_fusable():
+    from torchrl_attention.critic import FastTanh, TanhMLP
+
+    no_bias = TanhMLP(nn.Linear(3, 4, bias=False), FastTanh(), nn.Linear(4, 2))
+    other = TanhMLP(nn.Linear(3, 4), nn.ReLU(), nn.Linear(4, 2))
+    x = torch.randn(5, 3)
+    for mlp in (no_bias, other):
+        torch.testing.assert_close(mlp(x), nn.Sequential.forward(mlp, x), rtol=0, atol=0)
+    enc = make_encoder(3, embed_dim=2)
+    head = enc[:2]  # slicing keeps the class; a Linear -> FastTanh prefix runs layer by layer
+    torch.testing.assert_close(head(x), nn.Sequential.forward(head, x), rtol=0, atol=0)
+    # under torch.func transforms the layers run, so per-sample gradients work
+    params = dict(enc.named_parameters())
+    per_sample = torch.func.vmap(torch.func.grad(
+        lambda p, z: torch.func.functional_call(enc, p, (z,)).sum()), in_dims=(None, 0))(params, x)
+    assert per_sample["0.weight"].shape == (5, *enc[0].weight.shape)

@@ -334,3 +334,19 @@ def test_memory_extend_nonfinite_raises_and_stores_nothing(key):
     with pytest.raises(ValueError, match=rf"^{re.escape(repr(key))} contains NaN or inf"):
         memory.extend(batch)
     assert len(memory) == 0
+
+
+def test_version_changes_with_every_write_and_load():
+    memory = AttentionMemory(4)
+    seen = [memory.version]
+    memory.extend(_batch(torch.arange(0, 3)))
+    seen.append(memory.version)
+    memory.read()  # reading is not a write
+    assert memory.version == seen[-1]
+    memory.extend(_batch(torch.arange(3, 6)))
+    seen.append(memory.version)
+    other = AttentionMemory(4)
+    other.extend(_batch(torch.arange(10, 16)))
+    memory.load_state_dict(other.state_dict())  # same write count, other content
+    seen.append(memory.version)
+    assert len(set(seen)) == len(seen)

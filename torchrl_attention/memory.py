@@ -180,6 +180,7 @@ class AttentionMemory:
         # Transitions written into the storage so far (after truncation of
         # oversized batches); its value modulo capacity is the write cursor.
         self._write_count = 0
+        self._version = 0  # bumped by every write: readers may cache what they read per version
 
     def _make_buffer(self) -> TensorDictReplayBuffer:
         return TensorDictReplayBuffer(
@@ -205,6 +206,13 @@ class AttentionMemory:
         (only those are written).
         """
         return self._write_count
+
+    @property
+    def version(self) -> int:
+        """A counter that changes whenever the stored transitions may have changed
+        (:meth:`extend`, :meth:`load_state_dict`): what was read at one version is
+        still what :meth:`read` returns while the version is the same."""
+        return self._version
 
     @property
     def stored_keys(self) -> tuple[NestedKey, ...]:
@@ -297,6 +305,7 @@ class AttentionMemory:
         batch = batch.detach().to(self._device)
         self._buffer.extend(batch)
         self._write_count += batch.shape[0]
+        self._version += 1
 
     def _check_schema(self, batch: TensorDictBase) -> None:
         keys = self._stored_keys
@@ -484,3 +493,4 @@ class AttentionMemory:
             )
         self._buffer = buffer
         self._write_count = write_count
+        self._version += 1
