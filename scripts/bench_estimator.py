@@ -34,8 +34,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import torch  # noqa: E402
 
 from torchrl_attention.functional import attention_gae  # noqa: E402
+from torchrl_attention.malloc import keep_freed_memory  # noqa: E402
 
 torch.set_num_threads(1)
+keep_freed_memory()  # as scripts/train.py does
 
 
 def make_data(n, d, seed=0, length=200):

@@ -42,6 +42,7 @@ from torchrl_attention.agent import (
     validate_config,
 )
 from torchrl_attention.checkpointing import TrainingCheckpoint, resumed_config
+from torchrl_attention.malloc import keep_freed_memory
 from torchrl_attention.metrics_table import MetricsTable, make_backend_logger
 from torchrl_attention.progress import Progress, log_to_file
 from torchrl_attention.sweep import record_failure
@@ -82,6 +83,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
     torch.set_num_threads(cfg.threads)
     # distribution argument checks cost more than the math at minibatch 64
     torch.distributions.Distribution.set_default_validate_args(False)
+    keep_freed_memory()  # freed tensors stay in the heap: no page faults on the next same-size one
 
     agent = make_agent(cfg)
     iterations = cfg.total_frames // cfg.frames_per_batch

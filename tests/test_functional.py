@@ -49,12 +49,14 @@ def test_rbf_kernel_matches_reference():
 
 @pytest.mark.parametrize("beta", [0.5, 10.0, 100.0, 1e4])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_attention_value_matches_reference(beta, dtype):
+@pytest.mark.parametrize("grad", [False, True])  # the no-grad path (estimator) and the autograd node
+def test_attention_value_matches_reference(beta, dtype, grad):
     g = torch.Generator().manual_seed(1)
     q, k = torch.randn(6, 2, generator=g), torch.randn(9, 2, generator=g)
     v = torch.randn(9, generator=g)
     exclude = torch.tensor([0, -1, 3, 8, -1, 2])
-    got = attention_value(q.to(dtype), k.to(dtype), v.to(dtype), beta=beta, beta_ker=1.3, exclude=exclude)
+    q, k, v = (x.to(dtype).requires_grad_(grad) for x in (q, k, v))
+    got = attention_value(q, k, v, beta=beta, beta_ker=1.3, exclude=exclude).detach()
     want = ref.attention_value(q.double().tolist(), k.double().tolist(), v.double().tolist(), beta, 1.3,
                                exclude.tolist())
     assert got.dtype == dtype
@@ -96,9 +98,25 @@ def test_attention_value_gradcheck_above_the_max_shift_threshold(beta):
     assert torch.autograd.gradcheck(lambda q, k, v: attention_value(q, k, v, beta=beta, exclude=exclude), (q, k, v))
 
 
-def test_attention_value_all_excluded_is_zero_not_nan():
-    out = attention_value(torch.zeros(1, 2), torch.zeros(1, 2), torch.ones(1), beta=10.0, exclude=torch.tensor([0]))
-    assert out.tolist() == [0.0]
+@pytest.mark.parametrize("grad", [False, True])
+def test_attention_value_all_excluded_is_zero_not_nan(grad):
+    q = torch.zeros(2, 2, requires_grad=grad)
+    out = attention_value(q, torch.zeros(1, 2), torch.ones(1), beta=10.0, exclude=torch.tensor([0, -1]))
+    assert out.tolist() == [0.0, 1.0]
+
+
+@pytest.mark.parametrize("beta", [10.0, 100.0])
+def test_attention_value_no_grad_path_equals_autograd_path_and_is_chunk_invariant(beta):
+    g = torch.Generator().manual_seed(8)
+    q, k = torch.randn(300, 4, generator=g) * 0.4, torch.randn(500, 4, generator=g) * 0.4
+    v = torch.randn(500, generator=g) * 10 + 50
+    exclude = torch.randint(-1, 500, (300,), generator=g)
+    with torch.no_grad():
+        fast = attention_value(q, k, v, beta=beta, exclude=exclude)
+        chunked = attention_value(q, k, v, beta=beta, exclude=exclude, chunk_size=7)
+    node = attention_value(q.requires_grad_(), k, v, beta=beta, exclude=exclude).detach()
+    torch.testing.assert_close(fast, node, rtol=2e-5, atol=0)
+    torch.testing.assert_close(chunked, fast, rtol=1e-6, atol=0)  # MKL blocks by rows: last-bit changes
 
 
 def test_attention_weights_rows_sum_to_one():

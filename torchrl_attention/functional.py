@@ -320,11 +320,44 @@ def attention_value(
     if values.dtype != keys.dtype:
         raise ValueError(f"values has dtype {values.dtype}, keys has {keys.dtype}")
     rows = _chunk_rows(query.shape[0], keys.shape[0], chunk_size)
+    inputs = (query, keys, values)
+    if not (torch.is_grad_enabled() and any(x.requires_grad for x in inputs)) and not any(map(_is_wrapped, inputs)):
+        return _attention_value_no_grad(query, keys, values, exclude, float(beta), float(beta_ker), rows)
     out = []
     for start in range(0, query.shape[0], rows):
         ex = None if exclude is None else exclude[start : start + rows]
         out.append(_AttentionValue.apply(query[start : start + rows], keys, values, ex, float(beta), float(beta_ker))[0])
     return torch.cat(out) if out else query.new_zeros(0)
+
+
+def _attention_value_no_grad(query, keys, values, exclude, beta, beta_ker, rows) -> Tensor:
+    """:func:`attention_value` without autograd (the estimator's values), chunk by chunk in one
+    reused buffer, in place: kernel, ``exp(beta * (k - shift))`` and ``(u @ v) / sum(u)``, the
+    softmax without normalising the weights.  ``shift`` is ``1`` (the kernel's largest value)
+    while ``beta <= 87``: the weights then lie in ``[exp(-beta), 1]``, no overflow and no
+    underflow; above that, each row's largest kernel value, as in :func:`_weights`."""
+    q_aug, k_aug = _augment(query, keys)
+    q_aug.mul_(-beta_ker)
+    k_t = k_aug.T.contiguous()
+    out = query.new_empty(query.shape[0])
+    buffer = query.new_empty(min(rows, query.shape[0]), keys.shape[0])
+    for start in range(0, query.shape[0], rows):
+        stop = min(query.shape[0], start + rows)
+        u = torch.matmul(q_aug[start:stop], k_t, out=buffer[: stop - start])
+        u.clamp_(_EXP_FLOOR, 0.0).exp_()
+        if exclude is not None:
+            ex = exclude[start:stop]
+            hit = torch.nonzero(ex >= 0).squeeze(-1)
+            u[hit, ex[hit]] = 0.0  # kernel values are > 0: 0 never raises a row's largest
+        shift = u.amax(-1, keepdim=True) if beta > -_EXP_FLOOR else 1.0
+        u.sub_(shift).mul_(beta).clamp_(min=_EXP_FLOOR).exp_()
+        if exclude is not None:
+            u[hit, ex[hit]] = 0.0
+        total = u.sum(-1)
+        torch.div(u @ values, total, out=out[start:stop])
+        if exclude is not None:  # a row left with no key (one key, excluded): value 0
+            out[start:stop].masked_fill_(total == 0, 0.0)
+    return out
 
 
 # --------------------------------------------------------------------------- attention-GAE
