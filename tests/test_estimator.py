@@ -311,3 +311,23 @@ def test_estimator_over_memory_matches_reference_at_finite_beta_ret(recursion):
     for wrong in [dict(leave_one_out=False)] + [dict(stored_done=False)] * (recursion == "implicit"):
         off = _reference_over_memory(estimator, past, batch, **wrong)[0]
         assert (off - out["advantage"]).abs().max() > 1e-4, wrong
+
+
+def test_estimator_reuses_a_workspace_once_w_is_dense_and_answers_alike():
+    env, actor, batch = _batch_with_ends(steps=40)
+    memory = AttentionMemory(100)
+    memory.extend(with_targets(collect(env, actor, 30)))
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=3), memory, beta=10.0)
+    # beta_ret small: every weight of W' matters, so W' is dense
+    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, beta_ret=0.5)
+    outs = []
+    for _ in range(3):
+        outs.append(estimator(batch.clone()))
+        assert not estimator.last_solve.sparse
+        assert estimator._workspace is not None  # kept after the first dense call
+    first = outs[0]
+    for out in outs[1:]:  # calls 2 and 3 write W' into the workspace: the same answer, bit for bit
+        for key in ("advantage", "value_target", "state_value"):
+            assert torch.equal(out[key], first[key]), key
+    estimator._workspace.fill_(float("nan"))  # nothing returned refers to it
+    assert torch.isfinite(first["advantage"]).all()

@@ -555,3 +555,23 @@ def test_segment_returns_matches_reference(gamma):
 def test_segment_returns_bad_input_raises(reward, done, gamma, match):
     with pytest.raises(ValueError, match=match):
         segment_returns(reward, done, gamma=gamma)
+
+
+def test_attention_gae_workspace_gives_the_same_answer_and_is_not_referenced():
+    data = _segments(80, seed=18, d=2, scale=0.05)  # a tight cluster: W' dense
+    kw = dict(gamma=0.99, lmbda=0.95, beta_ret=100.0, return_info=True)
+    adv, target, info = attention_gae(*data, **kw)
+    assert not info.sparse
+    n_keys = 80 + int((data[5] & ~data[6]).sum())
+    for size in (80 * n_keys, 80 * n_keys + 100, 10):  # exact, larger, too small (ignored)
+        workspace = torch.full((size,), float("nan"), dtype=torch.float64)
+        got_adv, got_target, _ = attention_gae(*data, workspace=workspace, **kw)
+        assert torch.equal(got_adv, adv) and torch.equal(got_target, target)
+        workspace.fill_(float("nan"))
+        assert torch.isfinite(got_adv).all()
+
+
+@pytest.mark.parametrize("workspace", [torch.zeros(10, 10, dtype=torch.float64), torch.zeros(100), [0.0] * 100])
+def test_attention_gae_bad_workspace_raises(workspace):
+    with pytest.raises(ValueError, match="^workspace must be a 1-D tensor"):
+        attention_gae(*_segments(5, seed=0), **_kwargs(), workspace=workspace)

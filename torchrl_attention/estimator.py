@@ -171,6 +171,26 @@ class AttentionGAE(ValueEstimatorBase):
         self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
+        self.__dict__["_workspace"] = None  # W' is written here once it is dense (see _solve_kwargs)
+
+    def _solve_kwargs(self) -> dict:
+        """``solver_kwargs``, plus the estimator's workspace for a dense W' (unless given)."""
+        if self._workspace is None or "workspace" in self.solver_kwargs:
+            return self.solver_kwargs
+        return {**self.solver_kwargs, "workspace": self._workspace}
+
+    def _keep_workspace(self, embedding: torch.Tensor, n_dangling: int) -> None:
+        """After a call whose W' was dense: keep room for the next one's (N x (N + D)), so that
+        it is written into memory already mapped instead of ~65k freshly faulted pages."""
+        solve = self.last_solve
+        if solve is None or solve.sparse:
+            return
+        n = embedding.shape[0]
+        need = n * (n + n_dangling)
+        ws = self._workspace
+        if ws is None or ws.numel() < need or ws.dtype != embedding.dtype or ws.device != embedding.device:
+            # room for a few more dangling keys than this batch had: D varies from batch to batch
+            self.__dict__["_workspace"] = embedding.new_empty(n * (n + n_dangling + 64))
 
     @property
     def in_keys(self):
@@ -276,8 +296,9 @@ class AttentionGAE(ValueEstimatorBase):
                 embedding.reshape(obs.shape[0], -1), next_embedding.reshape(obs.shape[0], -1),
                 reward, value, next_value, done, terminated,
                 gamma=self.gamma, lmbda=self.lmbda, beta_ret=self.beta_ret, beta_ker=self.beta_ker,
-                recursion=self.recursion, return_info=True, **self.solver_kwargs,
+                recursion=self.recursion, return_info=True, **self._solve_kwargs(),
             )
+            self._keep_workspace(embedding, int(dangling.sum()))
         advantage, value_target, value = (x[n_memory:].reshape(*batch_shape, 1) for x in (advantage, value_target, value))
         if self.average_gae:
             advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)

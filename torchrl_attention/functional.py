@@ -447,7 +447,7 @@ class _SoftTransitions:
     """
 
     def __init__(self, next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size,
-                 successor=None):
+                 successor=None, workspace=None):
         n_keys = keys.shape[0]
         self.n, self.n_keys = n, n_keys
         dtype, device = next_embedding.dtype, next_embedding.device
@@ -523,7 +523,8 @@ class _SoftTransitions:
                         f"the exact attention matrix has {n}x{n_keys} weights that matter; "
                         f"pass topk=<int> for memories this large"
                     )
-                full = next_embedding.new_empty(n, n_keys)
+                full = (workspace[: n * n_keys].view(n, n_keys) if workspace is not None
+                        else next_embedding.new_empty(n, n_keys))
                 full[:start].zero_()
                 full[start:stop] = d2
                 self._dense_rows(full[start:stop], beta_ret, beta_ker)
@@ -769,6 +770,7 @@ def attention_gae(
     topk: int | None = None,
     prune: float | None = None,
     chunk_size: int | None = None,
+    workspace: Tensor | None = None,
     return_info: bool = False,
 ):
     """Attention-GAE: advantages over the implicit MDP in which next states soft-transition.
@@ -832,6 +834,11 @@ def attention_gae(
             The kept weights are held sparse (CSR) while at most 10% of a chunk's matter; once
             W' is dense, its rows keep every weight (nothing pruned, nothing dropped).
         chunk_size: rows of W' computed at a time (default: about 1M weights per chunk).
+        workspace: a 1-D tensor of the embeddings' dtype and device that a dense W' is written
+            into when it has room (``N * (N + D)`` elements or more; otherwise W' gets its own).
+            Reusing one across calls spares the page faults of a fresh 257 MB matrix at the
+            thesis's sizes (~0.2 s a call); :class:`~torchrl_attention.estimator.AttentionGAE`
+            keeps one.  Nothing returned refers to it.
         return_info: also return a :class:`SolveInfo`.
 
     Returns:
@@ -883,6 +890,10 @@ def attention_gae(
         _check_positive("tol", tol)
     if prune is not None and not (isinstance(prune, float) and 0.0 < prune < 1.0):
         raise ValueError(f"prune must be a float in (0, 1), got {prune!r}")
+    if workspace is not None and not (isinstance(workspace, Tensor) and workspace.ndim == 1
+                                      and workspace.dtype == embedding.dtype
+                                      and workspace.device == embedding.device):
+        raise ValueError("workspace must be a 1-D tensor of the embedding's dtype and device")
     done = done.bool()
     terminated = terminated.bool()
     done = done | terminated
@@ -897,8 +908,10 @@ def attention_gae(
     successor = torch.full((n,), -1, dtype=torch.long, device=embedding.device)
     successor[:-1][~done[:-1]] = torch.arange(1, n, device=embedding.device)[~done[:-1]]
     successor[dangling] = torch.arange(n, keys.shape[0], device=embedding.device)
+    if workspace is not None and workspace.numel() < n * keys.shape[0]:
+        workspace = None  # too small: W' (if dense) gets its own
     W = _SoftTransitions(next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size,
-                         successor=successor)
+                         successor=successor, workspace=workspace)
     delta = reward + gamma * W.apply(key_values) - value
     discount = gamma * lmbda
 
