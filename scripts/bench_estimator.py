@@ -143,8 +143,9 @@ def make_snapshot(run_dir, out):
     agent.close()
 
 
-def load_snapshot(path):
-    """``(estimator, batch)`` rebuilt from a snapshot written by :func:`make_snapshot`."""
+def load_snapshot(path, dtype=torch.float32):
+    """``(estimator, batch)`` rebuilt from a snapshot written by :func:`make_snapshot`, its
+    floating-point data and encoder in ``dtype`` (float64: the reference of ``--late``)."""
     import numpy as np
     from tensordict import TensorDict
 
@@ -156,6 +157,11 @@ def load_snapshot(path):
     encoder = make_encoder(meta["obs_dim"], embed_dim=enc["embed_dim"], num_cells=enc["num_cells"])
     encoder.load_state_dict({k[len("encoder/"):]: torch.from_numpy(data[k]) for k in data.files
                              if k.startswith("encoder/")})
+    encoder.to(dtype)
+
+    def tensor(name):
+        x = torch.from_numpy(data[name])
+        return x.to(dtype) if x.is_floating_point() else x
 
     def tensordict(prefix, batch_dims):
         tree = {}
@@ -165,7 +171,7 @@ def load_snapshot(path):
                 node = tree
                 for p in parents:
                     node = node.setdefault(p, {})
-                node[leaf] = torch.from_numpy(data[k])
+                node[leaf] = tensor(k)
         shape = tree["observation"].shape[:batch_dims]
         return TensorDict(tree, batch_size=shape)
 
@@ -178,11 +184,16 @@ def load_snapshot(path):
 
 
 def run_late(path, repeats):
-    """Seconds of the whole estimator call on a snapshot, its floor, and its solve."""
+    """Seconds of the whole estimator call on a snapshot, its floor, its solve, and its error
+    against the same call in float64 (whose agreement with tests/reference.py the test suite checks)."""
     estimator, batch = load_snapshot(path)
     with torch.no_grad():
-        t, _ = timed(lambda: estimator(batch.clone()), repeats)
+        t, out = timed(lambda: estimator(batch.clone()), repeats)
         solve = estimator.last_solve
+        estimator64, batch64 = load_snapshot(path, torch.float64)
+        want = estimator64(batch64.clone())
+        errors = {key: float((out[key].double() - want[key]).abs().max() / want[key].abs().max())
+                  for key in ("advantage", "value_target")}
         stored, flat = estimator.memory.read(), batch.reshape(-1)
         obs = torch.cat([stored["observation"], flat["observation"]])
         next_obs = torch.cat([stored["next", "observation"], flat["next", "observation"]])
@@ -193,7 +204,7 @@ def run_late(path, repeats):
         floor, _ = timed(lambda: torch.cdist(next_emb, keys), repeats)
     return {"seconds": t, "floor": floor, "iterations": solve.iterations, "residual": solve.residual,
             "nnz_share": solve.nnz / (obs.shape[0] * keys.shape[0]), "n": obs.shape[0], "n_keys": keys.shape[0],
-            "d": emb.shape[1]}
+            "d": emb.shape[1], "error_advantage": errors["advantage"], "error_value_target": errors["value_target"]}
 
 
 def in_subprocess(case):
@@ -222,10 +233,13 @@ def main():
     if args.late:
         r = run_late(args.late, args.repeats)
         print(f"late-training estimator ({args.late}): N={r['n']} keys={r['n_keys']} d={r['d']}, best of {args.repeats}")
-        print(f"| case | seconds | floor: cdist s | ratio | GMRES products | residual | W' nonzero share |\n"
-              f"|---|---:|---:|---:|---:|---:|---:|\n"
+        print(f"| case | seconds | floor: cdist s | ratio | GMRES products | residual | W' nonzero share "
+              f"| advantage error | value target error |\n"
+              f"|---|---:|---:|---:|---:|---:|---:|---:|---:|\n"
               f"| late training | {r['seconds']:.3f} | {r['floor']:.3f} | {r['seconds'] / r['floor']:.2f}x | "
-              f"{r['iterations']} | {r['residual']:.1e} | {r['nnz_share']:.2f} |")
+              f"{r['iterations']} | {r['residual']:.1e} | {r['nnz_share']:.2f} | {r['error_advantage']:.1e} | "
+              f"{r['error_value_target']:.1e} |")
+        print("(errors: max |float32 - float64| / max |float64| over the batch's transitions)")
         return
     dense_n, large_n, repeats = (2000, 20_000, 1) if args.quick else (8000, 100_000, 3)
     print(f"attention_gae benchmark, one thread, gamma=0.99 lmbda=0.95 beta_ret=100, topk={args.topk}")

@@ -79,3 +79,41 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
     assert "| ppo | 1-10 |" in out and "| att_ppo | 1-10 |" in out
     ratio = float(out.split("att_ppo / ppo = ")[1].split("x")[0])
     assert ratio > 0
+
+
+def test_bench_critic_flops_count_every_product():
+    from torch import nn
+
+    bench = _load("bench_critic.py")
+    layers = [nn.Linear(3, 5), nn.Linear(5, 2)]
+    # encoder: forward 2*R*(15 + 10), weight grads the same, input grads of layer 2 only: 2*R*10
+    # attention (M queries, N keys, d = 2): distances 2*M*N*(d+2), weighting 2*M*N, two gradients 2*(2*M*N*d)
+    want = 2 * (2 * 7 * 25) + 2 * 7 * 10 + 2 * 4 * 6 * 4 + 2 * 4 * 6 + 2 * (2 * 4 * 6 * 2)
+    assert bench.step_flops(layers, rows=7, queries=4, keys=6, d=2) == want
+
+
+def test_bench_critic_runs_on_the_committed_snapshot_and_prints_both_floors():
+    snapshot = ROOT / "docs" / "benchmarks" / "late_idp_att_ppo_rn_seed0.npz"
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_critic.py"), "--steps", "3", str(snapshot)],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    row = next(line for line in out.splitlines() if line.startswith("| late_idp_att_ppo_rn_seed0.npz"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "6000" and cells[2] == "16"
+    step, compute, floor = float(cells[3]), float(cells[4]), float(cells[8])
+    assert step > 0 and compute > 0 and 0 < floor < step
+
+
+def test_bench_estimator_late_reports_the_ratio_and_the_float64_error():
+    snapshot = ROOT / "docs" / "benchmarks" / "late_idp_att_ppo_rn_seed0.npz"
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_estimator.py"), "--late", str(snapshot), "--repeats", "1"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    row = next(line for line in out.splitlines() if line.startswith("| late training"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[3].rstrip("x")) > 0
+    assert int(cells[4]) > 1  # the clustered late memory needs many GMRES products
+    advantage_error, target_error = float(cells[7]), float(cells[8])
+    assert 0 < advantage_error < 1e-3 and 0 < target_error < 1e-3  # float32 against float64
