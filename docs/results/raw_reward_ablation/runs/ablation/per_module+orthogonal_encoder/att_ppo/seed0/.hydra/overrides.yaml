@@ -1,0 +1,9 @@
+- env=inverted_double_pendulum
+- reward_norm=false
+- total_frames=100000
+- progress=none
+- checkpoint_every=0
+- variant=att_ppo
+- seed=0
+- optim.clip_grad=per_module
+- variant.encoder.init=orthogonal

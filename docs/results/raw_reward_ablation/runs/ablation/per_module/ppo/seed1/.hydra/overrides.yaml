@@ -1,0 +1,8 @@
+- env=inverted_double_pendulum
+- reward_norm=false
+- total_frames=100000
+- progress=none
+- checkpoint_every=0
+- variant=ppo
+- seed=1
+- optim.clip_grad=per_module

@@ -1,0 +1,6 @@
+- experiment=quick
+- progress=none
+- env=inverted_pendulum
+- variant=att_critic
+- reward_norm=false
+- seed=1

@@ -1,0 +1,6 @@
+- experiment=quick
+- progress=none
+- env=inverted_pendulum
+- variant=att_ppo
+- reward_norm=false
+- seed=2

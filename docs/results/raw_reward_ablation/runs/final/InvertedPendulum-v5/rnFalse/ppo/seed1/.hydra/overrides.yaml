@@ -1,0 +1,5 @@
+- env=inverted_pendulum
+- variant=ppo
+- reward_norm=False
+- seed=1
+- experiment=quick

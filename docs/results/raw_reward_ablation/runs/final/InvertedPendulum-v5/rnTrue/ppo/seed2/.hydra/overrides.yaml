@@ -1,0 +1,5 @@
+- env=inverted_pendulum
+- variant=ppo
+- reward_norm=True
+- seed=2
+- experiment=quick
