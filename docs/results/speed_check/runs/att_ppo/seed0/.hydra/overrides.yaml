@@ -1,0 +1,6 @@
+- experiment=quick
+- progress=none
+- env=inverted_double_pendulum
+- variant=att_ppo
+- reward_norm=true
+- seed=0
