@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention import results, stats, sweep  # noqa: E402
+from torchrl_attention.experiments import run_folders, stats, tables  # noqa: E402
 
 EXTRA = ("train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic")
 
@@ -41,13 +41,13 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> None:
     args = parse_args(argv)
-    runs = sweep.load_runs(args.dirs)
-    done = [r for r in runs if r.status == sweep.COMPLETE]
-    cells = results.ablation_cells(done, [sweep.run_overrides(r.path) for r in done])
-    rows = results.summarise_cells(cells, metric=args.metric, fraction=args.fraction, extra=EXTRA)
+    runs = run_folders.load_runs(args.dirs)
+    done = [r for r in runs if r.status == run_folders.COMPLETE]
+    cells = tables.ablation_cells(done, [run_folders.run_overrides(r.path) for r in done])
+    rows = tables.summarise_cells(cells, metric=args.metric, fraction=args.fraction, extra=EXTRA)
     args.out.mkdir(parents=True, exist_ok=True)
-    results.write_csv(rows, args.out / "ablation.csv")
-    results.write_csv([{"path": os.path.relpath(r.path), "variant": r.variant, "seed": r.seed,
+    tables.write_csv(rows, args.out / "ablation.csv")
+    tables.write_csv([{"path": os.path.relpath(r.path), "variant": r.variant, "seed": r.seed,
                         "status": r.status} for r in runs], args.out / "runs.csv")
     fmt = lambda m, se: f"{m:.0f} ± {se:.0f}" if np.isfinite(se) else f"{m:.0f}"  # noqa: E731
     lines = [f"Metric `{args.metric}`; final = mean over the last {args.fraction:.0%} of frames; "
@@ -59,13 +59,13 @@ def main(argv=None) -> None:
         a = " / ".join(f"{r[c]:.3g}" for c in EXTRA[2:]) if np.isfinite(r[EXTRA[2]]) else ""
         lines.append(f"| {r['cell']} | {r['variant']} | {r['n_seeds']} ({r['seeds']}) | "
                      f"{fmt(r['auc_mean'], r['auc_se'])} | {fmt(r['final_mean'], r['final_se'])} | {g} | {a} |")
-    unfinished = [r for r in runs if r.status != sweep.COMPLETE]
+    unfinished = [r for r in runs if r.status != run_folders.COMPLETE]
     if unfinished:
         lines += ["", "Not scored (not complete): " + ", ".join(
             f"`{os.path.relpath(r.path)}` ({r.status})" for r in unfinished)]
     (args.out / "ablation.md").write_text("\n".join(lines) + "\n")
 
-    variants = sorted({v for _, v in cells}, key=results.variant_sort_key)
+    variants = sorted({v for _, v in cells}, key=tables.variant_sort_key)
     fig, axes = plt.subplots(1, len(variants), figsize=(6 * len(variants), 4), squeeze=False)
     for ax, variant in zip(axes[0], variants):
         for (cell, v), members in cells.items():

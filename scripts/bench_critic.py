@@ -36,7 +36,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_estimator import load_snapshot  # noqa: E402
 
 from torchrl_attention.functional import attention_value  # noqa: E402
-from torchrl_attention.malloc import keep_freed_memory  # noqa: E402
+from torchrl_attention.training.malloc import keep_freed_memory  # noqa: E402
 
 torch.set_num_threads(1)
 keep_freed_memory()  # as scripts/train.py does

@@ -34,7 +34,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import torch  # noqa: E402
 
 from torchrl_attention.functional import attention_gae  # noqa: E402
-from torchrl_attention.malloc import keep_freed_memory  # noqa: E402
+from torchrl_attention.training.malloc import keep_freed_memory  # noqa: E402
 
 torch.set_num_threads(1)
 keep_freed_memory()  # as scripts/train.py does
@@ -111,8 +111,9 @@ def make_snapshot(run_dir, out):
     from omegaconf import OmegaConf
     from torchrl.checkpoint import resolve_checkpoint_path
 
-    from torchrl_attention.agent import make_agent, mark_segment_ends
-    from torchrl_attention.checkpointing import TrainingCheckpoint
+    from torchrl_attention.training.agent import make_agent
+    from torchrl_attention.training.loop import mark_segment_ends
+    from torchrl_attention.training.checkpointing import TrainingCheckpoint
     import tempfile
 
     cfg = OmegaConf.load(os.path.join(run_dir, ".hydra", "config.yaml"))

@@ -10,7 +10,7 @@ V~ (``attention_gae`` with lambda = 1, weights ``softmax(beta * e^{-d^2})``)
 for betas from 1 to 1e6 and compares ``max |V - V~|`` with Theorem 1's bound,
 using L, D (the diameter) and n of each instance's own states. Both the
 thesis's formula and the bound its proof establishes (``corrected``, see
-``torchrl_attention/bounds.py``) are checked. ``--fast``: 40 instances, 7
+``torchrl_attention/analysis/bounds.py``) are checked. ``--fast``: 40 instances, 7
 betas.
 
 Writes ``bound_check.png`` (left: one instance, measured bias and both bounds
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
-from torchrl_attention.bounds import bound_sweep  # noqa: E402
+from torchrl_attention.analysis.bounds import bound_sweep  # noqa: E402
 
 
 def parse_args(argv=None):

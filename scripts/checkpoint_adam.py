@@ -6,7 +6,7 @@ Usage:
 For each run (a folder with ``.hydra/config.yaml`` and ``checkpoints/``), rebuilds the agent of
 its config, restores the latest checkpoint and prints, per parameter group (actor, critic): the
 median over elements of ``sqrt(v_hat)`` (the RMS gradient Adam has seen, after clipping), Adam's
-``eps``, and :func:`~torchrl_attention.agent.adam_step_ratio` (the last step relative to ``lr``).
+``eps``, and :func:`~torchrl_attention.training.loop.adam_step_ratio` (the last step relative to ``lr``).
 """
 from __future__ import annotations
 
@@ -20,8 +20,9 @@ import torch  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 from torchrl.checkpoint import resolve_checkpoint_path  # noqa: E402
 
-from torchrl_attention.agent import adam_step_ratio, make_agent  # noqa: E402
-from torchrl_attention.checkpointing import TrainingCheckpoint  # noqa: E402
+from torchrl_attention.training.agent import make_agent  # noqa: E402
+from torchrl_attention.training.loop import adam_step_ratio  # noqa: E402
+from torchrl_attention.training.checkpointing import TrainingCheckpoint  # noqa: E402
 
 
 def adam_rms(optimizer: torch.optim.Adam) -> list[float]:

@@ -20,7 +20,7 @@ by directory names. Writes into ``--out`` (default: the first sweep dir):
   a stratified bootstrap CI, per reward_norm and variant;
 - ``runs.csv``: every run found, its status and (if used) its scores.
 
-Definitions are in the docstring of ``torchrl_attention/results.py``.
+Definitions are in the docstring of ``torchrl_attention/experiments/tables.py``.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_attention import results, sweep  # noqa: E402
+from torchrl_attention.experiments import run_folders, tables  # noqa: E402
 
 #: Fig 6.1's colours: base PPO blue, Attention-Augmented PPO (att GAE + att critic) orange.
 COLOURS = {"ppo": "C0", "att_ppo": "C1", "att_critic": "C2"}
@@ -59,7 +59,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 def plot(curves: dict, *, metric: str, path: Path) -> None:
     reward_norms = sorted({g[0] for g in curves})
     envs = sorted({g[1] for g in curves})
-    variants = sorted({g[2] for g in curves}, key=results.variant_sort_key)
+    variants = sorted({g[2] for g in curves}, key=tables.variant_sort_key)
     others = [v for v in variants if v not in COLOURS]
     colours = {**COLOURS, **{v: f"C{i + len(COLOURS)}" for i, v in enumerate(others)}}
     fig, axes = plt.subplots(
@@ -92,13 +92,13 @@ def main(argv=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
 
     # read every run and choose the usable ones
-    runs = sweep.load_runs(args.sweep_dirs, progress=True)
-    used, notes = sweep.select_runs(runs, metric=args.metric, include_partial=args.include_partial)
+    runs = run_folders.load_runs(args.sweep_dirs, progress=True)
+    used, notes = run_folders.select_runs(runs, metric=args.metric, include_partial=args.include_partial)
     notes += [
         f"not found (expected from the cross product of values seen): {e} / {v} / seed={s} / reward_norm={n}"
-        for e, v, n, s in sweep.missing_combinations(runs)
+        for e, v, n, s in run_folders.missing_combinations(runs)
     ]
-    failed = sum(run.status == sweep.FAILED for run in runs)
+    failed = sum(run.status == run_folders.FAILED for run in runs)
     print(f"found {len(runs)} runs, using {len(used)} for {args.metric}"
           + (f"; {failed} failed (failed.json), listed below" if failed else ""))
     if not used:
@@ -106,27 +106,27 @@ def main(argv=None) -> None:
 
     # statistics
     bootstrap = dict(num_resamples=args.num_resamples, confidence=args.confidence, seed=args.seed)
-    table = results.summarise_groups(used, metric=args.metric, baseline=args.baseline, fraction=args.fraction,
+    table = tables.summarise_groups(used, metric=args.metric, baseline=args.baseline, fraction=args.fraction,
                                      **bootstrap)
-    aggregate, aggregate_notes = results.aggregate_scores(used, metric=args.metric, fraction=args.fraction,
+    aggregate, aggregate_notes = tables.aggregate_scores(used, metric=args.metric, fraction=args.fraction,
                                                           **bootstrap)
     notes += aggregate_notes
     used_paths = {run.path for run in used}
     per_run = []
     for run in runs:
         is_used = run.path in used_paths
-        final, auc = results.run_scores(run, metric=args.metric, fraction=args.fraction) if is_used else (None, None)
+        final, auc = tables.run_scores(run, metric=args.metric, fraction=args.fraction) if is_used else (None, None)
         per_run.append({"path": run.display_path, "env_name": run.env_name, "variant": run.variant, "seed": run.seed,
                         "reward_norm": run.reward_norm, "status": run.status, "rows": run.num_rows,
                         "expected_rows": run.expected_rows, "used": is_used, "final": final, "auc": auc,
                         "problems": "; ".join(run.problems)})
 
     # figure and files
-    plot(results.group_curves(used, metric=args.metric), metric=args.metric, path=out / "curves.png")
-    results.write_csv(table, out / "results.csv")
-    results.write_csv(aggregate, out / "aggregate.csv")
-    results.write_csv(per_run, out / "runs.csv")
-    (out / "results.md").write_text(results.results_markdown(
+    plot(tables.group_curves(used, metric=args.metric), metric=args.metric, path=out / "curves.png")
+    tables.write_csv(table, out / "results.csv")
+    tables.write_csv(aggregate, out / "aggregate.csv")
+    tables.write_csv(per_run, out / "runs.csv")
+    (out / "results.md").write_text(tables.results_markdown(
         table, aggregate, notes, metric=args.metric, fraction=args.fraction, confidence=args.confidence,
         num_resamples=args.num_resamples, baseline=args.baseline))
     for note in notes:

@@ -34,8 +34,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from torchrl_attention.bias_variance import attention_return_samples, monte_carlo_returns, summarize  # noqa: E402
-from torchrl_attention.envs.rocks import RocksWorldEnv, crossroad_rollout  # noqa: E402
+from torchrl_attention.analysis.bias_variance import attention_return_samples, monte_carlo_returns, summarize  # noqa: E402
+from torchrl_attention.analysis.rocks import RocksWorldEnv, crossroad_rollout  # noqa: E402
 
 
 def parse_args(argv=None):

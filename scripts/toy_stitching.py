@@ -37,8 +37,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from torchrl_attention.envs.rocks import ROCKS, SIZE, RocksWorldEnv, crossroad_rollout  # noqa: E402
-from torchrl_attention.stitching import stitching_trees  # noqa: E402
+from torchrl_attention.analysis.rocks import ROCKS, SIZE, RocksWorldEnv, crossroad_rollout  # noqa: E402
+from torchrl_attention.analysis.stitching import stitching_trees  # noqa: E402
 
 FOCUS_COLOR = "tab:orange"
 OTHER_COLORS = ["tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray",

@@ -8,7 +8,7 @@
 One iteration is the flat loop of thesis Algorithm 1: collect a batch, estimate
 advantages and value targets, optimise the PPO loss, store the batch in the
 attention memory (after the update), log. Everything is built by
-``torchrl_attention.agent.make_agent``; this file holds the loop only.
+``torchrl_attention.training.agent.make_agent``; this file holds the loop only.
 
 TorchRL's log lines go to the run's ``train.log``, not the terminal (warnings
 still show). A failing run leaves ``failed.json`` in its folder; in a multirun
@@ -29,35 +29,17 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from torchrl_attention.agent import (
-    adam_step_ratio,
-    clip_gradients,
-    estimate,
-    evaluate,
-    finished_episode_returns,
-    make_agent,
-    max_episode_steps,
-    validate_config,
-)
-from torchrl_attention.checkpointing import TrainingCheckpoint, resumed_config
-from torchrl_attention.malloc import keep_freed_memory
-from torchrl_attention.metrics_table import MetricsTable, make_backend_logger
-from torchrl_attention.progress import Progress, log_to_file
-from torchrl_attention.sweep import record_failure
-
-#: metrics.csv columns (meanings in README, "Metrics").
-COLUMNS = [
-    "iteration", "frames",
-    "train/episode_return", "train/episodes", "eval/episode_return",
-    "loss/objective", "loss/critic", "loss/entropy", "loss/total",
-    "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
-    "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
-    "train/advantage_std", "train/value_target_mean", "train/reward_scale",
-    "memory/size", "estimate/solver_iterations", "estimate/solver_residual",
-    "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
-]
+from torchrl_attention.experiments.run_folders import record_failure
+from torchrl_attention.training.agent import make_agent
+from torchrl_attention.training.checkpointing import TrainingCheckpoint, resumed_config
+from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
+from torchrl_attention.training.envs import evaluate, max_episode_steps
+from torchrl_attention.training.loop import adam_step_ratio, estimate, finished_episode_returns, optimise
+from torchrl_attention.training.malloc import keep_freed_memory
+from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
+from torchrl_attention.training.progress import Progress, log_to_file
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
@@ -92,12 +74,9 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
     table = MetricsTable(run_dir / "metrics.csv", COLUMNS, rows=rows)
     backend = make_backend_logger(cfg, run_dir)
     progress = Progress(cfg.progress, total=cfg.total_frames, initial=start * cfg.frames_per_batch)
-    groups = [group["params"] for group in agent.optimizer.param_groups]  # actor, critic
     # a config saved before these keys existed (resuming an old run) keeps what that run did
     per_module = cfg.optim.get("clip_grad", "joint") == "per_module"
     running_obs_norm = cfg.get("obs_norm", "frozen") == "running"
-    log_prob_key = agent.loss.tensor_keys.sample_log_prob
-    loss_keys = ["observation", "action", log_prob_key, "advantage", "value_target"]
     eval_steps = max_episode_steps(cfg.env.name)
     wall_start = time.perf_counter() - (float(rows[-1]["time/wall_s"]) if rows else 0.0)
     collector = iter(agent.collector)
@@ -117,24 +96,9 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
-        data = batch.select(*loss_keys).reshape(-1)
-        n = data.shape[0]
-        sums = torch.zeros(10)
-        steps = 0
-        for _ in range(cfg.optim.epochs):
-            for idx in torch.randperm(n).split(cfg.optim.minibatch_size):
-                out = agent.loss(data[idx])
-                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
-                agent.optimizer.zero_grad(set_to_none=True)
-                total.backward()
-                norms = clip_gradients(groups, cfg.optim.max_grad_norm, per_module=per_module)
-                agent.optimizer.step()
-                sums += torch.stack([
-                    out["loss_objective"].detach(), out["loss_critic"].detach(),
-                    out["loss_entropy"].detach(), total.detach(), out["entropy"].detach(),
-                    out["kl_approx"].detach(), out["clip_fraction"].detach(), norms.norm(), norms[0], norms[1],
-                ])
-                steps += 1
+        losses = optimise(agent.loss, agent.optimizer, batch, epochs=cfg.optim.epochs,
+                          minibatch_size=cfg.optim.minibatch_size, max_grad_norm=cfg.optim.max_grad_norm,
+                          per_module=per_module)
         t3 = time.perf_counter()
 
         # normalise: the batch joins the running observation statistics (obs_norm=running)
@@ -147,16 +111,12 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
 
         # log
         frames = iteration * cfg.frames_per_batch
-        means = (sums / steps).tolist()
         adam_steps = adam_step_ratio(agent.optimizer).tolist()  # actor, critic
         metrics = {
             "iteration": iteration, "frames": frames,
             "train/episode_return": returns.mean().item() if returns.numel() else None,
             "train/episodes": returns.numel(),
-            "loss/objective": means[0], "loss/critic": means[1], "loss/entropy": means[2],
-            "loss/total": means[3], "train/entropy": means[4], "train/kl_approx": means[5],
-            "train/clip_fraction": means[6], "train/grad_norm": means[7],
-            "train/grad_norm_actor": means[8], "train/grad_norm_critic": means[9],
+            **losses,
             "train/adam_step_actor": adam_steps[0], "train/adam_step_critic": adam_steps[1],
             "train/advantage_std": batch.get("advantage").std().item(),
             "train/value_target_mean": batch.get("value_target").mean().item(),
@@ -168,7 +128,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:
             last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,
-                                             seed=cfg.seed + 10_000 + iteration))
+                                             seed=cfg.seed + EVAL_SEED_OFFSET + iteration))
             metrics["eval/episode_return"] = last_eval[1].mean().item()
         t4 = time.perf_counter()
         metrics.update({
@@ -187,7 +147,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
     table.close()
     # final deterministic evaluation (the last row's, when that iteration was evaluated)
     final = last_eval[1] if last_eval[0] == iterations else evaluate(
-        agent.eval_env, agent.actor, seed=cfg.seed + 10_000 + iterations, max_steps=eval_steps)
+        agent.eval_env, agent.actor, seed=cfg.seed + EVAL_SEED_OFFSET + iterations, max_steps=eval_steps)
     if backend is not None:
         backend.close()
     final_eval = {

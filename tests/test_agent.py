@@ -6,16 +6,11 @@ from tensordict import TensorDict
 from torchrl.objectives.value import GAE
 
 from configs import CONF, SMALL, compose_config
-from torchrl_attention.agent import (
-    clip_gradients,
-    estimate,
-    evaluate,
-    finished_episode_returns,
-    make_agent,
-    mark_segment_ends,
-    validate_config,
-)
-from torchrl_attention.reward_norm import RewardScaler
+from torchrl_attention.training.agent import make_agent
+from torchrl_attention.training.config import validate_config
+from torchrl_attention.training.envs import evaluate
+from torchrl_attention.training.loop import clip_gradients, estimate, finished_episode_returns, mark_segment_ends
+from torchrl_attention.training.reward_norm import RewardScaler
 from torchrl.envs import ObservationNorm
 
 
@@ -330,7 +325,7 @@ def test_observation_norm_running_stores_raw_and_embeds_with_current_statistics(
 
 
 def test_running_observation_norm_matches_moments_of_all_observations():
-    from torchrl_attention.obs_norm import RunningObservationNorm
+    from torchrl_attention.training.obs_norm import RunningObservationNorm
 
     g = torch.Generator().manual_seed(0)
     first, rest = torch.randn(50, 3, generator=g), [torch.randn(30, 3, generator=g) * 4 + 2 for _ in range(3)]
@@ -344,7 +339,7 @@ def test_running_observation_norm_matches_moments_of_all_observations():
 
 
 def test_running_observation_norm_bad_arguments_raise():
-    from torchrl_attention.obs_norm import RunningObservationNorm
+    from torchrl_attention.training.obs_norm import RunningObservationNorm
 
     with pytest.raises(ValueError, match="loc and scale must be"):
         RunningObservationNorm(torch.zeros(3), torch.ones(2), count=1)

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from torchrl_attention.bias_variance import (
+from torchrl_attention.analysis.bias_variance import (
     attention_return_samples,
     interval_inside,
     monte_carlo_returns,
     summarize,
 )
-from torchrl_attention.envs.rocks import RocksWorldEnv, crossroad_rollout
+from torchrl_attention.analysis.rocks import RocksWorldEnv, crossroad_rollout
 
 
 def _first_transition(seed=0):

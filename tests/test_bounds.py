@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from torchrl_attention.bounds import (
+from torchrl_attention.analysis.bounds import (
     bias_bound,
     bound_sweep,
     diameter,

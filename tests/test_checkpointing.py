@@ -10,8 +10,9 @@ import torch
 from torchrl.checkpoint import Checkpoint, GlobalRNGState, StateDictCheckpointAdapter
 
 from configs import SMALL, compose_config
-from torchrl_attention.agent import estimate, make_agent
-from torchrl_attention.checkpointing import (
+from torchrl_attention.training.agent import make_agent
+from torchrl_attention.training.loop import estimate
+from torchrl_attention.training.checkpointing import (
     EnvironmentState,
     TrainingCheckpoint,
     resumed_config,

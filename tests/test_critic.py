@@ -147,7 +147,7 @@ def test_critic_configurable_keys():
 
 
 def test_fast_tanh_is_tanh_with_tanh_gradient():
-    from torchrl_attention.critic import FastTanh
+    from torchrl_attention.encoder import FastTanh
 
     x = torch.linspace(-12.0, 12.0, 100_001, requires_grad=True)
     y = FastTanh()(x)
@@ -208,7 +208,7 @@ def test_critic_reads_the_memory_again_after_every_write_and_load():
 @pytest.mark.parametrize("num_cells", [(64, 64), (5,), ()])
 @pytest.mark.parametrize("obs_dim", [3, 70])  # narrow first layer (transposed weight gradient) and wide
 def test_tanh_mlp_fused_node_matches_the_layers(num_cells, obs_dim):
-    from torchrl_attention.critic import TanhMLP
+    from torchrl_attention.encoder import TanhMLP
 
     torch.manual_seed(0)
     enc = make_encoder(obs_dim, embed_dim=6, num_cells=num_cells).double()
@@ -225,7 +225,7 @@ def test_tanh_mlp_fused_node_matches_the_layers(num_cells, obs_dim):
         torch.testing.assert_close(fused, layered, rtol=1e-12, atol=1e-12)
     assert torch.autograd.gradcheck(lambda z, *p: enc(z), (x[0, :4].detach().requires_grad_(),))
     params = [p.detach().clone().requires_grad_() for p in enc.parameters()]
-    from torchrl_attention.critic import _TanhMLPFunction
+    from torchrl_attention.encoder import _TanhMLPFunction
 
     assert torch.autograd.gradcheck(_TanhMLPFunction.apply, (x[0, :4].detach(), *params))
 
@@ -238,7 +238,7 @@ def test_tanh_mlp_forward_is_bitwise_the_layers_in_float32():
 
 
 def test_tanh_mlp_falls_back_to_the_layers_when_not_fusable():
-    from torchrl_attention.critic import FastTanh, TanhMLP
+    from torchrl_attention.encoder import FastTanh, TanhMLP
 
     no_bias = TanhMLP(nn.Linear(3, 4, bias=False), FastTanh(), nn.Linear(4, 2))
     other = TanhMLP(nn.Linear(3, 4), nn.ReLU(), nn.Linear(4, 2))

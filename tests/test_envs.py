@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import torchrl_attention.envs as envs
-from torchrl_attention.envs import rocks
-from torchrl_attention.envs.rocks import (
+from torchrl_attention.analysis import rocks
+from torchrl_attention.analysis.rocks import (
     ROCKS,
     STEP,
     RocksWorldEnv,
@@ -139,7 +138,7 @@ def test_crossroad_policy_even_choice_and_keeps_direction():
 
 def test_gymnasium_check_env():
     check_env(RocksWorldEnv(), skip_render_check=True)
-    env = gym.make(envs.ROCKS_WORLD_ID)
+    env = gym.make(rocks.ROCKS_WORLD_ID)
     assert env.spec.max_episode_steps == 200
     check_env(env.unwrapped, skip_render_check=True)
 
@@ -148,7 +147,7 @@ def test_torchrl_check_env_specs():
     from torchrl.envs import GymEnv
     from torchrl.envs.utils import check_env_specs
 
-    env = GymEnv(envs.ROCKS_WORLD_ID)
+    env = GymEnv(rocks.ROCKS_WORLD_ID)
     check_env_specs(env, seed=0)
     td = env.rollout(300, break_when_any_done=True)
     assert td["next", "done"].any() and td["observation"].shape[-1] == 2

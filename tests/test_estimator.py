@@ -65,7 +65,8 @@ def test_estimator_values_come_from_memory_leave_one_out():
     dangling[-1] = True
     with torch.no_grad():
         flags = torch.zeros_like(dangling)
-        _, _, value, next_value = estimator._values(obs, next_obs, 50, dangling, obs[:, 0], flags)
+        _, _, value, next_value = estimator._values(obs, next_obs, 50, memory.read()["value_target"].reshape(-1),
+                                                   dangling, obs[:, 0], flags)
         keys = critic.encoder(memory.read()["observation"])
         v = memory.read()["value_target"].reshape(-1)
         loo = attention_value(keys, keys, v, beta=10.0, exclude=torch.arange(50))

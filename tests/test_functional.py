@@ -427,7 +427,7 @@ def _random_walk(n, d, seed, dtype, jitter=0.0):
 def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, beta_ret):
     # the exact path cuts each row from an upper bound on its nearest key (the successor's
     # distance) before any row minimum: it must give the very matrix the row-minimum cut gives
-    from torchrl_attention.functional import _SoftTransitions
+    from torchrl_attention.functional.soft_transitions import build_soft_transitions
 
     emb, next_emb, done, terminated = _random_walk(600, 8, seed=3, dtype=dtype, jitter=jitter)
     dangling = done & ~terminated
@@ -436,7 +436,7 @@ def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, 
     successor[:-1][~done[:-1]] = torch.arange(1, 600)[~done[:-1]]
     successor[dangling] = torch.arange(600, keys.shape[0])
     args = (next_emb, keys, 600, terminated, beta_ret, 1.0, None, 1e-12, 128)
-    plain, bounded = _SoftTransitions(*args), _SoftTransitions(*args, successor=successor)
+    plain, bounded = build_soft_transitions(*args), build_soft_transitions(*args, successor=successor)
     torch.testing.assert_close(bounded.dense_transitions(), plain.dense_transitions(), rtol=0, atol=0)
     torch.testing.assert_close(bounded.dense_dangling(), plain.dense_dangling(), rtol=0, atol=0)
     torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)
@@ -498,7 +498,7 @@ def test_backward_recurrence_matches_loop(n):
 
 @pytest.mark.parametrize("scale, sparse", [(0.05, False), (4.0, True)])
 def test_soft_transitions_successor_weight_is_the_successor_entry(scale, sparse):
-    from torchrl_attention.functional import _SoftTransitions
+    from torchrl_attention.functional.soft_transitions import build_soft_transitions
 
     emb, next_emb, _, _, _, done, terminated = _segments(80, seed=19, d=2, scale=scale)
     dangling = done & ~terminated
@@ -506,7 +506,7 @@ def test_soft_transitions_successor_weight_is_the_successor_entry(scale, sparse)
     successor = torch.full((80,), -1, dtype=torch.long)
     successor[:-1][~done[:-1]] = torch.arange(1, 80)[~done[:-1]]
     successor[dangling] = torch.arange(80, keys.shape[0])  # dangling keys: not on the diagonal
-    w = _SoftTransitions(next_emb, keys, 80, terminated, 100.0, 1.0, None, 1e-15, None, successor=successor)
+    w = build_soft_transitions(next_emb, keys, 80, terminated, 100.0, 1.0, None, 1e-15, None, successor=successor)
     assert w.sparse is sparse
     dense = w.dense_transitions()
     on = (successor >= 0) & (successor < 80)

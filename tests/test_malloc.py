@@ -5,11 +5,11 @@ import sys
 
 import pytest
 
-from torchrl_attention.malloc import keep_freed_memory
+from torchrl_attention.training.malloc import keep_freed_memory
 
 CHURN = """
 import resource, sys, torch
-from torchrl_attention.malloc import keep_freed_memory
+from torchrl_attention.training.malloc import keep_freed_memory
 torch.set_num_threads(1)
 if sys.argv[1] == "keep":
     assert keep_freed_memory()

@@ -1,7 +1,7 @@
 """Progress display: a bar on a terminal, periodic plain lines otherwise."""
 import pytest
 
-from torchrl_attention.progress import Progress
+from torchrl_attention.training.progress import Progress
 
 
 def test_progress_lines_mode_prints_about_ten_lines(capsys):
@@ -36,20 +36,20 @@ def test_progress_bad_mode_raises():
 def test_log_to_file_sends_info_to_the_file_and_warnings_to_both(tmp_path, capsys):
     import logging
 
-    from torchrl_attention.progress import log_to_file
+    from torchrl_attention.training.progress import log_to_file
 
     torchrl_logger = logging.getLogger("torchrl")
     handlers_before = list(torchrl_logger.handlers)
     with log_to_file(tmp_path / "train.log"):
         torchrl_logger.info("Initialized LazyTensorStorage")
-        logging.getLogger("torchrl_attention.checkpointing").info("saved checkpoint c-1")
+        logging.getLogger("torchrl_attention.training.checkpointing").info("saved checkpoint c-1")
         torchrl_logger.warning("version skew")
     out = capsys.readouterr()
     assert "LazyTensorStorage" not in out.out + out.err and "saved checkpoint" not in out.out + out.err
     assert out.err.strip() == "[torchrl][WARNING] version skew"
     log = (tmp_path / "train.log").read_text()
     assert "[torchrl][INFO] - Initialized LazyTensorStorage" in log
-    assert "[torchrl_attention.checkpointing][INFO] - saved checkpoint c-1" in log
+    assert "[torchrl_attention.training.checkpointing][INFO] - saved checkpoint c-1" in log
     assert "[torchrl][WARNING] - version skew" in log
     # put back as it was: TorchRL's own terminal handler, no propagation
     assert torchrl_logger.handlers == handlers_before and torchrl_logger.propagate is False

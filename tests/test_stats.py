@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from torchrl_attention import stats
+from torchrl_attention.experiments import stats
 
 NAN = float("nan")
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_attention.envs.rocks import RocksWorldEnv, crossroad_rollout
-from torchrl_attention.stitching import (
+from torchrl_attention.analysis.rocks import RocksWorldEnv, crossroad_rollout
+from torchrl_attention.analysis.stitching import (
     attention_returns,
     path_distribution,
     soft_transitions,

@@ -15,7 +15,7 @@ import pytest
 import torch
 import yaml
 
-from torchrl_attention.checkpointing import verify_checkpoint
+from torchrl_attention.training.checkpointing import verify_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["frames_per_batch=200", "num_envs=2", "obs_norm_warmup=100", "eval_every=2",
@@ -152,7 +152,7 @@ def test_train_library_logs_go_to_train_log_not_the_terminal(att_ppo_runs, att_p
         assert "[torchrl]" not in terminal and "checkpoint" not in terminal, name
         assert "/800 (100%) | iteration 4 |" in terminal or "/400 (100%) | iteration 2 |" in terminal  # progress stays
         log = (base / name / "train.log").read_text()
-        assert log.count("[torchrl_attention.checkpointing][INFO] - saved checkpoint") == 2, name
+        assert log.count("[torchrl_attention.training.checkpointing][INFO] - saved checkpoint") == 2, name
     assert "[torchrl][INFO] - Initialized LazyTensorStorage" in (base / "first" / "train.log").read_text()
     assert "[torchrl][INFO] - Resumed from" in (base / "resumed" / "train.log").read_text()
 
@@ -163,7 +163,7 @@ def test_train_library_logs_go_to_train_log_not_the_terminal(att_ppo_runs, att_p
 _KILL_DRIVER = """
 import os, runpy, signal, sys
 import torchrl.checkpoint._checkpoint as torchrl_checkpoint
-import torchrl_attention.checkpointing as checkpointing
+import torchrl_attention.training.checkpointing as checkpointing
 
 where, train_py, args = sys.argv[1], sys.argv[2], sys.argv[3:]
 count = {"saved": 0, "components": 0}

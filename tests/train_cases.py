@@ -23,9 +23,9 @@ def _refuse_to_train(cfg):
 
 
 def run_cases(run_root: str, cases: list) -> list:
-    import torchrl_attention.agent
+    import torchrl_attention.training.agent
 
-    torchrl_attention.agent.make_agent = _refuse_to_train
+    torchrl_attention.training.agent.make_agent = _refuse_to_train
     results = []
     for i, overrides in enumerate(cases):
         out, err = io.StringIO(), io.StringIO()

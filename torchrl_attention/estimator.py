@@ -36,7 +36,7 @@ class AttentionGAE(ValueEstimatorBase):
     states leave-one-out; with any other value network, by that network.  While the memory is
     empty the critic's empty-memory rule values the batch: its ``empty_value``, or leave-one-out
     attention over the batch's own Monte Carlo returns
-    (:meth:`~torchrl_attention.critic.AttentionValueOperator.batch_values`).
+    (:meth:`~torchrl_attention.critic.AttentionValueOperator.values_over_memory`).
 
     A drop-in for :class:`torchrl.objectives.value.GAE`: ``AttentionGAE(gamma=, lmbda=,
     value_network=)`` with any value network and nothing else attends over **the batch alone**
@@ -208,33 +208,25 @@ class AttentionGAE(ValueEstimatorBase):
 
     # ----------------------------------------------------------------- values
 
-    def _values(self, obs: torch.Tensor, next_obs: torch.Tensor, n_memory: int, dangling: torch.Tensor,
-                reward: torch.Tensor, done: torch.Tensor):
-        """Embeddings and values of all N states, and values of the dangling next states."""
+    def _values(self, obs: torch.Tensor, next_obs: torch.Tensor, n_memory: int, memory_values: torch.Tensor | None,
+                dangling: torch.Tensor, reward: torch.Tensor, done: torch.Tensor):
+        """Embeddings and values of all N states, and values of the dangling next states (0 elsewhere).
+
+        An attention critic values them itself (:meth:`AttentionValueOperator.values_over_memory`:
+        memory states leave-one-out, the rest over the memory, its empty-memory rule before any);
+        any other value network is called on the states.
+        """
         critic = self.value_network
         embedding, next_embedding = self.encoder(obs), self.encoder(next_obs)
         next_value = embedding.new_zeros(obs.shape[0])
         if isinstance(critic, AttentionValueOperator):
-            if critic.encoder is self.encoder:
-                keys = (embedding[:n_memory], None)
-            else:
-                keys = (critic.encoder(obs[:n_memory]), None)
-            if n_memory == 0:  # the critic's empty-memory rule, over the batch and its returns
-                query = embedding if critic.encoder is self.encoder else critic.encoder(obs)
-                next_query = (next_embedding if critic.encoder is self.encoder else critic.encoder(next_obs))
-                returns = segment_returns(reward.to(query.dtype), done, gamma=self.gamma)
-                value, next_value[dangling] = critic.batch_values(query, returns, next_query[dangling])
-                return embedding, next_embedding, value, next_value
-            stored = self.memory.read(keys=[self.memory.tensor_keys.value_target])
-            memory_keys = (keys[0], stored.get(self.memory.tensor_keys.value_target).reshape(-1).to(embedding.dtype))
-            query = embedding if critic.encoder is self.encoder else critic.encoder(obs)
-            exclude = torch.full((obs.shape[0],), -1, dtype=torch.long, device=obs.device)
-            exclude[:n_memory] = torch.arange(n_memory, device=obs.device)  # leave-one-out
-            value = critic.value(query, memory_keys, exclude=exclude)
-            if dangling.any():
-                next_query = next_embedding[dangling] if critic.encoder is self.encoder else critic.encoder(
-                    next_obs[dangling])
-                next_value[dangling] = critic.value(next_query, memory_keys)
+            shared = critic.encoder is self.encoder  # the critic's embeddings are these: not recomputed
+            returns = segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma)
+            value, next_value[dangling] = critic.values_over_memory(
+                obs, next_obs[dangling], n_memory=n_memory,
+                memory_values=embedding.new_zeros(0) if memory_values is None else memory_values,
+                returns=returns, embedding=embedding if shared else None,
+                next_embedding=next_embedding[dangling] if shared else None)
             return embedding, next_embedding, value, next_value
         value_key = self.tensor_keys.value
         value = critic(TensorDict({self.observation_key: obs}, batch_size=obs.shape[:1])).get(value_key)
@@ -273,8 +265,10 @@ class AttentionGAE(ValueEstimatorBase):
 
         stored = self.memory.read() if self.memory is not None and len(self.memory) else None
         n_memory = 0 if stored is None else stored.batch_size[0]
+        memory_values = None
         if stored is not None:
             m_keys = self.memory.tensor_keys
+            memory_values = stored.get(m_keys.value_target).reshape(-1)
             obs = torch.cat([stored.get(m_keys.observation).to(obs.dtype), obs])
             next_obs = torch.cat([stored.get(("next", m_keys.observation)).to(obs.dtype), next_obs])
             reward = torch.cat([stored.get(("next", m_keys.reward)).reshape(-1).to(reward.dtype), reward])
@@ -290,7 +284,7 @@ class AttentionGAE(ValueEstimatorBase):
         context = params.to_module(self.value_network) if params is not None else nullcontext()
         with torch.no_grad(), context:
             embedding, next_embedding, value, next_value = self._values(
-                obs, next_obs, n_memory, dangling, reward, done)
+                obs, next_obs, n_memory, memory_values, dangling, reward, done)
             reward = reward.to(embedding.dtype)
             advantage, value_target, self.last_solve = attention_gae(
                 embedding.reshape(obs.shape[0], -1), next_embedding.reshape(obs.shape[0], -1),

@@ -2,7 +2,7 @@
 name: att_critic
 memory_capacity: ${memory_capacity}
 encoder:
-  _target_: torchrl_attention.critic.make_encoder
+  _target_: torchrl_attention.encoder.make_encoder
   _partial_: true
   embed_dim: 16
   num_cells: [64, 64]

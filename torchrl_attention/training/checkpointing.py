@@ -327,7 +327,7 @@ class TrainingCheckpoint:
     """The components of a training run, saved every ``checkpoint_every`` iterations.
 
     Args:
-        agent: the run's :class:`~torchrl_attention.agent.Agent`.
+        agent: the run's :class:`~torchrl_attention.training.agent.Agent`.
         cfg (DictConfig): the run's config (saved unresolved, for ``resume=``).
         run_dir (Path): the Hydra run directory; checkpoints go to
             ``<run_dir>/checkpoints/checkpoint-<iteration>`` (the last two are

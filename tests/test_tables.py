@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fake_sweep import FRAMES_PER_BATCH, TOTAL_FRAMES, level, make_sweep
-from torchrl_attention import results, sweep
+from torchrl_attention.experiments import run_folders, tables
 
 METRIC = "train/episode_return"
 A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
@@ -13,7 +13,7 @@ A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
 @pytest.fixture
 def used(tmp_path):
     make_sweep(tmp_path)
-    used, _ = sweep.select_runs(sweep.load_runs([tmp_path]), metric=METRIC)
+    used, _ = run_folders.select_runs(run_folders.load_runs([tmp_path]), metric=METRIC)
     return used
 
 
@@ -25,15 +25,15 @@ def _row(rows, reward_norm, env_name, variant):
 def test_run_scores_known_final_and_auc(used):
     run = next(r for r in used if (r.env_name, r.variant, r.seed, r.reward_norm) == (B, "att_critic", 2, False))
     c = level(B, "att_critic", 2, False)
-    final, auc = results.run_scores(run, metric=METRIC)
+    final, auc = tables.run_scores(run, metric=METRIC)
     assert final == pytest.approx(0.975 * c)  # rows at 950 and 1000 frames: 0.95 c and c
     assert auc == pytest.approx(0.525 * c)  # a line from 0.05 c to c
-    final, auc = results.run_scores(run, metric="eval/episode_return")
+    final, auc = tables.run_scores(run, metric="eval/episode_return")
     assert (final, auc) == (pytest.approx(c), pytest.approx(c))
 
 
 def test_summarise_groups_known_means_se_and_seed_counts(used):
-    rows = results.summarise_groups(used, metric=METRIC, num_resamples=2000)
+    rows = tables.summarise_groups(used, metric=METRIC, num_resamples=2000)
     assert len(rows) == 12  # 2 reward_norm x 2 tasks x 3 variants
     ppo = _row(rows, False, A, "ppo")  # levels 100, 101, 102
     assert ppo["n_seeds"] == 3 and ppo["seeds"] == "0 1 2"
@@ -56,7 +56,7 @@ def test_summarise_groups_known_means_se_and_seed_counts(used):
 
 
 def test_summarise_groups_compares_within_reward_norm_only(used):
-    rows = results.summarise_groups(
+    rows = tables.summarise_groups(
         [r for r in used if not (r.variant == "ppo" and r.reward_norm)], metric=METRIC, num_resamples=100
     )
     assert _row(rows, True, A, "att_ppo")["final_diff"] is None  # no ppo with reward_norm on
@@ -64,7 +64,7 @@ def test_summarise_groups_compares_within_reward_norm_only(used):
 
 
 def test_aggregate_scores_hand_computed_iqm(used):
-    rows, notes = results.aggregate_scores(used, metric=METRIC, num_resamples=2000)
+    rows, notes = tables.aggregate_scores(used, metric=METRIC, num_resamples=2000)
     assert notes == []
     iqm = {(r["reward_norm"], r["variant"]): r for r in rows}
     # normalised score of a run = (3 v + s + 10 n) / 18 in both tasks (min level 0, max 18 above base)
@@ -79,13 +79,13 @@ def test_aggregate_scores_hand_computed_iqm(used):
 
 def test_aggregate_scores_leaves_out_constant_task(used):
     run = used[0]
-    rows, notes = results.aggregate_scores([run], metric=METRIC, num_resamples=10)
+    rows, notes = tables.aggregate_scores([run], metric=METRIC, num_resamples=10)
     assert rows == [] and notes == [f"aggregate: {run.env_name} left out, all its runs have final return "
-                                    f"{results.run_scores(run, metric=METRIC)[0]}"]
+                                    f"{tables.run_scores(run, metric=METRIC)[0]}"]
 
 
 def test_group_curves_mean_and_se_per_frame(used):
-    curves = results.group_curves(used, metric=METRIC)
+    curves = tables.group_curves(used, metric=METRIC)
     frames, mean, se, n = curves[(False, A, "ppo")]
     valued = [k for k in range(TOTAL_FRAMES // FRAMES_PER_BATCH) if k not in (3, 8)]
     np.testing.assert_allclose(frames, [FRAMES_PER_BATCH * (k + 1) for k in valued])
@@ -95,9 +95,9 @@ def test_group_curves_mean_and_se_per_frame(used):
 
 
 def test_results_markdown_splits_by_reward_norm_and_lists_notes(used):
-    rows = results.summarise_groups(used, metric=METRIC, num_resamples=100)
-    aggregate, _ = results.aggregate_scores(used, metric=METRIC, num_resamples=100)
-    text = results.results_markdown(rows, aggregate, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
+    rows = tables.summarise_groups(used, metric=METRIC, num_resamples=100)
+    aggregate, _ = tables.aggregate_scores(used, metric=METRIC, num_resamples=100)
+    text = tables.results_markdown(rows, aggregate, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
                                     fraction=0.1, confidence=0.95, num_resamples=100)
     off, on = text.index("## reward_norm = off"), text.index("## reward_norm = on")
     assert off < on < text.index("## Notes")
@@ -109,7 +109,7 @@ def test_results_markdown_splits_by_reward_norm_and_lists_notes(used):
 
 def test_summarise_groups_single_seed_has_no_interval(used):
     one = [r for r in used if r.env_name == A and not r.reward_norm and (r.variant == "ppo" or r.seed == 0)]
-    rows = results.summarise_groups(one, metric=METRIC, num_resamples=100)
+    rows = tables.summarise_groups(one, metric=METRIC, num_resamples=100)
     att = _row(rows, False, A, "att_ppo")
     assert att["n_seeds"] == 1 and att["final_diff"] == pytest.approx(0.975 * (106 - 101))
     assert math.isnan(att["final_diff_ci_low"]) and math.isnan(att["final_diff_ci_high"])

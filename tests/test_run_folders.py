@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from fake_sweep import FRAMES_PER_BATCH, MISSING, PARTIAL, level, make_sweep, write_config, write_metrics
-from torchrl_attention import sweep
+from torchrl_attention.experiments import run_folders
 
 
 def _run_dir(tmp_path, name="run", **config):
@@ -21,21 +21,21 @@ def test_find_run_dirs_walks_nested_dirs_for_hydra_config(tmp_path):
     _run_dir(tmp_path, "b/deep/1")
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "metrics.csv").write_text("frames\n1\n")  # no config: not a run
-    found = sweep.find_run_dirs([tmp_path, tmp_path / "a"])
+    found = run_folders.find_run_dirs([tmp_path, tmp_path / "a"])
     assert [p.relative_to(tmp_path.resolve()).as_posix() for p in found] == ["a/0", "b/deep/1"]
 
 
 def test_find_run_dirs_bad_input_raises(tmp_path):
     with pytest.raises(ValueError, match="sweep_dirs"):
-        sweep.find_run_dirs([tmp_path / "nope"])
+        run_folders.find_run_dirs([tmp_path / "nope"])
     with pytest.raises(ValueError, match="sweep_dirs"):
-        sweep.find_run_dirs(tmp_path)
+        run_folders.find_run_dirs(tmp_path)
 
 
 def test_read_metrics_csv_empty_cells_are_nan(tmp_path):
     path = tmp_path / "metrics.csv"
     path.write_text("iteration,frames,train/episode_return,eval/episode_return\n0,10,1.5,\n1,20,,2.5\n")
-    columns, problems = sweep.read_metrics_csv(path)
+    columns, problems = run_folders.read_metrics_csv(path)
     assert problems == []
     assert columns["frames"].tolist() == [10.0, 20.0]
     np.testing.assert_array_equal(columns["train/episode_return"], [1.5, math.nan])
@@ -45,7 +45,7 @@ def test_read_metrics_csv_empty_cells_are_nan(tmp_path):
 def test_read_metrics_csv_drops_line_being_written(tmp_path):
     path = tmp_path / "metrics.csv"
     path.write_text("iteration,frames,train/episode_return\n0,10,1.5\n1,20,3")
-    columns, problems = sweep.read_metrics_csv(path)
+    columns, problems = run_folders.read_metrics_csv(path)
     assert columns["train/episode_return"].tolist() == [1.5]
     assert problems == ["dropped a last line still being written"]
 
@@ -54,8 +54,8 @@ def test_read_run_complete_reads_config_fields(tmp_path):
     run_dir = _run_dir(tmp_path, env_name="HalfCheetah-v5", variant="att_ppo", seed=4, reward_norm=True)
     write_metrics(run_dir, 10.0)
     (run_dir / "final_eval.json").write_text(json.dumps({"eval/episode_return": 3.0}))
-    run = sweep.read_run(run_dir)
-    assert run.status == sweep.COMPLETE and run.problems == ()
+    run = run_folders.read_run(run_dir)
+    assert run.status == run_folders.COMPLETE and run.problems == ()
     assert (run.env_name, run.variant, run.seed, run.reward_norm) == ("HalfCheetah-v5", "att_ppo", 4, True)
     assert run.num_rows == run.expected_rows == 20
     assert run.final_eval == {"eval/episode_return": 3.0}
@@ -70,12 +70,12 @@ def test_read_run_statuses_of_unfinished_runs(tmp_path):
     write_metrics(no_final, 10.0)
     header_only = _run_dir(tmp_path, "header_only")
     (header_only / "metrics.csv").write_text("iteration,frames\n")
-    assert sweep.read_run(missing).status == sweep.MISSING
-    assert "no metrics.csv" in sweep.read_run(missing).problems
-    assert sweep.read_run(partial).status == sweep.PARTIAL
-    assert "7/20 rows" in sweep.read_run(partial).problems
-    assert sweep.read_run(no_final).status == sweep.NO_FINAL_EVAL
-    assert sweep.read_run(header_only).status == sweep.MISSING
+    assert run_folders.read_run(missing).status == run_folders.MISSING
+    assert "no metrics.csv" in run_folders.read_run(missing).problems
+    assert run_folders.read_run(partial).status == run_folders.PARTIAL
+    assert "7/20 rows" in run_folders.read_run(partial).problems
+    assert run_folders.read_run(no_final).status == run_folders.NO_FINAL_EVAL
+    assert run_folders.read_run(header_only).status == run_folders.MISSING
 
 
 def test_read_run_invalid_config_does_not_raise(tmp_path):
@@ -83,35 +83,35 @@ def test_read_run_invalid_config_does_not_raise(tmp_path):
     (run_dir / ".hydra").mkdir(parents=True)
     (run_dir / ".hydra" / "config.yaml").write_text("env:\n  name: X\nvariant:\n  name: ppo\nseed: 0\n"
                                                      "reward_norm: maybe\ntotal_frames: 10\n")
-    run = sweep.read_run(run_dir)
-    assert run.status == sweep.INVALID
+    run = run_folders.read_run(run_dir)
+    assert run.status == run_folders.INVALID
     assert "config key frames_per_batch missing" in run.problems
     assert any("reward_norm is not a bool" in p for p in run.problems)
     (run_dir / ".hydra" / "config.yaml").write_text("env: [unclosed\n")
-    assert sweep.read_run(run_dir).status == sweep.INVALID
+    assert run_folders.read_run(run_dir).status == run_folders.INVALID
 
 
 def test_load_runs_identifies_runs_by_config_not_dir_names(tmp_path):
     combos = make_sweep(tmp_path)
-    runs = sweep.load_runs([tmp_path])
+    runs = run_folders.load_runs([tmp_path])
     assert len(runs) == len(combos) == 36
     by_key = {(r.env_name, r.variant, r.reward_norm, r.seed): r for r in runs}
     assert set(by_key) == set(combos)
     run = by_key[("HalfCheetah-v5", "att_ppo", True, 2)]
     assert run.final_eval == {"eval/episode_return": level("HalfCheetah-v5", "att_ppo", 2, True)}
-    assert by_key[MISSING].status == sweep.MISSING
-    assert by_key[PARTIAL].status == sweep.PARTIAL
+    assert by_key[MISSING].status == run_folders.MISSING
+    assert by_key[PARTIAL].status == run_folders.PARTIAL
 
 
 def test_select_runs_excludes_and_reports_missing_and_partial(tmp_path):
     make_sweep(tmp_path)
-    runs = sweep.load_runs([tmp_path])
-    used, notes = sweep.select_runs(runs, metric="train/episode_return")
+    runs = run_folders.load_runs([tmp_path])
+    used, notes = run_folders.select_runs(runs, metric="train/episode_return")
     assert len(used) == 34
     assert len(notes) == 2
     assert any(n.startswith("excluded (missing") and "att_ppo / seed=2 / reward_norm=False" in n for n in notes)
     assert any(n.startswith("excluded (partial") and "5/20 rows" in n for n in notes)
-    used, notes = sweep.select_runs(runs, metric="train/episode_return", include_partial=True)
+    used, notes = run_folders.select_runs(runs, metric="train/episode_return", include_partial=True)
     assert len(used) == 35
     assert any(n.startswith("used (partial") for n in notes)
 
@@ -122,7 +122,7 @@ def test_select_runs_reports_duplicates_and_absent_metric(tmp_path):
     no_values = _run_dir(tmp_path, "no_values", seed=1)
     (no_values / "metrics.csv").write_text("iteration,frames,train/episode_return\n" +
                                            "".join(f"{k},{50 * (k + 1)},\n" for k in range(20)))
-    used, notes = sweep.select_runs(sweep.load_runs([tmp_path]), metric="train/episode_return")
+    used, notes = run_folders.select_runs(run_folders.load_runs([tmp_path]), metric="train/episode_return")
     assert [r.path.name for r in used] == ["first"]
     assert any("duplicate of" in n and "second" in n for n in notes)
     assert any("no value of train/episode_return" in n for n in notes)
@@ -132,32 +132,32 @@ def test_missing_combinations_lists_combos_without_run_dir(tmp_path):
     for seed in (0, 1):
         _run_dir(tmp_path, f"ppo{seed}", seed=seed)
     _run_dir(tmp_path, "att", variant="att_ppo", seed=0)
-    assert sweep.missing_combinations(sweep.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]
+    assert run_folders.missing_combinations(run_folders.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]
 
 
 def test_run_paths_are_shown_relative_to_the_working_directory(tmp_path, monkeypatch):
     make_sweep(tmp_path)
     monkeypatch.chdir(tmp_path)
-    runs = sweep.load_runs([tmp_path])
+    runs = run_folders.load_runs([tmp_path])
     assert runs and all(not run.display_path.startswith("/") for run in runs)
     assert all(f"({run.display_path})" in run.describe() for run in runs)
     monkeypatch.chdir(tmp_path.parent.parent)  # above the sweep: still relative
-    assert not sweep.load_runs([tmp_path])[0].display_path.startswith("/")
+    assert not run_folders.load_runs([tmp_path])[0].display_path.startswith("/")
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)  # not below the working directory: absolute
-    assert sweep.load_runs([tmp_path])[0].display_path.startswith("/")
+    assert run_folders.load_runs([tmp_path])[0].display_path.startswith("/")
 
 
 def test_read_run_failed_json_is_failed_with_its_error(tmp_path):
     run_dir = _run_dir(tmp_path)
     write_metrics(run_dir, 10.0, num_rows=20)  # every row logged, then it failed
-    (run_dir / sweep.FAILED_FILE).write_text(json.dumps({"error": "RuntimeError: simulator exploded"}))
-    run = sweep.read_run(run_dir)
-    assert run.status == sweep.FAILED
+    (run_dir / run_folders.FAILED_FILE).write_text(json.dumps({"error": "RuntimeError: simulator exploded"}))
+    run = run_folders.read_run(run_dir)
+    assert run.status == run_folders.FAILED
     assert run.problems[0] == "RuntimeError: simulator exploded"
-    (run_dir / sweep.FAILED_FILE).write_text("{not json")
-    assert sweep.read_run(run_dir).problems[0] == "failed.json unreadable"
+    (run_dir / run_folders.FAILED_FILE).write_text("{not json")
+    assert run_folders.read_run(run_dir).problems[0] == "failed.json unreadable"
 
 
 def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
@@ -165,9 +165,9 @@ def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
     write_metrics(good, 1.0)
     (good / "final_eval.json").write_text(json.dumps({"eval/episode_return": 1.0}))
     write_metrics(bad, 1.0, num_rows=4)
-    (bad / sweep.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))
+    (bad / run_folders.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))
     for include_partial in (False, True):
-        used, notes = sweep.select_runs(sweep.load_runs([tmp_path]), metric="train/episode_return",
+        used, notes = run_folders.select_runs(run_folders.load_runs([tmp_path]), metric="train/episode_return",
                                         include_partial=include_partial)
         assert [r.path.name for r in used] == ["good"]
         assert notes == [f"excluded (failed: ValueError: boom; no final_eval.json; 4/20 rows): "
@@ -175,24 +175,24 @@ def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
 
 
 def test_record_failure_writes_failed_json_and_raises_unless_keep_going(tmp_path, capsys):
-    marker = tmp_path / sweep.FAILED_FILE
+    marker = tmp_path / run_folders.FAILED_FILE
     with pytest.raises(RuntimeError, match="boom"):
-        with sweep.record_failure(tmp_path, keep_going=False):
+        with run_folders.record_failure(tmp_path, keep_going=False):
             raise RuntimeError("boom\nsecond line")
     failed = json.loads(marker.read_text())
     assert failed["error"] == "RuntimeError: boom" and failed["type"] == "RuntimeError"
     assert failed["traceback"].startswith("Traceback (most recent call last)")
-    with sweep.record_failure(tmp_path, keep_going=True):  # a multirun job: reported, not raised
+    with run_folders.record_failure(tmp_path, keep_going=True):  # a multirun job: reported, not raised
         raise SystemExit("train.py: bad configuration: beta_ret=-1 must be positive")
     assert json.loads(marker.read_text())["error"] == "train.py: bad configuration: beta_ret=-1 must be positive"
     assert capsys.readouterr().err == (f"train.py: bad configuration: beta_ret=-1 must be positive (this job failed and "
                                        f"left {marker}; the sweep goes on)\n")
-    with sweep.record_failure(tmp_path, keep_going=True):  # success: the stale marker goes
+    with run_folders.record_failure(tmp_path, keep_going=True):  # success: the stale marker goes
         pass
     assert not marker.exists()
     for quiet in (SystemExit(0), KeyboardInterrupt()):  # a clean exit, an interrupt: not failures
         with pytest.raises(type(quiet)):
-            with sweep.record_failure(tmp_path, keep_going=True):
+            with run_folders.record_failure(tmp_path, keep_going=True):
                 raise quiet
         assert not marker.exists()
 
@@ -203,9 +203,9 @@ def test_failed_jobs_report_lists_failed_jobs_and_exits_1(tmp_path):
     config = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}})
     for name in ("0", "1", "2"):
         _run_dir(tmp_path, name, seed=int(name))
-    report = sweep.FailedJobsReport()
+    report = run_folders.FailedJobsReport()
     report.on_multirun_end(config)  # no failure: nothing happens
-    (tmp_path / "1" / sweep.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))
+    (tmp_path / "1" / run_folders.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))
     with pytest.raises(SystemExit) as exit_info:
         report.on_multirun_end(config)
     assert exit_info.value.code == f"1 of 3 jobs failed (the others' results are kept):\n  {tmp_path / '1'}: ValueError: boom"

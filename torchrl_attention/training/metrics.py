@@ -17,7 +17,24 @@ from typing import Any
 
 from torchrl.record.loggers import Logger
 
-__all__ = ["MetricsTable", "make_backend_logger"]
+__all__ = ["COLUMNS", "LEARNING_COLUMNS", "MetricsTable", "make_backend_logger"]
+
+#: ``metrics.csv``'s columns, in order: an interface (README, "Metrics", gives each its meaning;
+#: ``torchrl_attention.experiments`` reads them back).
+COLUMNS = (
+    "iteration", "frames",
+    "train/episode_return", "train/episodes", "eval/episode_return",
+    "loss/objective", "loss/critic", "loss/entropy", "loss/total",
+    "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
+    "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
+    "train/advantage_std", "train/value_target_mean", "train/reward_scale",
+    "memory/size", "estimate/solver_iterations", "estimate/solver_residual",
+    "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
+)
+
+#: The columns a seed determines (all but the ``time/`` ones): a resumed run, or the same
+#: seed on the same machine, writes these identically.
+LEARNING_COLUMNS = tuple(c for c in COLUMNS if not c.startswith("time/"))
 
 
 class MetricsTable(Logger):

@@ -7,7 +7,7 @@ The protocol, for one transition ``(s_t, a_t, r_t, s_{t+1})`` of the crossroad p
 * **attention-return** distribution, ``n`` times: roll out the policy
   ``n_fresh = 7`` times from the start and once from ``s_t`` (taking ``a_t``
   first, so that trajectory begins with the transition itself), and take the
-  attention return (:func:`torchrl_attention.stitching.attention_returns`,
+  attention return (:func:`torchrl_attention.analysis.stitching.attention_returns`,
   i.e. ``attention_gae`` with lambda = 1 over the raw states) of that first
   transition over those 8 trajectories.
 
@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
-from torchrl_attention.envs.rocks import RocksWorldEnv, crossroad_rollout, discounted_return
-from torchrl_attention.stitching import attention_returns, stack_trajectories
+from torchrl_attention.analysis.rocks import RocksWorldEnv, crossroad_rollout, discounted_return
+from torchrl_attention.analysis.stitching import attention_returns, stack_trajectories
 
 __all__ = ["attention_return_samples", "interval_inside", "monte_carlo_returns", "summarize"]
 

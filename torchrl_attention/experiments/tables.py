@@ -1,16 +1,16 @@
 """Results of a sweep: learning curves, per-task tables and aggregate scores over runs.
 
-Runs (from :mod:`torchrl_attention.sweep`) are grouped by
+Runs (from :mod:`torchrl_attention.experiments.run_folders`) are grouped by
 ``(reward_norm, env_name, variant)``; the runs of a group are its seeds.
 Runs with reward normalisation on and off are always separate groups, and
 every table is split by ``reward_norm``.
 
-Definitions (the numbers come from :mod:`torchrl_attention.stats`):
+Definitions (the numbers come from :mod:`torchrl_attention.experiments.stats`):
 
-- final return of a run: :func:`~torchrl_attention.stats.final_return`, the mean
+- final return of a run: :func:`~torchrl_attention.experiments.stats.final_return`, the mean
   of the metric over the rows in the last ``fraction`` (10%) of the run's
   frames, rows without a value skipped (the last valued row if none is left);
-- AUC of a run: :func:`~torchrl_attention.stats.auc`, the trapezoid integral of
+- AUC of a run: :func:`~torchrl_attention.experiments.stats.auc`, the trapezoid integral of
   the metric over frames divided by the frame span (the mean of the metric
   over training);
 - per group: mean and standard error (ddof=1) over seeds of both;
@@ -23,7 +23,7 @@ Definitions (the numbers come from :mod:`torchrl_attention.stats`):
   interquartile mean of the pooled normalised scores over tasks with a
   stratified bootstrap interval (runs resampled within each task);
 - curves: the seeds of a group put on one frame grid
-  (:func:`~torchrl_attention.stats.align_curves`: their common ``frames``, or
+  (:func:`~torchrl_attention.experiments.stats.align_curves`: their common ``frames``, or
   the union with linear interpolation if they differ) and averaged, with one
   standard error; unsmoothed.
 """
@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from torchrl_attention import stats
+from torchrl_attention.experiments import stats
 
 __all__ = [
     "VARIANT_ORDER",
@@ -170,7 +170,7 @@ def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict
 
     Args:
         runs (sequence of Run): the runs.
-        overrides (sequence of dict): each run's overrides (:func:`~torchrl_attention.sweep.run_overrides`).
+        overrides (sequence of dict): each run's overrides (:func:`~torchrl_attention.experiments.run_folders.run_overrides`).
 
     Keyword Args:
         ignore: override keys that never name a cell.

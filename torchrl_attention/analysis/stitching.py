@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from torchrl_attention.envs.rocks import in_crossroad, moves_string
+from torchrl_attention.analysis.rocks import in_crossroad, moves_string
 from torchrl_attention.functional import attention_gae, rbf_kernel
 
 __all__ = [
@@ -332,14 +332,14 @@ def stitching_trees(trajectories, *, focus: int, betas, gamma: float = 0.99, max
         ``monte_carlo_return`` (the focus trajectory's own discounted return).
 
     Examples:
-        >>> from torchrl_attention.envs.rocks import RocksWorldEnv, crossroad_rollout
+        >>> from torchrl_attention.analysis.rocks import RocksWorldEnv, crossroad_rollout
         >>> rng = np.random.default_rng(0)
         >>> trajs = [crossroad_rollout(RocksWorldEnv(), rng)]
         >>> out = stitching_trees(trajs, focus=0, betas=[1000.0])
         >>> round(out["trees"][1000.0]["stay_probability"], 6), out["trees"][1000.0]["unseen"]
         (1.0, {})
     """
-    from torchrl_attention.envs.rocks import discounted_return, path_string
+    from torchrl_attention.analysis.rocks import discounted_return, path_string
 
     if not 0 <= focus < len(trajectories):
         raise ValueError(f"focus must index one of the {len(trajectories)} trajectories, got {focus}")

@@ -9,8 +9,8 @@ normalisation) is read from its config, never from directory names.
 
 The config keys read are ``env.name``, ``variant.name``, ``seed``,
 ``reward_norm``, ``total_frames`` and ``frames_per_batch``. The statistics
-over the runs are in :mod:`torchrl_attention.results`; the numbers themselves
-in :mod:`torchrl_attention.stats`. Only the standard library, numpy,
+over the runs are in :mod:`torchrl_attention.experiments.tables`; the numbers themselves
+in :mod:`torchrl_attention.experiments.stats`. Only the standard library, numpy,
 omegaconf and Hydra's callback base class are used.
 
 **Failed runs.** A run that fails leaves ``failed.json`` in its directory
@@ -417,7 +417,7 @@ def record_failure(run_dir: str | os.PathLike, *, keep_going: bool) -> Iterator[
     entry. A failure is an exception or a ``SystemExit`` with a non-zero status (a script's
     ``sys.exit("message")``); ``failed.json`` holds its one-line ``error``, its ``type``,
     the ``traceback`` and the ``time``, and the traceback is also logged at INFO (the run's
-    log file under :func:`torchrl_attention.progress.log_to_file`). Then it is re-raised,
+    log file under :func:`torchrl_attention.training.progress.log_to_file`). Then it is re-raised,
     or, with ``keep_going`` (a multirun job: the sweep goes on), the error is printed on one
     line to stderr and the context exits normally. ``KeyboardInterrupt`` always propagates.
 

@@ -27,6 +27,10 @@ move costs more the further north it is made: going east early is cheap and
 the six corridor paths have six different returns (``EENN`` best, ``NNEE``
 worst), which is what gives the returns a variance to reduce.
 
+Importing this module registers ``"torchrl_attention/RocksWorld-v0"``
+(:data:`ROCKS_WORLD_ID`) with gymnasium (200-step time limit), so ``gymnasium.make`` and
+TorchRL's ``GymEnv`` can build it by id.
+
 Examples:
     >>> env = RocksWorldEnv()
     >>> obs, info = env.reset(seed=0)
@@ -44,6 +48,7 @@ import numpy as np
 from gymnasium import spaces
 
 __all__ = [
+    "ROCKS_WORLD_ID",
     "CORRIDOR_CENTERS",
     "CORRIDOR_HALF_WIDTH",
     "GOAL_REWARD",
@@ -167,7 +172,7 @@ class RocksWorldEnv(gym.Env):
     Observation: ``(x, y)``, float32 in ``[0, 10]^2``. Action: float32 in
     ``[-1, 1]^2``, a displacement of ``STEP * action``. Registered as
     ``"torchrl_attention/RocksWorld-v0"`` (200-step time limit) on
-    ``import torchrl_attention.envs``.
+    ``import torchrl_attention.analysis.rocks``.
 
     Keyword Args:
         start_spread (float): half-width of the square, centred on the
@@ -361,3 +366,10 @@ def discounted_return(reward, gamma: float) -> float:
     """
     return float(sum(r * gamma**t for t, r in enumerate(reward)))
 
+
+#: The gymnasium id of :class:`RocksWorldEnv`, registered on import.
+ROCKS_WORLD_ID = "torchrl_attention/RocksWorld-v0"
+
+if ROCKS_WORLD_ID not in gym.registry:
+    gym.register(id=ROCKS_WORLD_ID, entry_point="torchrl_attention.analysis.rocks:RocksWorldEnv",
+                 max_episode_steps=200)

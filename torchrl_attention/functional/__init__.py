@@ -1,0 +1,20 @@
+"""Pure tensor math of attention over the past: kernel, attention values, attention-GAE.
+
+Every function here takes flat tensors (leading dim N = transitions), keeps the
+input dtype and device, has no hidden state and never modifies its inputs.
+``tests/reference.py`` holds the slow float64 truths these are tested against.
+
+- :mod:`.attention`: :func:`rbf_kernel`, :func:`attention_weights`, :func:`attention_value`;
+- :mod:`.soft_transitions`: the soft-transition matrix W' of attention-GAE, chunk by chunk;
+- :mod:`.solvers`: GMRES, fixed-point iteration, the backward recurrence;
+- :mod:`.gae`: :func:`attention_gae` (and its :class:`SolveInfo`), :func:`segment_returns`;
+- :mod:`.checks`: the input checks, each a ``ValueError`` naming the argument.
+"""
+
+from torchrl_attention.functional.attention import attention_value, attention_weights, rbf_kernel
+from torchrl_attention.functional.checks import _is_wrapped
+from torchrl_attention.functional.gae import SolveInfo, attention_gae, segment_returns
+from torchrl_attention.functional.solvers import _backward_recurrence
+
+__all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
+           "SolveInfo"]

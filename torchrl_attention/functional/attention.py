@@ -1,0 +1,264 @@
+"""The RBF kernel and attention values: ``V(q) = sum_j softmax_j(beta * k(q, key_j)) v_j``.
+
+The attention weights are a softmax of an exponential (the RBF kernel) scaled
+by a large ``beta``: they are computed in log space (row max subtracted), with
+the exponent clamped at ``-87`` before every ``exp``.  Clamping changes a weight
+of at most ``exp(-87) ~ 1.6e-38`` (relative to the row's largest), far below
+float32 resolution, and avoids PyTorch's slow CPU path for very negative inputs.
+
+Squared distances come from one matrix product of augmented vectors (:func:`_augment`),
+everywhere in this package.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from torchrl_attention.functional.checks import (
+    _check_attention_inputs,
+    _check_matrix,
+    _check_positive,
+    _check_same_dim,
+    _check_vector,
+    _is_wrapped,
+)
+
+__all__ = ["attention_value", "attention_weights", "rbf_kernel"]
+
+_EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
+_CHUNK_ELEMENTS = 1 << 20  # ~4 MB of float32 per chunk of an attention matrix: its passes stay in cache
+
+
+def _augment(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
+    """``(a', b')`` with ``a' @ b'.T = ||a_m - b_n||^2``: the whole distance matrix in one product
+    (``a' = [a, |a|^2, 1]``, ``b' = [-2 b, 1, |b|^2]``).  Entries may be rounded a hair below 0."""
+    one_a, one_b = a.new_ones(a.shape[0], 1), b.new_ones(b.shape[0], 1)
+    return (torch.cat([a, (a * a).sum(-1, keepdim=True), one_a], -1),
+            torch.cat([-2.0 * b, one_b, (b * b).sum(-1, keepdim=True)], -1))
+
+
+def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
+    """RBF kernel ``k(a_m, b_n) = exp(-beta_ker * ||a_m - b_n||^2)``.
+
+    Args:
+        a: tensor of shape ``[M, d]``.
+        b: tensor of shape ``[N, d]``.
+
+    Keyword Args:
+        beta_ker: kernel inverse width, > 0.
+
+    Returns:
+        Tensor of shape ``[M, N]`` with values in ``(0, 1]``.
+
+    Examples:
+        >>> a = torch.tensor([[0.0, 0.0]])
+        >>> b = torch.tensor([[0.0, 0.0], [1.0, 0.0]])
+        >>> rbf_kernel(a, b, beta_ker=2.0)
+        tensor([[1.0000, 0.1353]])
+    """
+    _check_matrix("a", a)
+    _check_matrix("b", b)
+    _check_same_dim("a", a, "b", b)
+    _check_positive("beta_ker", beta_ker)
+    a_aug, b_aug = _augment(a, b)
+    return torch.exp(-beta_ker * (a_aug @ b_aug.T).clamp_min(0.0))
+
+
+def _chunk_rows(n_rows: int, n_cols: int, chunk_size: int | None) -> int:
+    if chunk_size is not None:
+        if not (isinstance(chunk_size, int) and chunk_size > 0):
+            raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
+        return chunk_size
+    return max(1, min(n_rows, _CHUNK_ELEMENTS // max(n_cols, 1)))
+
+
+
+def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude) -> tuple[Tensor, Tensor]:
+    """Normalised attention weights [M, N] (excluded entries exactly zero) and the kernel values.
+
+    ``-beta_ker * d^2`` comes from one matrix product of augmented vectors, the softmax is
+    PyTorch's fused one.  For ``beta > 87`` the logits are shifted by their row max (the excluded
+    key left out of it) and clamped at -87, to stay off the slow ``exp`` path.  ``exclude`` is
+    applied by index, one entry per row, not as an [M, N] mask.  Differentiable by autograd
+    (:func:`attention_weights`); :class:`_AttentionValue` uses it as its forward.
+    """
+    q_aug, k_aug = _augment(query, keys)
+    kern = ((-beta_ker * q_aug) @ k_aug.T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
+    logits = kern * beta
+    if exclude is not None:
+        rows = torch.nonzero(exclude >= 0).squeeze(-1)
+        left_out = (rows, exclude[rows])
+        logits.index_put_(left_out, logits.new_zeros(()))  # logits >= 0: 0 never raises the max
+    if beta > -_EXP_FLOOR:
+        logits = (logits - logits.amax(-1, keepdim=True).detach()).clamp(min=_EXP_FLOOR)
+    if exclude is not None:
+        logits.index_put_(left_out, logits.new_full((), float("-inf")))
+    w = torch.softmax(logits, dim=-1)
+    if exclude is not None and keys.shape[0] == 1:
+        w = torch.nan_to_num(w, nan=0.0)
+    return w, kern
+
+
+class _AttentionValue(torch.autograd.Function):
+    """``softmax_j(beta * exp(-beta_ker * ||q - k_j||^2)) @ v`` with a hand-written backward.
+
+    Autograd through the generic ops keeps five [M, N] intermediates and runs a dozen passes
+    over them; the analytic gradient needs the weights ``w`` and kernel values ``kern`` only::
+
+        G      = -beta * beta_ker * g * w * kern * (v - out)        [M, N]
+        dL/dq  = 2 * (q * G.sum(1) - G @ keys),   dL/dkeys = 2 * (keys * G.sum(0) - G.T @ q)
+        dL/dv  = w.T @ g
+    """
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(query, keys, values, exclude, beta, beta_ker):
+        w, kern = _weights(query, keys, beta, beta_ker, exclude)
+        return w @ values, w, kern
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        query, keys, values, _, beta, beta_ker = inputs
+        out, w, kern = output
+        ctx.save_for_backward(query, keys, values, out, w, kern)
+        ctx.scale = -beta * beta_ker
+        ctx.mark_non_differentiable(w, kern)
+        ctx.set_materialize_grads(False)
+
+    @staticmethod
+    def backward(ctx, grad_out, _grad_w, _grad_kern):
+        query, keys, values, out, w, kern = ctx.saved_tensors
+        grad_query = grad_keys = grad_values = None
+        if grad_out is None:
+            return None, None, None, None, None, None
+        if ctx.needs_input_grad[0] or ctx.needs_input_grad[1]:
+            # G itself, then one matrix product per side (a third of the FLOPs of expanding G's
+            # product with the keys into w-products: these [M, d] products are most of the cost)
+            grad = (w * kern).mul_((ctx.scale * grad_out).unsqueeze(-1))
+            grad.mul_(values.unsqueeze(0) - out.unsqueeze(-1))
+            if ctx.needs_input_grad[0]:
+                grad_query = 2.0 * (query * grad.sum(1, keepdim=True) - grad @ keys)
+            if ctx.needs_input_grad[1]:
+                grad_keys = 2.0 * (keys * grad.sum(0).unsqueeze(-1) - grad.T @ query)
+        if ctx.needs_input_grad[2]:
+            grad_values = w.T @ grad_out
+        return grad_query, grad_keys, grad_values, None, None, None
+
+
+def attention_weights(
+    query: Tensor,
+    keys: Tensor,
+    *,
+    beta: float,
+    beta_ker: float = 1.0,
+    exclude: Tensor | None = None,
+) -> Tensor:
+    """Dense attention weights ``softmax_j(beta * k(query_m, keys_j))``.
+
+    Args:
+        query: ``[M, d]``.
+        keys: ``[N, d]``, N >= 1.
+
+    Keyword Args:
+        beta: softmax inverse temperature, > 0.
+        beta_ker: kernel inverse width, > 0.
+        exclude: optional ``[M]`` integer tensor; ``exclude[m]`` is the index of a key that
+            query m must not attend to (``-1``: none).  A row left with no key is all zeros.
+
+    Returns:
+        ``[M, N]`` weights; each row sums to one (or is zero, see ``exclude``).
+
+    Examples:
+        >>> w = attention_weights(torch.zeros(1, 2), torch.tensor([[0.0, 0.0], [3.0, 0.0]]), beta=1.0)
+        >>> w.sum().item()
+        1.0
+    """
+    _check_attention_inputs(query, keys, beta, beta_ker, exclude)
+    return _weights(query, keys, beta, beta_ker, exclude)[0]
+
+
+def attention_value(
+    query: Tensor,
+    keys: Tensor,
+    values: Tensor,
+    *,
+    beta: float,
+    beta_ker: float = 1.0,
+    exclude: Tensor | None = None,
+    chunk_size: int | None = None,
+) -> Tensor:
+    """Attention average of stored values: ``V(q) = sum_j softmax_j(beta * k(q, key_j)) * v_j``.
+
+    Differentiable in ``query``, ``keys`` and ``values``.  The query rows are processed in
+    chunks so that at most about ``chunk_size * N`` weights exist at a time (without grad).
+
+    Args:
+        query: ``[M, d]`` query embeddings.
+        keys: ``[N, d]`` key embeddings, N >= 1.
+        values: ``[N]`` value of each key.
+
+    Keyword Args:
+        beta: softmax inverse temperature, > 0 (beta_critic = 10 in the thesis).
+        beta_ker: kernel inverse width, > 0.
+        exclude: optional ``[M]`` integer tensor, ``exclude[m]`` = index of a key that query m
+            must not attend to (leave-one-out), ``-1`` for none.  A query left with no key
+            (N = 1 and that key excluded) gets the value 0.
+        chunk_size: query rows per chunk (default: about 1M weights per chunk).
+
+    Returns:
+        ``[M]`` attention values.
+
+    Examples:
+        >>> keys = torch.tensor([[0.0], [10.0]])
+        >>> values = torch.tensor([1.0, 5.0])
+        >>> attention_value(torch.tensor([[0.0], [10.0]]), keys, values, beta=10.0)
+        tensor([1.0002, 4.9998])
+        >>> attention_value(torch.tensor([[0.0]]), keys, values, beta=10.0, exclude=torch.tensor([0]))
+        tensor([5.])
+    """
+    _check_attention_inputs(query, keys, beta, beta_ker, exclude)
+    _check_vector("values", values, keys.shape[0])
+    if values.dtype != keys.dtype:
+        raise ValueError(f"values has dtype {values.dtype}, keys has {keys.dtype}")
+    rows = _chunk_rows(query.shape[0], keys.shape[0], chunk_size)
+    inputs = (query, keys, values)
+    if not (torch.is_grad_enabled() and any(x.requires_grad for x in inputs)) and not any(map(_is_wrapped, inputs)):
+        return _attention_value_no_grad(query, keys, values, exclude, float(beta), float(beta_ker), rows)
+    out = []
+    for start in range(0, query.shape[0], rows):
+        ex = None if exclude is None else exclude[start : start + rows]
+        out.append(_AttentionValue.apply(query[start : start + rows], keys, values, ex, float(beta), float(beta_ker))[0])
+    return torch.cat(out) if out else query.new_zeros(0)
+
+
+def _attention_value_no_grad(query, keys, values, exclude, beta, beta_ker, rows) -> Tensor:
+    """:func:`attention_value` without autograd (the estimator's values), chunk by chunk in one
+    reused buffer, in place: kernel, ``exp(beta * (k - shift))`` and ``(u @ v) / sum(u)``, the
+    softmax without normalising the weights.  ``shift`` is ``1`` (the kernel's largest value)
+    while ``beta <= 87``: the weights then lie in ``[exp(-beta), 1]``, no overflow and no
+    underflow; above that, each row's largest kernel value, as in :func:`_weights`."""
+    q_aug, k_aug = _augment(query, keys)
+    q_aug.mul_(-beta_ker)
+    k_t = k_aug.T.contiguous()
+    out = query.new_empty(query.shape[0])
+    buffer = query.new_empty(min(rows, query.shape[0]), keys.shape[0])
+    for start in range(0, query.shape[0], rows):
+        stop = min(query.shape[0], start + rows)
+        u = torch.matmul(q_aug[start:stop], k_t, out=buffer[: stop - start])
+        u.clamp_(_EXP_FLOOR, 0.0).exp_()
+        if exclude is not None:
+            ex = exclude[start:stop]
+            hit = torch.nonzero(ex >= 0).squeeze(-1)
+            u[hit, ex[hit]] = 0.0  # kernel values are > 0: 0 never raises a row's largest
+        shift = u.amax(-1, keepdim=True) if beta > -_EXP_FLOOR else 1.0
+        u.sub_(shift).mul_(beta).clamp_(min=_EXP_FLOOR).exp_()
+        if exclude is not None:
+            u[hit, ex[hit]] = 0.0
+        total = u.sum(-1)
+        torch.div(u @ values, total, out=out[start:stop])
+        if exclude is not None:  # a row left with no key (one key, excluded): value 0
+            out[start:stop].masked_fill_(total == 0, 0.0)
+    return out
+

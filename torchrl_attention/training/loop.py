@@ -1,0 +1,225 @@
+"""The pieces of the training loop (thesis Algorithm 1): estimate, optimise, and what they log.
+
+``scripts/train.py`` is a flat loop over these; README's pipeline example can call
+:func:`optimise` the same way.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives import LossModule
+
+if TYPE_CHECKING:
+    from torchrl_attention.training.agent import Agent
+
+__all__ = ["adam_step_ratio", "clip_gradients", "estimate", "finished_episode_returns", "mark_segment_ends",
+           "optimise"]
+
+
+def estimate(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
+    """The estimate phase: scale the rewards (``reward_norm``), end the segments, run the estimator.
+
+    Order matters: the reward scaler reads ``("next", "done")`` *before*
+    :func:`mark_segment_ends` sets it at the batch end, so its running
+    discounted return is reset at episode ends only and runs on across
+    batches; the estimator then sees every row's last step as a segment end.
+
+    Args:
+        agent: the :class:`Agent` (its ``reward_scaler`` may be ``None``).
+        batch: a collected ``[num_envs, T]`` batch.
+
+    Returns:
+        ``batch``, with scaled rewards and ``"advantage"``, ``"value_target"``
+        and ``"state_value"`` written in place.
+    """
+    if agent.reward_scaler is not None:
+        batch.set(("next", "reward"),
+                  agent.reward_scaler(batch.get(("next", "reward")), batch.get(("next", "done"))))
+    mark_segment_ends(batch)
+    with torch.no_grad():
+        agent.estimator(batch)
+    return batch
+
+
+def optimise(
+    loss: LossModule,
+    optimizer: torch.optim.Optimizer,
+    batch: TensorDictBase,
+    *,
+    epochs: int,
+    minibatch_size: int,
+    max_grad_norm: float,
+    per_module: bool = True,
+) -> dict[str, float]:
+    """The optimise phase: ``epochs`` passes of shuffled minibatches of the flat batch.
+
+    Each minibatch step: the loss (a PPO-style loss writing ``"loss_objective"``,
+    ``"loss_critic"``, ``"loss_entropy"``, ``"entropy"``, ``"kl_approx"`` and
+    ``"clip_fraction"``), the backward of the sum of its three terms, the gradients clipped
+    by :func:`clip_gradients` (each of the optimiser's parameter groups on its own, or all
+    together), one optimiser step.  The minibatches are drawn with ``torch.randperm`` (the
+    global generator).
+
+    Args:
+        loss: e.g. ``ClipPPOLoss``; its critic attends over the memory as it stands (add the
+            batch to the memory after this call: no self-leakage).
+        optimizer: over the loss's parameters; one parameter group per module, named by its
+            ``"name"`` entry (its index when unnamed).
+        batch: the estimated batch (``"advantage"`` and ``"value_target"`` written).
+
+    Keyword Args:
+        epochs: passes over the batch.
+        minibatch_size: transitions per step.
+        max_grad_norm: the gradient-norm bound.
+        per_module: clip each parameter group to ``max_grad_norm`` on its own (else all together).
+
+    Returns:
+        Means over the steps, by ``metrics.csv`` column: ``loss/objective``, ``loss/critic``,
+        ``loss/entropy``, ``loss/total``, ``train/entropy``, ``train/kl_approx``,
+        ``train/clip_fraction``, ``train/grad_norm`` (all groups together) and
+        ``train/grad_norm_<group>`` for each parameter group.
+    """
+    data = batch.select("observation", "action", loss.tensor_keys.sample_log_prob, "advantage",
+                        "value_target").reshape(-1)
+    groups = [group["params"] for group in optimizer.param_groups]
+    names = [group.get("name", str(i)) for i, group in enumerate(optimizer.param_groups)]
+    sums: dict[str, torch.Tensor] = {}
+    steps = 0
+    for _ in range(epochs):
+        for idx in torch.randperm(data.shape[0]).split(minibatch_size):
+            out = loss(data[idx])
+            total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+            optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            norms = clip_gradients(groups, max_grad_norm, per_module=per_module)
+            optimizer.step()
+            step = {
+                "loss/objective": out["loss_objective"], "loss/critic": out["loss_critic"],
+                "loss/entropy": out["loss_entropy"], "loss/total": total, "train/entropy": out["entropy"],
+                "train/kl_approx": out["kl_approx"], "train/clip_fraction": out["clip_fraction"],
+                "train/grad_norm": norms.norm(),
+                **{f"train/grad_norm_{name}": norm for name, norm in zip(names, norms)},
+            }
+            for key, value in step.items():  # sums in the loss's dtype, from 0
+                sums[key] = sums.get(key, 0.0) + value.detach()
+            steps += 1
+    return {key: (value / steps).item() for key, value in sums.items()}
+
+
+@torch.no_grad()
+def adam_step_ratio(optimizer: torch.optim.Adam) -> torch.Tensor:
+    """Adam's latest step of each parameter group, relative to the learning rate.
+
+    Per element, Adam moves a parameter by ``lr * m_hat / (sqrt(v_hat) + eps)``; this returns,
+    per group, the mean over its elements of ``|m_hat| / (sqrt(v_hat) + eps)``. A ratio near 1
+    is a full step of ``lr``; a ratio far below 1 means the gradient's sign keeps changing, or
+    that ``sqrt(v_hat)`` is small next to ``eps`` (gradients scaled down by a clip).
+
+    Returns:
+        ``[len(param_groups)]`` ratios (0 for a group not stepped yet).
+
+    Examples:
+        >>> w = torch.nn.Parameter(torch.zeros(3))
+        >>> opt = torch.optim.Adam([w], lr=0.1, eps=1e-5)
+        >>> w.grad = torch.full((3,), 1e-6); opt.step()
+        >>> round(adam_step_ratio(opt).item(), 3)  # a gradient far below eps: a tenth of a step
+        0.091
+    """
+    out = []
+    for group in optimizer.param_groups:
+        beta1, beta2 = group["betas"]
+        total, count = 0.0, 0
+        for p in group["params"]:
+            state = optimizer.state.get(p, {})
+            if "step" not in state:
+                continue
+            t = float(state["step"])
+            m_hat = state["exp_avg"] / (1 - beta1 ** t)
+            v_hat = state["exp_avg_sq"] / (1 - beta2 ** t)
+            total += float((m_hat.abs() / (v_hat.sqrt() + group["eps"])).sum())
+            count += p.numel()
+        out.append(total / count if count else 0.0)
+    return torch.tensor(out)
+
+
+def clip_gradients(groups: list[list[torch.Tensor]], max_norm: float, *, per_module: bool) -> torch.Tensor:
+    """Clip gradients in place to ``max_norm``, per group or over all; return each group's norm.
+
+    Args:
+        groups: lists of parameters (here: the actor's, the critic's).
+        max_norm: the bound of the gradient norm.
+
+    Keyword Args:
+        per_module: clip each group on its own (one group's large gradient
+            does not shrink another's step) or all groups as one vector (the
+            ``clip_grad_norm_`` of all parameters).
+
+    Returns:
+        The ``[len(groups)]`` gradient norms before clipping.
+
+    Examples:
+        >>> a, b = torch.zeros(2, requires_grad=True), torch.zeros(1, requires_grad=True)
+        >>> a.grad, b.grad = torch.tensor([3.0, 4.0]), torch.tensor([0.1])
+        >>> clip_gradients([[a], [b]], 1.0, per_module=True)
+        tensor([5.0000, 0.1000])
+        >>> a.grad, b.grad
+        (tensor([0.6000, 0.8000]), tensor([0.1000]))
+    """
+    with_grad = [[p for p in g if p.grad is not None] for g in groups]
+    norms = torch.stack([
+        torch.nn.utils.get_total_norm([p.grad for p in g]) if g else torch.zeros(()) for g in with_grad
+    ])
+    if per_module:
+        for g, norm in zip(with_grad, norms):
+            if g:
+                torch.nn.utils.clip_grads_with_norm_(g, max_norm, norm)
+    else:
+        flat = [p for g in with_grad for p in g]
+        torch.nn.utils.clip_grads_with_norm_(flat, max_norm, torch.nn.utils.get_total_norm([p.grad for p in flat]))
+    return norms
+
+
+def finished_episode_returns(batch: TensorDictBase) -> torch.Tensor:
+    """Undiscounted (raw-reward) returns of the episodes that end in ``batch``.
+
+    Reads ``("next", "episode_reward")`` (``RewardSum``) at the steps where
+    ``("next", "done")`` is set; an episode that began in an earlier batch
+    counts in full.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> batch = TensorDict({"next": {
+        ...     "episode_reward": torch.tensor([[1.0], [2.0], [1.0]]),
+        ...     "done": torch.tensor([[False], [True], [False]])}}, [3])
+        >>> finished_episode_returns(batch)
+        tensor([2.])
+    """
+    done = batch.get(("next", "done"))
+    return batch.get(("next", "episode_reward"))[done]
+
+
+def mark_segment_ends(batch: TensorDictBase) -> TensorDictBase:
+    """Set ``("next", "done")`` at the last step of every environment's segment.
+
+    A collected batch is ``[num_envs, T]``; the step at ``T - 1`` continues in
+    the next batch, but within this batch (and once flattened into the
+    attention memory) its successor is not the following row. SPEC: ``done``
+    marks termination, truncation *or the end of a collected batch*;
+    ``terminated`` is untouched, so every estimator bootstraps there. Call it
+    after reading episode statistics (it is not a finished episode).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> batch = TensorDict({"next": {"done": torch.zeros(2, 3, 1, dtype=torch.bool)}}, [2, 3])
+        >>> mark_segment_ends(batch)["next", "done"].squeeze(-1)
+        tensor([[False, False,  True],
+                [False, False,  True]])
+    """
+    done = batch.get(("next", "done")).clone()
+    done[..., -1, :] = True
+    batch.set(("next", "done"), done)
+    return batch
+
+
