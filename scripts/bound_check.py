@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
-from torchrl_attention.analysis.bounds import bound_sweep  # noqa: E402
+from torchrl_attention.analysis.bounds import bound_sweep, sweep_ratios, sweep_summary  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -59,31 +59,12 @@ def main(argv=None):
     # Measure
     rows = bound_sweep(torch.Generator().manual_seed(args.seed), n_instances=n_instances, betas=betas,
                        progress=lambda r: tqdm(r, desc="instances"))
-    bias = np.array([r["bias"] for r in rows])
-    ratio = bias / np.array([r["bound"] for r in rows])
-    ratio_c = bias / np.array([r["bound_corrected"] for r in rows])
-    violated = ratio > 1
-    summary = {
-        "seed": args.seed, "instances": n_instances, "betas": betas,
-        "max_bias": bias.max(0).tolist(), "mean_bias": bias.mean(0).tolist(),
-        "max_ratio_thesis": ratio.max(0).tolist(), "max_ratio_corrected": ratio_c.max(0).tolist(),
-        "violations_thesis": int(violated.sum()), "violations_corrected": int((ratio_c > 1).sum()),
-        "pairs": int(bias.size),
-        "instances_violating_thesis": int(violated.any(1).sum()),
-        "largest_diameter_violating_thesis": float(max((r["radius"] for r, v in zip(rows, violated) if v.any()),
-                                                       default=float("nan"))),
-        "instances_detail": [
-            {k: r[k] for k in ("n", "lipschitz", "radius", "gamma", "scale")}
-            | {"max_ratio_thesis": float(rt.max()), "max_ratio_corrected": float(rc.max())}
-            for r, rt, rc in zip(rows, ratio, ratio_c)
-        ],
-    }
+    summary = {"seed": args.seed, "instances": n_instances, **sweep_summary(rows, betas=betas)}
+    bias, ratio, ratio_c = sweep_ratios(rows)
 
     # Figure
     fig, (ax_one, ax_all, ax_bias) = plt.subplots(1, 3, figsize=(15, 4.2), layout="constrained")
-    k = int(np.argsort([r["lipschitz"] * r["radius"] for r in rows])[len(rows) // 2])
-    one = rows[k]
-    summary["example_instance"] = one
+    one = summary["example_instance"]
     ax_one.loglog(betas, np.maximum(one["bias"], 1e-16), "o-", color="k", ms=3, label="measured max |V - V~|")
     ax_one.loglog(betas, one["bound"], "--", color="tab:red", label="Theorem 1 (thesis formula)")
     ax_one.loglog(betas, one["bound_corrected"], "-", color="tab:green", label="Theorem 1 (corrected)")

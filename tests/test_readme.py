@@ -25,11 +25,8 @@ def test_readme_test_command_is_what_ci_runs():
 
 
 def test_readme_lists_every_metrics_column():
-    import importlib.util
+    from torchrl_attention.training.metrics import COLUMNS
 
-    spec = importlib.util.spec_from_file_location("_script_train", README.parent / "scripts" / "train.py")
-    train = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(train)
     table = README.read_text().split("| `iteration`, `frames` |", 1)[1].split("\n\n", 1)[0]
-    missing = [c for c in train.COLUMNS if c not in ("iteration", "frames") and f"`{c}`" not in table]
+    missing = [c for c in COLUMNS if c not in ("iteration", "frames") and f"`{c}`" not in table]
     assert not missing, f"metrics.csv columns without a line in README's metric table: {missing}"

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -53,6 +54,8 @@ __all__ = [
     "lipschitz_constant",
     "measure_instance",
     "random_instance",
+    "sweep_ratios",
+    "sweep_summary",
     "two_state_instance",
 ]
 
@@ -255,7 +258,6 @@ def measure_instance(instance: dict[str, Tensor], *, gamma: float, betas) -> dic
     return out
 
 
-
 def bound_sweep(generator: torch.Generator, *, n_instances: int, betas, scale_range=(0.03, 3.0),
                 gammas=(0.5, 0.9, 0.99), max_trajectories: int = 4, max_length: int = 8,
                 progress=None) -> list[dict]:
@@ -291,3 +293,53 @@ def bound_sweep(generator: torch.Generator, *, n_instances: int, betas, scale_ra
         row.update({"gamma": gamma, "scale": scale})
         rows.append(row)
     return rows
+
+
+def sweep_ratios(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(bias, bias / thesis bound, bias / corrected bound)``, each ``[instances, betas]``, of
+    :func:`bound_sweep`'s rows.
+
+    Examples:
+        >>> bias, ratio, ratio_c = sweep_ratios([{"bias": [0.5], "bound": [1.0], "bound_corrected": [2.0]}])
+        >>> bias.tolist(), ratio.tolist(), ratio_c.tolist()
+        ([[0.5]], [[0.5]], [[0.25]])
+    """
+    bias = np.array([r["bias"] for r in rows])
+    return bias, bias / np.array([r["bound"] for r in rows]), bias / np.array([r["bound_corrected"] for r in rows])
+
+
+def sweep_summary(rows: list[dict], *, betas) -> dict:
+    """The numbers ``scripts/bound_check.py`` prints and saves, from :func:`bound_sweep`'s rows.
+
+    Returns:
+        dict: ``betas``; per beta, the largest and mean measured bias and the largest ratio to
+        each bound (``max_bias``, ``mean_bias``, ``max_ratio_thesis``, ``max_ratio_corrected``);
+        how many of the ``pairs`` (instance, beta) exceed each bound (``violations_thesis``,
+        ``violations_corrected``), on how many instances and the largest diameter among them;
+        ``instances_detail`` (each instance's ``n``, L, D, gamma, scale and largest ratios), and
+        ``example_instance``, the instance of median ``L * D``.
+
+    Examples:
+        >>> rows = bound_sweep(torch.Generator().manual_seed(0), n_instances=3, betas=[10.0, 1e3])
+        >>> summary = sweep_summary(rows, betas=[10.0, 1e3])
+        >>> summary["pairs"], summary["violations_corrected"]
+        (6, 0)
+    """
+    bias, ratio, ratio_c = sweep_ratios(rows)
+    violated = ratio > 1
+    return {
+        "betas": list(betas),
+        "max_bias": bias.max(0).tolist(), "mean_bias": bias.mean(0).tolist(),
+        "max_ratio_thesis": ratio.max(0).tolist(), "max_ratio_corrected": ratio_c.max(0).tolist(),
+        "violations_thesis": int(violated.sum()), "violations_corrected": int((ratio_c > 1).sum()),
+        "pairs": int(bias.size),
+        "instances_violating_thesis": int(violated.any(1).sum()),
+        "largest_diameter_violating_thesis": float(max((r["radius"] for r, v in zip(rows, violated) if v.any()),
+                                                       default=float("nan"))),
+        "instances_detail": [
+            {k: r[k] for k in ("n", "lipschitz", "radius", "gamma", "scale")}
+            | {"max_ratio_thesis": float(rt.max()), "max_ratio_corrected": float(rc.max())}
+            for r, rt, rc in zip(rows, ratio, ratio_c)
+        ],
+        "example_instance": rows[int(np.argsort([r["lipschitz"] * r["radius"] for r in rows])[len(rows) // 2])],
+    }
