@@ -34,8 +34,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from torchrl_attention.training.variants import VARIANTS
+
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = ("ppo", "att_critic", "att_ppo")
 PHASES = ("collect", "estimate", "optimise")
 
 SB3_CODE = """

@@ -4,6 +4,8 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
+import torchrl_attention.training.config  # noqa: F401  (registers train_schema, conf/config.yaml's base)
+
 CONF = Path(__file__).resolve().parents[1] / "conf"
 SMALL = ["total_frames=400", "frames_per_batch=200", "num_envs=2", "obs_norm_warmup=100",
          "eval_episodes=2", "memory_capacity=400"]

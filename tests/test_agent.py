@@ -79,7 +79,6 @@ def test_config_defaults_are_the_thesis_protocol():
         (["device=tpu9"], "device='tpu9' is not a torch device"),
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
         (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
-        (["reward_norm=maybe"], "reward_norm='maybe' must be true or false"),
         (["optim.clip_grad=global"], "optim.clip_grad='global' is not one of"),
         (["obs_clip=0"], "obs_clip=0 must be a positive number or null"),
     ],
@@ -92,9 +91,6 @@ def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        (["optim.epochs=true"], "optim.epochs=True must be a positive int"),  # a bool is not an int (was: 1 epoch)
-        (["optim.minibatch_size=false"], "optim.minibatch_size=False must be a positive int"),
-        (["seed=abc"], "seed='abc' must be an int"),
         (["threads=0"], "threads=0 must be a positive int"),
         (["optim.lr=-1"], "optim.lr=-1 must be a positive number"),
         (["optim.max_grad_norm=0"], "optim.max_grad_norm=0 must be a positive number"),
@@ -108,6 +104,32 @@ def test_validate_config_keys_that_failed_inside_a_run_raise_at_start(overrides,
     with pytest.raises(ValueError) as info:
         validate_config(compose_config(*overrides))
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("override, key", [
+    ("optim.epochs=true", "optim.epochs"),  # a bool is not an int
+    ("optim.minibatch_size=false", "optim.minibatch_size"),
+    ("seed=abc", "seed"),
+    ("total_frames=1e5", "total_frames"),
+    ("reward_norm=maybe", "reward_norm"),
+    ("obs_clip=abc", "obs_clip"),
+])
+def test_config_schema_refuses_a_wrong_type_naming_the_key(override, key):
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException) as info:
+        compose_config(override)
+    message = f"{info.value}\n{info.value.__cause__}"
+    assert f"Error merging override {override}" in message and f"full_key: {key}" in message, message
+
+
+def test_validate_config_range_checks_untyped_configs_too():
+    # a config that did not come through the schema (OmegaConf.create) still gets the range checks
+    cfg = OmegaConf.create({"env": {"name": "InvertedPendulum-v5"}, "variant": {"name": "ppo"},
+                            "total_frames": 100, "frames_per_batch": 100, "num_envs": 4,
+                            "optim": {"epochs": True}})
+    with pytest.raises(ValueError, match=r"^optim.epochs=True must be a positive int$"):
+        validate_config(cfg)
 
 
 def test_validate_config_ppo_ignores_memory_capacity():

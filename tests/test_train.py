@@ -286,9 +286,9 @@ def test_train_multirun_one_failing_job_keeps_the_others(tmp_path):
 
 def test_train_bad_config_exits_1_with_one_line(tmp_path):
     # one case in a real process (exit status as a shell sees it); every case: tests/test_bad_inputs.py
-    out = _train(tmp_path, "optim.epochs=true", check=False)
+    out = _train(tmp_path, "optim.minibatch_size=5000", check=False)
     assert out.returncode == 1
-    assert out.stderr == "train.py: bad configuration: optim.epochs=True must be a positive int\n"
+    assert out.stderr == "train.py: bad configuration: optim.minibatch_size=5000 must not exceed frames_per_batch=2000\n"
     assert not (tmp_path / "metrics.csv").exists()
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from torchrl_attention.experiments import stats
+from torchrl_attention.training.variants import VARIANTS
 
 __all__ = [
     "VARIANT_ORDER",
@@ -49,7 +50,7 @@ __all__ = [
 ]
 
 #: Display order of the variants; others follow, sorted.
-VARIANT_ORDER = ("ppo", "att_critic", "att_ppo")
+VARIANT_ORDER = VARIANTS  # the training app's variants, in its order
 
 
 def variant_sort_key(variant: str) -> tuple:

@@ -62,6 +62,8 @@ from torchrl.checkpoint import (
     resume_config,
 )
 
+from torchrl_attention.training.config import check_types
+
 __all__ = ["EnvironmentState", "TrainingCheckpoint", "resumed_config", "save_checkpoint", "verify_checkpoint"]
 
 log = logging.getLogger(__name__)
@@ -436,6 +438,7 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path) -> 
             continue
         kept.append(override)
     out = resume_config(cfg, path, overrides=kept)
+    check_types(out)  # the saved config and this run's overrides, against the schema's types
     out.resume = str(path)
     hydra_dir = Path(run_dir) / ".hydra"
     if hydra_dir.is_dir():

@@ -1,33 +1,219 @@
-"""Training configuration: the variants, the option values and the range checks of ``conf/``.
+"""Training configuration: its schema (Hydra structured configs), the variants, and the range checks.
 
-:func:`validate_config` checks a composed config before anything is built and raises one
-``ValueError`` naming the offending key.
+The types of every key of ``conf/config.yaml`` come from the dataclasses here, registered in
+Hydra's ConfigStore as ``train_schema`` (``conf/config.yaml`` lists it first in its defaults):
+Hydra refuses a value of the wrong type while composing (``optim.epochs=true``, ``seed=abc``),
+naming the key.  The defaults are the dataclasses' (the thesis protocol, standard MuJoCo PPO
+otherwise); a config group file holds only what differs.  What a type cannot say (ranges,
+choices, relations between keys, a registered environment) :func:`validate_config` checks, each
+key once, before anything is built, raising one ``ValueError`` that names the key.
 """
 from __future__ import annotations
 
 import math
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Optional
 
 import gymnasium as gym
 import torch
-from omegaconf import DictConfig, OmegaConf
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
 
-__all__ = ["EVAL_SEED_OFFSET", "GRAD_CLIP_MODES", "OBS_NORM_MODES", "VARIANTS", "validate_config"]
+from torchrl_attention.training.progress import MODES as PROGRESS_MODES
+from torchrl_attention.training.variants import VARIANTS
+
+__all__ = ["EVAL_SEED_OFFSET", "GRAD_CLIP_MODES", "OBS_NORM_MODES", "TrainConfig", "VARIANTS", "validate_config"]
 
 #: ``optim.clip_grad``: clip the actor's and the critic's gradients each to ``max_grad_norm``
 #: on its own (thesis Algorithm 1, lines 10-11: two updates), or all of them together.
 GRAD_CLIP_MODES = ("per_module", "joint")
 
 #: ``obs_norm``: statistics fixed after the warm-up (in the env), or updated after every
-#: iteration (in the networks, raw observations stored: :mod:`torchrl_attention.obs_norm`).
+#: iteration (in the networks, raw observations stored: :mod:`torchrl_attention.training.obs_norm`).
 OBS_NORM_MODES = ("frozen", "running")
 
-#: The variants of the thesis experiments and what each one needs.
-VARIANTS = ("ppo", "att_critic", "att_ppo")
+#: ``loss.loss_critic_type``: the critic regression losses of ``ClipPPOLoss``.
+CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
+
+#: ``variant.encoder.init``: see :func:`torchrl_attention.encoder.make_encoder`.
+ENCODER_INITS = ("default", "orthogonal")
 
 #: The evaluation environment's seeds are ``seed + EVAL_SEED_OFFSET`` (+ the iteration for the
 #: periodic evaluations): never the training environment's.
 EVAL_SEED_OFFSET = 10_000
+
+
+# --------------------------------------------------------------- schema
+
+
+@dataclass
+class EnvConfig:
+    """``env=<file>`` (``conf/env/``): the gymnasium id of a MuJoCo task."""
+
+    name: str = MISSING
+
+
+@dataclass
+class VariantConfig:
+    """``variant=<file>`` (``conf/variant/``): what to build, as Hydra ``_partial_`` targets.
+
+    ``encoder`` and ``memory_capacity`` are the attention variants' (``None`` for ``ppo``).
+    """
+
+    name: str = MISSING
+    memory_capacity: Optional[int] = None
+    encoder: Any = None
+    critic: Any = MISSING
+    estimator: Any = MISSING
+
+
+@dataclass
+class NetworkConfig:
+    num_cells: list[int] = field(default_factory=lambda: [64, 64])  # actor and MLP critic hidden layers (tanh)
+
+
+@dataclass
+class OptimConfig:
+    lr: float = 3.0e-4
+    eps: float = 1.0e-5
+    max_grad_norm: float = 0.5
+    # per_module: actor and critic each clipped to max_grad_norm (Algorithm 1) | joint: all together
+    clip_grad: str = "per_module"
+    epochs: int = 10
+    minibatch_size: int = 64
+
+
+@dataclass
+class LossConfig:
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 0.5
+    loss_critic_type: str = "l2"
+    normalize_advantage: bool = True
+
+
+@dataclass
+class TrainConfig:
+    """``conf/config.yaml``: every key of a training run, its type and its default."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    variant: VariantConfig = field(default_factory=VariantConfig)
+    logger: Any = MISSING  # conf/logger/: metrics.csv is always written; backend: a TorchRL logger too
+
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 1  # torch intra-op threads (one per sweep job)
+
+    # budget (thesis 5.2)
+    total_frames: int = 100_000
+    frames_per_batch: int = 2000
+    num_envs: int = 8  # vectorised copies per collector step (frames_per_batch % num_envs == 0)
+
+    # returns
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    reward_norm: bool = False  # divide rewards by a running std of the discounted return (CleanRL / Tianshou)
+
+    # attention (att_critic / att_ppo; thesis 5.3). Top level, so one sweep over all variants sets them.
+    memory_capacity: int = 6000  # transitions the attention memory keeps (>= frames_per_batch)
+    beta_critic: float = 10.0  # softmax temperature of the attention critic
+    beta_ret: float = 100.0  # softmax temperature of attention-GAE's soft transitions
+    beta_ker: float = 1.0  # RBF kernel inverse width
+
+    obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
+    obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
+    obs_clip: Optional[float] = None  # clamp normalised observations to [-obs_clip, obs_clip] (None: no clamp)
+
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+
+    # evaluation: deterministic (mean action) episodes on a separate env copy
+    eval_every: int = 10  # iterations between evaluations; 0 = only the final one
+    eval_episodes: int = 5
+
+    # checkpoint / resume
+    checkpoint_every: int = 10  # iterations between checkpoints; 0 = never (a final one is still written)
+    resume: Optional[str] = None  # a checkpoint (or a run's checkpoints/ folder) to continue from
+
+    progress: str = "auto"  # auto (bar on a terminal, lines otherwise) | bar | lines | none
+
+
+ConfigStore.instance().store(name="train_schema", node=TrainConfig)
+
+
+def check_types(cfg: DictConfig) -> None:
+    """Check a config that did not come through Hydra's composition (a resumed run's saved one)
+    against :class:`TrainConfig`'s types; its keys are left as they are (absent ones stay absent).
+
+    Raises:
+        ValueError: a value of the wrong type (omegaconf's ``ValidationError``, naming the key).
+    """
+    schema = OmegaConf.structured(TrainConfig)
+    OmegaConf.set_struct(schema, False)
+    OmegaConf.merge(schema, cfg)
+
+
+# --------------------------------------------------------------- range checks
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_positive(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+
+
+def _one_of(choices):
+    return lambda v: v in choices, f"is not one of {list(choices)}"
+
+
+_POSITIVE_INT = (lambda v: _is_int(v) and v > 0, "must be a positive int")
+_NON_NEGATIVE_INT = (lambda v: _is_int(v) and v >= 0, "must be an int >= 0 (0: never)")
+_POSITIVE_NUMBER = (_is_positive, "must be a positive number")
+_POSITIVE = (_is_positive, "must be positive")
+_UNIT = (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0, "must be in [0, 1]")
+
+#: (key, check, what the value must be), each key once; a key that is absent or null is skipped
+#: but for the required ones (the relations below need them).  The types are the schema's.
+_RULES = (
+    ("variant.name", *_one_of(VARIANTS)),
+    ("total_frames", *_POSITIVE_INT),
+    ("frames_per_batch", *_POSITIVE_INT),
+    ("num_envs", *_POSITIVE_INT),
+    ("gamma", *_UNIT),
+    ("lmbda", *_UNIT),
+    ("beta_critic", *_POSITIVE),
+    ("beta_ret", *_POSITIVE),
+    ("beta_ker", *_POSITIVE),
+    ("variant.critic.beta", *_POSITIVE),
+    ("variant.critic.beta_ker", *_POSITIVE),
+    ("variant.estimator.beta_ret", *_POSITIVE),
+    ("variant.estimator.beta_ker", *_POSITIVE),
+    ("eval_every", *_NON_NEGATIVE_INT),
+    ("checkpoint_every", *_NON_NEGATIVE_INT),
+    ("obs_clip", _is_positive, "must be a positive number or null (no clipping)"),
+    ("eval_episodes", *_POSITIVE_INT),
+    ("obs_norm_warmup", *_POSITIVE_INT),
+    ("obs_norm", *_one_of(OBS_NORM_MODES)),
+    ("optim.epochs", *_POSITIVE_INT),
+    ("optim.minibatch_size", *_POSITIVE_INT),
+    ("optim.clip_grad", *_one_of(GRAD_CLIP_MODES)),
+    ("optim.lr", *_POSITIVE_NUMBER),
+    ("optim.eps", *_POSITIVE_NUMBER),
+    ("optim.max_grad_norm", *_POSITIVE_NUMBER),
+    ("threads", *_POSITIVE_INT),
+    ("loss.clip_epsilon", *_POSITIVE_NUMBER),
+    ("loss.critic_coeff", lambda v: _is_positive(v) or v == 0, "must be a number >= 0"),
+    ("loss.loss_critic_type", *_one_of(CRITIC_LOSSES)),
+    ("network.num_cells", lambda v: len(v) > 0 and all(_is_int(c) and c > 0 for c in v),
+     "must be a non-empty list of positive ints"),
+    ("variant.encoder.embed_dim", *_POSITIVE_INT),
+    ("variant.encoder.init", *_one_of(ENCODER_INITS)),
+    ("progress", *_one_of(PROGRESS_MODES)),
+)
+_REQUIRED = ("variant.name", "total_frames", "frames_per_batch", "num_envs")
 
 
 def validate_config(cfg: DictConfig) -> None:
@@ -61,13 +247,10 @@ def validate_config(cfg: DictConfig) -> None:
                                key=lambda k: (len(k), k))[-1:]
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(f"env.name={name!r} is not a registered gymnasium environment{hint}")
-    variant = OmegaConf.select(cfg, "variant.name")
-    if variant not in VARIANTS:
-        raise ValueError(f"variant.name={variant!r} is not one of {list(VARIANTS)}")
-    for key in ("total_frames", "frames_per_batch", "num_envs"):
+    for key, ok, rule in _RULES:
         value = OmegaConf.select(cfg, key)
-        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-            raise ValueError(f"{key}={value!r} must be a positive int")
+        if (value is not None or key in _REQUIRED) and not ok(value):
+            raise ValueError(f"{key}={value!r} {rule}")
     if cfg.frames_per_batch > cfg.total_frames:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must not exceed total_frames={cfg.total_frames}"
@@ -76,40 +259,19 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must be a multiple of num_envs={cfg.num_envs}"
         )
-    for key in ("gamma", "lmbda"):
-        value = OmegaConf.select(cfg, key)
-        if value is not None and not 0.0 <= value <= 1.0:
-            raise ValueError(f"{key}={value!r} must be in [0, 1]")
-    for key in ("beta_critic", "beta_ret", "beta_ker", "variant.critic.beta",
-                "variant.critic.beta_ker", "variant.estimator.beta_ret", "variant.estimator.beta_ker"):
-        value = OmegaConf.select(cfg, key)
-        if value is not None and not value > 0:
-            raise ValueError(f"{key}={value!r} must be positive")
+    minibatch = OmegaConf.select(cfg, "optim.minibatch_size")
+    if minibatch is not None and minibatch > cfg.frames_per_batch:
+        raise ValueError(
+            f"optim.minibatch_size={minibatch} must not exceed frames_per_batch={cfg.frames_per_batch}"
+        )
+    variant = cfg.variant.name
     if variant != "ppo":
         capacity = OmegaConf.select(cfg, "variant.memory_capacity")
-        if not isinstance(capacity, int) or capacity < cfg.frames_per_batch:
+        if not _is_int(capacity) or capacity < cfg.frames_per_batch:
             raise ValueError(
                 f"memory_capacity={capacity!r} must be an int >= "
                 f"frames_per_batch={cfg.frames_per_batch} for variant {variant!r}"
             )
-    for key in ("eval_every", "checkpoint_every"):
-        value = OmegaConf.select(cfg, key)
-        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
-            raise ValueError(f"{key}={value!r} must be an int >= 0 (0: never)")
-    obs_clip = OmegaConf.select(cfg, "obs_clip")
-    if obs_clip is not None and (isinstance(obs_clip, bool) or not isinstance(obs_clip, (int, float))
-                                 or not obs_clip > 0):
-        raise ValueError(f"obs_clip={obs_clip!r} must be a positive number or null (no clipping)")
-    for key in ("eval_episodes", "obs_norm_warmup"):
-        value = OmegaConf.select(cfg, key)
-        if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value <= 0):
-            raise ValueError(f"{key}={value!r} must be a positive int")
-    obs_norm = OmegaConf.select(cfg, "obs_norm")
-    if obs_norm is not None and obs_norm not in OBS_NORM_MODES:
-        raise ValueError(f"obs_norm={obs_norm!r} is not one of {list(OBS_NORM_MODES)}")
-    reward_norm = OmegaConf.select(cfg, "reward_norm")
-    if reward_norm is not None and not isinstance(reward_norm, bool):
-        raise ValueError(f"reward_norm={reward_norm!r} must be true or false")
     device = OmegaConf.select(cfg, "device")
     if device is not None:
         try:
@@ -118,51 +280,3 @@ def validate_config(cfg: DictConfig) -> None:
             raise ValueError(f"device={cfg.device!r} is not a torch device ({err})") from None
         if device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device={cfg.device!r}: CUDA is not available on this machine")
-    optim = OmegaConf.select(cfg, "optim")
-    if optim is not None:
-        for key in ("epochs", "minibatch_size"):
-            value = optim.get(key)
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise ValueError(f"optim.{key}={value!r} must be a positive int")
-        clip = optim.get("clip_grad")
-        if clip is not None and clip not in GRAD_CLIP_MODES:
-            raise ValueError(f"optim.clip_grad={clip!r} is not one of {list(GRAD_CLIP_MODES)}")
-        if optim.minibatch_size > cfg.frames_per_batch:
-            raise ValueError(
-                f"optim.minibatch_size={optim.minibatch_size} must not exceed "
-                f"frames_per_batch={cfg.frames_per_batch}"
-            )
-    # the remaining keys: each absent key is skipped, each present one checked for type and range
-    from torchrl_attention.training.progress import MODES as progress_modes
-
-    for key, ok, rule in _KEY_RULES + (("progress", lambda v: v in progress_modes,
-                                        f"is not one of {list(progress_modes)}"),):
-        value = OmegaConf.select(cfg, key)
-        if value is not None and not ok(value):
-            raise ValueError(f"{key}={value!r} {rule}")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_positive(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-
-
-#: (key, check, what the value must be): keys whose bad values would otherwise fail deep inside a run
-_KEY_RULES = (
-    ("seed", _is_int, "must be an int"),
-    ("threads", lambda v: _is_int(v) and v > 0, "must be a positive int"),
-    ("optim.lr", _is_positive, "must be a positive number"),
-    ("optim.eps", _is_positive, "must be a positive number"),
-    ("optim.max_grad_norm", _is_positive, "must be a positive number"),
-    ("loss.clip_epsilon", _is_positive, "must be a positive number"),
-    ("loss.critic_coeff", lambda v: _is_positive(v) or v == 0, "must be a number >= 0"),
-    ("loss.loss_critic_type", lambda v: v in ("l1", "l2", "smooth_l1"), "is not one of ['l1', 'l2', 'smooth_l1']"),
-    ("network.num_cells", lambda v: len(v) > 0 and all(_is_int(c) and c > 0 for c in v),
-     "must be a non-empty list of positive ints"),
-    ("variant.encoder.embed_dim", lambda v: _is_int(v) and v > 0, "must be a positive int"),
-    ("variant.encoder.init", lambda v: v in ("default", "orthogonal"), "is not one of ['default', 'orthogonal']"),
-)
-
