@@ -17,7 +17,7 @@ It prints each trajectory's corridor path and, per beta, the probability that
 the tree stays on the focus trajectory, the share of its visits on other
 trajectories, and the corridor paths it takes with their exact probabilities,
 marking those no trajectory took. The analysis is in
-``torchrl_attention/stitching.py``.
+``torchrl_attention/analysis/stitching.py``.
 """
 
 from __future__ import annotations

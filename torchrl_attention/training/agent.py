@@ -108,12 +108,24 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+#: Factories that configs saved by earlier runs (their ``.hydra/config.yaml``, their checkpoints)
+#: name by the module they lived in then.
+_MOVED_TARGETS = {
+    "torchrl_attention.critic.make_encoder": "torchrl_attention.encoder.make_encoder",
+    "torchrl_attention.agent.make_mlp_critic": "torchrl_attention.training.networks.make_mlp_critic",
+}
+
+
 def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device,
                           preprocess: nn.Module | None = None):
     """The variant's critic, estimator, memory and encoder (``preprocess``: a first layer)."""
     from hydra.utils import instantiate
 
     variant = cfg.variant
+    for part in ("encoder", "critic"):
+        node = variant.get(part)
+        if node is not None and node.get("_target_") in _MOVED_TARGETS:
+            node._target_ = _MOVED_TARGETS[node._target_]
     if variant.name == "ppo":
         critic = instantiate(variant.critic)(obs_dim, preprocess=preprocess)
         estimator = instantiate(variant.estimator)(

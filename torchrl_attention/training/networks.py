@@ -33,6 +33,7 @@ def make_actor(obs_dim: int, action_spec: Any, *, num_cells: tuple[int, ...] = (
     :class:`~torchrl_attention.obs_norm.RunningObservationNorm`, say) runs first.
 
     Examples:
+        >>> import torch
         >>> from torchrl.data import Bounded
         >>> actor = make_actor(3, Bounded(-1, 1, shape=(2,)))
         >>> from tensordict import TensorDict
@@ -61,6 +62,7 @@ def make_mlp_critic(obs_dim: int, *, num_cells: tuple[int, ...] = (64, 64),
     """The ``ppo`` critic: ``observation -> [preprocess] -> MLP(tanh) -> "state_value"``.
 
     Examples:
+        >>> import torch
         >>> from tensordict import TensorDict
         >>> critic = make_mlp_critic(3)
         >>> critic(TensorDict({"observation": torch.zeros(5, 3)}, [5]))["state_value"].shape
