@@ -390,3 +390,21 @@ def test_one_adam_with_a_group_per_module_equals_two_adams():
                 o.step()
     for p, q in zip([*a.parameters(), *b.parameters()], [*a2.parameters(), *b2.parameters()]):
         assert torch.equal(p, q)
+
+
+def test_optimise_returns_its_metrics_by_column_name():
+    from torchrl_attention.training.loop import optimise
+    from torchrl_attention.training.metrics import COLUMNS
+
+    agent = make_agent(compose_config("variant=ppo", *SMALL))
+    try:
+        batch = estimate(agent, next(iter(agent.collector)))
+        out = optimise(agent.loss, agent.optimizer, batch, epochs=2, minibatch_size=64, max_grad_norm=0.5)
+    finally:
+        agent.close()
+    assert set(out) == {"loss/objective", "loss/critic", "loss/entropy", "loss/total", "train/entropy",
+                        "train/kl_approx", "train/clip_fraction", "train/grad_norm", "train/grad_norm_actor",
+                        "train/grad_norm_critic"}
+    assert set(out) <= set(COLUMNS)
+    assert out["loss/total"] == pytest.approx(out["loss/objective"] + out["loss/critic"] + out["loss/entropy"],
+                                              rel=1e-5, abs=1e-6)

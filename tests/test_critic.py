@@ -49,6 +49,42 @@ def test_critic_empty_memory_is_finite_and_defined():
     assert torch.isfinite(out).all() and torch.all(out == 0.5)
 
 
+def test_critic_values_over_memory_memory_states_leave_one_out():
+    _, _, memory, critic, batch = _setup()
+    memory.extend(with_targets(batch[:30]))
+    stored = memory.read()
+    obs = torch.cat([stored["observation"], batch["observation"][30:]])
+    others = batch["next", "observation"][-3:]
+    targets = stored["value_target"].reshape(-1)
+    with torch.no_grad():
+        value, next_value = critic.values_over_memory(obs, others, n_memory=30, memory_values=targets,
+                                                      returns=torch.zeros(obs.shape[0]))
+        keys = critic.encoder(stored["observation"])
+        loo = attention_value(keys, keys, targets, beta=10.0, exclude=torch.arange(30))
+        rest = attention_value(critic.encoder(obs[30:]), keys, targets, beta=10.0)
+        dangling = attention_value(critic.encoder(others), keys, targets, beta=10.0)
+    torch.testing.assert_close(value, torch.cat([loo, rest]))
+    torch.testing.assert_close(next_value, dangling)
+
+
+@pytest.mark.parametrize("rule", ["constant", "batch_returns"])
+def test_critic_values_over_memory_empty_memory_rule(rule):
+    _, _, _, critic, batch = _setup()
+    critic.empty_memory, critic.empty_value = rule, 0.5
+    obs, others = batch["observation"], batch["next", "observation"][-2:]
+    returns = torch.arange(obs.shape[0], dtype=torch.float32)
+    with torch.no_grad():
+        value, next_value = critic.values_over_memory(obs, others, n_memory=0, memory_values=torch.zeros(0),
+                                                      returns=returns)
+        emb = critic.encoder(obs)
+    if rule == "constant":
+        assert torch.all(value == 0.5) and torch.all(next_value == 0.5)
+    else:
+        want = attention_value(emb, emb, returns, beta=10.0, exclude=torch.arange(obs.shape[0]))
+        torch.testing.assert_close(value, want)
+        torch.testing.assert_close(next_value, attention_value(critic.encoder(others), emb, returns, beta=10.0))
+
+
 def test_critic_empty_memory_loss_runs_backward():
     _, actor, _, critic, batch = _setup()
     loss = ClipPPOLoss(actor, critic, loss_critic_type="l2")
