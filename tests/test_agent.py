@@ -408,3 +408,15 @@ def test_optimise_returns_its_metrics_by_column_name():
     assert set(out) <= set(COLUMNS)
     assert out["loss/total"] == pytest.approx(out["loss/objective"] + out["loss/critic"] + out["loss/entropy"],
                                               rel=1e-5, abs=1e-6)
+
+
+def test_make_agent_builds_a_saved_config_naming_the_former_modules():
+    # run folders and checkpoints saved before the package layout name the factories' old modules
+    cfg = compose_config("variant=att_critic", *SMALL)
+    cfg.variant.encoder._target_ = "torchrl_attention.critic.make_encoder"
+    agent = make_agent(cfg)
+    agent.close()
+    assert type(agent.encoder).__name__ == "TanhMLP"
+    cfg = compose_config("variant=ppo", *SMALL)
+    cfg.variant.critic._target_ = "torchrl_attention.agent.make_mlp_critic"
+    make_agent(cfg).close()

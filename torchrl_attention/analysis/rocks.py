@@ -39,6 +39,8 @@ Examples:
     >>> obs, reward, terminated, truncated, info = env.step(np.array([0.0, -1.0], np.float32))
     >>> info["blocked"]  # south of the start is the map's edge
     True
+    >>> gym.make(ROCKS_WORLD_ID).reset(seed=0)[0].shape  # by its registered id
+    (2,)
 """
 
 from __future__ import annotations
