@@ -7,7 +7,7 @@ objects ``scripts/train.py`` runs: the MuJoCo environment with its transforms
 ``ClipPPOLoss``, the optimiser and the ``Collector``. A test or a notebook builds
 the same agent with :func:`make_agent` without the script.
 
-Three variants (``cfg.variant``, :data:`~torchrl_attention.training.config.VARIANTS`):
+Three variants (``cfg.variant``, :data:`~torchrl_attention.training.variants.VARIANTS`):
 
 - ``ppo``: MLP critic + TorchRL GAE (the baseline);
 - ``att_critic``: attention critic + TorchRL GAE;
