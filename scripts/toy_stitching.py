@@ -17,7 +17,7 @@ It prints each trajectory's corridor path and, per beta, the probability that
 the tree stays on the focus trajectory, the share of its visits on other
 trajectories, and the corridor paths it takes with their exact probabilities,
 marking those no trajectory took. The analysis is in
-``torchrl_attention/stitching.py``.
+``torchrl_attention/analysis/stitching.py``.
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from torchrl_attention.envs.rocks import ROCKS, SIZE, RocksWorldEnv, crossroad_rollout  # noqa: E402
-from torchrl_attention.stitching import stitching_trees  # noqa: E402
+from torchrl_attention.analysis.rocks import ROCKS, SIZE, RocksWorldEnv, crossroad_rollout  # noqa: E402
+from torchrl_attention.analysis.stitching import stitching_trees  # noqa: E402
 
 FOCUS_COLOR = "tab:orange"
 OTHER_COLORS = ["tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray",

@@ -6,16 +6,11 @@ from tensordict import TensorDict
 from torchrl.objectives.value import GAE
 
 from configs import CONF, SMALL, compose_config
-from torchrl_attention.agent import (
-    clip_gradients,
-    estimate,
-    evaluate,
-    finished_episode_returns,
-    make_agent,
-    mark_segment_ends,
-    validate_config,
-)
-from torchrl_attention.reward_norm import RewardScaler
+from torchrl_attention.training.agent import make_agent
+from torchrl_attention.training.config import validate_config
+from torchrl_attention.training.envs import evaluate
+from torchrl_attention.training.loop import clip_gradients, estimate, finished_episode_returns, mark_segment_ends
+from torchrl_attention.training.reward_norm import RewardScaler
 from torchrl.envs import ObservationNorm
 
 
@@ -77,16 +72,15 @@ def test_config_defaults_are_the_thesis_protocol():
         (["frames_per_batch=2001"], "frames_per_batch=2001 must be a multiple of num_envs=8"),
         (["variant=att_ppo", "memory_capacity=1000"], "memory_capacity=1000 must be an int >= frames_per_batch=2000"),
         (["variant=att_critic", "memory_capacity=1000"], "memory_capacity=1000 must be an int >= frames_per_batch"),
-        (["beta_ret=0"], "beta_ret=0 must be positive"),
-        (["beta_critic=-1"], "beta_critic=-1 must be positive"),
+        (["beta_ret=0"], "beta_ret=0.0 must be positive"),
+        (["beta_critic=-1"], "beta_critic=-1.0 must be positive"),
         (["variant.critic.beta=0"], "variant.critic.beta=0 must be positive"),
         (["gamma=1.5"], r"gamma=1.5 must be in \[0, 1\]"),
         (["device=tpu9"], "device='tpu9' is not a torch device"),
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
         (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
-        (["reward_norm=maybe"], "reward_norm='maybe' must be true or false"),
         (["optim.clip_grad=global"], "optim.clip_grad='global' is not one of"),
-        (["obs_clip=0"], "obs_clip=0 must be a positive number or null"),
+        (["obs_clip=0"], "obs_clip=0.0 must be a positive number or null"),
     ],
 )
 def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
@@ -97,12 +91,9 @@ def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        (["optim.epochs=true"], "optim.epochs=True must be a positive int"),  # a bool is not an int (was: 1 epoch)
-        (["optim.minibatch_size=false"], "optim.minibatch_size=False must be a positive int"),
-        (["seed=abc"], "seed='abc' must be an int"),
         (["threads=0"], "threads=0 must be a positive int"),
-        (["optim.lr=-1"], "optim.lr=-1 must be a positive number"),
-        (["optim.max_grad_norm=0"], "optim.max_grad_norm=0 must be a positive number"),
+        (["optim.lr=-1"], "optim.lr=-1.0 must be a positive number"),
+        (["optim.max_grad_norm=0"], "optim.max_grad_norm=0.0 must be a positive number"),
         (["loss.critic_coeff=nan"], "loss.critic_coeff=nan must be a number >= 0"),
         (["network.num_cells=[]"], "network.num_cells=[] must be a non-empty list of positive ints"),
         (["progress=fancy"], "progress='fancy' is not one of ['auto', 'bar', 'lines', 'none']"),
@@ -113,6 +104,32 @@ def test_validate_config_keys_that_failed_inside_a_run_raise_at_start(overrides,
     with pytest.raises(ValueError) as info:
         validate_config(compose_config(*overrides))
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("override, key", [
+    ("optim.epochs=true", "optim.epochs"),  # a bool is not an int
+    ("optim.minibatch_size=false", "optim.minibatch_size"),
+    ("seed=abc", "seed"),
+    ("total_frames=1e5", "total_frames"),
+    ("reward_norm=maybe", "reward_norm"),
+    ("obs_clip=abc", "obs_clip"),
+])
+def test_config_schema_refuses_a_wrong_type_naming_the_key(override, key):
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException) as info:
+        compose_config(override)
+    message = f"{info.value}\n{info.value.__cause__}"
+    assert f"Error merging override {override}" in message and f"full_key: {key}" in message, message
+
+
+def test_validate_config_range_checks_untyped_configs_too():
+    # a config that did not come through the schema (OmegaConf.create) still gets the range checks
+    cfg = OmegaConf.create({"env": {"name": "InvertedPendulum-v5"}, "variant": {"name": "ppo"},
+                            "total_frames": 100, "frames_per_batch": 100, "num_envs": 4,
+                            "optim": {"epochs": True}})
+    with pytest.raises(ValueError, match=r"^optim.epochs=True must be a positive int$"):
+        validate_config(cfg)
 
 
 def test_validate_config_ppo_ignores_memory_capacity():
@@ -330,7 +347,7 @@ def test_observation_norm_running_stores_raw_and_embeds_with_current_statistics(
 
 
 def test_running_observation_norm_matches_moments_of_all_observations():
-    from torchrl_attention.obs_norm import RunningObservationNorm
+    from torchrl_attention.training.obs_norm import RunningObservationNorm
 
     g = torch.Generator().manual_seed(0)
     first, rest = torch.randn(50, 3, generator=g), [torch.randn(30, 3, generator=g) * 4 + 2 for _ in range(3)]
@@ -344,7 +361,7 @@ def test_running_observation_norm_matches_moments_of_all_observations():
 
 
 def test_running_observation_norm_bad_arguments_raise():
-    from torchrl_attention.obs_norm import RunningObservationNorm
+    from torchrl_attention.training.obs_norm import RunningObservationNorm
 
     with pytest.raises(ValueError, match="loc and scale must be"):
         RunningObservationNorm(torch.zeros(3), torch.ones(2), count=1)
@@ -373,3 +390,33 @@ def test_one_adam_with_a_group_per_module_equals_two_adams():
                 o.step()
     for p, q in zip([*a.parameters(), *b.parameters()], [*a2.parameters(), *b2.parameters()]):
         assert torch.equal(p, q)
+
+
+def test_optimise_returns_its_metrics_by_column_name():
+    from torchrl_attention.training.loop import optimise
+    from torchrl_attention.training.metrics import COLUMNS
+
+    agent = make_agent(compose_config("variant=ppo", *SMALL))
+    try:
+        batch = estimate(agent, next(iter(agent.collector)))
+        out = optimise(agent.loss, agent.optimizer, batch, epochs=2, minibatch_size=64, max_grad_norm=0.5)
+    finally:
+        agent.close()
+    assert set(out) == {"loss/objective", "loss/critic", "loss/entropy", "loss/total", "train/entropy",
+                        "train/kl_approx", "train/clip_fraction", "train/grad_norm", "train/grad_norm_actor",
+                        "train/grad_norm_critic"}
+    assert set(out) <= set(COLUMNS)
+    assert out["loss/total"] == pytest.approx(out["loss/objective"] + out["loss/critic"] + out["loss/entropy"],
+                                              rel=1e-5, abs=1e-6)
+
+
+def test_make_agent_builds_a_saved_config_naming_the_former_modules():
+    # run folders and checkpoints saved before the package layout name the factories' old modules
+    cfg = compose_config("variant=att_critic", *SMALL)
+    cfg.variant.encoder._target_ = "torchrl_attention.critic.make_encoder"
+    agent = make_agent(cfg)
+    agent.close()
+    assert type(agent.encoder).__name__ == "TanhMLP"
+    cfg = compose_config("variant=ppo", *SMALL)
+    cfg.variant.critic._target_ = "torchrl_attention.agent.make_mlp_critic"
+    make_agent(cfg).close()

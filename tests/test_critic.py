@@ -49,6 +49,42 @@ def test_critic_empty_memory_is_finite_and_defined():
     assert torch.isfinite(out).all() and torch.all(out == 0.5)
 
 
+def test_critic_values_over_memory_memory_states_leave_one_out():
+    _, _, memory, critic, batch = _setup()
+    memory.extend(with_targets(batch[:30]))
+    stored = memory.read()
+    obs = torch.cat([stored["observation"], batch["observation"][30:]])
+    others = batch["next", "observation"][-3:]
+    targets = stored["value_target"].reshape(-1)
+    with torch.no_grad():
+        value, next_value = critic.values_over_memory(obs, others, n_memory=30, memory_values=targets,
+                                                      returns=torch.zeros(obs.shape[0]))
+        keys = critic.encoder(stored["observation"])
+        loo = attention_value(keys, keys, targets, beta=10.0, exclude=torch.arange(30))
+        rest = attention_value(critic.encoder(obs[30:]), keys, targets, beta=10.0)
+        dangling = attention_value(critic.encoder(others), keys, targets, beta=10.0)
+    torch.testing.assert_close(value, torch.cat([loo, rest]))
+    torch.testing.assert_close(next_value, dangling)
+
+
+@pytest.mark.parametrize("rule", ["constant", "batch_returns"])
+def test_critic_values_over_memory_empty_memory_rule(rule):
+    _, _, _, critic, batch = _setup()
+    critic.empty_memory, critic.empty_value = rule, 0.5
+    obs, others = batch["observation"], batch["next", "observation"][-2:]
+    returns = torch.arange(obs.shape[0], dtype=torch.float32)
+    with torch.no_grad():
+        value, next_value = critic.values_over_memory(obs, others, n_memory=0, memory_values=torch.zeros(0),
+                                                      returns=returns)
+        emb = critic.encoder(obs)
+    if rule == "constant":
+        assert torch.all(value == 0.5) and torch.all(next_value == 0.5)
+    else:
+        want = attention_value(emb, emb, returns, beta=10.0, exclude=torch.arange(obs.shape[0]))
+        torch.testing.assert_close(value, want)
+        torch.testing.assert_close(next_value, attention_value(critic.encoder(others), emb, returns, beta=10.0))
+
+
 def test_critic_empty_memory_loss_runs_backward():
     _, actor, _, critic, batch = _setup()
     loss = ClipPPOLoss(actor, critic, loss_critic_type="l2")
@@ -147,7 +183,7 @@ def test_critic_configurable_keys():
 
 
 def test_fast_tanh_is_tanh_with_tanh_gradient():
-    from torchrl_attention.critic import FastTanh
+    from torchrl_attention.encoder import FastTanh
 
     x = torch.linspace(-12.0, 12.0, 100_001, requires_grad=True)
     y = FastTanh()(x)
@@ -208,7 +244,7 @@ def test_critic_reads_the_memory_again_after_every_write_and_load():
 @pytest.mark.parametrize("num_cells", [(64, 64), (5,), ()])
 @pytest.mark.parametrize("obs_dim", [3, 70])  # narrow first layer (transposed weight gradient) and wide
 def test_tanh_mlp_fused_node_matches_the_layers(num_cells, obs_dim):
-    from torchrl_attention.critic import TanhMLP
+    from torchrl_attention.encoder import TanhMLP
 
     torch.manual_seed(0)
     enc = make_encoder(obs_dim, embed_dim=6, num_cells=num_cells).double()
@@ -225,7 +261,7 @@ def test_tanh_mlp_fused_node_matches_the_layers(num_cells, obs_dim):
         torch.testing.assert_close(fused, layered, rtol=1e-12, atol=1e-12)
     assert torch.autograd.gradcheck(lambda z, *p: enc(z), (x[0, :4].detach().requires_grad_(),))
     params = [p.detach().clone().requires_grad_() for p in enc.parameters()]
-    from torchrl_attention.critic import _TanhMLPFunction
+    from torchrl_attention.encoder import _TanhMLPFunction
 
     assert torch.autograd.gradcheck(_TanhMLPFunction.apply, (x[0, :4].detach(), *params))
 
@@ -238,7 +274,7 @@ def test_tanh_mlp_forward_is_bitwise_the_layers_in_float32():
 
 
 def test_tanh_mlp_falls_back_to_the_layers_when_not_fusable():
-    from torchrl_attention.critic import FastTanh, TanhMLP
+    from torchrl_attention.encoder import FastTanh, TanhMLP
 
     no_bias = TanhMLP(nn.Linear(3, 4, bias=False), FastTanh(), nn.Linear(4, 2))
     other = TanhMLP(nn.Linear(3, 4), nn.ReLU(), nn.Linear(4, 2))

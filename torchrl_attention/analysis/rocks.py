@@ -27,6 +27,10 @@ move costs more the further north it is made: going east early is cheap and
 the six corridor paths have six different returns (``EENN`` best, ``NNEE``
 worst), which is what gives the returns a variance to reduce.
 
+Importing this module registers ``"torchrl_attention/RocksWorld-v0"``
+(:data:`ROCKS_WORLD_ID`) with gymnasium (200-step time limit), so ``gymnasium.make`` and
+TorchRL's ``GymEnv`` can build it by id.
+
 Examples:
     >>> env = RocksWorldEnv()
     >>> obs, info = env.reset(seed=0)
@@ -35,6 +39,8 @@ Examples:
     >>> obs, reward, terminated, truncated, info = env.step(np.array([0.0, -1.0], np.float32))
     >>> info["blocked"]  # south of the start is the map's edge
     True
+    >>> gym.make(ROCKS_WORLD_ID).reset(seed=0)[0].shape  # by its registered id
+    (2,)
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ import numpy as np
 from gymnasium import spaces
 
 __all__ = [
+    "ROCKS_WORLD_ID",
     "CORRIDOR_CENTERS",
     "CORRIDOR_HALF_WIDTH",
     "GOAL_REWARD",
@@ -167,7 +174,7 @@ class RocksWorldEnv(gym.Env):
     Observation: ``(x, y)``, float32 in ``[0, 10]^2``. Action: float32 in
     ``[-1, 1]^2``, a displacement of ``STEP * action``. Registered as
     ``"torchrl_attention/RocksWorld-v0"`` (200-step time limit) on
-    ``import torchrl_attention.envs``.
+    ``import torchrl_attention.analysis.rocks``.
 
     Keyword Args:
         start_spread (float): half-width of the square, centred on the
@@ -361,3 +368,10 @@ def discounted_return(reward, gamma: float) -> float:
     """
     return float(sum(r * gamma**t for t, r in enumerate(reward)))
 
+
+#: The gymnasium id of :class:`RocksWorldEnv`, registered on import.
+ROCKS_WORLD_ID = "torchrl_attention/RocksWorld-v0"
+
+if ROCKS_WORLD_ID not in gym.registry:
+    gym.register(id=ROCKS_WORLD_ID, entry_point="torchrl_attention.analysis.rocks:RocksWorldEnv",
+                 max_episode_steps=200)
