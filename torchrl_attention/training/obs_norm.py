@@ -16,6 +16,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from torchrl_attention.training.moments import merge_moments
+
 __all__ = ["RunningObservationNorm"]
 
 
@@ -65,12 +67,10 @@ class RunningObservationNorm(nn.Module):
         x = obs.reshape(-1, self.mean.shape[0]).to(torch.float64)
         n = float(x.shape[0])
         batch_mean, batch_var = x.mean(0), x.var(0, unbiased=False)
-        total = self.count + n
-        delta = batch_mean - self.mean
-        m2 = self.var * self.count + batch_var * n + delta.square() * self.count * n / total
-        self.mean.add_(delta * n / total)
-        self.var.copy_(m2 / total)
-        self.count.copy_(total)
+        mean, var, count = merge_moments(self.mean, self.var, self.count, batch_mean, batch_var, n)
+        self.mean.copy_(mean)
+        self.var.copy_(var)
+        self.count.copy_(count)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         scale = self.var.sqrt().clamp_min(self.min_scale)

@@ -20,6 +20,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from torchrl_attention.training.moments import merge_moments
+
 __all__ = ["RewardScaler"]
 
 
@@ -102,10 +104,8 @@ class RewardScaler(nn.Module):
         n = float(returns.numel())
         batch_mean = returns.mean()
         batch_var = returns.var(unbiased=False)
-        total = self.count + n
-        delta = batch_mean - self.mean
-        self.mean.copy_(self.mean + delta * n / total)
-        m2 = self.var * self.count + batch_var * n + delta.square() * self.count * n / total
-        self.var.copy_(m2 / total)
-        self.count.copy_(total)
+        mean, var, count = merge_moments(self.mean, self.var, self.count, batch_mean, batch_var, n)
+        self.mean.copy_(mean)
+        self.var.copy_(var)
+        self.count.copy_(count)
         return (reward / self.scale.to(reward.dtype)).to(reward.dtype)
