@@ -112,7 +112,7 @@ def make_snapshot(run_dir, out):
     from torchrl.checkpoint import resolve_checkpoint_path
 
     from torchrl_attention.training.agent import make_agent
-    from torchrl_attention.training.loop import mark_segment_ends
+    from torchrl_attention.training.loop import prepare_batch
     from torchrl_attention.training.checkpointing import TrainingCheckpoint
     import tempfile
 
@@ -124,9 +124,7 @@ def make_snapshot(run_dir, out):
     with tempfile.TemporaryDirectory() as scratch:
         TrainingCheckpoint(agent, cfg, scratch).restore()
     batch = next(iter(agent.collector))
-    if agent.reward_scaler is not None:
-        batch.set(("next", "reward"), agent.reward_scaler(batch["next", "reward"], batch["next", "done"]))
-    mark_segment_ends(batch)
+    prepare_batch(agent, batch)  # what the estimator sees in training: rewards scaled, segments ended
     arrays = {}
     for prefix, td in (("memory", agent.memory.read()), ("batch", batch)):
         for key in ("observation", ("next", "observation"), ("next", "reward"), ("next", "done"),

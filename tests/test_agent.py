@@ -420,3 +420,22 @@ def test_make_agent_builds_a_saved_config_naming_the_former_modules():
     cfg = compose_config("variant=ppo", *SMALL)
     cfg.variant.critic._target_ = "torchrl_attention.agent.make_mlp_critic"
     make_agent(cfg).close()
+
+
+def test_prepare_batch_scales_rewards_then_ends_segments_and_runs_no_estimator():
+    # bench_estimator's snapshot and the estimate phase share it: what the estimator is given
+    from types import SimpleNamespace
+
+    from torchrl_attention.training.loop import prepare_batch
+
+    scaler, reference = RewardScaler(2, gamma=0.9), RewardScaler(2, gamma=0.9)
+    agent = SimpleNamespace(reward_scaler=scaler, estimator=None)
+    rewards = torch.arange(1.0, 7.0).reshape(2, 3, 1)
+    batch = TensorDict({"next": {"reward": rewards.clone(), "done": torch.zeros(2, 3, 1, dtype=torch.bool)}}, [2, 3])
+    out = prepare_batch(agent, batch)
+    assert out is batch and "advantage" not in batch.keys()
+    torch.testing.assert_close(batch["next", "reward"], reference(rewards, torch.zeros(2, 3, 1, dtype=torch.bool)))
+    assert batch["next", "done"][:, -1].all() and not batch["next", "done"][:, :-1].any()
+    plain = TensorDict({"next": {"reward": rewards.clone(), "done": torch.zeros(2, 3, 1, dtype=torch.bool)}}, [2, 3])
+    prepare_batch(SimpleNamespace(reward_scaler=None), plain)
+    assert torch.equal(plain["next", "reward"], rewards)  # no reward_norm: rewards untouched

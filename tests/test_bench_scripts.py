@@ -117,3 +117,24 @@ def test_bench_estimator_late_reports_the_ratio_and_the_float64_error():
     assert int(cells[4]) > 1  # the clustered late memory needs many GMRES products
     advantage_error, target_error = float(cells[7]), float(cells[8])
     assert 0 < advantage_error < 1e-3 and 0 < target_error < 1e-3  # float32 against float64
+
+
+def test_bench_estimator_snapshot_of_a_tiny_run_reads_back_for_late(tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    run_dir = tmp_path / "run"
+    subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "train.py"), "variant=att_ppo", "total_frames=2000",
+         "frames_per_batch=1000", "num_envs=2", "memory_capacity=1000", "eval_every=0", "logger=none",
+         "progress=none", f"hydra.run.dir={run_dir}"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env=env)
+    snapshot = tmp_path / "snap.npz"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_estimator.py"), "--snapshot", str(run_dir),
+                    str(snapshot)], check=True, capture_output=True, text=True, cwd=ROOT, env=env)
+    import numpy as np
+
+    data = np.load(snapshot)
+    assert data["memory/observation"].shape == (1000, 4)  # the memory as its last checkpoint stored it
+    assert data["batch/next/done"][:, -1].all()  # the next batch as the estimator sees it: segments ended
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_estimator.py"), "--late", str(snapshot),
+                          "--repeats", "1"], check=True, capture_output=True, text=True, cwd=ROOT, env=env).stdout
+    assert "| late training |" in out

@@ -15,11 +15,11 @@ if TYPE_CHECKING:
     from torchrl_attention.training.agent import Agent
 
 __all__ = ["adam_step_ratio", "clip_gradients", "estimate", "finished_episode_returns", "mark_segment_ends",
-           "optimise"]
+           "optimise", "prepare_batch"]
 
 
-def estimate(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
-    """The estimate phase: scale the rewards (``reward_norm``), end the segments, run the estimator.
+def prepare_batch(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
+    """What the estimator is given: the rewards scaled (``reward_norm``), then the segments ended.
 
     Order matters: the reward scaler reads ``("next", "done")`` *before*
     :func:`mark_segment_ends` sets it at the batch end, so its running
@@ -31,13 +31,26 @@ def estimate(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
         batch: a collected ``[num_envs, T]`` batch.
 
     Returns:
-        ``batch``, with scaled rewards and ``"advantage"``, ``"value_target"``
-        and ``"state_value"`` written in place.
+        ``batch``, with scaled rewards and segment ends written in place.
     """
     if agent.reward_scaler is not None:
         batch.set(("next", "reward"),
                   agent.reward_scaler(batch.get(("next", "reward")), batch.get(("next", "done"))))
-    mark_segment_ends(batch)
+    return mark_segment_ends(batch)
+
+
+def estimate(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
+    """The estimate phase: :func:`prepare_batch`, then the estimator.
+
+    Args:
+        agent: the :class:`Agent`.
+        batch: a collected ``[num_envs, T]`` batch.
+
+    Returns:
+        ``batch``, with scaled rewards and ``"advantage"``, ``"value_target"``
+        and ``"state_value"`` written in place.
+    """
+    prepare_batch(agent, batch)
     with torch.no_grad():
         agent.estimator(batch)
     return batch
