@@ -3,6 +3,7 @@
     python scripts/bench_training.py                                  # InvertedPendulum-v5, 20k frames
     python scripts/bench_training.py --env Hopper-v5 --frames 20000 --repeats 3
     python scripts/bench_training.py --whole-run                      # IDP, reward_norm, 100k: ppo vs att_ppo
+    python scripts/bench_training.py --device cuda --no-sb3           # on a GPU: networks, memory, estimator there
 
 ``--whole-run`` times what a sweep pays: ppo and att_ppo, interleaved, on
 InvertedDoublePendulum-v5 with reward normalisation for 100,000 frames (the
@@ -62,7 +63,7 @@ def run_rows(variant: str, args: argparse.Namespace, *extra: str) -> list[dict[s
             sys.executable, str(ROOT / "scripts" / "train.py"),
             f"variant={variant}", f"env.name={args.env}", f"total_frames={args.frames}",
             f"frames_per_batch={args.frames_per_batch}", f"num_envs={args.num_envs}",
-            "eval_every=0", "checkpoint_every=0", "logger=none", "progress=none",
+            "eval_every=0", "checkpoint_every=0", "logger=none", "progress=none", f"device={args.device}",
             f"hydra.run.dir={tmp}", *extra,
         ]
         subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL,
@@ -142,6 +143,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20_000, help="frames per run")
     parser.add_argument("--frames-per-batch", type=int, default=2000)
     parser.add_argument("--num-envs", type=int, default=8)
+    parser.add_argument("--device", default="cpu",
+                        help="train.py's device: networks, memory and estimator (e.g. cuda; MuJoCo stays on the CPU)")
     parser.add_argument("--repeats", type=int, default=1, help="interleaved rounds (median reported)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     parser.add_argument("--no-sb3", action="store_true", help="skip the Stable-Baselines3 reference")
