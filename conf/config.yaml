@@ -10,6 +10,7 @@ defaults:
   - logger: csv
   - _self_
   - optional experiment: null
+  - optional cell: null    # conf/cell/: a (variant, reward_norm) pair, one axis of experiment=thesis9
 
 hydra:
   run:

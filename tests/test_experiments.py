@@ -1,9 +1,11 @@
-"""conf/experiment presets: they compose, and quick sweeps exactly what README documents."""
+"""conf/experiment presets: they compose, quick sweeps exactly what README documents, thesis9 its 225 runs."""
 
 import pytest
+from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import OmegaConf
 
-from configs import compose_config
+from configs import CONF, compose_config
 
 
 def _sweep(cfg):
@@ -39,3 +41,31 @@ def test_experiment_paper_is_nine_tasks_thirty_seeds():
     assert grid["env"] == ["inverted_pendulum", "inverted_double_pendulum", "hopper", "half_cheetah", "walker2d",
                            "reacher", "pusher", "ant", "humanoid"]
     assert grid["seed"] == list(range(30))
+
+
+def test_experiment_thesis9_sweeps_the_225_runs_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=thesis9", return_hydra_config=True))
+    assert set(grid) == {"env", "cell", "seed"}  # the five (variant, reward_norm) cells are one axis
+    assert grid["seed"] == [0, 1, 2, 3, 4]
+    assert grid["env"] == _sweep(compose_config("experiment=paper", return_hydra_config=True))["env"]
+    runs, folders = set(), set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            for cell in grid["cell"]:  # each job as the basic sweeper composes it (the seed is a plain value)
+                cfg = compose("config", overrides=["experiment=thesis9", f"env={env}", f"cell={cell}"],
+                              return_hydra_config=True)
+                assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
+                OmegaConf.set_readonly(cfg, False)
+                for seed in grid["seed"]:
+                    cfg.seed = seed
+                    runs.add((cfg.env.name, cfg.reward_norm, cfg.variant.name, cfg.seed))
+                    folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    tasks = {"InvertedPendulum-v5", "InvertedDoublePendulum-v5", "Hopper-v5", "HalfCheetah-v5", "Walker2d-v5",
+             "Reacher-v5", "Pusher-v5", "Ant-v5", "Humanoid-v5"}
+    cells = {(True, "ppo"), (True, "att_critic"), (True, "att_ppo"), (False, "ppo"), (False, "att_ppo")}
+    assert runs == {(t, rn, v, s) for t in tasks for rn, v in cells for s in range(5)}
+    assert len(runs) == 225
+    # one folder per run, named by the run alone: no timestamp, the same on every rerun
+    assert len(folders) == 225
+    assert "multirun/thesis9/Hopper-v5/rnFalse/att_ppo/seed3" in folders
+    assert all(f.startswith("multirun/thesis9/") and f.count("/") == 5 for f in folders)

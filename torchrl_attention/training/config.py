@@ -135,6 +135,9 @@ class TrainConfig:
     # checkpoint / resume
     checkpoint_every: int = 10  # iterations between checkpoints; 0 = never (a final one is still written)
     resume: Optional[str] = None  # a checkpoint (or a run's checkpoints/ folder) to continue from
+    # a run folder that already holds a complete result: exit at once; one with checkpoints but no
+    # complete result (an interrupted run): continue it from its last checkpoint (experiment=thesis9)
+    skip_complete: bool = False
 
     progress: str = "auto"  # auto (bar on a terminal, lines otherwise) | bar | lines | none
 
