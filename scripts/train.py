@@ -4,6 +4,8 @@
     python scripts/train.py env=hopper variant=ppo seed=3
     python scripts/train.py -m env=hopper,swimmer variant=ppo,att_critic,att_ppo seed='range(5)'
     python scripts/train.py resume=outputs/.../checkpoints     # continue a stopped run
+    python scripts/train.py -m experiment=thesis9             # skip_complete: a rerun skips finished runs
+                                                              # and continues interrupted ones
 
 One iteration is the flat loop of thesis Algorithm 1: collect a batch, estimate
 advantages and value targets, optimise the PPO loss, store the batch in the
@@ -33,7 +35,12 @@ from omegaconf import DictConfig
 
 from torchrl_attention.experiments.run_folders import record_failure
 from torchrl_attention.training.agent import make_agent
-from torchrl_attention.training.checkpointing import TrainingCheckpoint, resumed_config
+from torchrl_attention.training.checkpointing import (
+    TrainingCheckpoint,
+    continued_config,
+    previous_attempt,
+    resumed_config,
+)
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
 from torchrl_attention.training.loop import adam_step_ratio, estimate, finished_episode_returns, optimise
@@ -62,6 +69,19 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         validate_config(cfg)
     except ValueError as err:
         sys.exit(f"train.py: bad configuration: {err}")
+    if cfg.get("skip_complete"):
+        # a rerun of the same sweep: a finished run stays as it is, an interrupted one continues
+        complete, checkpoints = previous_attempt(run_dir, cfg.total_frames // cfg.frames_per_batch)
+        if complete:
+            print(f"train.py: skip_complete: {run_dir} already holds a complete run (final_eval.json, "
+                  "metrics.csv); nothing to do")
+            return
+        if checkpoints is not None and not cfg.resume:
+            try:
+                cfg = continued_config(cfg, checkpoints)
+            except (OSError, ValueError, KeyError) as err:
+                sys.exit(f"train.py: skip_complete: cannot continue {run_dir}: {err}")
+            print(f"train.py: skip_complete: continuing the interrupted run in {run_dir} from {cfg.resume}")
     torch.set_num_threads(cfg.threads)
     # distribution argument checks cost more than the math at minibatch 64
     torch.distributions.Distribution.set_default_validate_args(False)

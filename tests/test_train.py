@@ -364,3 +364,106 @@ def test_bench_estimator_late_snapshot_round_trip(att_ppo_runs, tmp_path):
     assert bool(batch["next", "done"][:, -1].all())  # segment ends marked, as in training
     r = bench.run_late(snap, 1)
     assert r["seconds"] > 0 and r["floor"] > 0 and r["n"] == 600 and r["n_keys"] >= 600 and r["residual"] < 1e-5
+
+
+# skip_complete=true (experiment=thesis9): rerunning a sweep skips finished runs and continues interrupted ones
+_SKIP = ["reward_norm=true", "checkpoint_every=1", *TINY, "total_frames=800", "skip_complete=true"]
+
+
+def _interrupted_copy(source, folder, after):
+    """``source`` (a 4-iteration run with a checkpoint per iteration) as if killed during iteration ``after + 1``:
+    its checkpoints up to ``after``, its first ``after`` metrics rows, no final_eval.json."""
+    shutil.copytree(source, folder)
+    (folder / "final_eval.json").unlink()
+    for checkpoint in (folder / "checkpoints").iterdir():
+        if int(checkpoint.name.split("-")[-1]) > after:
+            shutil.rmtree(checkpoint)
+    lines = (folder / "metrics.csv").read_text().splitlines(keepends=True)
+    (folder / "metrics.csv").write_text("".join(lines[:after + 1]))
+
+
+def _files(folder):
+    return {p.relative_to(folder): (p.stat().st_mtime_ns, p.read_bytes())
+            for p in [folder / "metrics.csv", folder / "final_eval.json", *(folder / "checkpoints").rglob("*")]
+            if p.is_file()}
+
+
+@pytest.mark.slow
+def test_train_skip_complete_leaves_a_complete_run_as_it_is(tmp_path, tmp_path_factory):
+    base, _ = _variant_runs("ppo", tmp_path_factory)
+    folder = tmp_path / "run"
+    shutil.copytree(base / "full", folder)
+    before = _files(folder)
+    start = time.monotonic()
+    out = _train(folder, "variant=ppo", *_SKIP)
+    assert time.monotonic() - start < 60
+    assert out.stdout.strip() == (f"train.py: skip_complete: {folder} already holds a complete run "
+                                  "(final_eval.json, metrics.csv); nothing to do")
+    assert _files(folder) == before  # the same bytes, not even rewritten
+
+
+@pytest.mark.slow
+def test_train_skip_complete_continues_an_interrupted_run_from_its_last_checkpoint(tmp_path, att_ppo_runs):
+    base, _ = att_ppo_runs
+    folder = tmp_path / "run"
+    _interrupted_copy(base / "full", folder, after=3)
+    done = _rows(folder)
+    out = _train(folder, "variant=att_ppo", *_SKIP)
+    assert f"continuing the interrupted run in {folder} from {folder / 'checkpoints' / 'checkpoint-000000000003'}" \
+        in out.stdout
+    rows = _rows(folder)
+    assert rows[:3] == done  # iterations 1-3 not redone: their timings are those of the first attempt
+    assert _learning(rows) == _learning(_rows(base / "full"))  # and it ends as the uninterrupted run
+    assert (folder / "final_eval.json").read_text() == (base / "full" / "final_eval.json").read_text()
+    # rerun once more: now complete, skipped
+    assert "already holds a complete run" in _train(folder, "variant=att_ppo", *_SKIP).stdout
+
+
+@pytest.mark.slow
+def test_train_skip_complete_refuses_a_folder_of_another_run(tmp_path, att_ppo_runs):
+    base, _ = att_ppo_runs
+    folder = tmp_path / "run"
+    _interrupted_copy(base / "full", folder, after=3)
+    out = _train(folder, "variant=att_ppo", *_SKIP, "seed=1", check=False)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1] == (
+        f"train.py: skip_complete: cannot continue {folder}: its checkpoint "
+        f"{folder / 'checkpoints' / 'checkpoint-000000000003'} is of another run (seed=0 there, 1 here); "
+        "remove the folder to start over, or set skip_complete=false")
+    assert len(_rows(folder)) == 3
+
+
+@pytest.mark.slow
+def test_train_without_skip_complete_a_rerun_starts_over(tmp_path, tmp_path_factory):
+    base, _ = _variant_runs("ppo", tmp_path_factory)
+    folder = tmp_path / "run"
+    shutil.copytree(base / "full", folder)
+    _interrupted_copy(base / "full", tmp_path / "partial", after=3)
+    for run in (folder, tmp_path / "partial"):  # complete or interrupted: trained again from iteration 1
+        first = _rows(run)
+        out = _train(run, "variant=ppo", *[o for o in _SKIP if o != "skip_complete=true"])
+        assert "skip_complete" not in out.stdout and "final deterministic eval return" in out.stdout
+        rows = _rows(run)
+        assert _learning(rows) == _learning(_rows(base / "full"))
+        assert [r["time/wall_s"] for r in rows[:3]] != [r["time/wall_s"] for r in first[:3]]
+
+
+@pytest.mark.slow
+def test_train_thesis9_multirun_rerun_finishes_the_sweep_without_repeating_work(tmp_path):
+    sweep = tmp_path / "thesis9"
+    command = ["-m", "experiment=thesis9", "env=inverted_pendulum", "cell=ppo_rn,ppo_raw", "seed=0",
+               *[o for o in _SKIP if "reward_norm" not in o and "total_frames" not in o], "total_frames=400",
+               f"hydra.sweep.dir={sweep}"]
+    _train(sweep, *command)
+    finished, interrupted = (sweep / "InvertedPendulum-v5" / f"rn{rn}" / "ppo" / "seed0" for rn in (True, False))
+    uninterrupted = _rows(interrupted)
+    before = _files(finished)
+    shutil.move(interrupted, tmp_path / "whole")
+    _interrupted_copy(tmp_path / "whole", interrupted, after=1)
+    out = _train(sweep, *command)  # the same command again
+    assert f"train.py: skip_complete: {finished} already holds a complete run" in out.stdout
+    assert f"train.py: skip_complete: continuing the interrupted run in {interrupted}" in out.stdout
+    assert _files(finished) == before
+    rows = _rows(interrupted)
+    assert rows[0] == uninterrupted[0] and _learning(rows) == _learning(uninterrupted)
+    assert (interrupted / "final_eval.json").is_file()

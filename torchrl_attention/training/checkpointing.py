@@ -62,9 +62,11 @@ from torchrl.checkpoint import (
     resume_config,
 )
 
+from torchrl_attention.experiments.run_folders import read_metrics_csv
 from torchrl_attention.training.config import check_types
 
-__all__ = ["EnvironmentState", "TrainingCheckpoint", "resumed_config", "save_checkpoint", "verify_checkpoint"]
+__all__ = ["EnvironmentState", "TrainingCheckpoint", "continued_config", "previous_attempt", "resumed_config",
+           "save_checkpoint", "verify_checkpoint"]
 
 log = logging.getLogger(__name__)
 
@@ -443,4 +445,91 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path) -> 
     hydra_dir = Path(run_dir) / ".hydra"
     if hydra_dir.is_dir():
         OmegaConf.save(out, hydra_dir / "config.yaml")
+    return out
+
+
+# --------------------------------------------------------------------------- skip_complete
+
+#: Keys whose value may differ between an interrupted run's checkpoint and the config continuing it
+#: in its own folder (``skip_complete``): they change nothing learned, or (``total_frames``) extend the run.
+_MAY_DIFFER = ("resume", "skip_complete", "progress", "total_frames")
+
+
+def previous_attempt(run_dir: str | Path, iterations: int) -> tuple[bool, Path | None]:
+    """What an earlier attempt of a run left in its own folder (``skip_complete=true``).
+
+    Args:
+        run_dir (str or Path): the run directory.
+        iterations (int): the run's number of iterations (``total_frames // frames_per_batch``).
+
+    Returns:
+        ``(complete, checkpoints)``: ``complete`` is true when ``run_dir`` holds ``final_eval.json``
+        and a ``metrics.csv`` with at least ``iterations`` rows; ``checkpoints`` is
+        ``<run_dir>/checkpoints`` when it holds a complete checkpoint (``checkpoint-<n>``), else ``None``.
+        Nothing in the folder is modified.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     _ = (Path(tmp) / "metrics.csv").write_text("iteration,frames\\n1,200\\n2,400\\n")
+        ...     _ = (Path(tmp) / "final_eval.json").write_text("{}")
+        ...     print(previous_attempt(tmp, 2), previous_attempt(tmp, 3))
+        (True, None) (False, None)
+    """
+    run_dir = Path(run_dir)
+    complete = False
+    if (run_dir / "final_eval.json").is_file() and (run_dir / "metrics.csv").is_file():
+        columns, _ = read_metrics_csv(run_dir / "metrics.csv")
+        complete = "frames" in columns and columns["frames"].size >= iterations
+    folder = run_dir / "checkpoints"
+    saved = folder.is_dir() and any(p.is_dir() and p.name.startswith(f"{_PREFIX}-") for p in folder.iterdir())
+    return complete, folder if saved else None
+
+
+def _first_difference(saved: Any, current: Any, key: str = "") -> str | None:
+    """The first dotted key (sorted) whose value differs between two config containers, else ``None``."""
+    if isinstance(saved, Mapping) and isinstance(current, Mapping):
+        for name in sorted(set(saved) | set(current)):
+            dotted = f"{key}.{name}" if key else str(name)
+            if dotted in _MAY_DIFFER:
+                continue
+            found = _first_difference(saved.get(name, "<absent>"), current.get(name, "<absent>"), dotted)
+            if found is not None:
+                return found
+        return None
+    return None if saved == current else key
+
+
+def continued_config(cfg: DictConfig, checkpoints: str | Path) -> DictConfig:
+    """The config that continues an interrupted run in its own folder (``skip_complete=true``).
+
+    Unlike :func:`resumed_config` (another folder, the checkpoint's config with this run's
+    overrides), the run's own folder holds the checkpoint: this invocation's config is the run's,
+    and it must be the checkpoint's but for ``resume``, ``skip_complete``, ``progress`` and
+    ``total_frames`` (a larger budget extends the run), so a folder is never continued with
+    another run's settings.
+
+    Args:
+        cfg (DictConfig): the config composed for this invocation.
+        checkpoints (str or Path): the run folder's ``checkpoints/`` (its latest complete
+            checkpoint is used).
+
+    Returns:
+        A copy of ``cfg`` with ``resume`` set to that checkpoint.
+
+    Raises:
+        ValueError: the checkpoint fails :func:`verify_checkpoint`, or its config differs from
+            ``cfg`` (the message names the first key that differs).
+    """
+    path = _resolve(checkpoints)
+    saved = Checkpoint.read_component(path, "config", default=None)
+    current = OmegaConf.to_container(cfg, resolve=False)
+    key = _first_difference(saved, current) if saved is not None else None
+    if key is not None:
+        ours = OmegaConf.select(cfg, key, default="<absent>")
+        theirs = OmegaConf.select(OmegaConf.create(saved), key, default="<absent>")
+        raise ValueError(f"its checkpoint {path} is of another run ({key}={theirs!r} there, {ours!r} here); "
+                         "remove the folder to start over, or set skip_complete=false")
+    out = cfg.copy()
+    out.resume = str(path)
     return out
