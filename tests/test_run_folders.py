@@ -135,6 +135,17 @@ def test_missing_combinations_lists_combos_without_run_dir(tmp_path):
     assert run_folders.missing_combinations(run_folders.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]
 
 
+def test_missing_combinations_crosses_only_the_variant_reward_norm_cells_seen(tmp_path):
+    # experiment=thesis9's shape: att_critic with reward_norm on only, ppo both ways
+    for variant, reward_norm in (("ppo", False), ("ppo", True), ("att_critic", True)):
+        for seed in (0, 1):
+            if (variant, reward_norm, seed) != ("ppo", True, 1):
+                _run_dir(tmp_path, f"{variant}{reward_norm}{seed}", variant=variant, reward_norm=reward_norm,
+                         seed=seed)
+    missing = run_folders.missing_combinations(run_folders.load_runs([tmp_path]))
+    assert missing == [("InvertedPendulum-v5", "ppo", True, 1)]  # not att_critic without reward_norm
+
+
 def test_run_paths_are_shown_relative_to_the_working_directory(tmp_path, monkeypatch):
     make_sweep(tmp_path)
     monkeypatch.chdir(tmp_path)

@@ -383,10 +383,12 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
 
 
 def missing_combinations(runs) -> list[tuple]:
-    """Task x variant x reward_norm x seed combinations of the values seen, with no run directory.
+    """Task x (variant, reward_norm) x seed combinations of the values seen, with no run directory.
 
-    A sweep is usually a full cross product; a combination that no run
-    directory holds (whatever its status) was never started, or was lost.
+    A sweep is usually a cross product of tasks, seeds and (variant, reward_norm) cells (every
+    variant with reward_norm off and on, or chosen cells such as ``experiment=thesis9``'s five); a
+    combination that no run directory holds (whatever its status) was never started, or was lost.
+    A cell is one seen in at least one run.
 
     Args:
         runs (sequence of Run): every run found (invalid ones are ignored).
@@ -396,9 +398,10 @@ def missing_combinations(runs) -> list[tuple]:
     """
     valid = [r for r in runs if r.status != INVALID]
     present = {(r.env_name, r.variant, r.reward_norm, r.seed) for r in valid}
-    axes = [sorted({k[i] for k in present}) for i in range(4)]
+    envs, seeds = sorted({k[0] for k in present}), sorted({k[3] for k in present})
+    cells = sorted({(k[1], k[2]) for k in present})
     return sorted(
-        (e, v, n, s) for e in axes[0] for v in axes[1] for n in axes[2] for s in axes[3] if (e, v, n, s) not in present
+        (e, v, n, s) for e in envs for v, n in cells for s in seeds if (e, v, n, s) not in present
     )
 
 
