@@ -15,6 +15,8 @@ from torchrl_attention.training.loop import estimate
 from torchrl_attention.training.checkpointing import (
     EnvironmentState,
     TrainingCheckpoint,
+    continued_config,
+    previous_attempt,
     resumed_config,
     save_checkpoint,
     verify_checkpoint,
@@ -290,3 +292,36 @@ def test_restore_damaged_latest_checkpoint_refused_naming_file_and_previous(tmp_
         assert all(torch.equal(v, before[k]) for k, v in agent.actor.state_dict().items())  # nothing loaded
     finally:
         agent.close()
+
+
+def test_previous_attempt_sees_complete_checkpoints_only(tmp_path):
+    assert previous_attempt(tmp_path, 2) == (False, None)
+    (tmp_path / "checkpoints" / ".checkpoint-000000000001.partial-0").mkdir(parents=True)  # a save killed midway
+    assert previous_attempt(tmp_path, 2) == (False, None)
+    (tmp_path / "checkpoints" / "checkpoint-000000000001").mkdir()
+    assert previous_attempt(tmp_path, 2) == (False, tmp_path / "checkpoints")
+    (tmp_path / "metrics.csv").write_text("iteration,frames\n1,200\n2,400")  # the last line still being written
+    (tmp_path / "final_eval.json").write_text("{}")
+    assert previous_attempt(tmp_path, 2)[0] is False
+    (tmp_path / "metrics.csv").write_text("iteration,frames\n1,200\n2,400\n")
+    assert previous_attempt(tmp_path, 2) == (True, tmp_path / "checkpoints")
+
+
+def test_continued_config_resumes_its_own_run_and_refuses_another(tmp_path):
+    cfg = compose_config("variant=ppo", *SMALL)
+    agent = make_agent(cfg)
+    try:
+        saver = TrainingCheckpoint(agent, cfg, tmp_path)
+        saver.save(1, [], force=True)
+        latest = saver.save(2, [], force=True)
+    finally:
+        agent.close()
+    out = continued_config(cfg, tmp_path / "checkpoints")
+    assert out.resume == str(latest) and cfg.resume is None
+    extended = continued_config(compose_config("variant=ppo", *SMALL, "total_frames=800", "skip_complete=true",
+                                               "progress=none"), tmp_path / "checkpoints")
+    assert extended.total_frames == 800 and extended.resume == str(latest)
+    with pytest.raises(ValueError, match=r"is of another run \(seed=0 there, 1 here\); remove the folder"):
+        continued_config(compose_config("variant=ppo", *SMALL, "seed=1"), tmp_path / "checkpoints")
+    with pytest.raises(ValueError, match=r"another run \(variant\.critic\._target_="):
+        continued_config(compose_config("variant=att_critic", *SMALL), tmp_path / "checkpoints")

@@ -71,7 +71,7 @@ __all__ = ["EnvironmentState", "TrainingCheckpoint", "continued_config", "previo
 log = logging.getLogger(__name__)
 
 #: Config groups: a group override cannot be applied to a saved config.
-_GROUPS = ("env", "variant", "logger", "experiment")
+_GROUPS = ("env", "variant", "logger", "experiment", "cell")
 
 # Derived simulator quantities that gymnasium's MuJoCo tasks read *before* the
 # next physics step (Ant's and Reacher's body positions, Humanoid's centre of
