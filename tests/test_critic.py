@@ -83,6 +83,8 @@ def test_critic_values_over_memory_empty_memory_rule(rule):
         want = attention_value(emb, emb, returns, beta=10.0, exclude=torch.arange(obs.shape[0]))
         torch.testing.assert_close(value, want)
         torch.testing.assert_close(next_value, attention_value(critic.encoder(others), emb, returns, beta=10.0))
+        with pytest.raises(ValueError, match="^returns is needed"):
+            critic.values_over_memory(obs, others, n_memory=0, memory_values=torch.zeros(0))
 
 
 def test_critic_empty_memory_loss_runs_backward():

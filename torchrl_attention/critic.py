@@ -142,7 +142,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         *,
         n_memory: int,
         memory_values: torch.Tensor,
-        returns: torch.Tensor,
+        returns: torch.Tensor | None = None,
         embedding: torch.Tensor | None = None,
         next_embedding: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -164,7 +164,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         Keyword Args:
             n_memory: how many leading rows of ``obs`` are memory entries.
             memory_values: ``[n_memory]`` their value targets.
-            returns: ``[N]`` Monte Carlo returns of ``obs`` (read by ``"batch_returns"`` only).
+            returns: ``[N]`` Monte Carlo returns of ``obs``: needed only with no memory under
+                ``"batch_returns"`` (a ``ValueError`` names it when it is needed and missing).
             embedding, next_embedding: ``phi(obs)`` and ``phi(next_obs)`` when already computed
                 with this critic's encoder (else computed here).
 
@@ -177,6 +178,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         if n_memory == 0:
             if self.empty_memory == "constant" or n < 2:
                 return self._empty_value(embedding), self._empty_value(next_embedding)
+            if returns is None:
+                raise ValueError("returns is needed: the memory is empty and empty_memory='batch_returns'")
             keys = (embedding, returns.to(embedding.dtype))
             exclude = torch.arange(n, device=embedding.device)
         else:

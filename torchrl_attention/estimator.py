@@ -221,7 +221,8 @@ class AttentionGAE(ValueEstimatorBase):
         next_value = embedding.new_zeros(obs.shape[0])
         if isinstance(critic, AttentionValueOperator):
             shared = critic.encoder is self.encoder  # the critic's embeddings are these: not recomputed
-            returns = segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma)
+            # the batch's own returns are read by the empty-memory rule only: not computed otherwise
+            returns = segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma) if n_memory == 0 else None
             value, next_value[dangling] = critic.values_over_memory(
                 obs, next_obs[dangling], n_memory=n_memory,
                 memory_values=embedding.new_zeros(0) if memory_values is None else memory_values,
