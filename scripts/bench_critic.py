@@ -17,7 +17,9 @@ TensorDict, the memory read). The FLOP floor is the step's matrix-product FLOPs 
 its weight gradients and its input gradients but the first layer's, the attention's distance,
 weighting and two gradient products) at the rate of one 1024 x 1024 x 1024 float32 product in the
 same process: elementwise work no product does (two exponentials per attention weight, a sigmoid
-per hidden unit) is not in it.
+per hidden unit) is not in it. The GEMM floor is those same matrix products run back to back at
+their own shapes (skinny products: 6,064 x 9 @ 9 x 64 runs far below the 1024^3 rate), nothing
+else: no implementation of the step that computes them with PyTorch's CPU BLAS is faster.
 Times are medians over ``--steps`` steps, one torch thread.
 """
 
@@ -78,6 +80,33 @@ def step_flops(layers, rows, queries, keys, d):
     return 2 * encoder + input_grads + attention
 
 
+def gemm_products(layers, rows, queries, keys, d, steps):
+    """Median ms of the step's matrix products alone, at their shapes, in the layouts the step uses."""
+    g = torch.Generator().manual_seed(0)
+    hidden = [torch.randn(rows, layer.in_features, generator=g) for layer in layers]
+    grads = [torch.randn(rows, layer.out_features, generator=g) for layer in layers]
+    q_aug, k_aug = torch.randn(queries, d + 2, generator=g), torch.randn(keys, d + 2, generator=g)
+    w, v = torch.rand(queries, keys, generator=g), torch.randn(keys, generator=g)
+    q, k = torch.randn(queries, d, generator=g), torch.randn(keys, d, generator=g)
+
+    def products():
+        for layer, h, grad in zip(layers, hidden, grads):  # forward, weight and input gradients
+            torch.addmm(layer.bias, h, layer.weight.T)
+            if h.shape[1] < grad.shape[1]:
+                (h.T @ grad).T  # noqa: B018  (the layout TanhMLP uses for a narrow input)
+            else:
+                grad.T @ h  # noqa: B018
+        for layer, grad in zip(layers[1:], grads[1:]):
+            grad @ layer.weight  # noqa: B018
+        q_aug @ k_aug.T  # noqa: B018  (distances, then the weighted values and both gradient products)
+        w @ v  # noqa: B018
+        w @ k  # noqa: B018
+        w.T @ q  # noqa: B018
+
+    with torch.no_grad():
+        return median_ms(products, steps)
+
+
 def bench_snapshot(path, steps):
     estimator, batch = load_snapshot(path)
     critic = estimator.value_network
@@ -115,7 +144,9 @@ def bench_snapshot(path, steps):
     layers = [m for m in encoder.modules() if isinstance(m, nn.Linear)]
     flops = step_flops(layers, obs.shape[0], MINIBATCH, keys.shape[0], keys.shape[1])
     rate = gemm_rate()
+    gemm_ms = gemm_products(layers, obs.shape[0], MINIBATCH, keys.shape[0], keys.shape[1], steps)
     return {
+        "gemm_ms": gemm_ms,
         "step_ms": median_ms(critic_step, steps),
         "encoder_ms": median_ms(encoder_step, steps),
         "attention_ms": median_ms(attention_step, steps),
@@ -135,13 +166,15 @@ def main():
     steps = 20 if args.quick else args.steps
     print(f"attention critic step (minibatch {MINIBATCH}), one thread, median of {steps} steps")
     print("| snapshot | memory | d | step ms | compute floor ms | step / compute | encoder ms | attention ms "
-          "| FLOP floor ms | step / FLOP floor | GEMM GFLOP/s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| FLOP floor ms | step / FLOP floor | GEMM floor ms | GEMM floor / FLOP floor | GEMM GFLOP/s |"
+          "\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for path in args.snapshots:
         r = bench_snapshot(path, steps)
         compute = r["encoder_ms"] + r["attention_ms"]
         print(f"| {os.path.basename(path)} | {r['memory']} | {r['d']} | {r['step_ms']:.2f} | {compute:.2f} | "
               f"{r['step_ms'] / compute:.2f}x | {r['encoder_ms']:.2f} | {r['attention_ms']:.2f} | "
-              f"{r['floor_ms']:.2f} | {r['step_ms'] / r['floor_ms']:.2f}x | {r['gflops']:.0f} |", flush=True)
+              f"{r['floor_ms']:.2f} | {r['step_ms'] / r['floor_ms']:.2f}x | {r['gemm_ms']:.2f} | "
+              f"{r['gemm_ms'] / r['floor_ms']:.2f}x | {r['gflops']:.0f} |", flush=True)
 
 if __name__ == "__main__":
     main()

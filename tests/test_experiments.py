@@ -47,7 +47,9 @@ def test_experiment_thesis9_sweeps_the_225_runs_into_fixed_folders():
     grid = _sweep(compose_config("experiment=thesis9", return_hydra_config=True))
     assert set(grid) == {"env", "cell", "seed"}  # the five (variant, reward_norm) cells are one axis
     assert grid["seed"] == [0, 1, 2, 3, 4]
-    assert grid["env"] == _sweep(compose_config("experiment=paper", return_hydra_config=True))["env"]
+    paper = _sweep(compose_config("experiment=paper", return_hydra_config=True))["env"]
+    assert sorted(grid["env"]) == sorted(paper) and len(grid["env"]) == 9  # paper's nine tasks
+    assert grid["env"][:2] == ["hopper", "walker2d"]  # the tasks experiment=quick has not run go first
     runs, folders = set(), set()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         for env in grid["env"]:

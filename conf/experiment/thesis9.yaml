@@ -5,13 +5,14 @@
 # Run folders have fixed names and skip_complete is on: rerunning the same command after an interruption
 # skips the finished runs and continues the partial ones from their last checkpoint.
 #   python scripts/train.py -m experiment=thesis9 hydra/launcher=local
+# Tasks run in this order, the seven the project had never run first (the pendulums are in experiment=quick).
 total_frames: 100000
 frames_per_batch: 2000
 skip_complete: true
 hydra:
   sweeper:
     params:
-      env: inverted_pendulum,inverted_double_pendulum,hopper,half_cheetah,walker2d,reacher,pusher,ant,humanoid
+      env: hopper,walker2d,half_cheetah,ant,humanoid,reacher,pusher,inverted_double_pendulum,inverted_pendulum
       cell: ppo_rn,att_critic_rn,att_ppo_rn,ppo_raw,att_ppo_raw
       seed: range(5)
   sweep:
