@@ -103,3 +103,29 @@ def test_plot_curves_no_usable_run_exits_with_message(tmp_path):
     done = _plot(tmp_path, cwd=tmp_path)
     assert done.returncode != 0
     assert "no usable run" in done.stderr
+
+
+def test_plot_curves_expect_preset_counts_missing_runs_and_draws_grids(tmp_path):
+    make_sweep(tmp_path / "sweep")
+    done = _plot(tmp_path / "sweep", "--expect", "thesis9", "--columns", "3", "--num-resamples", "200",
+                 "--out", tmp_path / "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    out = tmp_path / "out"
+    text = (out / "results.md").read_text()
+    # of thesis9's 225 runs the fake sweep holds InvertedPendulum's and HalfCheetah's in the five cells
+    # (2 tasks x 5 cells x seeds 0-2 = 30), less the missing and the partial one
+    assert "**28 of 225 runs of `experiment=thesis9` complete** (2 partial or unfinished, 0 failed, 195 not started)" \
+        in text.splitlines()[2]
+    assert "not complete: Hopper-v5 / att_ppo / reward_norm=False: seed 0 not started" in text
+    assert f"found, not in `experiment=thesis9`: {A} / att_critic / reward_norm=False / seed=0" in text
+    assert "## Cost per run" in text and "| all | | | 34 |" in text
+    for name in ("curves_rn_off.png", "curves_rn_on.png"):
+        assert (out / name).read_bytes().startswith(b"\x89PNG")
+    assert not (out / "curves.png").exists()
+    costs = _read_csv(out / "costs.csv")
+    assert costs[-1]["env_name"] == "all" and float(costs[-1]["total_s"]) == pytest.approx(68.0)
+
+
+def test_plot_curves_rejects_bad_columns(tmp_path):
+    done = _plot(tmp_path, "--columns", "0", cwd=tmp_path)
+    assert done.returncode == 2 and "--columns must be >= 1" in done.stderr

@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from torchrl_attention.experiments import stats
+from torchrl_attention.experiments.sweeps import costs_markdown
 from torchrl_attention.training.variants import VARIANTS
 
 __all__ = [
@@ -355,6 +356,8 @@ def results_markdown(
     confidence: float,
     num_resamples: int,
     baseline: str = "ppo",
+    header=(),
+    costs=(),
 ) -> str:
     """The results as Markdown: per reward_norm a per-task table and an aggregate table, then notes.
 
@@ -365,12 +368,17 @@ def results_markdown(
 
     Keyword Args:
         metric, fraction, confidence, num_resamples, baseline: as used, for the text.
+        header (list of str): lines put under the title (how complete an expected sweep is).
+        costs (list of dict): rows of :func:`torchrl_attention.experiments.sweeps.run_costs`,
+            tabulated before the notes (none: no cost table).
 
     Returns:
         str: the Markdown document.
     """
     level = f"{100 * confidence:g}%"
     lines = [f"# Results: `{metric}`", ""]
+    if header:
+        lines += [*header, ""]
     for reward_norm in sorted({r["reward_norm"] for r in table_rows}):
         lines += [
             f"## reward_norm = {_on_off(reward_norm)}",
@@ -401,6 +409,8 @@ def results_markdown(
                     f"| {_fmt(a['iqm'])} [{_fmt(a['iqm_ci_low'])}, {_fmt(a['iqm_ci_high'])}] |"
                 )
         lines.append("")
+    if costs:
+        lines += costs_markdown(costs)
     lines += [
         "## Notes",
         "",
