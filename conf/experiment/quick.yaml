@@ -1,7 +1,7 @@
 # @package _global_
-# A first look for a 2-core laptop with the local launcher (two jobs at a time; measured at aa10cf8 on the
-# 2026-12-15 machine: 2.4 core-hours, ~75 min; the attention variants are ~1.2x faster since, and a slower CPU
-# (an EPYC of the first Zen generation) took ~3.5x longer per run):
+# A first look for a 2-core laptop with the local launcher (two jobs at a time; measured with an earlier commit
+# on an earlier session's machine: 2.4 core-hours, ~75 min; the attention variants have got ~1.2x faster since,
+# and a slower CPU, an EPYC of the first Zen generation, took ~3.5x longer per run):
 # the two inverted pendulums (the thesis's strongest claims) x {ppo, att_critic, att_ppo} x seeds 0-2,
 # reward normalisation off and on, at the thesis budget. 2 x 3 x 2 x 3 = 36 runs.
 #   python scripts/train.py -m experiment=quick hydra/launcher=local
