@@ -22,4 +22,4 @@ hydra:
     chdir: false
   callbacks:
     failed_jobs:           # end of a multirun: list the jobs that left failed.json, exit status 1
-      _target_: torchrl_attention.experiments.run_folders.FailedJobsReport
+      _target_: torchrl_attention.experiments.failures.FailedJobsReport

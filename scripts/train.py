@@ -33,7 +33,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from torchrl_attention.experiments.run_folders import record_failure
+from torchrl_attention.experiments.failures import record_failure
 from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.checkpointing import (
     TrainingCheckpoint,
