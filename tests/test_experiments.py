@@ -1,4 +1,5 @@
-"""conf/experiment presets: they compose, quick sweeps exactly what README documents, thesis9 its 225 runs."""
+"""conf/experiment presets: they compose, quick sweeps exactly what README documents, thesis9 its 225 runs,
+temperatures its 45."""
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -9,12 +10,13 @@ from configs import CONF, compose_config
 
 
 def _sweep(cfg):
-    """The sweep grid of a preset: {key: [values]}, as Hydra's basic sweeper would expand it."""
+    """The sweep grid of a preset: {key: [values]}, as Hydra's basic sweeper would expand it
+    (a single value is a one-value axis)."""
     parser = OverridesParser.create()
     grid = {}
     for key, value in cfg.hydra.sweeper.params.items():
         (override,) = parser.parse_overrides([f"{key}={value}"])
-        grid[key] = list(override.sweep_iterator())
+        grid[key] = list(override.sweep_iterator()) if override.is_sweep_override() else [override.value()]
     return grid
 
 
@@ -71,3 +73,34 @@ def test_experiment_thesis9_sweeps_the_225_runs_into_fixed_folders():
     assert len(folders) == 225
     assert "multirun/thesis9/Hopper-v5/rnFalse/att_ppo/seed3" in folders
     assert all(f.startswith("multirun/thesis9/") and f.count("/") == 5 for f in folders)
+
+
+def test_experiment_temperatures_sweeps_the_45_runs_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=temperatures", return_hydra_config=True))
+    assert grid == {"env": ["inverted_double_pendulum"], "cell": ["att_ppo_rn"],
+                    "beta_ret": [10, 30, 100, 300, 1000], "beta_critic": [3, 10, 30], "seed": [0, 1, 2]}
+    runs, folders = set(), set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for beta_ret in grid["beta_ret"]:
+            for beta_critic in grid["beta_critic"]:  # each job as the basic sweeper composes it
+                cfg = compose("config", overrides=["experiment=temperatures", "env=inverted_double_pendulum",
+                                                   "cell=att_ppo_rn", f"beta_ret={beta_ret}",
+                                                   f"beta_critic={beta_critic}"], return_hydra_config=True)
+                assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
+                assert (cfg.env.name, cfg.variant.name, cfg.reward_norm) == ("InvertedDoublePendulum-v5", "att_ppo",
+                                                                             True)
+                # the top-level temperatures reach the estimator and the critic (the interpolations resolve)
+                assert cfg.beta_ret == cfg.variant.estimator.beta_ret == beta_ret
+                assert cfg.beta_critic == cfg.variant.critic.beta == beta_critic
+                OmegaConf.set_readonly(cfg, False)
+                for seed in grid["seed"]:
+                    cfg.seed = seed
+                    runs.add((cfg.variant.estimator.beta_ret, cfg.variant.critic.beta, cfg.seed))
+                    folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    assert runs == {(r, c, s) for r in (10, 30, 100, 300, 1000) for c in (3, 10, 30) for s in range(3)}
+    assert len(runs) == 45
+    # one folder per run, named by the run alone: no timestamp, the same on every rerun
+    assert len(folders) == 45
+    assert ("multirun/temperatures/InvertedDoublePendulum-v5/rnTrue/att_ppo/beta_ret300.0_beta_critic3.0/seed2"
+            in folders)
+    assert all(f.startswith("multirun/temperatures/") and f.count("/") == 6 for f in folders)

@@ -1,0 +1,25 @@
+# @package _global_
+# The temperature map (issue #13, item 4): att_ppo with reward normalisation (cell att_ppo_rn) on
+# InvertedDoublePendulum, its two softmax temperatures crossed: beta_ret (attention-GAE's soft
+# transitions) in {10, 30, 100, 300, 1000} x beta_critic (the attention critic) in {3, 10, 30},
+# seeds 0-2, 100k frames in batches of 2,000. 5 x 3 x 3 = 45 runs. Both are top-level keys that
+# the variant's critic and estimator read (conf/variant/att_critic.yaml, att_ppo.yaml).
+# Run folders have fixed names and skip_complete is on: rerunning the same command after an
+# interruption skips the finished runs and continues the partial ones from their last checkpoint.
+#   python scripts/train.py -m experiment=temperatures hydra/launcher=local
+# Drawn as a heat map of AUC, with the ppo baseline's AUC in its caption:
+#   python scripts/plot_temperatures.py multirun/temperatures --baseline-runs multirun/thesis9
+total_frames: 100000
+frames_per_batch: 2000
+skip_complete: true
+hydra:
+  sweeper:
+    params:  # env and cell are one-value axes: cell is an optional group, which a preset's defaults cannot override
+      env: inverted_double_pendulum
+      cell: att_ppo_rn
+      beta_ret: 10,30,100,300,1000
+      beta_critic: 3,10,30
+      seed: range(3)
+  sweep:
+    dir: multirun/temperatures
+    subdir: ${env.name}/rn${reward_norm}/${variant.name}/beta_ret${beta_ret}_beta_critic${beta_critic}/seed${seed}
