@@ -1,6 +1,9 @@
-"""The temperature map: runs placed by beta_ret x beta_critic, scored per cell, gaps reported."""
+"""The temperature map: runs placed by beta_ret x beta_critic, scored per cell, gaps reported; the script."""
 
+import csv
+import importlib.util
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +14,7 @@ from torchrl_attention.experiments import run_folders
 from torchrl_attention.experiments.temperatures import (
     BETA_CRITIC, BETA_RET, SEEDS, baseline_scores, read_temperatures, summarise_grid, temperature_grid)
 
+ROOT = Path(__file__).resolve().parents[1]
 IDP = "InvertedDoublePendulum-v5"
 NO_FOLDER = (30.0, 10.0, 1)  # never started
 PARTIAL = (1000.0, 3.0, 2)  # 5 of 20 rows, no final_eval.json
@@ -198,3 +202,61 @@ def test_baseline_scores_none_found(tmp_path):
     assert baseline_scores(run_folders.load_runs([tmp_path])) == (None, [])
     with pytest.raises(ValueError, match="^fraction must"):
         baseline_scores([], fraction=2)
+
+
+# ------------------------------------------------------------------ the script
+
+
+def _main(*argv):
+    """``scripts/plot_temperatures.py``'s ``main(argv)`` in this process (scripts are not a package)."""
+    path = ROOT / "scripts" / "plot_temperatures.py"
+    spec = importlib.util.spec_from_file_location("_script_plot_temperatures", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.main([str(a) for a in argv])
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_plot_temperatures_writes_the_map_the_table_and_the_csv(sweep, tmp_path, capsys):
+    baseline = _make_baseline(tmp_path / "baseline")
+    _main(sweep, "--baseline-runs", baseline, "--out", tmp_path / "out")
+    assert "40 of 45 runs of the grid complete" in capsys.readouterr().out
+    png = (tmp_path / "out" / "temperatures.png").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 10_000
+    text = (tmp_path / "out" / "temperatures.md").read_text()
+    assert text.splitlines()[2].startswith("**40 of 45 runs complete**: the grid is partial, 5 (cell, seed) pairs")
+    levels = [_level(10.0, 3.0, s) for s in SEEDS]
+    first_row = next(line for line in text.splitlines() if line.startswith("| 3 | "))  # the AUC grid's first row
+    mean, se = re.match(r"\| 3 \| ([0-9.]+) ± ([0-9.]+) \(n=3\) \|", first_row).groups()
+    assert float(mean) == pytest.approx(AUC * sum(levels) / 3, rel=1e-3)
+    assert float(se) == pytest.approx(AUC * _se(levels), rel=1e-3)
+    assert "| 30 | " in text and text.count("missing |") == 2  # the empty cell, in both grids
+    base = re.search(r"ppo baseline AUC ([0-9.]+) ± [0-9.]+ \(n=5 seeds: 0 1 2 3 4; complete runs under (.*?)\)", text)
+    assert float(base.group(1)) == pytest.approx(AUC * 506, rel=1e-3) and base.group(2) == str(baseline)
+    notes = text[text.index("## Notes"):]
+    assert "missing: beta_ret=1000, beta_critic=3, seed=2: partial" in notes
+    assert "baseline excluded (partial:" in notes
+    rows = _read_csv(tmp_path / "out" / "temperatures.csv")
+    assert len(rows) == 16 and rows[-1]["variant"] == "ppo" and rows[-1]["beta_ret"] == ""
+    first = rows[0]
+    assert (first["variant"], float(first["beta_ret"]), float(first["beta_critic"]), first["n_seeds"]) == \
+        ("att_ppo", 10.0, 3.0, "3")
+    assert float(first["auc_mean"]) == pytest.approx(AUC * sum(levels) / 3)
+    assert not (sweep / "temperatures.md").exists()
+
+
+def test_plot_temperatures_without_baseline_runs_says_so(tmp_path, capsys):
+    _write_run(tmp_path / "sweep" / "1", seed=0, beta_ret=10.0, beta_critic=3.0, level=2.0)
+    (tmp_path / "empty").mkdir()
+    _main(tmp_path / "sweep", "--baseline-runs", tmp_path / "empty", "--metric", "eval/episode_return")
+    assert "no ppo baseline runs found" in capsys.readouterr().out
+    text = (tmp_path / "sweep" / "temperatures.md").read_text()
+    assert "**1 of 45 runs complete**: the grid is partial, 44 (cell, seed) pairs" in text
+    assert f"no ppo baseline runs found (under {tmp_path / 'empty'})" in text
+    assert "| 2 (n=1) |" in text  # eval/episode_return is the level c on every 5th row: AUC c
+    assert len(_read_csv(tmp_path / "sweep" / "temperatures.csv")) == 15
+    assert (tmp_path / "sweep" / "temperatures.png").stat().st_size > 0

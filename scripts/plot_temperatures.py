@@ -1,0 +1,117 @@
+"""Draw the temperature map of ``experiment=temperatures``: AUC over beta_ret x beta_critic.
+
+Usage:
+    python scripts/plot_temperatures.py multirun/temperatures [more sweep dirs ...]
+        --baseline-runs multirun/thesis9 [--out DIR] [--metric train/episode_return] [--fraction 0.1]
+
+Runs are found by walking the sweep dirs for ``.hydra/config.yaml`` and placed by their config
+(``att_ppo`` on ``InvertedDoublePendulum-v5`` with reward_norm on; the top-level ``beta_ret``
+and ``beta_critic``, ``seed``), never by directory names; only complete runs are used. The
+baseline is the complete ``ppo`` runs on the same task with reward_norm on found under
+``--baseline-runs``. Writes into ``--out`` (default: the first sweep dir):
+
+- ``temperatures.png``: a heat map of the mean AUC, rows beta_critic, columns beta_ret, each
+  cell annotated "mean ± SE (n=k)", hatched and labelled "missing" where no run is complete;
+  the title counts the complete runs and gives the ppo baseline's AUC (mean ± SE, seeds), also
+  marked in red on the colour bar where it lies within the map's range;
+- ``temperatures.md``: a header "k of 45 runs complete", the AUC and final-return grids, the
+  baseline, and notes listing every missing (cell, seed) pair and every run left out;
+- ``temperatures.csv``: one row per cell (and one for the baseline).
+
+Definitions are in the docstring of ``torchrl_attention/experiments/temperatures.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from torchrl_attention.experiments import run_folders, tables, temperatures  # noqa: E402
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep_dirs", nargs="+", type=Path, help="directories holding the temperatures runs")
+    parser.add_argument("--baseline-runs", type=Path, required=True,
+                        help="a directory holding ppo runs on InvertedDoublePendulum-v5 with reward_norm on")
+    parser.add_argument("--out", type=Path, default=None, help="output directory (default: the first sweep dir)")
+    parser.add_argument("--metric", default="train/episode_return", help="metrics.csv column to analyse")
+    parser.add_argument("--fraction", type=float, default=0.1, help="share of the frames averaged as final return")
+    return parser.parse_args(argv)
+
+
+def plot(grid, caption: str, *, baseline_auc, metric: str, path: Path) -> None:
+    mean, se, n = grid.matrix("auc_mean"), grid.matrix("auc_se"), grid.matrix("n_seeds")
+    fig, ax = plt.subplots(figsize=(1.8 * len(grid.beta_ret) + 2.5, 1.1 * len(grid.beta_critic) + 2.2))
+    cmap = plt.get_cmap("viridis").with_extremes(bad="white")
+    finite = np.isfinite(mean)
+    low, high = (np.min(mean[finite]), np.max(mean[finite])) if finite.any() else (0.0, 1.0)
+    image = ax.imshow(np.ma.masked_invalid(mean), cmap=cmap, vmin=low, vmax=high if high > low else low + 1,
+                      aspect="auto", origin="lower")
+    for i in range(len(grid.beta_critic)):
+        for j in range(len(grid.beta_ret)):
+            if n[i, j] == 0:
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//", edgecolor="0.6",
+                                       linewidth=0))
+            bright = n[i, j] > 0 and (mean[i, j] - low) > 0.6 * (high - low)
+            ax.text(j, i, temperatures.cell_label(mean[i, j], se[i, j], int(n[i, j])), ha="center", va="center",
+                    fontsize="small", color="black" if n[i, j] == 0 or bright else "white")
+    ax.set_xticks(range(len(grid.beta_ret)), [f"{b:g}" for b in grid.beta_ret])
+    ax.set_yticks(range(len(grid.beta_critic)), [f"{b:g}" for b in grid.beta_critic])
+    ax.set_xlabel("beta_ret (attention-GAE)")
+    ax.set_ylabel("beta_critic (attention critic)")
+    bar = fig.colorbar(image, ax=ax, label=f"AUC of {metric}")
+    marked = baseline_auc is not None and low <= baseline_auc <= high  # where the colours reach it
+    if marked:
+        bar.ax.axhline(baseline_auc, color="red", linewidth=2)
+    rn = "on" if grid.reward_norm else "off"
+    ax.set_title(f"{grid.variant}, {grid.env_name}, reward_norm {rn}: AUC (mean ± SE over seeds)\n"
+                 f"{grid.complete} of {grid.expected} runs complete; {caption}"
+                 + ("\nred line on the colour bar: the baseline's AUC" if marked else ""), fontsize="medium")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    out = args.out if args.out is not None else args.sweep_dirs[0]
+    out.mkdir(parents=True, exist_ok=True)
+
+    # the grid's runs and the baseline's
+    runs = run_folders.load_runs(args.sweep_dirs, progress=True)
+    grid = temperatures.temperature_grid(runs, metric=args.metric, fraction=args.fraction)
+    baseline_runs = run_folders.load_runs([args.baseline_runs], progress=True)
+    baseline, baseline_notes = temperatures.baseline_scores(baseline_runs, metric=args.metric,
+                                                            fraction=args.fraction, env_name=grid.env_name,
+                                                            reward_norm=grid.reward_norm)
+    source = str(args.baseline_runs)  # as given on the command line
+    caption = temperatures.baseline_caption(baseline, source=source)
+    print(f"found {len(runs)} runs, {grid.complete} of {grid.expected} runs of the grid complete; {caption}")
+
+    # figure and files
+    plot(grid, caption, baseline_auc=baseline["auc_mean"] if baseline else None, metric=args.metric,
+         path=out / "temperatures.png")
+    rows = [{"variant": grid.variant, **row} for row in grid.rows]
+    if baseline is not None:
+        rows.append({**dict.fromkeys(rows[0]), **baseline, "missing_seeds": None})
+    tables.write_csv(rows, out / "temperatures.csv")
+    (out / "temperatures.md").write_text(temperatures.temperatures_markdown(
+        grid, baseline, baseline_notes, metric=args.metric, fraction=args.fraction, source=source))
+    for note in grid.notes + baseline_notes:
+        print(note)
+    print(f"wrote temperatures.png, temperatures.md, temperatures.csv to {out}")
+
+
+if __name__ == "__main__":
+    main()
