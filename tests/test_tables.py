@@ -49,6 +49,9 @@ def test_summarise_groups_known_means_se_and_seed_counts(used):
     assert att["final_diff"] == pytest.approx(0.975 * (106.5 - 101))
     # resampled differences lie between 0.975 (106 - 102) and 0.975 (107 - 100)
     assert 0.975 * 4 <= att["final_diff_ci_low"] < att["final_diff"] < att["final_diff_ci_high"] <= 0.975 * 7
+    assert att["auc_diff"] == pytest.approx(0.525 * (106.5 - 101))  # the AUC's difference, its own interval
+    assert 0.525 * 4 <= att["auc_diff_ci_low"] < att["auc_diff"] < att["auc_diff_ci_high"] <= 0.525 * 7
+    assert ppo["auc_diff"] is None and ppo["auc_diff_ci_low"] is None
     assert (att["baseline"], att["n_baseline"]) == ("ppo", 3)
     critic = _row(rows, True, B, "att_critic")  # partial seed 1 excluded: levels 1013, 1015
     assert critic["n_seeds"] == 2 and critic["final_mean"] == pytest.approx(0.975 * 1014)
@@ -113,4 +116,5 @@ def test_summarise_groups_single_seed_has_no_interval(used):
     att = _row(rows, False, A, "att_ppo")
     assert att["n_seeds"] == 1 and att["final_diff"] == pytest.approx(0.975 * (106 - 101))
     assert math.isnan(att["final_diff_ci_low"]) and math.isnan(att["final_diff_ci_high"])
+    assert att["auc_diff"] == pytest.approx(0.525 * (106 - 101)) and math.isnan(att["auc_diff_ci_low"])
     assert math.isnan(att["final_se"])

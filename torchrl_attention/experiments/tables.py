@@ -120,16 +120,17 @@ def summarise_groups(
     Returns:
         list[dict]: rows with keys ``reward_norm, env_name, variant, n_seeds, seeds,
         final_mean, final_se, auc_mean, auc_se, baseline, n_baseline, final_diff,
-        final_diff_ci_low, final_diff_ci_high`` (the last five ``None`` for the
-        baseline itself, or where the baseline group is absent; the interval
-        ``NaN`` where either group has a single seed).
+        final_diff_ci_low, final_diff_ci_high, auc_diff, auc_diff_ci_low, auc_diff_ci_high``
+        (the last eight ``None`` for the baseline itself, or where the baseline group is
+        absent; the intervals ``NaN`` where either group has a single seed). The final
+        return's and the AUC's bootstraps use the same ``seed``.
     """
     groups = group_runs(runs)
-    finals = {}
+    scores_of = {}
     rows = []
     for group, members in groups.items():
         scores = np.array([run_scores(r, metric=metric, fraction=fraction) for r in members])
-        finals[group] = scores[:, 0]
+        scores_of[group] = scores
         final_mean, final_se, _ = stats.mean_se(scores[:, 0])
         auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
         rows.append(
@@ -147,19 +148,21 @@ def summarise_groups(
         )
     for row in rows:
         base = (row["reward_norm"], row["env_name"], baseline)
-        diff = dict.fromkeys(["baseline", "n_baseline", "final_diff", "final_diff_ci_low", "final_diff_ci_high"])
-        if row["variant"] != baseline and base in finals:
-            d, low, high = stats.bootstrap_diff_ci(
-                finals[(row["reward_norm"], row["env_name"], row["variant"])],
-                finals[base],
-                num_resamples=num_resamples,
-                confidence=confidence,
-                seed=seed,
-            )
-            if min(len(finals[base]), row["n_seeds"]) < 2:  # one seed resamples to itself: no interval
-                low = high = float("nan")
-            diff.update(baseline=baseline, n_baseline=len(finals[base]), final_diff=d,
-                        final_diff_ci_low=low, final_diff_ci_high=high)
+        diff = dict.fromkeys(["baseline", "n_baseline"] + [f"{m}_diff{x}" for m in ("final", "auc")
+                                                           for x in ("", "_ci_low", "_ci_high")])
+        if row["variant"] != baseline and base in scores_of:
+            diff.update(baseline=baseline, n_baseline=len(scores_of[base]))
+            for column, measure in enumerate(("final", "auc")):
+                d, low, high = stats.bootstrap_diff_ci(
+                    scores_of[(row["reward_norm"], row["env_name"], row["variant"])][:, column],
+                    scores_of[base][:, column],
+                    num_resamples=num_resamples,
+                    confidence=confidence,
+                    seed=seed,
+                )
+                if min(len(scores_of[base]), row["n_seeds"]) < 2:  # one seed resamples to itself: no interval
+                    low = high = float("nan")
+                diff.update({f"{measure}_diff": d, f"{measure}_diff_ci_low": low, f"{measure}_diff_ci_high": high})
         row.update(diff)
     return rows
 
@@ -383,16 +386,19 @@ def results_markdown(
         lines += [
             f"## reward_norm = {_on_off(reward_norm)}",
             "",
-            f"| task | variant | seeds | final return (mean ± SE) | AUC (mean ± SE) | final − {baseline} [{level} CI] |",
-            "| --- | --- | --- | --- | --- | --- |",
+            f"| task | variant | seeds | final return (mean ± SE) | AUC (mean ± SE) | final − {baseline} [{level} CI] "
+            f"| AUC − {baseline} [{level} CI] |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
         ]
         for r in (r for r in table_rows if r["reward_norm"] == reward_norm):
-            diff = ""
-            if r["final_diff"] is not None:
-                diff = f"{_fmt(r['final_diff'])} [{_fmt(r['final_diff_ci_low'])}, {_fmt(r['final_diff_ci_high'])}]"
+            diffs = []
+            for measure in ("final", "auc"):
+                d = r.get(f"{measure}_diff")
+                diffs.append("" if d is None else
+                             f"{_fmt(d)} [{_fmt(r[f'{measure}_diff_ci_low'])}, {_fmt(r[f'{measure}_diff_ci_high'])}]")
             lines.append(
                 f"| {r['env_name']} | {r['variant']} | {r['n_seeds']} | {_fmt(r['final_mean'])} ± {_fmt(r['final_se'])}"
-                f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diff} |"
+                f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diffs[0]} | {diffs[1]} |"
             )
         agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm]
         if agg:
@@ -418,8 +424,8 @@ def results_markdown(
         f"- final return: mean of the metric over the rows in the last {100 * fraction:g}% of a run's frames "
         "(the last valued row if none there); AUC: trapezoid integral over frames / frame span.",
         "- mean ± SE over seeds (SE = std with ddof=1 / sqrt(n)).",
-        f"- final − {baseline}: difference of mean final returns, same task and reward_norm; percentile bootstrap, "
-        f"{num_resamples} resamples, seeds of the two groups resampled independently.",
+        f"- final − {baseline}, AUC − {baseline}: difference of the means, same task and reward_norm; percentile "
+        f"bootstrap, {num_resamples} resamples, seeds of the two groups resampled independently.",
         "- aggregate: final returns min-max normalised per task over all used runs of the task (all variants, both "
         "reward_norm values); IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
         f"(runs resampled within each task), {num_resamples} resamples.",
