@@ -51,7 +51,8 @@ def test_summarise_groups_known_means_se_and_seed_counts(used):
     assert 0.975 * 4 <= att["final_diff_ci_low"] < att["final_diff"] < att["final_diff_ci_high"] <= 0.975 * 7
     assert att["auc_diff"] == pytest.approx(0.525 * (106.5 - 101))  # the AUC's difference, its own interval
     assert 0.525 * 4 <= att["auc_diff_ci_low"] < att["auc_diff"] < att["auc_diff_ci_high"] <= 0.525 * 7
-    assert ppo["auc_diff"] is None and ppo["auc_diff_ci_low"] is None
+    assert ppo["auc_diff"] is None and ppo["auc_diff_ci_low"] is None and ppo["verdict"] is None
+    assert att["verdict"] == "helps"  # its AUC interval lies above 0
     assert (att["baseline"], att["n_baseline"]) == ("ppo", 3)
     critic = _row(rows, True, B, "att_critic")  # partial seed 1 excluded: levels 1013, 1015
     assert critic["n_seeds"] == 2 and critic["final_mean"] == pytest.approx(0.975 * 1014)
@@ -117,4 +118,12 @@ def test_summarise_groups_single_seed_has_no_interval(used):
     assert att["n_seeds"] == 1 and att["final_diff"] == pytest.approx(0.975 * (106 - 101))
     assert math.isnan(att["final_diff_ci_low"]) and math.isnan(att["final_diff_ci_high"])
     assert att["auc_diff"] == pytest.approx(0.525 * (106 - 101)) and math.isnan(att["auc_diff_ci_low"])
+    assert att["verdict"] == "no interval"
     assert math.isnan(att["final_se"])
+
+
+def test_verdict_reads_the_interval_against_zero():
+    assert tables.verdict(1.0, 2.0) == "helps"
+    assert tables.verdict(-2.0, -1.0) == "hurts"
+    assert tables.verdict(-1.0, 2.0) == tables.verdict(0.0, 1.0) == "cannot be told apart"
+    assert tables.verdict(float("nan"), 1.0) == "no interval"

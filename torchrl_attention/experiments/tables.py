@@ -30,6 +30,8 @@ Definitions (the numbers come from :mod:`torchrl_attention.experiments.stats`):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from torchrl_attention.experiments import stats
@@ -43,6 +45,7 @@ __all__ = [
     "aggregate_scores",
     "group_curves",
     "group_runs",
+    "verdict",
     "results_markdown",
     "run_scores",
     "summarise_groups",
@@ -123,7 +126,8 @@ def summarise_groups(
         final_diff_ci_low, final_diff_ci_high, auc_diff, auc_diff_ci_low, auc_diff_ci_high``
         (the last eight ``None`` for the baseline itself, or where the baseline group is
         absent; the intervals ``NaN`` where either group has a single seed). The final
-        return's and the AUC's bootstraps use the same ``seed``.
+        return's and the AUC's bootstraps use the same ``seed``. And ``verdict``
+        (:func:`verdict`, from the AUC's interval; ``None`` for the baseline).
     """
     groups = group_runs(runs)
     scores_of = {}
@@ -164,7 +168,31 @@ def summarise_groups(
                     low = high = float("nan")
                 diff.update({f"{measure}_diff": d, f"{measure}_diff_ci_low": low, f"{measure}_diff_ci_high": high})
         row.update(diff)
+        row["verdict"] = None if diff["auc_diff"] is None else verdict(diff["auc_diff_ci_low"], diff["auc_diff_ci_high"])
     return rows
+
+
+def verdict(ci_low: float, ci_high: float) -> str:
+    """What an interval of ``variant - baseline`` (of the AUC: data efficiency) says.
+
+    Args:
+        ci_low, ci_high: the bootstrap interval's bounds (``NaN``: no interval).
+
+    Returns:
+        ``"helps"`` (the interval lies above 0), ``"hurts"`` (below 0), ``"cannot be told apart"``
+        (it holds 0) or ``"no interval"``.
+
+    Examples:
+        >>> verdict(120.0, 480.0), verdict(-300.0, -10.0), verdict(-50.0, 90.0), verdict(float("nan"), float("nan"))
+        ('helps', 'hurts', 'cannot be told apart', 'no interval')
+    """
+    if math.isnan(ci_low) or math.isnan(ci_high):
+        return "no interval"
+    if ci_low > 0:
+        return "helps"
+    if ci_high < 0:
+        return "hurts"
+    return "cannot be told apart"
 
 
 def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict:
@@ -387,8 +415,8 @@ def results_markdown(
             f"## reward_norm = {_on_off(reward_norm)}",
             "",
             f"| task | variant | seeds | final return (mean ± SE) | AUC (mean ± SE) | final − {baseline} [{level} CI] "
-            f"| AUC − {baseline} [{level} CI] |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
+            f"| AUC − {baseline} [{level} CI] | verdict (AUC) |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
         ]
         for r in (r for r in table_rows if r["reward_norm"] == reward_norm):
             diffs = []
@@ -398,7 +426,7 @@ def results_markdown(
                              f"{_fmt(d)} [{_fmt(r[f'{measure}_diff_ci_low'])}, {_fmt(r[f'{measure}_diff_ci_high'])}]")
             lines.append(
                 f"| {r['env_name']} | {r['variant']} | {r['n_seeds']} | {_fmt(r['final_mean'])} ± {_fmt(r['final_se'])}"
-                f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diffs[0]} | {diffs[1]} |"
+                f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diffs[0]} | {diffs[1]} | {r.get('verdict') or ''} |"
             )
         agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm]
         if agg:
@@ -425,7 +453,8 @@ def results_markdown(
         "(the last valued row if none there); AUC: trapezoid integral over frames / frame span.",
         "- mean ± SE over seeds (SE = std with ddof=1 / sqrt(n)).",
         f"- final − {baseline}, AUC − {baseline}: difference of the means, same task and reward_norm; percentile "
-        f"bootstrap, {num_resamples} resamples, seeds of the two groups resampled independently.",
+        f"bootstrap, {num_resamples} resamples, seeds of the two groups resampled independently. verdict: the AUC's "
+        "interval above 0 helps, below 0 hurts, holding 0 cannot be told apart (at these seeds).",
         "- aggregate: final returns min-max normalised per task over all used runs of the task (all variants, both "
         "reward_norm values); IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
         f"(runs resampled within each task), {num_resamples} resamples.",
