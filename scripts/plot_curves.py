@@ -94,10 +94,12 @@ def _panel(ax, curves, reward_norm, env_name, variants, colours, metric) -> None
     ax.legend(fontsize="small")
 
 
-def _suptitle(fig, curves, metric) -> None:
+def _title(curves, metric) -> str:
     seed_counts = sorted({int(c[3].max()) for c in curves})
+    if not seed_counts:
+        return metric
     seeds = f"{seed_counts[0]}" if len(seed_counts) == 1 else f"{seed_counts[0]}-{seed_counts[-1]}"
-    fig.suptitle(f"{metric}\nmean over {seeds} seeds, shaded ±1 standard error, unsmoothed", fontsize="medium")
+    return f"{metric}\nmean over {seeds} seeds, shaded ±1 standard error, unsmoothed"
 
 
 def plot(curves: dict, *, metric: str, path: Path) -> None:
@@ -112,28 +114,45 @@ def plot(curves: dict, *, metric: str, path: Path) -> None:
     for i, reward_norm in enumerate(reward_norms):
         for j, env_name in enumerate(envs):
             _panel(axes[i, j], curves, reward_norm, env_name, variants, colours, metric)
-    _suptitle(fig, curves.values(), metric)
+    fig.suptitle(_title(curves.values(), metric), fontsize="medium")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def plot_grids(curves: dict, *, metric: str, out: Path, columns: int) -> list[Path]:
+def plot_grids(curves: dict, *, metric: str, out: Path, columns: int, expected=None) -> list[Path]:
     """One figure per reward_norm value (``curves_rn_off.png``, ``curves_rn_on.png``), its tasks in a
-    grid ``columns`` panels wide; the same colours and bands as :func:`plot`."""
+    grid ``columns`` panels wide; the same colours and bands as :func:`plot`. With ``expected`` (the
+    ``(env_name, variant, reward_norm, seed)`` runs of a preset) every expected task has its panel,
+    one without a complete run says so, and the title counts the complete runs of the figure."""
     variants = sorted({g[2] for g in curves}, key=tables.variant_sort_key)
     colours = _colours(variants)
+    reward_norms = {g[0] for g in curves} | ({k[2] for k in expected} if expected else set())
     paths = []
-    for reward_norm in sorted({g[0] for g in curves}):
-        envs = sorted({g[1] for g in curves if g[0] == reward_norm})
+    for reward_norm in sorted(reward_norms):
+        envs = {g[1] for g in curves if g[0] == reward_norm}
+        if expected:
+            envs |= {k[0] for k in expected if k[2] == reward_norm}
+        envs = sorted(envs)
         rows = -(-len(envs) // columns)
-        fig, axes = plt.subplots(rows, columns, figsize=(4.5 * columns, 3.5 * rows + 0.7), squeeze=False)
+        fig, axes = plt.subplots(rows, columns, figsize=(4.5 * columns, 3.5 * rows + 0.9), squeeze=False)
         for k, ax in enumerate(axes.flat):
-            if k < len(envs):
+            if k >= len(envs):
+                ax.set_visible(False)
+            elif any(g[:2] == (reward_norm, envs[k]) for g in curves):
                 _panel(ax, curves, reward_norm, envs[k], variants, colours, metric)
             else:
-                ax.set_visible(False)
-        _suptitle(fig, [c for g, c in curves.items() if g[0] == reward_norm], metric)
+                ax.set_title(f"{envs[k]}, reward_norm {'on' if reward_norm else 'off'}")
+                ax.text(0.5, 0.5, "no complete run yet", ha="center", va="center", transform=ax.transAxes)
+                ax.set_xticks([])
+                ax.set_yticks([])
+        mine = [c for g, c in curves.items() if g[0] == reward_norm]
+        title = _title(mine, metric)
+        if expected:
+            wanted = sum(k[2] == reward_norm for k in expected)
+            drawn = sum(int(c[3].max()) for c in mine)  # a group's runs all reach its last frame
+            title += f"\n{drawn} of the {wanted} expected runs with reward_norm {'on' if reward_norm else 'off'} drawn"
+        fig.suptitle(title, fontsize="medium")
         fig.tight_layout()
         path = out / f"curves_rn_{'on' if reward_norm else 'off'}.png"
         fig.savefig(path, dpi=110)
@@ -189,7 +208,9 @@ def main(argv=None) -> None:
         plot(curves, metric=args.metric, path=out / "curves.png")
         figures = ["curves.png"]
     else:
-        figures = [p.name for p in plot_grids(curves, metric=args.metric, out=out, columns=args.columns)]
+        expected_runs = expected if args.expect is not None else None
+        figures = [p.name for p in plot_grids(curves, metric=args.metric, out=out, columns=args.columns,
+                                              expected=expected_runs)]
     costs = sweeps.run_costs(runs)
     tables.write_csv(costs, out / "costs.csv")
     tables.write_csv(table, out / "results.csv")

@@ -129,3 +129,20 @@ def test_plot_curves_expect_preset_counts_missing_runs_and_draws_grids(tmp_path)
 def test_plot_curves_rejects_bad_columns(tmp_path):
     done = _plot(tmp_path, "--columns", "0", cwd=tmp_path)
     assert done.returncode == 2 and "--columns must be >= 1" in done.stderr
+
+
+def test_plot_curves_expect_draws_every_expected_panel_even_without_runs(tmp_path):
+    import json
+
+    from fake_sweep import write_metrics
+
+    run = tmp_path / "sweep" / "one"  # one complete run, reward_norm on: thesis9 also expects it off
+    write_config(run, env_name="Hopper-v5", variant="ppo", seed=0, reward_norm=True)
+    write_metrics(run, 100.0)
+    (run / "final_eval.json").write_text(json.dumps({"eval/episode_return": 100.0}))
+    done = _plot(tmp_path / "sweep", "--expect", "thesis9", "--columns", "3", "--num-resamples", "100",
+                 "--out", tmp_path / "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    for name in ("curves_rn_off.png", "curves_rn_on.png"):  # the off figure: nine empty panels
+        assert (tmp_path / "out" / name).read_bytes().startswith(b"\x89PNG")
+    assert "**1 of 225 runs of `experiment=thesis9` complete**" in (tmp_path / "out" / "results.md").read_text()
