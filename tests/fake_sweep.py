@@ -64,6 +64,16 @@ def write_config(run_dir: Path, *, env_name, variant, seed, reward_norm, total_f
     )
 
 
+def config_only_run(root: Path, name: str = "run", **config) -> Path:
+    """A run folder ``root/name`` holding only ``.hydra/config.yaml`` (InvertedPendulum-v5, ppo,
+    seed 0, reward_norm off unless ``config`` says otherwise)."""
+    run_dir = root / name
+    fields = dict(env_name="InvertedPendulum-v5", variant="ppo", seed=0, reward_norm=False)
+    fields.update(config)
+    write_config(run_dir, **fields)
+    return run_dir
+
+
 def write_metrics(run_dir: Path, c: float, *, num_rows: int = TOTAL_FRAMES // FRAMES_PER_BATCH) -> None:
     """Write ``run_dir/metrics.csv`` with the known curve of level ``c``."""
     lines = [",".join(COLUMNS)]

@@ -4,18 +4,9 @@ import json
 
 import pytest
 
-from fake_sweep import write_config
+from fake_sweep import config_only_run
 from torchrl_attention.experiments import run_folders
 from torchrl_attention.experiments.failures import FailedJobsReport, record_failure
-
-
-def _run_dir(tmp_path, name="run", **config):
-    run_dir = tmp_path / name
-    fields = dict(env_name="InvertedPendulum-v5", variant="ppo", seed=0, reward_norm=False)
-    fields.update(config)
-    write_config(run_dir, **fields)
-    return run_dir
-
 
 
 def test_record_failure_writes_failed_json_and_raises_unless_keep_going(tmp_path, capsys):
@@ -46,7 +37,7 @@ def test_failed_jobs_report_lists_failed_jobs_and_exits_1(tmp_path):
 
     config = OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path)}}})
     for name in ("0", "1", "2"):
-        _run_dir(tmp_path, name, seed=int(name))
+        config_only_run(tmp_path, name, seed=int(name))
     report = FailedJobsReport()
     report.on_multirun_end(config)  # no failure: nothing happens
     (tmp_path / "1" / run_folders.FAILED_FILE).write_text(json.dumps({"error": "ValueError: boom"}))

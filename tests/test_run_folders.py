@@ -4,21 +4,13 @@ import math
 import numpy as np
 import pytest
 
-from fake_sweep import FRAMES_PER_BATCH, MISSING, PARTIAL, level, make_sweep, write_config, write_metrics
+from fake_sweep import FRAMES_PER_BATCH, MISSING, PARTIAL, config_only_run, level, make_sweep, write_metrics
 from torchrl_attention.experiments import run_folders
 
 
-def _run_dir(tmp_path, name="run", **config):
-    run_dir = tmp_path / name
-    fields = dict(env_name="InvertedPendulum-v5", variant="ppo", seed=0, reward_norm=False)
-    fields.update(config)
-    write_config(run_dir, **fields)
-    return run_dir
-
-
 def test_find_run_dirs_walks_nested_dirs_for_hydra_config(tmp_path):
-    _run_dir(tmp_path, "a/0")
-    _run_dir(tmp_path, "b/deep/1")
+    config_only_run(tmp_path, "a/0")
+    config_only_run(tmp_path, "b/deep/1")
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "metrics.csv").write_text("frames\n1\n")  # no config: not a run
     found = run_folders.find_run_dirs([tmp_path, tmp_path / "a"])
@@ -51,7 +43,7 @@ def test_read_metrics_csv_drops_line_being_written(tmp_path):
 
 
 def test_read_run_complete_reads_config_fields(tmp_path):
-    run_dir = _run_dir(tmp_path, env_name="HalfCheetah-v5", variant="att_ppo", seed=4, reward_norm=True)
+    run_dir = config_only_run(tmp_path, env_name="HalfCheetah-v5", variant="att_ppo", seed=4, reward_norm=True)
     write_metrics(run_dir, 10.0)
     (run_dir / "final_eval.json").write_text(json.dumps({"eval/episode_return": 3.0}))
     run = run_folders.read_run(run_dir)
@@ -63,12 +55,12 @@ def test_read_run_complete_reads_config_fields(tmp_path):
 
 
 def test_read_run_statuses_of_unfinished_runs(tmp_path):
-    missing = _run_dir(tmp_path, "missing")
-    partial = _run_dir(tmp_path, "partial")
+    missing = config_only_run(tmp_path, "missing")
+    partial = config_only_run(tmp_path, "partial")
     write_metrics(partial, 10.0, num_rows=7)
-    no_final = _run_dir(tmp_path, "no_final")
+    no_final = config_only_run(tmp_path, "no_final")
     write_metrics(no_final, 10.0)
-    header_only = _run_dir(tmp_path, "header_only")
+    header_only = config_only_run(tmp_path, "header_only")
     (header_only / "metrics.csv").write_text("iteration,frames\n")
     assert run_folders.read_run(missing).status == run_folders.MISSING
     assert "no metrics.csv" in run_folders.read_run(missing).problems
@@ -118,8 +110,8 @@ def test_select_runs_excludes_and_reports_missing_and_partial(tmp_path):
 
 def test_select_runs_reports_duplicates_and_absent_metric(tmp_path):
     for name in ("first", "second"):
-        write_metrics(_run_dir(tmp_path, name), 1.0)
-    no_values = _run_dir(tmp_path, "no_values", seed=1)
+        write_metrics(config_only_run(tmp_path, name), 1.0)
+    no_values = config_only_run(tmp_path, "no_values", seed=1)
     (no_values / "metrics.csv").write_text("iteration,frames,train/episode_return\n" +
                                            "".join(f"{k},{50 * (k + 1)},\n" for k in range(20)))
     used, notes = run_folders.select_runs(run_folders.load_runs([tmp_path]), metric="train/episode_return")
@@ -128,10 +120,10 @@ def test_select_runs_reports_duplicates_and_absent_metric(tmp_path):
     assert any("no value of train/episode_return" in n for n in notes)
 
 
-def test_missing_combinations_lists_combos_without_run_dir(tmp_path):
+def test_missing_combinations_lists_combos_withoutconfig_only_run(tmp_path):
     for seed in (0, 1):
-        _run_dir(tmp_path, f"ppo{seed}", seed=seed)
-    _run_dir(tmp_path, "att", variant="att_ppo", seed=0)
+        config_only_run(tmp_path, f"ppo{seed}", seed=seed)
+    config_only_run(tmp_path, "att", variant="att_ppo", seed=0)
     assert run_folders.missing_combinations(run_folders.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]
 
 
@@ -140,7 +132,7 @@ def test_missing_combinations_crosses_only_the_variant_reward_norm_cells_seen(tm
     for variant, reward_norm in (("ppo", False), ("ppo", True), ("att_critic", True)):
         for seed in (0, 1):
             if (variant, reward_norm, seed) != ("ppo", True, 1):
-                _run_dir(tmp_path, f"{variant}{reward_norm}{seed}", variant=variant, reward_norm=reward_norm,
+                config_only_run(tmp_path, f"{variant}{reward_norm}{seed}", variant=variant, reward_norm=reward_norm,
                          seed=seed)
     missing = run_folders.missing_combinations(run_folders.load_runs([tmp_path]))
     assert missing == [("InvertedPendulum-v5", "ppo", True, 1)]  # not att_critic without reward_norm
@@ -161,7 +153,7 @@ def test_run_paths_are_shown_relative_to_the_working_directory(tmp_path, monkeyp
 
 
 def test_read_run_failed_json_is_failed_with_its_error(tmp_path):
-    run_dir = _run_dir(tmp_path)
+    run_dir = config_only_run(tmp_path)
     write_metrics(run_dir, 10.0, num_rows=20)  # every row logged, then it failed
     (run_dir / run_folders.FAILED_FILE).write_text(json.dumps({"error": "RuntimeError: simulator exploded"}))
     run = run_folders.read_run(run_dir)
@@ -172,7 +164,7 @@ def test_read_run_failed_json_is_failed_with_its_error(tmp_path):
 
 
 def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
-    good, bad = _run_dir(tmp_path, "good"), _run_dir(tmp_path, "bad", seed=1)
+    good, bad = config_only_run(tmp_path, "good"), config_only_run(tmp_path, "bad", seed=1)
     write_metrics(good, 1.0)
     (good / "final_eval.json").write_text(json.dumps({"eval/episode_return": 1.0}))
     write_metrics(bad, 1.0, num_rows=4)
