@@ -152,6 +152,8 @@ def main() -> None:
                         help="ppo vs att_ppo on InvertedDoublePendulum-v5, reward_norm, 100k frames, per stage")
     args = parser.parse_args()
     if args.whole_run:
+        if args.variants != parser.get_default("variants"):
+            parser.error("--whole-run times ppo against att_ppo; --variants does not apply to it")
         if args.env == parser.get_default("env"):
             args.env = "InvertedDoublePendulum-v5"
         if args.frames == parser.get_default("frames"):

@@ -81,6 +81,14 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
     assert ratio > 0
 
 
+def test_bench_training_whole_run_refuses_variants():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_training.py"), "--whole-run", "--variants", "ppo"],
+        capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert out.returncode == 2 and "--variants does not apply" in out.stderr
+
+
 def test_bench_critic_flops_count_every_product():
     from torch import nn
 
@@ -103,6 +111,9 @@ def test_bench_critic_runs_on_the_committed_snapshot_and_prints_both_floors():
     assert cells[1] == "6000" and cells[2] == "16"
     step, compute, floor = float(cells[3]), float(cells[4]), float(cells[8])
     assert step > 0 and compute > 0 and 0 < floor < step
+    assert "| GEMM floor ms | GEMM floor / FLOP floor |" in out  # the products alone, at their shapes
+    gemm = float(cells[10])
+    assert 0 < gemm < step and abs(float(cells[11].rstrip("x")) - gemm / floor) < 0.02
 
 
 def test_bench_estimator_late_reports_the_ratio_and_the_float64_error():
