@@ -169,7 +169,7 @@ def main(argv=None) -> None:
     # read every run and choose the usable ones
     runs = run_folders.load_runs(args.sweep_dirs, progress=True)
     used, notes = run_folders.select_runs(runs, metric=args.metric, include_partial=args.include_partial)
-    header = []
+    header, expected = [], None
     if args.expect is None:
         notes += [
             f"not found (expected from the cross product of values seen): {e} / {v} / seed={s} / reward_norm={n}"
@@ -208,9 +208,8 @@ def main(argv=None) -> None:
         plot(curves, metric=args.metric, path=out / "curves.png")
         figures = ["curves.png"]
     else:
-        expected_runs = expected if args.expect is not None else None
         figures = [p.name for p in plot_grids(curves, metric=args.metric, out=out, columns=args.columns,
-                                              expected=expected_runs)]
+                                              expected=expected)]
     costs = sweeps.run_costs(runs)
     tables.write_csv(costs, out / "costs.csv")
     tables.write_csv(table, out / "results.csv")
