@@ -112,6 +112,16 @@ def test_summarise_grid_default_is_the_presets_45_runs():
     assert (BETA_RET, BETA_CRITIC, SEEDS) == ((10, 30, 100, 300, 1000), (3, 10, 30), (0, 1, 2))
 
 
+def test_grid_constants_are_the_ones_the_preset_sweeps():
+    """The module's default grid repeats conf/experiment/temperatures.yaml's sweep: they must not drift."""
+    from omegaconf import OmegaConf
+
+    params = OmegaConf.load(ROOT / "conf" / "experiment" / "temperatures.yaml").hydra.sweeper.params
+    assert tuple(float(v) for v in params.beta_ret.split(",")) == BETA_RET
+    assert tuple(float(v) for v in params.beta_critic.split(",")) == BETA_CRITIC
+    assert params.seed == f"range({len(SEEDS)})" and SEEDS == tuple(range(len(SEEDS)))
+
+
 @pytest.mark.parametrize("argument, value", [("beta_ret", ()), ("beta_ret", (10, 0)), ("beta_critic", (3, 3)),
                                              ("beta_critic", (True,)), ("seeds", (0, -1)), ("seeds", (0.5,))])
 def test_summarise_grid_bad_axis_raises_naming_it(argument, value):
