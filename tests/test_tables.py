@@ -88,6 +88,24 @@ def test_aggregate_scores_leaves_out_constant_task(used):
                                     f"{tables.run_scores(run, metric=METRIC)[0]}"]
 
 
+def test_aggregate_scores_uses_only_tasks_every_variant_has(used):
+    """A sweep part done: att_ppo has no run on task B with reward_norm on, so that setting's aggregate is over A
+    for every variant (the same scores as from A's runs alone), with a note; reward_norm off keeps both tasks."""
+    part = [r for r in used if not (r.reward_norm and r.env_name == B and r.variant == "att_ppo")]
+    rows, notes = tables.aggregate_scores(part, metric=METRIC, num_resamples=200)
+    on = {r["variant"]: r for r in rows if r["reward_norm"]}
+    assert sorted(on) == ["att_critic", "att_ppo", "ppo"] and {r["tasks"] for r in on.values()} == {A}
+    assert notes == [f"aggregate (reward_norm on): {B} left out, only ppo, att_critic of ppo, att_critic, att_ppo "
+                     "have runs there"]
+    alone, _ = tables.aggregate_scores([r for r in part if r.env_name == A], metric=METRIC, num_resamples=200)
+    for r in alone:
+        if r["reward_norm"]:
+            assert on[r["variant"]]["iqm"] == pytest.approx(r["iqm"])
+            assert on[r["variant"]]["n_runs"] == r["n_runs"]
+    off = [r for r in rows if not r["reward_norm"]]
+    assert off and all(r["n_tasks"] == 2 for r in off)
+
+
 def test_group_curves_mean_and_se_per_frame(used):
     curves = tables.group_curves(used, metric=METRIC)
     frames, mean, se, n = curves[(False, A, "ppo")]

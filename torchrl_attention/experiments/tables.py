@@ -276,7 +276,11 @@ def aggregate_scores(
     Each run's final return is normalised with the minimum and maximum final
     return over all the given runs of its task (every variant, both
     reward_norm values). A task whose runs all score the same cannot be
-    normalised and is left out (with a note).
+    normalised and is left out (with a note). Within one reward_norm setting,
+    every variant is aggregated over the same tasks: those where each of that
+    setting's variants has runs. A task that only some variants have (a sweep
+    still running) is left out of that setting's aggregate, with a note, so
+    that no variant's IQM rests on tasks the others were not scored on.
 
     Args:
         runs (sequence of Run): the used runs.
@@ -302,10 +306,20 @@ def aggregate_scores(
             continue
         for (run, _), score in zip(finals[env_name], stats.normalise_min_max(values, low=low, high=high)):
             normalised.setdefault((run.reward_norm, run.variant), {}).setdefault(env_name, []).append(score)
+    common = {}
+    for reward_norm in sorted({k[0] for k in normalised}):
+        per_variant = {v: set(tasks) for (n, v), tasks in normalised.items() if n == reward_norm}
+        common[reward_norm] = set.intersection(*per_variant.values())
+        for env_name in sorted(set.union(*per_variant.values()) - common[reward_norm]):
+            have = [v for v in sorted(per_variant, key=variant_sort_key) if env_name in per_variant[v]]
+            notes.append(f"aggregate (reward_norm {_on_off(reward_norm)}): {env_name} left out, only "
+                         f"{', '.join(have)} of {', '.join(sorted(per_variant, key=variant_sort_key))} have runs there")
     rows = []
     for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
-        per_task = normalised[key]
+        per_task = {t: scores for t, scores in normalised[key].items() if t in common[key[0]]}
         tasks = sorted(per_task)
+        if not tasks:
+            continue
         value, low, high = stats.stratified_bootstrap_iqm_ci(
             [per_task[t] for t in tasks], num_resamples=num_resamples, confidence=confidence, seed=seed
         )
@@ -432,7 +446,8 @@ def results_markdown(
         if agg:
             lines += [
                 "",
-                f"Aggregate over tasks: IQM of min-max normalised final return [{level} stratified bootstrap CI]",
+                f"Aggregate over the tasks every variant here has runs on ({', '.join(agg[0]['tasks'].split())}): "
+                f"IQM of min-max normalised final return [{level} stratified bootstrap CI]",
                 "",
                 "| variant | tasks | runs | IQM [CI] |",
                 "| --- | --- | --- | --- |",
@@ -456,7 +471,8 @@ def results_markdown(
         f"bootstrap, {num_resamples} resamples, seeds of the two groups resampled independently. verdict: the AUC's "
         "interval above 0 helps, below 0 hurts, holding 0 cannot be told apart (at these seeds).",
         "- aggregate: final returns min-max normalised per task over all used runs of the task (all variants, both "
-        "reward_norm values); IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
+        "reward_norm values); within one reward_norm setting every variant over the same tasks, those where all its "
+        "variants have runs; IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
         f"(runs resampled within each task), {num_resamples} resamples.",
     ]
     lines += [f"- {n}" for n in notes] if notes else ["- every run found was complete and used."]
