@@ -21,7 +21,9 @@ Definitions (the numbers come from :mod:`torchrl_attention.experiments.stats`):
   used runs of that task (every variant, both reward_norm values), so 0 is the
   worst and 1 the best run of the task; per reward_norm and variant, the
   interquartile mean of the pooled normalised scores over tasks with a
-  stratified bootstrap interval (runs resampled within each task);
+  stratified bootstrap interval (runs resampled within each task), every
+  variant of one reward_norm setting over the same tasks (those where all of
+  them have runs);
 - curves: the seeds of a group put on one frame grid
   (:func:`~torchrl_attention.experiments.stats.align_curves`: their common ``frames``, or
   the union with linear interpolation if they differ) and averaged, with one
