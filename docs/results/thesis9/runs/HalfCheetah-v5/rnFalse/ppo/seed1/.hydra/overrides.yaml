@@ -1,0 +1,4 @@
+- env=half_cheetah
+- cell=ppo_raw
+- seed=1
+- experiment=thesis9

@@ -1,0 +1,4 @@
+- env=half_cheetah
+- cell=ppo_raw
+- seed=2
+- experiment=thesis9

@@ -1,0 +1,4 @@
+- env=half_cheetah
+- cell=att_ppo_rn
+- seed=3
+- experiment=thesis9
