@@ -312,10 +312,11 @@ def aggregate_scores(
     for reward_norm in sorted({k[0] for k in normalised}):
         per_variant = {v: set(tasks) for (n, v), tasks in normalised.items() if n == reward_norm}
         common[reward_norm] = set.intersection(*per_variant.values())
+        variants = sorted(per_variant, key=variant_sort_key)
         for env_name in sorted(set.union(*per_variant.values()) - common[reward_norm]):
-            have = [v for v in sorted(per_variant, key=variant_sort_key) if env_name in per_variant[v]]
+            have = [v for v in variants if env_name in per_variant[v]]
             notes.append(f"aggregate (reward_norm {_on_off(reward_norm)}): {env_name} left out, only "
-                         f"{', '.join(have)} of {', '.join(sorted(per_variant, key=variant_sort_key))} have runs there")
+                         f"{', '.join(have)} of {', '.join(variants)} have runs there")
     rows = []
     for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
         per_task = {t: scores for t, scores in normalised[key].items() if t in common[key[0]]}
