@@ -1,0 +1,4 @@
+- env=humanoid
+- cell=att_ppo_rn
+- seed=2
+- experiment=thesis9
