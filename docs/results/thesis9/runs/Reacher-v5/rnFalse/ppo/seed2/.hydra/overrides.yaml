@@ -1,0 +1,4 @@
+- env=reacher
+- cell=ppo_raw
+- seed=2
+- experiment=thesis9
