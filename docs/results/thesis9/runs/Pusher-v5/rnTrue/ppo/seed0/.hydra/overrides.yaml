@@ -1,0 +1,4 @@
+- env=pusher
+- cell=ppo_rn
+- seed=0
+- experiment=thesis9

@@ -1,0 +1,4 @@
+- env=pusher
+- cell=ppo_rn
+- seed=1
+- experiment=thesis9

@@ -1,0 +1,4 @@
+- env=reacher
+- cell=att_ppo_raw
+- seed=0
+- experiment=thesis9
