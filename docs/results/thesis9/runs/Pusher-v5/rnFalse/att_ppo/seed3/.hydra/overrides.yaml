@@ -1,0 +1,4 @@
+- env=pusher
+- cell=att_ppo_raw
+- seed=3
+- experiment=thesis9

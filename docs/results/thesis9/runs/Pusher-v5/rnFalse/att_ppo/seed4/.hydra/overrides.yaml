@@ -1,0 +1,4 @@
+- env=pusher
+- cell=att_ppo_raw
+- seed=4
+- experiment=thesis9

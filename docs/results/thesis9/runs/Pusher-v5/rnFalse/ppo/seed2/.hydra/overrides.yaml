@@ -1,0 +1,4 @@
+- env=pusher
+- cell=ppo_raw
+- seed=2
+- experiment=thesis9

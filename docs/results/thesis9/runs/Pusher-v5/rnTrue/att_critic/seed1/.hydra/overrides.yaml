@@ -1,0 +1,4 @@
+- env=pusher
+- cell=att_critic_rn
+- seed=1
+- experiment=thesis9
