@@ -1,0 +1,4 @@
+- env=inverted_double_pendulum
+- cell=ppo_raw
+- seed=2
+- experiment=thesis9
