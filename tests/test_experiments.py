@@ -104,3 +104,20 @@ def test_experiment_temperatures_sweeps_the_45_runs_into_fixed_folders():
     assert ("multirun/temperatures/InvertedDoublePendulum-v5/rnTrue/att_ppo/beta_ret300.0_beta_critic3.0/seed2"
             in folders)
     assert all(f.startswith("multirun/temperatures/") and f.count("/") == 6 for f in folders)
+
+
+def test_experiment_temperatures_runs_seed_0_of_every_cell_first():
+    """The basic sweeper runs the product of the params in their order: a sitting cut short leaves a map
+    with every (beta_ret, beta_critic) cell at one seed, not a third of the cells at three."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+
+    cfg = compose_config("experiment=temperatures", return_hydra_config=True)
+    parser = OverridesParser.create()
+    overrides = parser.parse_overrides([f"{key}={value}" for key, value in cfg.hydra.sweeper.params.items()])
+    (jobs,) = BasicSweeper.split_arguments(overrides, max_batch_size=None)
+    jobs = [dict(o.split("=", 1) for o in job) for job in jobs]
+    assert len(jobs) == 45
+    for k in range(3):  # jobs 15k .. 15k+14: seed k in each of the 15 cells
+        block = jobs[15 * k:15 * (k + 1)]
+        assert {job["seed"] for job in block} == {str(k)}
+        assert len({(job["beta_ret"], job["beta_critic"]) for job in block}) == 15

@@ -15,11 +15,13 @@ skip_complete: true
 hydra:
   sweeper:
     params:  # env and cell are one-value axes: cell is an optional group, which a preset's defaults cannot override
+      # seed is the outermost axis (the basic sweeper runs the product in this order): a sweep cut short
+      # has seed 0 of all 15 cells before it starts on seed 1, so a partial map covers the whole grid
+      seed: range(3)
       env: inverted_double_pendulum
       cell: att_ppo_rn
       beta_ret: 10,30,100,300,1000
       beta_critic: 3,10,30
-      seed: range(3)
   sweep:
     dir: multirun/temperatures
     subdir: ${env.name}/rn${reward_norm}/${variant.name}/beta_ret${beta_ret}_beta_critic${beta_critic}/seed${seed}
