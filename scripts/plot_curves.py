@@ -20,8 +20,9 @@ by directory names. Writes into ``--out`` (default: the first sweep dir):
   minus the baseline with a bootstrap CI; the Markdown adds aggregate tables
   and notes listing every missing, partial, failed (``failed.json``, with its
   error) or excluded run;
-- ``aggregate.csv``: IQM over tasks of min-max normalised final returns, with
-  a stratified bootstrap CI, per reward_norm and variant;
+- ``aggregate.csv``: IQM over tasks of min-max normalised final returns, and
+  of AUCs (column ``score``: final, auc), with a stratified bootstrap CI, per
+  reward_norm and variant;
 - ``runs.csv``: every run found, its status and (if used) its scores;
 - ``costs.csv``: wall time of the complete runs per task, variant and reward_norm
   (the last ``time/wall_s`` of each), also tabulated in ``results.md``.
@@ -189,9 +190,12 @@ def main(argv=None) -> None:
     bootstrap = dict(num_resamples=args.num_resamples, confidence=args.confidence, seed=args.seed)
     table = tables.summarise_groups(used, metric=args.metric, baseline=args.baseline, fraction=args.fraction,
                                      **bootstrap)
-    aggregate, aggregate_notes = tables.aggregate_scores(used, metric=args.metric, fraction=args.fraction,
-                                                          **bootstrap)
-    notes += aggregate_notes
+    aggregate = []
+    for score in tables.SCORES:  # the IQM of final return, then of AUC
+        rows, aggregate_notes = tables.aggregate_scores(used, metric=args.metric, fraction=args.fraction,
+                                                        score=score, **bootstrap)
+        aggregate += rows
+        notes += aggregate_notes
     used_paths = {run.path for run in used}
     per_run = []
     for run in runs:

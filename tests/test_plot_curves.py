@@ -62,7 +62,11 @@ def test_plot_curves_results_csv_known_means_se_and_seeds(outputs):
 
 def test_plot_curves_aggregate_csv_hand_computed_iqm(outputs):
     root, _ = outputs
-    rows = {(r["reward_norm"], r["variant"]): r for r in _read_csv(root / "aggregate.csv")}
+    both = _read_csv(root / "aggregate.csv")
+    assert len(both) == 12 and {r["score"] for r in both} == {"final", "auc"}
+    aucs = {(r["reward_norm"], r["variant"]): r for r in both if r["score"] == "auc"}
+    assert float(aucs[("False", "att_ppo")]["iqm"]) == pytest.approx(20 / 54)  # the fake runs' AUCs order as finals
+    rows = {(r["reward_norm"], r["variant"]): r for r in both if r["score"] == "final"}
     assert len(rows) == 6
     assert float(rows[("False", "ppo")]["iqm"]) == pytest.approx(1 / 18)
     assert float(rows[("False", "att_ppo")]["iqm"]) == pytest.approx(20 / 54)

@@ -81,11 +81,47 @@ def test_aggregate_scores_hand_computed_iqm(used):
         assert 0.0 <= r["iqm_ci_low"] <= r["iqm"] <= r["iqm_ci_high"] <= 1.0
 
 
+def test_aggregate_scores_of_auc_hand_computed_iqm(used):
+    """Every fake run is a line from 0.05 c to c, so its AUC is 0.525 c: min-max normalised, the same scores as
+    the final returns (0.975 c), and the same IQMs."""
+    rows, notes = tables.aggregate_scores(used, metric=METRIC, score="auc", num_resamples=2000)
+    finals, _ = tables.aggregate_scores(used, metric=METRIC, num_resamples=2000)
+    assert notes == [] and {r["score"] for r in rows} == {"auc"} and {r["score"] for r in finals} == {"final"}
+    iqm = {(r["reward_norm"], r["variant"]): r for r in rows}
+    assert iqm[(False, "att_ppo")]["iqm"] == pytest.approx(20 / 3 / 18)
+    assert iqm[(True, "att_critic")]["iqm"] == pytest.approx(14 / 18)
+    assert iqm[(True, "ppo")]["normalisation"] == "min-max of AUC over all used runs of the task"
+    for r, f in zip(rows, finals):
+        assert (r["reward_norm"], r["variant"], r["n_runs"]) == (f["reward_norm"], f["variant"], f["n_runs"])
+        assert r["iqm"] == pytest.approx(f["iqm"])
+
+
+def test_aggregate_scores_auc_differs_from_final_where_the_curves_do(used):
+    """Doubling one ppo run's early returns changes its AUC but not its final return (the last 10%)."""
+    run = next(r for r in used if (r.env_name, r.variant, r.seed, r.reward_norm) == (A, "ppo", 0, False))
+    early = run.metrics["frames"] < 500
+    run.metrics[METRIC] = np.where(early, 2 * run.metrics[METRIC], run.metrics[METRIC])
+    finals, _ = tables.aggregate_scores([run, *[r for r in used if r is not run]], metric=METRIC, num_resamples=100)
+    aucs, _ = tables.aggregate_scores([run, *[r for r in used if r is not run]], metric=METRIC, score="auc",
+                                      num_resamples=100)
+    key = lambda rows: {(r["reward_norm"], r["variant"]): r["iqm"] for r in rows}  # noqa: E731
+    assert key(finals)[(False, "ppo")] == pytest.approx(1 / 18)  # unchanged
+    assert key(aucs)[(False, "ppo")] != pytest.approx(1 / 18)
+
+
+def test_aggregate_scores_rejects_unknown_score(used):
+    with pytest.raises(ValueError, match="score must be 'final' or 'auc', got 'return'"):
+        tables.aggregate_scores(used, metric=METRIC, score="return")
+
+
 def test_aggregate_scores_leaves_out_constant_task(used):
     run = used[0]
     rows, notes = tables.aggregate_scores([run], metric=METRIC, num_resamples=10)
-    assert rows == [] and notes == [f"aggregate: {run.env_name} left out, all its runs have final return "
-                                    f"{tables.run_scores(run, metric=METRIC)[0]}"]
+    assert rows == [] and notes == [f"aggregate (final return): {run.env_name} left out, all its runs have final "
+                                    f"return {tables.run_scores(run, metric=METRIC)[0]}"]
+    rows, notes = tables.aggregate_scores([run], metric=METRIC, score="auc", num_resamples=10)
+    assert rows == [] and notes == [f"aggregate (AUC): {run.env_name} left out, all its runs have AUC "
+                                    f"{tables.run_scores(run, metric=METRIC)[1]}"]
 
 
 def test_aggregate_scores_uses_only_tasks_every_variant_has(used):
@@ -95,7 +131,7 @@ def test_aggregate_scores_uses_only_tasks_every_variant_has(used):
     rows, notes = tables.aggregate_scores(part, metric=METRIC, num_resamples=200)
     on = {r["variant"]: r for r in rows if r["reward_norm"]}
     assert sorted(on) == ["att_critic", "att_ppo", "ppo"] and {r["tasks"] for r in on.values()} == {A}
-    assert notes == [f"aggregate (reward_norm on): {B} left out, only ppo, att_critic of ppo, att_critic, att_ppo "
+    assert notes == [f"aggregate (final return, reward_norm on): {B} left out, only ppo, att_critic of ppo, att_critic, att_ppo "
                      "have runs there"]
     alone, _ = tables.aggregate_scores([r for r in part if r.env_name == A], metric=METRIC, num_resamples=200)
     for r in alone:
@@ -119,12 +155,16 @@ def test_group_curves_mean_and_se_per_frame(used):
 def test_results_markdown_splits_by_reward_norm_and_lists_notes(used):
     rows = tables.summarise_groups(used, metric=METRIC, num_resamples=100)
     aggregate, _ = tables.aggregate_scores(used, metric=METRIC, num_resamples=100)
-    text = tables.results_markdown(rows, aggregate, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
-                                    fraction=0.1, confidence=0.95, num_resamples=100)
+    aucs, _ = tables.aggregate_scores(used, metric=METRIC, score="auc", num_resamples=100)
+    text = tables.results_markdown(rows, aggregate + aucs, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
+                                   fraction=0.1, confidence=0.95, num_resamples=100)
     off, on = text.index("## reward_norm = off"), text.index("## reward_norm = on")
     assert off < on < text.index("## Notes")
-    # per reward_norm: one row per task (2) and one aggregate row
-    assert text.count("| att_ppo |") == 6 and text.count("| att_critic |") == 6
+    # per reward_norm: one row per task (2) and one row in each of the two aggregate tables
+    assert text.count("| att_ppo |") == 8 and text.count("| att_critic |") == 8
+    assert text.count("| variant | tasks | runs | IQM of final return [CI] |") == 2
+    assert text.count("| variant | tasks | runs | IQM of AUC [CI] |") == 2
+    assert text.index("IQM of AUC [CI]", off) < on  # each setting's own
     assert "- excluded (missing: no metrics.csv): X" in text
     assert f"| {A} | ppo | 3 | 98.48 ± 0.5629 |" in text
 

@@ -264,20 +264,24 @@ def summarise_cells(cells: dict, *, metric: str, fraction: float = 0.1,
     return rows
 
 
+SCORES = {"final": "final return", "auc": "AUC"}  # the scores aggregate_scores can pool, and their names
+
+
 def aggregate_scores(
     runs,
     *,
     metric: str,
     fraction: float = 0.1,
+    score: str = "final",
     num_resamples: int = 10_000,
     confidence: float = 0.95,
     seed: int = 0,
 ) -> tuple[list[dict], list[str]]:
-    """IQM over tasks of min-max normalised final returns, per reward_norm and variant.
+    """IQM over tasks of min-max normalised scores (final return or AUC), per reward_norm and variant.
 
-    Each run's final return is normalised with the minimum and maximum final
-    return over all the given runs of its task (every variant, both
-    reward_norm values). A task whose runs all score the same cannot be
+    Each run's score is normalised with the minimum and maximum score over
+    all the given runs of its task (every variant, both reward_norm
+    values). A task whose runs all score the same cannot be
     normalised and is left out (with a note). Within one reward_norm setting,
     every variant is aggregated over the same tasks: those where each of that
     setting's variants has runs. A task that only some variants have (a sweep
@@ -290,24 +294,36 @@ def aggregate_scores(
     Keyword Args:
         metric (str): metrics.csv column.
         fraction (float): share of the frames that forms the final window.
+        score (str): ``"final"`` (final return) or ``"auc"`` (AUC), of :func:`run_scores`.
         num_resamples, confidence, seed: of the stratified bootstrap.
 
     Returns:
-        (rows, notes): rows with keys ``reward_norm, variant, n_tasks, n_runs,
-        tasks, iqm, iqm_ci_low, iqm_ci_high, normalisation``; notes on left-out tasks.
+        (rows, notes): rows with keys ``reward_norm, variant, score, n_tasks,
+        n_runs, tasks, iqm, iqm_ci_low, iqm_ci_high, normalisation``; notes on
+        left-out tasks.
+
+    Examples:
+        >>> aggregate_scores([], metric="train/episode_return", score="return")
+        Traceback (most recent call last):
+        ...
+        ValueError: score must be 'final' or 'auc', got 'return'
     """
-    finals = {}
+    if score not in SCORES:
+        raise ValueError(f"score must be 'final' or 'auc', got {score!r}")
+    name = SCORES[score]
+    values_of = {}
     for run in runs:
-        finals.setdefault(run.env_name, []).append((run, run_scores(run, metric=metric, fraction=fraction)[0]))
+        value = run_scores(run, metric=metric, fraction=fraction)[0 if score == "final" else 1]
+        values_of.setdefault(run.env_name, []).append((run, value))
     normalised, notes = {}, []
-    for env_name in sorted(finals):
-        values = np.array([f for _, f in finals[env_name]])
+    for env_name in sorted(values_of):
+        values = np.array([f for _, f in values_of[env_name]])
         low, high = float(values.min()), float(values.max())
         if not high > low:
-            notes.append(f"aggregate: {env_name} left out, all its runs have final return {low}")
+            notes.append(f"aggregate ({name}): {env_name} left out, all its runs have {name} {low}")
             continue
-        for (run, _), score in zip(finals[env_name], stats.normalise_min_max(values, low=low, high=high)):
-            normalised.setdefault((run.reward_norm, run.variant), {}).setdefault(env_name, []).append(score)
+        for (run, _), value in zip(values_of[env_name], stats.normalise_min_max(values, low=low, high=high)):
+            normalised.setdefault((run.reward_norm, run.variant), {}).setdefault(env_name, []).append(value)
     common = {}
     for reward_norm in sorted({k[0] for k in normalised}):
         per_variant = {v: set(tasks) for (n, v), tasks in normalised.items() if n == reward_norm}
@@ -315,7 +331,7 @@ def aggregate_scores(
         variants = sorted(per_variant, key=variant_sort_key)
         for env_name in sorted(set.union(*per_variant.values()) - common[reward_norm]):
             have = [v for v in variants if env_name in per_variant[v]]
-            notes.append(f"aggregate (reward_norm {_on_off(reward_norm)}): {env_name} left out, only "
+            notes.append(f"aggregate ({name}, reward_norm {_on_off(reward_norm)}): {env_name} left out, only "
                          f"{', '.join(have)} of {', '.join(variants)} have runs there")
     rows = []
     for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
@@ -330,13 +346,14 @@ def aggregate_scores(
             {
                 "reward_norm": key[0],
                 "variant": key[1],
+                "score": score,
                 "n_tasks": len(tasks),
                 "n_runs": sum(len(per_task[t]) for t in tasks),
                 "tasks": " ".join(tasks),
                 "iqm": value,
                 "iqm_ci_low": low,
                 "iqm_ci_high": high,
-                "normalisation": "min-max of final return over all used runs of the task",
+                "normalisation": f"min-max of {name} over all used runs of the task",
             }
         )
     return rows, notes
@@ -445,14 +462,16 @@ def results_markdown(
                 f"| {r['env_name']} | {r['variant']} | {r['n_seeds']} | {_fmt(r['final_mean'])} ± {_fmt(r['final_se'])}"
                 f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diffs[0]} | {diffs[1]} | {r.get('verdict') or ''} |"
             )
-        agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm]
-        if agg:
+        for score, name in SCORES.items():
+            agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm and a.get("score", "final") == score]
+            if not agg:
+                continue
             lines += [
                 "",
                 f"Aggregate over the tasks every variant here has runs on ({', '.join(agg[0]['tasks'].split())}): "
-                f"IQM of min-max normalised final return [{level} stratified bootstrap CI]",
+                f"IQM of min-max normalised {name} [{level} stratified bootstrap CI]",
                 "",
-                "| variant | tasks | runs | IQM [CI] |",
+                f"| variant | tasks | runs | IQM of {name} [CI] |",
                 "| --- | --- | --- | --- |",
             ]
             for a in agg:
@@ -473,7 +492,8 @@ def results_markdown(
         f"- final − {baseline}, AUC − {baseline}: difference of the means, same task and reward_norm; percentile "
         f"bootstrap, {num_resamples} resamples, seeds of the two groups resampled independently. verdict: the AUC's "
         "interval above 0 helps, below 0 hurts, holding 0 cannot be told apart (at these seeds).",
-        "- aggregate: final returns min-max normalised per task over all used runs of the task (all variants, both "
+        "- aggregate: final returns (and, in their own table, AUCs) min-max normalised per task over all used runs "
+        "of the task (all variants, both "
         "reward_norm values); within one reward_norm setting every variant over the same tasks, those where all its "
         "variants have runs; IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
         f"(runs resampled within each task), {num_resamples} resamples.",
