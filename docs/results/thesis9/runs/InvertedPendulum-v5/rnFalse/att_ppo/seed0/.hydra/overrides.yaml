@@ -1,0 +1,4 @@
+- env=inverted_pendulum
+- cell=att_ppo_raw
+- seed=0
+- experiment=thesis9

@@ -1,0 +1,4 @@
+- env=inverted_pendulum
+- cell=ppo_raw
+- seed=1
+- experiment=thesis9

@@ -1,0 +1,4 @@
+- env=inverted_pendulum
+- cell=att_critic_rn
+- seed=0
+- experiment=thesis9

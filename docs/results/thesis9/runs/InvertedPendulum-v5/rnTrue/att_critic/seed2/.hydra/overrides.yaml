@@ -1,0 +1,4 @@
+- env=inverted_pendulum
+- cell=att_critic_rn
+- seed=2
+- experiment=thesis9

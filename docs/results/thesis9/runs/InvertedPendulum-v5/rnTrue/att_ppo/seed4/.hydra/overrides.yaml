@@ -1,0 +1,4 @@
+- env=inverted_pendulum
+- cell=att_ppo_rn
+- seed=4
+- experiment=thesis9

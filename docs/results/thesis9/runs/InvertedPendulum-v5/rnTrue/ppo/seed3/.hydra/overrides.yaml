@@ -1,0 +1,4 @@
+- env=inverted_pendulum
+- cell=ppo_rn
+- seed=3
+- experiment=thesis9
