@@ -309,7 +309,7 @@ def aggregate_scores(
         ValueError: score must be 'final' or 'auc', got 'return'
     """
     if score not in SCORES:
-        raise ValueError(f"score must be 'final' or 'auc', got {score!r}")
+        raise ValueError(f"score must be {' or '.join(map(repr, SCORES))}, got {score!r}")
     name = SCORES[score]
     values_of = {}
     for run in runs:
@@ -463,7 +463,7 @@ def results_markdown(
                 f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diffs[0]} | {diffs[1]} | {r.get('verdict') or ''} |"
             )
         for score, name in SCORES.items():
-            agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm and a.get("score", "final") == score]
+            agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm and a["score"] == score]
             if not agg:
                 continue
             lines += [
