@@ -15,8 +15,11 @@ baseline is the complete ``ppo`` runs on the same task with reward_norm on found
   the title counts the complete runs and gives the ppo baseline's AUC (mean ± SE, seeds), also
   marked in red on the colour bar where it lies within the map's range;
 - ``temperatures.md``: a header "k of 45 runs complete", the AUC and final-return grids, the
-  baseline, and notes listing every missing (cell, seed) pair and every run left out;
-- ``temperatures.csv``: one row per cell (and one for the baseline).
+  baseline, each cell's AUC minus the baseline's with a 95% bootstrap interval and its verdict
+  (helps, hurts, cannot be told apart), and notes listing every missing (cell, seed) pair and
+  every run left out;
+- ``temperatures.csv``: one row per cell, with its difference to the baseline (and one row for
+  the baseline).
 
 Definitions are in the docstring of ``torchrl_attention/experiments/temperatures.py``.
 """
@@ -102,12 +105,15 @@ def main(argv=None) -> None:
     # figure and files
     plot(grid, caption, baseline_auc=baseline["auc_mean"] if baseline else None, metric=args.metric,
          path=out / "temperatures.png")
-    rows = [{"variant": grid.variant, **row} for row in grid.rows]
+    differences = temperatures.cell_differences(grid, baseline)
+    rows = [{"variant": grid.variant, **row, **diff} for row, diff in zip(grid.rows, differences)]
     if baseline is not None:
-        rows.append({**dict.fromkeys(rows[0]), **baseline, "missing_seeds": None})
+        rows.append({**dict.fromkeys(rows[0]), **{k: v for k, v in baseline.items() if k in rows[0]},
+                     "missing_seeds": None})
     tables.write_csv(rows, out / "temperatures.csv")
     (out / "temperatures.md").write_text(temperatures.temperatures_markdown(
-        grid, baseline, baseline_notes, metric=args.metric, fraction=args.fraction, source=source))
+        grid, baseline, baseline_notes, metric=args.metric, fraction=args.fraction, source=source,
+        differences=differences))
     for note in grid.notes + baseline_notes:
         print(note)
     print(f"wrote temperatures.png, temperatures.md, temperatures.csv to {out}")

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from fake_sweep import write_config, write_metrics
-from torchrl_attention.experiments import run_folders
+from torchrl_attention.experiments import run_folders, stats
 from torchrl_attention.experiments.temperatures import (
-    BETA_CRITIC, BETA_RET, SEEDS, baseline_scores, read_temperatures, summarise_grid, temperature_grid)
+    BETA_CRITIC, BETA_RET, SEEDS, TemperatureGrid, baseline_scores, cell_differences, read_temperatures,
+    summarise_grid, temperature_grid)
 
 ROOT = Path(__file__).resolve().parents[1]
 IDP = "InvertedDoublePendulum-v5"
@@ -207,6 +208,38 @@ def test_baseline_scores_complete_ppo_runs_of_the_task_with_reward_norm(tmp_path
     assert len(notes) == 1 and notes[0].startswith("baseline excluded (partial:") and "seed=5" in notes[0]
 
 
+def test_cell_differences_against_the_bootstrap_of_each_cells_seeds(grid, tmp_path):
+    baseline, _ = baseline_scores(run_folders.load_runs([_make_baseline(tmp_path)]))
+    assert baseline["aucs"] == pytest.approx([AUC * (500 + s ** 2) for s in range(5)])
+    differences = cell_differences(grid, baseline, num_resamples=2000, seed=3)
+    assert len(differences) == len(grid.rows) == 15
+    by_cell = {(row["beta_ret"], row["beta_critic"]): d for row, d in zip(grid.rows, differences)}
+    for (r, c), want_seeds, want in (((10.0, 3.0), SEEDS, "hurts"), ((1000.0, 3.0), (0, 1), "helps"),
+                                     ((30.0, 10.0), (0, 2), "hurts")):
+        aucs = [AUC * _level(r, c, s) for s in want_seeds]
+        diff, low, high = stats.bootstrap_diff_ci(aucs, baseline["aucs"], num_resamples=2000, seed=3)
+        d = by_cell[(r, c)]
+        assert d["auc_diff"] == pytest.approx(sum(aucs) / len(aucs) - AUC * 506)
+        assert (d["auc_diff"], d["auc_diff_ci_low"], d["auc_diff_ci_high"]) == pytest.approx((diff, low, high))
+        assert d["verdict"] == want
+    assert by_cell[EMPTY_CELL] == dict.fromkeys(("auc_diff", "auc_diff_ci_low", "auc_diff_ci_high", "verdict"))
+    assert all(d["verdict"] is None for d in cell_differences(grid, None))
+
+
+def test_cell_differences_overlap_one_seed_and_bad_bootstrap_arguments():
+    scores = {(10.0, 3.0, 0): (0.0, 1.0), (10.0, 3.0, 1): (0.0, 9.0), (30.0, 3.0, 2): (0.0, 100.0)}
+    grid = TemperatureGrid(rows=[], scores=scores, missing=[], notes=[], complete=3, expected=6,
+                           beta_ret=(10.0, 30.0), beta_critic=(3.0,), seeds=(0, 1, 2), env_name=IDP,
+                           variant="att_ppo", reward_norm=True)
+    overlap, one_seed = cell_differences(grid, {"aucs": (4.0, 6.0)})
+    assert overlap["auc_diff"] == 0.0 and overlap["verdict"] == "cannot be told apart"
+    assert overlap["auc_diff_ci_low"] < 0 < overlap["auc_diff_ci_high"]
+    assert one_seed["auc_diff"] == 95.0 and one_seed["verdict"] == "no interval"
+    assert math.isnan(one_seed["auc_diff_ci_low"]) and math.isnan(one_seed["auc_diff_ci_high"])
+    with pytest.raises(ValueError, match="confidence"):
+        cell_differences(grid, {"aucs": (4.0, 6.0)}, confidence=1.5)
+
+
 def test_baseline_scores_none_found(tmp_path):
     _write_run(tmp_path / "raw", variant="ppo", reward_norm=False)
     assert baseline_scores(run_folders.load_runs([tmp_path])) == (None, [])
@@ -244,7 +277,13 @@ def test_plot_temperatures_writes_the_map_the_table_and_the_csv(sweep, tmp_path,
     mean, se = re.match(r"\| 3 \| ([0-9.]+) ± ([0-9.]+) \(n=3\) \|", first_row).groups()
     assert float(mean) == pytest.approx(AUC * sum(levels) / 3, rel=1e-3)
     assert float(se) == pytest.approx(AUC * _se(levels), rel=1e-3)
-    assert "| 30 | " in text and text.count("missing |") == 2  # the empty cell, in both grids
+    assert "| 30 | " in text and text.count("missing |") == 3  # the empty cell, in both grids and the differences
+    differences = text[text.index("## AUC − ppo [95% CI], verdict"):text.index("## Notes")]
+    first_diff = next(line for line in differences.splitlines() if line.startswith("| 3 | "))
+    diff, low, high, word = re.match(r"\| 3 \| −([0-9.]+) \[−([0-9.]+), −([0-9.]+)\] (\w+) \|", first_diff).groups()
+    assert float(diff) == pytest.approx(AUC * (506 - sum(levels) / 3), rel=1e-3) and word == "hurts"
+    assert float(high) < float(diff) < float(low)
+    assert "Cells by verdict: 3 helps, 11 hurts." in differences  # beta_ret 1000 helps at every beta_critic
     base = re.search(r"ppo baseline AUC ([0-9.]+) ± [0-9.]+ \(n=5 seeds: 0 1 2 3 4; complete runs under (.*?)\)", text)
     assert float(base.group(1)) == pytest.approx(AUC * 506, rel=1e-3) and base.group(2) == str(baseline)
     notes = text[text.index("## Notes"):]
@@ -256,6 +295,8 @@ def test_plot_temperatures_writes_the_map_the_table_and_the_csv(sweep, tmp_path,
     assert (first["variant"], float(first["beta_ret"]), float(first["beta_critic"]), first["n_seeds"]) == \
         ("att_ppo", 10.0, 3.0, "3")
     assert float(first["auc_mean"]) == pytest.approx(AUC * sum(levels) / 3)
+    assert float(first["auc_diff"]) == pytest.approx(AUC * (sum(levels) / 3 - 506)) and first["verdict"] == "hurts"
+    assert "aucs" not in rows[-1] and rows[-1]["auc_diff"] == "" and rows[-1]["n_seeds"] == "5"
     assert not (sweep / "temperatures.md").exists()
 
 

@@ -16,7 +16,10 @@ Definitions (the numbers are :mod:`torchrl_attention.experiments.stats`', as in
   final return: the mean over the last ``fraction`` of its frames;
 - per cell: mean and standard error (ddof=1) over its seeds (the SE is ``NaN`` below two seeds);
 - baseline (:func:`baseline_scores`): the same over the complete ``ppo`` runs of the task with the
-  same reward_norm, one per seed.
+  same reward_norm, one per seed;
+- per cell against the baseline (:func:`cell_differences`): the difference of the mean AUCs with a
+  percentile bootstrap interval (the cell's seeds and the baseline's resampled independently; none
+  below two seeds) and the verdict it gives (helps, hurts, cannot be told apart).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 from torchrl_attention.experiments import run_folders, stats, tables
 
 __all__ = ["BETA_CRITIC", "BETA_RET", "SEEDS", "TemperatureGrid", "baseline_caption", "baseline_scores",
-           "cell_label", "read_temperatures", "summarise_grid", "temperature_grid", "temperatures_markdown"]
+           "cell_differences", "cell_label", "difference_label", "read_temperatures", "summarise_grid", "temperature_grid", "temperatures_markdown"]
 
 #: ``experiment=temperatures``'s axes (``conf/experiment/temperatures.yaml``).
 BETA_RET = (10.0, 30.0, 100.0, 300.0, 1000.0)
@@ -167,6 +170,7 @@ class TemperatureGrid:
 
     Attributes:
         rows: per cell, :func:`summarise_grid`'s rows.
+        scores: per used run, ``(beta_ret, beta_critic, seed) -> (final, auc)``.
         missing: the expected ``(beta_ret, beta_critic, seed)`` triples without a used run.
         notes: one line per missing pair (and what its folder holds) and per run left out.
         complete: the number of used runs (complete, in the grid).
@@ -176,6 +180,7 @@ class TemperatureGrid:
     """
 
     rows: list
+    scores: dict
     missing: list
     notes: list
     complete: int
@@ -274,7 +279,7 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
     rows, missing = summarise_grid(scores, beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds)
     notes = [f"missing: beta_ret={_g(r)}, beta_critic={_g(c)}, seed={s}: "
              + reasons.get((r, c, s), "no run folder") for r, c, s in missing] + notes
-    return TemperatureGrid(rows=rows, missing=missing, notes=notes, complete=len(scores), expected=len(expected),
+    return TemperatureGrid(rows=rows, scores=scores, missing=missing, notes=notes, complete=len(scores), expected=len(expected),
                            beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds, env_name=env_name,
                            variant=variant, reward_norm=reward_norm)
 
@@ -295,7 +300,8 @@ def baseline_scores(runs, *, metric: str = "train/episode_return", fraction: flo
 
     Returns:
         (row, notes): a dict with keys ``variant, n_seeds, seeds, auc_mean, auc_se, final_mean,
-        final_se`` (``None`` if no candidate is usable), and one line per candidate left out.
+        final_se, aucs`` (``aucs``: the per-seed AUCs, in seed order; ``None`` if no candidate is
+        usable), and one line per candidate left out.
 
     Raises:
         ValueError: a bad ``metric`` or ``fraction``, naming it.
@@ -317,7 +323,81 @@ def baseline_scores(runs, *, metric: str = "train/episode_return", fraction: flo
     final_mean, final_se, _ = stats.mean_se(scores[:, 0])
     auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
     return {"variant": variant, "n_seeds": len(seeds), "seeds": " ".join(map(str, seeds)), "auc_mean": auc_mean,
-            "auc_se": auc_se, "final_mean": final_mean, "final_se": final_se}, notes
+            "auc_se": auc_se, "final_mean": final_mean, "final_se": final_se, "aucs": tuple(scores[:, 1])}, notes
+
+
+def cell_differences(grid: TemperatureGrid, baseline, *, num_resamples: int = 10_000, confidence: float = 0.95,
+                     seed: int = 0) -> list:
+    """Each cell's AUC minus the baseline's, with a percentile bootstrap interval and its verdict.
+
+    The interval is :func:`~torchrl_attention.experiments.stats.bootstrap_diff_ci` of the cell's
+    per-seed AUCs against the baseline's (the two resampled independently), as ``thesis9``'s
+    tables do; the verdict is :func:`~torchrl_attention.experiments.tables.verdict` of it. A cell
+    needs two seeds for an interval: with one, its difference is given and its interval is ``NaN``
+    ("no interval"), since resampling one value shows none of the cell's spread.
+
+    Args:
+        grid (TemperatureGrid): from :func:`temperature_grid`.
+        baseline (dict or None): from :func:`baseline_scores` (its ``aucs``).
+
+    Keyword Args:
+        num_resamples, confidence, seed: of the bootstrap (every cell uses the same ``seed``).
+
+    Returns:
+        list of dict: per cell, in the order of ``grid.rows``, keys ``auc_diff, auc_diff_ci_low,
+        auc_diff_ci_high, verdict`` (all ``None`` for an empty cell or without a baseline).
+
+    Examples:
+        >>> grid = TemperatureGrid(rows=[], scores={(10.0, 3.0, 0): (0.0, 5.0), (10.0, 3.0, 1): (0.0, 7.0),
+        ...                                         (30.0, 3.0, 0): (0.0, 4.0)}, missing=[], notes=[],
+        ...                        complete=3, expected=4, beta_ret=(10.0, 30.0), beta_critic=(3.0,), seeds=(0, 1),
+        ...                        env_name="IDP", variant="att_ppo", reward_norm=True)
+        >>> [(d["auc_diff"], d["verdict"]) for d in cell_differences(grid, {"aucs": (1.0, 2.0)})]
+        [(4.5, 'helps'), (2.5, 'no interval')]
+        >>> cell_differences(grid, None)[0]["verdict"] is None
+        True
+    """
+    out = []
+    for c in grid.beta_critic:
+        for r in grid.beta_ret:
+            aucs = [grid.scores[(r, c, s)][1] for s in grid.seeds if (r, c, s) in grid.scores]
+            if not aucs or baseline is None:
+                out.append(dict.fromkeys(("auc_diff", "auc_diff_ci_low", "auc_diff_ci_high", "verdict")))
+                continue
+            diff, low, high = stats.bootstrap_diff_ci(aucs, baseline["aucs"], num_resamples=num_resamples,
+                                                      confidence=confidence, seed=seed)
+            if len(aucs) < 2:
+                low = high = math.nan
+            out.append({"auc_diff": diff, "auc_diff_ci_low": low, "auc_diff_ci_high": high,
+                        "verdict": tables.verdict(low, high)})
+    return out
+
+
+def _signed(x: float) -> str:
+    return ("+" if x >= 0 else "−") + _num(abs(x))
+
+
+def difference_label(difference: dict, n: int) -> str:
+    """A cell's ``variant - baseline`` text: ``"+1408 [+1100, +1700] helps"``, or ``"missing"``.
+
+    Examples:
+        >>> difference_label({"auc_diff": 1408.2, "auc_diff_ci_low": 1101.0, "auc_diff_ci_high": 1702.5,
+        ...                   "verdict": "helps"}, 3)
+        '+1408 [+1101, +1702] helps'
+        >>> difference_label({"auc_diff": -12.5, "auc_diff_ci_low": float("nan"),
+        ...                   "auc_diff_ci_high": float("nan"), "verdict": "no interval"}, 1)
+        '−12.5 (n=1, no interval)'
+        >>> difference_label(dict.fromkeys(("auc_diff", "verdict")), 0)
+        'missing'
+    """
+    if n == 0:
+        return "missing"
+    if difference["auc_diff"] is None:
+        return "no baseline"
+    if n < 2:
+        return f"{_signed(difference['auc_diff'])} (n=1, no interval)"
+    return (f"{_signed(difference['auc_diff'])} [{_signed(difference['auc_diff_ci_low'])}, "
+            f"{_signed(difference['auc_diff_ci_high'])}] {difference['verdict']}")
 
 
 def _num(x: float) -> str:
@@ -354,9 +434,11 @@ def baseline_caption(baseline, *, source: str) -> str:
 
 
 def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, metric: str, fraction: float,
-                          source: str) -> str:
+                          source: str, differences=None, confidence: float = 0.95,
+                          num_resamples: int = 10_000) -> str:
     """The temperature map as Markdown: a header counting the complete runs, the AUC grid, the
-    final-return grid, the baseline, then notes listing every missing or left-out run.
+    final-return grid, the baseline, each cell's AUC minus the baseline's with its interval and
+    verdict (and how many cells have each verdict), then notes listing every missing or left-out run.
 
     Args:
         grid (TemperatureGrid): from :func:`temperature_grid`.
@@ -366,10 +448,15 @@ def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, me
     Keyword Args:
         metric, fraction: as used, for the text.
         source (str): where the baseline runs were read from.
+        differences (list of dict or None): from :func:`cell_differences` (computed here with
+            ``confidence`` and ``num_resamples`` if ``None``).
+        confidence, num_resamples: of the bootstrap, for the text (and the computation).
 
     Returns:
         str: the Markdown document.
     """
+    if differences is None:
+        differences = cell_differences(grid, baseline, num_resamples=num_resamples, confidence=confidence)
     rn = "on" if grid.reward_norm else "off"
     whole = grid.complete == grid.expected
     lines = [f"# Temperature map: {grid.variant} on {grid.env_name}, reward_norm {rn}", "",
@@ -388,12 +475,30 @@ def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, me
     lines += ["## Baseline", "", f"{baseline_caption(baseline, source=source)}, {grid.env_name}, reward_norm {rn}"
               + (f"; final return {cell_label(baseline['final_mean'], baseline['final_se'], baseline['n_seeds'])}."
                  if baseline else "."), ""]
+    level = f"{100 * confidence:g}%"
+    name = baseline["variant"] if baseline else "baseline"
+    lines += [f"## AUC − {name} [{level} CI], verdict", "",
+              "| beta_critic \\ beta_ret | " + " | ".join(_g(r) for r in grid.beta_ret) + " |",
+              "| --- |" + " --- |" * len(grid.beta_ret)]
+    for i, c in enumerate(grid.beta_critic):
+        span = slice(i * len(grid.beta_ret), (i + 1) * len(grid.beta_ret))
+        lines.append(f"| {_g(c)} | " + " | ".join(
+            difference_label(d, row["n_seeds"]) for d, row in zip(differences[span], grid.rows[span])) + " |")
+    counts = {}
+    for d, row in zip(differences, grid.rows):
+        if row["n_seeds"] and d["verdict"] is not None:
+            counts[d["verdict"]] = counts.get(d["verdict"], 0) + 1
+    lines += ["", "Cells by verdict: " + (", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+                                           if counts else "none (no cell with runs, or no baseline)") + ".", ""]
     lines += ["## Notes", "",
               f"- metric `{metric}`; AUC: trapezoid integral over frames / frame span (the mean over training); "
               f"final return: mean over the last {100 * fraction:g}% of a run's frames.",
               "- mean ± SE over seeds (SE = std with ddof=1 / sqrt(n); none with one seed); a cell is scored over "
               f"the seeds it has of {', '.join(map(str, grid.seeds))}.",
-              "- only complete runs (every row of metrics.csv and final_eval.json) are used."]
+              "- only complete runs (every row of metrics.csv and final_eval.json) are used.",
+              f"- AUC − {name}: difference of the means; percentile bootstrap, {num_resamples} resamples, the cell's "
+              "seeds and the baseline's resampled independently; a cell with one seed has no interval. verdict: the "
+              "interval above 0 helps, below 0 hurts, holding 0 cannot be told apart (at these seeds)."]
     notes = grid.notes + baseline_notes
     lines += [f"- {n}" for n in notes] if notes else ["- every run found was complete and used."]
     return "\n".join(lines) + "\n"
