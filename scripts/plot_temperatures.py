@@ -12,8 +12,10 @@ baseline is the complete ``ppo`` runs on the same task with reward_norm on found
 
 - ``temperatures.png``: a heat map of the mean AUC, rows beta_critic, columns beta_ret, each
   cell annotated "mean ± SE (n=k)", hatched and labelled "missing" where no run is complete;
-  the title counts the complete runs and gives the ppo baseline's AUC (mean ± SE, seeds), also
-  marked in red on the colour bar where it lies within the map's range;
+  the title counts the complete runs and gives the ppo baseline's AUC (mean ± SE, seeds). Where
+  the baseline lies within the map's range the colours diverge from it (white at the baseline,
+  red below, blue above) and a black line marks it on the colour bar; otherwise one sequential
+  scale (viridis) spans the cells;
 - ``temperatures.md``: a header "k of 45 runs complete", the AUC and final-return grids, the
   baseline, each cell's AUC minus the baseline's with a 95% bootstrap interval and its verdict
   (helps, hurts, cannot be told apart), and notes listing every missing (cell, seed) pair and
@@ -37,6 +39,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from torchrl_attention.experiments import run_folders, tables, temperatures  # noqa: E402
@@ -53,34 +56,48 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def colour_scale(mean: np.ndarray, baseline_auc) -> tuple:
+    """The heat map's colour map and norm: diverging around the baseline where the cells' range holds it.
+
+    Returns:
+        (cmap, norm, diverging): ``RdBu`` with a ``TwoSlopeNorm`` centred on ``baseline_auc`` (so it
+        maps to 0.5, white) when ``min(mean) < baseline_auc < max(mean)``; else ``viridis`` with a
+        linear norm over the finite cells. Missing cells (``NaN``) are drawn white either way.
+    """
+    finite = np.isfinite(mean)
+    low, high = (float(np.min(mean[finite])), float(np.max(mean[finite]))) if finite.any() else (0.0, 1.0)
+    if baseline_auc is not None and low < baseline_auc < high:
+        return plt.get_cmap("RdBu").with_extremes(bad="white"), TwoSlopeNorm(baseline_auc, low, high), True
+    return (plt.get_cmap("viridis").with_extremes(bad="white"),
+            Normalize(low, high if high > low else low + 1), False)
+
+
 def plot(grid, caption: str, *, baseline_auc, metric: str, path: Path) -> None:
     mean, se, n = grid.matrix("auc_mean"), grid.matrix("auc_se"), grid.matrix("n_seeds")
     fig, ax = plt.subplots(figsize=(1.8 * len(grid.beta_ret) + 2.5, 1.1 * len(grid.beta_critic) + 2.2))
-    cmap = plt.get_cmap("viridis").with_extremes(bad="white")
-    finite = np.isfinite(mean)
-    low, high = (np.min(mean[finite]), np.max(mean[finite])) if finite.any() else (0.0, 1.0)
-    image = ax.imshow(np.ma.masked_invalid(mean), cmap=cmap, vmin=low, vmax=high if high > low else low + 1,
-                      aspect="auto", origin="lower")
+    cmap, norm, diverging = colour_scale(mean, baseline_auc)
+    image = ax.imshow(np.ma.masked_invalid(mean), cmap=cmap, norm=norm, aspect="auto", origin="lower")
     for i in range(len(grid.beta_critic)):
         for j in range(len(grid.beta_ret)):
             if n[i, j] == 0:
                 ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="//", edgecolor="0.6",
                                        linewidth=0))
-            bright = n[i, j] > 0 and (mean[i, j] - low) > 0.6 * (high - low)
+            shade = float(norm(mean[i, j])) if n[i, j] > 0 else 0.5
+            light = abs(shade - 0.5) < 0.3 if diverging else shade > 0.6  # where black text reads better
             ax.text(j, i, temperatures.cell_label(mean[i, j], se[i, j], int(n[i, j])), ha="center", va="center",
-                    fontsize="small", color="black" if n[i, j] == 0 or bright else "white")
+                    fontsize="small", color="black" if n[i, j] == 0 or light else "white")
     ax.set_xticks(range(len(grid.beta_ret)), [f"{b:g}" for b in grid.beta_ret])
     ax.set_yticks(range(len(grid.beta_critic)), [f"{b:g}" for b in grid.beta_critic])
     ax.set_xlabel("beta_ret (attention-GAE)")
     ax.set_ylabel("beta_critic (attention critic)")
     bar = fig.colorbar(image, ax=ax, label=f"AUC of {metric}")
-    marked = baseline_auc is not None and low <= baseline_auc <= high  # where the colours reach it
-    if marked:
-        bar.ax.axhline(baseline_auc, color="red", linewidth=2)
+    if diverging:
+        bar.ax.axhline(baseline_auc, color="black", linewidth=2)
     rn = "on" if grid.reward_norm else "off"
     ax.set_title(f"{grid.variant}, {grid.env_name}, reward_norm {rn}: AUC (mean ± SE over seeds)\n"
                  f"{grid.complete} of {grid.expected} runs complete; {caption}"
-                 + ("\nred line on the colour bar: the baseline's AUC" if marked else ""), fontsize="medium")
+                 + ("\nwhite (black line on the colour bar): the baseline's AUC; blue above it, red below"
+                    if diverging else ""), fontsize="medium")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -250,13 +250,33 @@ def test_baseline_scores_none_found(tmp_path):
 # ------------------------------------------------------------------ the script
 
 
-def _main(*argv):
-    """``scripts/plot_temperatures.py``'s ``main(argv)`` in this process (scripts are not a package)."""
+def _script():
+    """``scripts/plot_temperatures.py`` as a module (scripts are not a package)."""
     path = ROOT / "scripts" / "plot_temperatures.py"
     spec = importlib.util.spec_from_file_location("_script_plot_temperatures", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return module.main([str(a) for a in argv])
+    return module
+
+
+def _main(*argv):
+    """The script's ``main(argv)`` in this process."""
+    return _script().main([str(a) for a in argv])
+
+
+def test_colour_scale_diverges_at_the_baseline_only_where_the_cells_straddle_it():
+    colour_scale = _script().colour_scale
+    mean = np.array([[100.0, 400.0], [np.nan, 2500.0]])
+    cmap, norm, diverging = colour_scale(mean, 1589.0)
+    assert diverging and cmap.name.startswith("RdBu")
+    assert float(norm(1589.0)) == pytest.approx(0.5)
+    assert float(norm(100.0)) == pytest.approx(0.0) and float(norm(2500.0)) == pytest.approx(1.0)
+    for baseline in (None, 50.0, 2500.0, 9000.0):  # absent, or not strictly inside the cells' range
+        cmap, norm, diverging = colour_scale(mean, baseline)
+        assert not diverging and cmap.name.startswith("viridis")
+        assert (norm.vmin, norm.vmax) == (100.0, 2500.0)
+    _, norm, diverging = colour_scale(np.full((2, 2), np.nan), 1589.0)  # no cell yet
+    assert not diverging and (norm.vmin, norm.vmax) == (0.0, 1.0)
 
 
 def _read_csv(path):
