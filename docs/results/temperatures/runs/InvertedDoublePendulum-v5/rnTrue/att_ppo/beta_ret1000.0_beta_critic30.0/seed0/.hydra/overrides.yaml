@@ -1,0 +1,6 @@
+- seed=0
+- env=inverted_double_pendulum
+- cell=att_ppo_rn
+- beta_ret=1000
+- beta_critic=30
+- experiment=temperatures

@@ -1,0 +1,6 @@
+- seed=2
+- env=inverted_double_pendulum
+- cell=att_ppo_rn
+- beta_ret=300
+- beta_critic=10
+- experiment=temperatures
