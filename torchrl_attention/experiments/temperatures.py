@@ -33,7 +33,8 @@ import numpy as np
 from torchrl_attention.experiments import run_folders, stats, tables
 
 __all__ = ["BETA_CRITIC", "BETA_RET", "SEEDS", "TemperatureGrid", "baseline_caption", "baseline_scores",
-           "cell_differences", "cell_label", "difference_label", "read_temperatures", "summarise_grid", "temperature_grid", "temperatures_markdown"]
+           "cell_differences", "cell_label", "difference_label", "read_temperatures", "summarise_grid",
+           "temperature_grid", "temperatures_markdown"]
 
 #: ``experiment=temperatures``'s axes (``conf/experiment/temperatures.yaml``).
 BETA_RET = (10.0, 30.0, 100.0, 300.0, 1000.0)
@@ -279,8 +280,8 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
     rows, missing = summarise_grid(scores, beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds)
     notes = [f"missing: beta_ret={_g(r)}, beta_critic={_g(c)}, seed={s}: "
              + reasons.get((r, c, s), "no run folder") for r, c, s in missing] + notes
-    return TemperatureGrid(rows=rows, scores=scores, missing=missing, notes=notes, complete=len(scores), expected=len(expected),
-                           beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds, env_name=env_name,
+    return TemperatureGrid(rows=rows, scores=scores, missing=missing, notes=notes, complete=len(scores),
+                           expected=len(expected), beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds, env_name=env_name,
                            variant=variant, reward_norm=reward_norm)
 
 
@@ -364,10 +365,11 @@ def cell_differences(grid: TemperatureGrid, baseline, *, num_resamples: int = 10
             if not aucs or baseline is None:
                 out.append(dict.fromkeys(("auc_diff", "auc_diff_ci_low", "auc_diff_ci_high", "verdict")))
                 continue
-            diff, low, high = stats.bootstrap_diff_ci(aucs, baseline["aucs"], num_resamples=num_resamples,
-                                                      confidence=confidence, seed=seed)
             if len(aucs) < 2:
-                low = high = math.nan
+                diff, low, high = aucs[0] - float(np.mean(baseline["aucs"])), math.nan, math.nan
+            else:
+                diff, low, high = stats.bootstrap_diff_ci(aucs, baseline["aucs"], num_resamples=num_resamples,
+                                                          confidence=confidence, seed=seed)
             out.append({"auc_diff": diff, "auc_diff_ci_low": low, "auc_diff_ci_high": high,
                         "verdict": tables.verdict(low, high)})
     return out
@@ -433,6 +435,15 @@ def baseline_caption(baseline, *, source: str) -> str:
             f"complete runs under {source})")
 
 
+def _grid_table(grid: TemperatureGrid, labels: list) -> list:
+    """A Markdown table, rows beta_critic, columns beta_ret, of one label per cell in ``grid.rows``' order."""
+    width = len(grid.beta_ret)
+    return ["| beta_critic \\ beta_ret | " + " | ".join(_g(r) for r in grid.beta_ret) + " |",
+            "| --- |" + " --- |" * width,
+            *(f"| {_g(c)} | " + " | ".join(labels[i * width:(i + 1) * width]) + " |"
+              for i, c in enumerate(grid.beta_critic))]
+
+
 def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, metric: str, fraction: float,
                           source: str, differences=None, confidence: float = 0.95,
                           num_resamples: int = 10_000) -> str:
@@ -464,26 +475,15 @@ def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, me
              + ("." if whole else f": the grid is partial, {len(grid.missing)} (cell, seed) pairs are missing "
                                   "(listed in the notes)."), ""]
     for title, key in ((f"AUC of `{metric}`", "auc"), (f"Final return of `{metric}`", "final")):
-        lines += [f"## {title} (mean ± SE over seeds)", "",
-                  "| beta_critic \\ beta_ret | " + " | ".join(_g(r) for r in grid.beta_ret) + " |",
-                  "| --- |" + " --- |" * len(grid.beta_ret)]
-        for i, c in enumerate(grid.beta_critic):
-            cells = grid.rows[i * len(grid.beta_ret):(i + 1) * len(grid.beta_ret)]
-            lines.append(f"| {_g(c)} | " + " | ".join(
-                cell_label(row[f"{key}_mean"], row[f"{key}_se"], row["n_seeds"]) for row in cells) + " |")
-        lines.append("")
+        lines += [f"## {title} (mean ± SE over seeds)", "", *_grid_table(grid, [
+            cell_label(row[f"{key}_mean"], row[f"{key}_se"], row["n_seeds"]) for row in grid.rows]), ""]
     lines += ["## Baseline", "", f"{baseline_caption(baseline, source=source)}, {grid.env_name}, reward_norm {rn}"
               + (f"; final return {cell_label(baseline['final_mean'], baseline['final_se'], baseline['n_seeds'])}."
                  if baseline else "."), ""]
     level = f"{100 * confidence:g}%"
     name = baseline["variant"] if baseline else "baseline"
-    lines += [f"## AUC − {name} [{level} CI], verdict", "",
-              "| beta_critic \\ beta_ret | " + " | ".join(_g(r) for r in grid.beta_ret) + " |",
-              "| --- |" + " --- |" * len(grid.beta_ret)]
-    for i, c in enumerate(grid.beta_critic):
-        span = slice(i * len(grid.beta_ret), (i + 1) * len(grid.beta_ret))
-        lines.append(f"| {_g(c)} | " + " | ".join(
-            difference_label(d, row["n_seeds"]) for d, row in zip(differences[span], grid.rows[span])) + " |")
+    lines += [f"## AUC − {name} [{level} CI], verdict", "", *_grid_table(grid, [
+        difference_label(d, row["n_seeds"]) for d, row in zip(differences, grid.rows)])]
     counts = {}
     for d, row in zip(differences, grid.rows):
         if row["n_seeds"] and d["verdict"] is not None:
