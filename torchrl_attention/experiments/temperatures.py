@@ -25,6 +25,7 @@ Definitions (the numbers are :mod:`torchrl_attention.experiments.stats`', as in
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -484,10 +485,7 @@ def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, me
     name = baseline["variant"] if baseline else "baseline"
     lines += [f"## AUC − {name} [{level} CI], verdict", "", *_grid_table(grid, [
         difference_label(d, row["n_seeds"]) for d, row in zip(differences, grid.rows)])]
-    counts = {}
-    for d, row in zip(differences, grid.rows):
-        if row["n_seeds"] and d["verdict"] is not None:
-            counts[d["verdict"]] = counts.get(d["verdict"], 0) + 1
+    counts = Counter(d["verdict"] for d, row in zip(differences, grid.rows) if row["n_seeds"] and d["verdict"])
     lines += ["", "Cells by verdict: " + (", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
                                            if counts else "none (no cell with runs, or no baseline)") + ".", ""]
     lines += ["## Notes", "",
