@@ -370,7 +370,7 @@ def test_running_observation_norm_bad_arguments_raise():
 
 
 def test_one_adam_with_a_group_per_module_equals_two_adams():
-    """README's claim: per-module clipping with one Adam is Algorithm 1's two optimisers."""
+    """docs/training.md's claim: per-module clipping with one Adam is Algorithm 1's two optimisers."""
     torch.manual_seed(0)
     a, b = torch.nn.Linear(3, 2), torch.nn.Linear(3, 1)
     a2, b2 = torch.nn.Linear(3, 2), torch.nn.Linear(3, 1)

@@ -1,9 +1,12 @@
-"""README.md's promises: its pipeline example runs, its commands are the ones CI runs."""
+"""The front page's promises: README.md's pipeline example runs, its commands are the ones CI runs,
+and docs/training.md, where README sends readers for the metrics, lists every metrics.csv column."""
 
 import pathlib
 import re
 
-README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+TRAINING_DOC = ROOT / "docs" / "training.md"
 
 
 def _blocks(lang):
@@ -17,16 +20,16 @@ def test_readme_pipeline_example_runs(capsys):
 
 
 def test_readme_test_command_is_what_ci_runs():
-    ci = (README.parent / ".ci" / "run").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
     commands = [b.strip() for b in _blocks("bash")]
     test_command = next(c for c in commands if "pytest" in c)
     for part in test_command.split(" && "):
         assert part.strip() in ci, part
 
 
-def test_readme_lists_every_metrics_column():
+def test_training_doc_lists_every_metrics_column():
     from torchrl_attention.training.metrics import COLUMNS
 
-    table = README.read_text().split("| `iteration`, `frames` |", 1)[1].split("\n\n", 1)[0]
+    table = TRAINING_DOC.read_text().split("| `iteration`, `frames` |", 1)[1].split("\n\n", 1)[0]
     missing = [c for c in COLUMNS if c not in ("iteration", "frames") and f"`{c}`" not in table]
-    assert not missing, f"metrics.csv columns without a line in README's metric table: {missing}"
+    assert not missing, f"metrics.csv columns without a line in docs/training.md's metric table: {missing}"

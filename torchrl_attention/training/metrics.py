@@ -19,8 +19,8 @@ from torchrl.record.loggers import Logger
 
 __all__ = ["COLUMNS", "LEARNING_COLUMNS", "MetricsTable", "make_backend_logger"]
 
-#: ``metrics.csv``'s columns, in order: an interface (README, "Metrics", gives each its meaning;
-#: ``torchrl_attention.experiments`` reads them back).
+#: ``metrics.csv``'s columns, in order: an interface (docs/training.md, "metrics.csv columns", gives
+#: each its meaning; ``torchrl_attention.experiments`` reads them back).
 COLUMNS = (
     "iteration", "frames",
     "train/episode_return", "train/episodes", "eval/episode_return",
