@@ -27,6 +27,13 @@ def test_readme_test_command_is_what_ci_runs():
         assert part.strip() in ci, part
 
 
+def test_readme_installs_at_the_constraints_pins():
+    installs = [c for c in _blocks("bash") if "pip install" in c]
+    assert installs, "README has no install command"
+    for command in installs:
+        assert "pip install -c constraints.txt -e " in command, command
+
+
 def test_training_doc_lists_every_metrics_column():
     from torchrl_attention.training.metrics import COLUMNS
 

@@ -1,4 +1,4 @@
-# Local parallel sweep: Hydra's joblib launcher (pip install -e ".[sweep]").
+# Local parallel sweep: Hydra's joblib launcher (pip install -c constraints.txt -e ".[sweep]").
 #   python scripts/train.py -m hydra/launcher=local env=hopper,swimmer variant=ppo,att_ppo seed='range(5)'
 # Jobs run in reused loky worker processes, one torch thread each (train.py pins it).
 defaults:

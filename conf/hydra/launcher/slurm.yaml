@@ -1,4 +1,4 @@
-# Slurm sweep: Hydra's submitit launcher (pip install -e ".[sweep]"); one fresh process per job.
+# Slurm sweep: Hydra's submitit launcher (pip install -c constraints.txt -e ".[sweep]"); one fresh process per job.
 #   python scripts/train.py -m hydra/launcher=slurm hydra.launcher.partition=cpu env=... seed='range(30)'
 defaults:
   - submitit_slurm
