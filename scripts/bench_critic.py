@@ -157,24 +157,145 @@ def bench_snapshot(path, steps):
     }
 
 
+def _minibatch(critic, batch, seed=0):
+    """A fixed minibatch of the snapshot's next batch and value targets of the memory's scale."""
+    flat = batch.reshape(-1)
+    g = torch.Generator().manual_seed(seed)
+    idx = torch.randperm(flat.shape[0], generator=g)[:MINIBATCH]
+    with torch.no_grad():
+        stored_targets = critic.memory.read(keys=["value_target"])["value_target"].reshape(-1)
+    target = stored_targets[torch.randint(stored_targets.shape[0], (MINIBATCH,), generator=g)].reshape(-1, 1)
+    return flat[idx].select("observation").clone(), target, stored_targets
+
+
+def _value_and_grad(critic, minibatch, target):
+    """The critic's values on ``minibatch`` and the encoder's gradient of the step's loss (flat)."""
+    critic.encoder.zero_grad(set_to_none=True)
+    value = critic(minibatch.clone())["state_value"]
+    (0.5 * (value - target).square().mean()).backward()
+    grad = torch.cat([p.grad.reshape(-1) for p in critic.encoder.parameters()])
+    return value.detach().reshape(-1), grad
+
+
+def compare_sampled(path, sample, draws=32, seed=0):
+    """``memory_sample=sample`` against the exact critic step on one snapshot's minibatch.
+
+    Returns ``value_error`` (RMS of sampled minus exact values over the minibatch, relative to the
+    memory's value-target spread, mean over ``draws`` draws of the subset), ``cosine`` (the mean
+    over draws of one draw's encoder gradient's cosine with the exact gradient) and
+    ``mean_cosine`` (the cosine of the gradient averaged over the draws: near 1 when the sampled
+    gradient is nearly unbiased), and the effective keys per query of the exact softmax
+    (``1 / sum w^2``, median over the minibatch).
+    """
+    estimator, batch = load_snapshot(path)
+    critic = estimator.value_network
+    minibatch, target, stored_targets = _minibatch(critic, batch, seed)
+    exact_value, exact_grad = _value_and_grad(critic, minibatch, target)
+    critic.memory_sample = sample
+    torch.manual_seed(seed)
+    errors, cosines, grads = [], [], []
+    for _ in range(draws):
+        value, grad = _value_and_grad(critic, minibatch, target)
+        errors.append(float((value - exact_value).square().mean().sqrt() / stored_targets.std()))
+        cosines.append(float(torch.nn.functional.cosine_similarity(grad, exact_grad, dim=0)))
+        grads.append(grad)
+    mean_grad = torch.stack(grads).mean(0)
+    with torch.no_grad():
+        obs = critic.memory.read(keys=["observation"])["observation"]
+        from torchrl_attention.functional import attention_weights
+        w = attention_weights(critic.encoder(minibatch["observation"]), critic.encoder(obs), beta=critic.beta,
+                              beta_ker=critic.beta_ker)
+    return {"value_error": statistics.mean(errors), "cosine": statistics.mean(cosines),
+            "mean_cosine": float(torch.nn.functional.cosine_similarity(mean_grad, exact_grad, dim=0)),
+            "effective_keys": float((1.0 / w.square().sum(-1)).median()), "memory": obs.shape[0]}
+
+
+def sampled_step_ms(path, samples, steps):
+    """Median ms of the critic step, exact (``None``) and at each ``memory_sample``, interleaved."""
+    estimator, batch = load_snapshot(path)
+    critic = estimator.value_network
+    minibatch, target, _ = _minibatch(critic, batch)
+    times = {sample: [] for sample in samples}
+    for _ in range(5):
+        for sample in samples:
+            critic.memory_sample = sample
+            _value_and_grad(critic, minibatch, target)
+    for _ in range(steps):
+        for sample in samples:
+            critic.memory_sample = sample
+            start = time.perf_counter()
+            _value_and_grad(critic, minibatch, target)
+            times[sample].append(time.perf_counter() - start)
+    return {sample: 1e3 * statistics.median(t) for sample, t in times.items()}
+
+
+def subnormal_counts(path):
+    """Subnormal floats produced by one critic step and by one estimator call on a snapshot,
+    with the operations that produced most of them (:class:`SubnormalCounter`)."""
+    from torchrl_attention.training.subnormals import SubnormalCounter
+
+    estimator, batch = load_snapshot(path)
+    critic = estimator.value_network
+    minibatch, target, _ = _minibatch(critic, batch)
+    out = {}
+    with SubnormalCounter() as counter:
+        _value_and_grad(critic, minibatch, target)
+    out["step"] = counter
+    with torch.no_grad(), SubnormalCounter() as counter:
+        estimator(batch.clone())
+    out["estimator"] = counter
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("snapshots", nargs="+", help="snapshots written by bench_estimator.py --snapshot")
     parser.add_argument("--steps", type=int, default=200, help="critic steps timed per snapshot")
     parser.add_argument("--quick", action="store_true", help="20 steps (smoke run)")
+    parser.add_argument("--samples", type=int, nargs="*", default=[3000, 1500, 750],
+                        help="memory_sample values compared with the exact step (none: skip that table)")
+    parser.add_argument("--draws", type=int, default=32, help="subset draws per memory_sample for the errors")
+    parser.add_argument("--floors", action=argparse.BooleanOptionalAction, default=True,
+                        help="the exact step against its floors (first table)")
+    parser.add_argument("--subnormals", action="store_true", help="count subnormal floats per operation")
     args = parser.parse_args()
     steps = 20 if args.quick else args.steps
-    print(f"attention critic step (minibatch {MINIBATCH}), one thread, median of {steps} steps")
-    print("| snapshot | memory | d | step ms | compute floor ms | step / compute | encoder ms | attention ms "
-          "| FLOP floor ms | step / FLOP floor | GEMM floor ms | GEMM floor / FLOP floor | GEMM GFLOP/s |"
-          "\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for path in args.snapshots:
-        r = bench_snapshot(path, steps)
-        compute = r["encoder_ms"] + r["attention_ms"]
-        print(f"| {os.path.basename(path)} | {r['memory']} | {r['d']} | {r['step_ms']:.2f} | {compute:.2f} | "
-              f"{r['step_ms'] / compute:.2f}x | {r['encoder_ms']:.2f} | {r['attention_ms']:.2f} | "
-              f"{r['floor_ms']:.2f} | {r['step_ms'] / r['floor_ms']:.2f}x | {r['gemm_ms']:.2f} | "
-              f"{r['gemm_ms'] / r['floor_ms']:.2f}x | {r['gflops']:.0f} |", flush=True)
+    draws = 4 if args.quick else args.draws
+    if args.floors:
+        print(f"attention critic step (minibatch {MINIBATCH}), one thread, median of {steps} steps")
+        print("| snapshot | memory | d | step ms | compute floor ms | step / compute | encoder ms | attention ms "
+              "| FLOP floor ms | step / FLOP floor | GEMM floor ms | GEMM floor / FLOP floor | GEMM GFLOP/s |"
+              "\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for path in args.snapshots:
+            r = bench_snapshot(path, steps)
+            compute = r["encoder_ms"] + r["attention_ms"]
+            print(f"| {os.path.basename(path)} | {r['memory']} | {r['d']} | {r['step_ms']:.2f} | {compute:.2f} | "
+                  f"{r['step_ms'] / compute:.2f}x | {r['encoder_ms']:.2f} | {r['attention_ms']:.2f} | "
+                  f"{r['floor_ms']:.2f} | {r['step_ms'] / r['floor_ms']:.2f}x | {r['gemm_ms']:.2f} | "
+                  f"{r['gemm_ms'] / r['floor_ms']:.2f}x | {r['gflops']:.0f} |", flush=True)
+    if args.samples:
+        print(f"\nmemory_sample against the exact step (interleaved, median of {steps} steps; errors over "
+              f"{draws} subset draws)")
+        print("| snapshot | effective keys | memory_sample | step ms | exact / sampled | value error "
+              "| gradient cosine | cosine of mean gradient |\n|---|---:|---:|---:|---:|---:|---:|---:|")
+        for path in args.snapshots:
+            times = sampled_step_ms(path, [None, *args.samples], steps)
+            name = os.path.basename(path)
+            print(f"| {name} | | exact | {times[None]:.2f} | 1.00x | 0 | 1 | 1 |", flush=True)
+            for sample in args.samples:
+                r = compare_sampled(path, sample, draws)
+                print(f"| {name} | {r['effective_keys']:.0f} | {sample} | {times[sample]:.2f} | "
+                      f"{times[None] / times[sample]:.2f}x | {r['value_error']:.4f} | {r['cosine']:.3f} | "
+                      f"{r['mean_cosine']:.4f} |", flush=True)
+        print("(value error: RMS of sampled - exact values over the minibatch / std of the memory's value "
+              "targets; cosines: of the encoder's gradient with the exact one)")
+    if args.subnormals:
+        print("\nsubnormal floats produced (one critic step; one estimator call), by operation")
+        for path in args.snapshots:
+            for part, counter in subnormal_counts(path).items():
+                top = ", ".join(f"{op} {n}" for op, n in counter.counts.most_common(4)) or "none"
+                print(f"{os.path.basename(path)} {part}: {counter.total} ({top})", flush=True)
+
 
 if __name__ == "__main__":
     main()

@@ -291,3 +291,36 @@ def test_tanh_mlp_falls_back_to_the_layers_when_not_fusable():
     per_sample = torch.func.vmap(torch.func.grad(
         lambda p, z: torch.func.functional_call(enc, p, (z,)).sum()), in_dims=(None, 0))(params, x)
     assert per_sample["0.weight"].shape == (5, *enc[0].weight.shape)
+
+
+def test_critic_memory_sample_attends_over_a_fresh_random_subset_under_grad_only():
+    env, actor, memory, critic, batch = _setup()
+    memory.extend(with_targets(batch))
+    query = collect(env, actor, 10)
+    stored = memory.read()
+    critic.memory_sample = 16  # of 40 stored
+    torch.manual_seed(3)
+    out = critic(query.clone())["state_value"].reshape(-1)
+    torch.manual_seed(3)
+    idx = torch.randperm(40)[:16]
+    with torch.no_grad():
+        want = attention_value(critic.encoder(query["observation"]), critic.encoder(stored["observation"][idx]),
+                               stored["value_target"].reshape(-1)[idx], beta=10.0)
+        exact = attention_value(critic.encoder(query["observation"]), critic.encoder(stored["observation"]),
+                                stored["value_target"].reshape(-1), beta=10.0)
+    torch.testing.assert_close(out.detach(), want)
+    assert not torch.allclose(out.detach(), exact)  # the subset changed the values
+    # a gradient reaches the encoder through the sampled keys, and the next call draws another subset
+    out.sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in critic.encoder.parameters())
+    assert not torch.equal(critic(query.clone())["state_value"].detach().reshape(-1), out.detach())
+    with torch.no_grad():  # without gradients (an estimator's values, an evaluation): the whole memory
+        torch.testing.assert_close(critic(query.clone())["state_value"].reshape(-1), exact)
+    critic.memory_sample = 40  # a sample as large as the memory is the memory, in its own order
+    torch.testing.assert_close(critic(query.clone())["state_value"].detach().reshape(-1), exact)
+
+
+@pytest.mark.parametrize("bad", [0, -3, 1.5, True, "100"])
+def test_critic_bad_memory_sample_raises(bad):
+    with pytest.raises(ValueError, match="^memory_sample must be a positive int or None"):
+        AttentionValueOperator(make_encoder(4), AttentionMemory(10), memory_sample=bad)

@@ -121,3 +121,25 @@ def test_experiment_temperatures_runs_seed_0_of_every_cell_first():
         block = jobs[15 * k:15 * (k + 1)]
         assert {job["seed"] for job in block} == {str(k)}
         assert len({(job["beta_ret"], job["beta_critic"]) for job in block}) == 15
+
+
+def test_experiment_memory_sample_sweeps_the_15_runs_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=memory_sample", return_hydra_config=True))
+    assert grid == {"seed": [0, 1, 2, 3, 4], "env": ["inverted_double_pendulum", "pusher", "reacher"],
+                    "cell": ["att_ppo_rn"]}
+    folders = set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            cfg = compose("config", overrides=["experiment=memory_sample", f"env={env}", "cell=att_ppo_rn"],
+                          return_hydra_config=True)
+            assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
+            assert (cfg.variant.name, cfg.reward_norm) == ("att_ppo", True)
+            # the sample size reaches the critic; the temperatures are the defaults (thesis9's)
+            assert cfg.memory_sample == cfg.variant.critic.memory_sample == 1500
+            assert (cfg.variant.critic.beta, cfg.variant.estimator.beta_ret) == (10.0, 100.0)
+            OmegaConf.set_readonly(cfg, False)
+            for seed in grid["seed"]:
+                cfg.seed = seed
+                folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    assert len(folders) == 15
+    assert "multirun/memory_sample/Pusher-v5/rnTrue/att_ppo/memory_sample1500/seed3" in folders

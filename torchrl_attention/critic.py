@@ -49,6 +49,13 @@ class AttentionValueOperator(TensorDictModuleBase):
         empty_value: the value returned while the memory is empty.
         empty_memory: what an estimator uses while the memory is empty: ``"constant"``
             (``empty_value``) or ``"batch_returns"`` (see above).
+        memory_sample: keys per training call (a sampled softmax; default ``None``: the whole
+            memory).  When gradients are recorded (the loss's call), :meth:`forward` attends over
+            this many memory entries drawn uniformly without replacement (``torch.randperm``, the
+            global generator), anew at every call: the softmax's numerator and denominator are
+            both estimated from the subset, and the encoder is run over the subset's states only,
+            so a call costs about ``memory_sample / len(memory)`` of an exact one.  A call without
+            gradients (an estimator's values, an evaluation) attends over the whole memory.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -73,6 +80,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         out_keys: Sequence[NestedKey] = ("state_value",),
         empty_value: float = 0.0,
         empty_memory: str = "constant",
+        memory_sample: int | None = None,
     ):
         super().__init__()
         if not isinstance(encoder, nn.Module):
@@ -94,6 +102,10 @@ class AttentionValueOperator(TensorDictModuleBase):
         if empty_memory not in ("constant", "batch_returns"):
             raise ValueError(f"empty_memory must be 'constant' or 'batch_returns', got {empty_memory!r}")
         self.empty_memory = empty_memory
+        if memory_sample is not None and not (isinstance(memory_sample, int) and not isinstance(memory_sample, bool)
+                                              and memory_sample > 0):
+            raise ValueError(f"memory_sample must be a positive int or None, got {memory_sample!r}")
+        self.memory_sample = memory_sample
 
     def _stored(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations [N, *obs], value targets [N])`` of the live (non-empty) memory.
@@ -198,6 +210,10 @@ class AttentionValueOperator(TensorDictModuleBase):
             value = self._empty_value(self.encoder(obs))
         else:  # queries and memory keys through the encoder in one call (one pass per layer)
             stored_obs, values = self._stored()
+            sample = self.memory_sample
+            if sample is not None and sample < values.shape[0] and torch.is_grad_enabled():
+                idx = torch.randperm(values.shape[0], device=values.device)[:sample]
+                stored_obs, values = stored_obs[idx], values[idx]
             embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
             n = obs.shape[0]
             value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)))

@@ -13,6 +13,7 @@ critic:
   beta: ${beta_critic}
   beta_ker: ${beta_ker}
   empty_memory: constant   # first batch: constant (0) | batch_returns (leave-one-out over its own returns)
+  memory_sample: ${memory_sample}   # keys per minibatch step (a random subset of the memory) | null: all
 estimator:
   _target_: torchrl.objectives.value.GAE
   _partial_: true

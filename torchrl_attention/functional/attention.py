@@ -2,9 +2,19 @@
 
 The attention weights are a softmax of an exponential (the RBF kernel) scaled
 by a large ``beta``: they are computed in log space (row max subtracted), with
-the exponent clamped at ``-87`` before every ``exp``.  Clamping changes a weight
-of at most ``exp(-87) ~ 1.6e-38`` (relative to the row's largest), far below
-float32 resolution, and avoids PyTorch's slow CPU path for very negative inputs.
+the exponent clamped before every ``exp`` (PyTorch's CPU ``exp`` takes a slow path
+below ``-87``).  No subnormal float is ever produced (those cost a CPU ~10-100x an
+ordinary one, in every product they enter):
+
+- a kernel value below ``exp(-64) ~ 1.6e-28`` is set to exactly 0 (:data:`_WEIGHT_FLOOR`):
+  the logit ``beta * k`` moves by at most ``beta * 1.6e-28``, and the critic's backward,
+  which multiplies weights by kernel values, meets zeros instead of ``1e-38 * 1e-9``;
+- a weight's exponent relative to its row's largest is clamped at ``-64``: a weight below
+  ``1.6e-28`` of the row's largest is rounded up to it, a change of at most
+  ``N * 1.6e-28`` of the row's mass, and a normalised weight stays above ``1.6e-28 / N``,
+  a normal float for any N below ``10^9``.
+
+Both changes lie below float32's resolution (``6e-8``) and float64's (``1.1e-16``).
 
 Squared distances come from one matrix product of augmented vectors (:func:`_augment`),
 everywhere in this package.
@@ -27,6 +37,11 @@ from torchrl_attention.functional.checks import (
 __all__ = ["attention_value", "attention_weights", "rbf_kernel"]
 
 _EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
+#: Exponent floor of a weight (relative to its row's largest) and of a kernel value in the critic's
+#: weights: exp(-64) ~ 1.6e-28, so that a weight (or a product of a weight and a kernel value) never
+#: becomes a subnormal float.  Above ``beta = 64`` the logits are shifted by their row max first.
+_WEIGHT_FLOOR = -64.0
+_KERNEL_ZERO = float(torch.tensor(_WEIGHT_FLOOR).exp()) * (1.0 + 1e-5)  # at or below: set to 0
 _CHUNK_ELEMENTS = 1 << 20  # ~4 MB of float32 per chunk of an attention matrix: its passes stay in cache
 
 
@@ -78,20 +93,22 @@ def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude)
     """Normalised attention weights [M, N] (excluded entries exactly zero) and the kernel values.
 
     ``-beta_ker * d^2`` comes from one matrix product of augmented vectors, the softmax is
-    PyTorch's fused one.  For ``beta > 87`` the logits are shifted by their row max (the excluded
-    key left out of it) and clamped at -87, to stay off the slow ``exp`` path.  ``exclude`` is
+    PyTorch's fused one.  A kernel value below ``exp(-64)`` is 0.  For ``beta > 64`` the logits are
+    shifted by their row max (the excluded key left out of it) and clamped at -64, so that no
+    weight is a subnormal float (below ``beta = 64`` the logits lie in ``[0, beta]`` already).  ``exclude`` is
     applied by index, one entry per row, not as an [M, N] mask.  Differentiable by autograd
     (:func:`attention_weights`); :class:`_AttentionValue` uses it as its forward.
     """
     q_aug, k_aug = _augment(query, keys)
-    kern = ((-beta_ker * q_aug) @ k_aug.T).clamp(_EXP_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
+    kern = ((-beta_ker * q_aug) @ k_aug.T).clamp(_WEIGHT_FLOOR, 0.0).exp_()  # (vmap has no clamp_)
+    kern = torch.nn.functional.threshold(kern, _KERNEL_ZERO, 0.0)  # exactly 0, never subnormal
     logits = kern * beta
     if exclude is not None:
         rows = torch.nonzero(exclude >= 0).squeeze(-1)
         left_out = (rows, exclude[rows])
         logits.index_put_(left_out, logits.new_zeros(()))  # logits >= 0: 0 never raises the max
-    if beta > -_EXP_FLOOR:
-        logits = (logits - logits.amax(-1, keepdim=True).detach()).clamp(min=_EXP_FLOOR)
+    if beta > -_WEIGHT_FLOOR:
+        logits = (logits - logits.amax(-1, keepdim=True).detach()).clamp(min=_WEIGHT_FLOOR)
     if exclude is not None:
         logits.index_put_(left_out, logits.new_full((), float("-inf")))
     w = torch.softmax(logits, dim=-1)
@@ -237,8 +254,8 @@ def _attention_value_no_grad(query, keys, values, exclude, beta, beta_ker, rows)
     """:func:`attention_value` without autograd (the estimator's values), chunk by chunk in one
     reused buffer, in place: kernel, ``exp(beta * (k - shift))`` and ``(u @ v) / sum(u)``, the
     softmax without normalising the weights.  ``shift`` is ``1`` (the kernel's largest value)
-    while ``beta <= 87``: the weights then lie in ``[exp(-beta), 1]``, no overflow and no
-    underflow; above that, each row's largest kernel value, as in :func:`_weights`."""
+    while ``beta <= 64``: the weights then lie in ``[exp(-beta), 1]``, no overflow and no
+    subnormal; above that, each row's largest kernel value, as in :func:`_weights`."""
     q_aug, k_aug = _augment(query, keys)
     q_aug.mul_(-beta_ker)
     k_t = k_aug.T.contiguous()
@@ -252,8 +269,8 @@ def _attention_value_no_grad(query, keys, values, exclude, beta, beta_ker, rows)
             ex = exclude[start:stop]
             hit = torch.nonzero(ex >= 0).squeeze(-1)
             u[hit, ex[hit]] = 0.0  # kernel values are > 0: 0 never raises a row's largest
-        shift = u.amax(-1, keepdim=True) if beta > -_EXP_FLOOR else 1.0
-        u.sub_(shift).mul_(beta).clamp_(min=_EXP_FLOOR).exp_()
+        shift = u.amax(-1, keepdim=True) if beta > -_WEIGHT_FLOOR else 1.0
+        u.sub_(shift).mul_(beta).clamp_(min=_WEIGHT_FLOOR).exp_()
         if exclude is not None:
             u[hit, ex[hit]] = 0.0
         total = u.sum(-1)

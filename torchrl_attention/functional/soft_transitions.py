@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from torchrl_attention.functional.attention import _EXP_FLOOR, _augment, _chunk_rows
+from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _augment, _chunk_rows
 
 _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path refuses
 # W' is stored sparse (CSR, int32 indices) while at most this share of a chunk's weights matter.
@@ -141,11 +141,12 @@ def _csr(rows: Tensor, cols: Tensor, vals: Tensor, n_rows: int, n_cols: int) -> 
 
 
 def _dense_rows(d2: Tensor, beta_ret: float, beta_ker: float) -> None:
-    """Rows of W' from their squared distances, in place, every weight kept (exp arguments
-    floored at -87: a weight below e^-87 of its row's largest is rounded up, not dropped)."""
+    """Rows of W' from their squared distances, in place, every weight kept (a weight below
+    e^-64 of its row's largest is rounded up to it, not dropped: after normalisation it stays a
+    normal float, never a subnormal one, which would slow every product with W')."""
     k_max = torch.exp(-beta_ker * d2.amin(-1, keepdim=True).clamp_min(0.0))
     w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
-    w = w.clamp_(min=_EXP_FLOOR).exp_()
+    w = w.clamp_(min=_WEIGHT_FLOOR).exp_()
     w.div_(w.sum(-1, keepdim=True))
 
 
@@ -216,7 +217,7 @@ def _topk_rows(d2: Tensor, start: int, topk: int, beta_ret, beta_ker, log_prune,
     if spill.numel():
         sub = d2[spill]
         w = torch.exp(beta_ret * (torch.exp(-beta_ker * sub.clamp(0.0, -_EXP_FLOOR / beta_ker))
-                                  - k_max[spill]).clamp(min=_EXP_FLOOR))
+                                  - k_max[spill]).clamp(min=_WEIGHT_FLOOR))
         row_sum[spill] = w.masked_fill(sub > d2_cut[spill], 0.0).sum(-1)
     n_kept = torch.full_like(kept_sum, float(topk))
     n_kept[spill] = (d2[spill] <= d2_cut[spill]).sum(-1).to(d2.dtype)

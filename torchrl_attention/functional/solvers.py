@@ -111,9 +111,11 @@ def _backward_recurrence(b: Tensor, a: Tensor) -> Tensor:
     x, a = b.clone(), a.clone()
     n, stride = x.shape[0], 1
     a[-1:] = 0.0
-    while stride < n and bool(a.any()):
+    tiny = torch.finfo(a.dtype).tiny ** 0.5  # a window's product below it ends the chain: its terms
+    while stride < n and bool(a.any()):     # are below the resolution, and its square would be subnormal
         x[:-stride] += a[:-stride] * x[stride:]
         a[:-stride] = a[:-stride] * a[stride:]
         a[-stride:] = 0.0  # their windows reach past the end: finished
+        a.masked_fill_(a.abs() < tiny, 0.0)
         stride *= 2
     return x

@@ -119,6 +119,9 @@ class TrainConfig:
     beta_critic: float = 10.0  # softmax temperature of the attention critic
     beta_ret: float = 100.0  # softmax temperature of attention-GAE's soft transitions
     beta_ker: float = 1.0  # RBF kernel inverse width
+    # memory entries the critic attends over in each minibatch step (a uniform random subset, drawn
+    # anew each step: a sampled softmax); null: the whole memory.  The estimate phase uses all of it.
+    memory_sample: Optional[int] = None
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
@@ -190,6 +193,7 @@ _RULES = (
     ("beta_critic", *_POSITIVE),
     ("beta_ret", *_POSITIVE),
     ("beta_ker", *_POSITIVE),
+    ("memory_sample", *_POSITIVE_INT),
     ("variant.critic.beta", *_POSITIVE),
     ("variant.critic.beta_ker", *_POSITIVE),
     ("variant.estimator.beta_ret", *_POSITIVE),
