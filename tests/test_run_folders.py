@@ -1,7 +1,5 @@
 import json
-import math
 
-import numpy as np
 import pytest
 
 from fake_sweep import FRAMES_PER_BATCH, MISSING, PARTIAL, config_only_run, level, make_sweep, write_metrics
@@ -22,24 +20,6 @@ def test_find_run_dirs_bad_input_raises(tmp_path):
         run_folders.find_run_dirs([tmp_path / "nope"])
     with pytest.raises(ValueError, match="sweep_dirs"):
         run_folders.find_run_dirs(tmp_path)
-
-
-def test_read_metrics_csv_empty_cells_are_nan(tmp_path):
-    path = tmp_path / "metrics.csv"
-    path.write_text("iteration,frames,train/episode_return,eval/episode_return\n0,10,1.5,\n1,20,,2.5\n")
-    columns, problems = run_folders.read_metrics_csv(path)
-    assert problems == []
-    assert columns["frames"].tolist() == [10.0, 20.0]
-    np.testing.assert_array_equal(columns["train/episode_return"], [1.5, math.nan])
-    np.testing.assert_array_equal(columns["eval/episode_return"], [math.nan, 2.5])
-
-
-def test_read_metrics_csv_drops_line_being_written(tmp_path):
-    path = tmp_path / "metrics.csv"
-    path.write_text("iteration,frames,train/episode_return\n0,10,1.5\n1,20,3")
-    columns, problems = run_folders.read_metrics_csv(path)
-    assert columns["train/episode_return"].tolist() == [1.5]
-    assert problems == ["dropped a last line still being written"]
 
 
 def test_read_run_complete_reads_config_fields(tmp_path):

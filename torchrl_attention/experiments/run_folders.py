@@ -3,15 +3,17 @@
 A run is a Hydra run directory holding ``.hydra/config.yaml`` and, once it has
 logged, ``metrics.csv`` (one row per iteration, an empty cell where a value is
 absent) and, once it has finished, ``final_eval.json`` (the run conventions of
-``scripts/train.py``). Runs are found by walking the given directories for
+``scripts/train.py``). ``metrics.csv`` is read by
+:func:`torchrl_attention.training.metrics.read_metrics_csv`, beside the logger that
+writes it (also importable from here). Runs are found by walking the given directories for
 ``.hydra/config.yaml``; what a run is (task, variant, seed, reward
 normalisation) is read from its config, never from directory names.
 
 The config keys read are ``env.name``, ``variant.name``, ``seed``,
 ``reward_norm``, ``total_frames`` and ``frames_per_batch``. The statistics
 over the runs are in :mod:`torchrl_attention.experiments.tables`; the numbers themselves
-in :mod:`torchrl_attention.experiments.stats`. Only the standard library, numpy,
-and omegaconf are used.
+in :mod:`torchrl_attention.experiments.stats`. Besides that reader, only the standard
+library, numpy, and omegaconf are used.
 
 **Failed runs.** A run that fails leaves ``failed.json`` in its directory
 (:func:`torchrl_attention.experiments.failures.record_failure`: the error, its
@@ -20,7 +22,6 @@ traceback); :func:`read_run` gives such a run the status ``failed``.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -29,8 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_metrics_csv", "read_run",
-           "run_overrides", "select_runs"]
+from torchrl_attention.training.metrics import read_metrics_csv
+
+__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_run", "run_overrides", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -142,61 +144,6 @@ def find_run_dirs(sweep_dirs) -> list[Path]:
                 found.add(Path(dirpath).resolve())
             dirnames[:] = sorted(d for d in dirnames if d != ".hydra")
     return sorted(found)
-
-
-def read_metrics_csv(path) -> tuple[dict, list[str]]:
-    """Read ``metrics.csv`` into float64 columns (``NaN`` for an empty or unparsable cell).
-
-    A last line without a newline is being written by a live run and is
-    dropped; rows with no ``frames`` value are dropped.
-
-    Args:
-        path (path-like): the csv file; its first line names the columns.
-
-    Returns:
-        (columns, problems): column name -> array over the kept rows, and
-        notes on what was dropped.
-
-    Examples:
-        >>> import tempfile
-        >>> with tempfile.TemporaryDirectory() as tmp:
-        ...     p = Path(tmp) / "metrics.csv"
-        ...     _ = p.write_text("iteration,frames,train/episode_return\\n0,100,\\n1,200,5.5\\n2,30")
-        ...     cols, problems = read_metrics_csv(p)
-        >>> print(cols["frames"].tolist(), cols["train/episode_return"].tolist())
-        [100.0, 200.0] [nan, 5.5]
-        >>> problems
-        ['dropped a last line still being written']
-    """
-    text = Path(path).read_text()
-    problems = []
-    lines = text.splitlines()
-    if text and not text.endswith("\n") and len(lines) > 1:
-        lines = lines[:-1]
-        problems.append("dropped a last line still being written")
-    reader = csv.reader(lines)
-    header = next(reader, None)
-    if not header:
-        return {}, problems + ["metrics.csv has no header"]
-    rows = []
-    for row in reader:
-        values = []
-        for i in range(len(header)):
-            cell = row[i].strip() if i < len(row) else ""
-            try:
-                values.append(float(cell) if cell else math.nan)
-            except ValueError:
-                values.append(math.nan)
-        rows.append(values)
-    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(header))
-    columns = {name: table[:, i].copy() for i, name in enumerate(header)}
-    if "frames" not in columns:
-        return {}, problems + ["metrics.csv has no 'frames' column"]
-    keep = ~np.isnan(columns["frames"])
-    if not keep.all():
-        problems.append(f"dropped {int((~keep).sum())} rows without a frames value")
-        columns = {name: col[keep] for name, col in columns.items()}
-    return columns, problems
 
 
 def _read_config(path: Path) -> tuple[dict, list[str]]:

@@ -62,8 +62,8 @@ from torchrl.checkpoint import (
     resume_config,
 )
 
-from torchrl_attention.experiments.run_folders import read_metrics_csv
 from torchrl_attention.training.config import check_types
+from torchrl_attention.training.metrics import read_metrics_csv
 
 __all__ = ["EnvironmentState", "TrainingCheckpoint", "continued_config", "previous_attempt", "resumed_config",
            "save_checkpoint", "verify_checkpoint"]

@@ -5,7 +5,9 @@ metric (``scalars/<name>.csv``). The analysis side of this project reads one
 table per run, one row per iteration, one column per metric, an empty cell
 where a value is absent (no episode finished, no evaluation that iteration).
 :class:`MetricsTable` is that table as a :class:`~torchrl.record.loggers.Logger`,
-so the training loop logs to it exactly as it logs to any TorchRL backend.
+so the training loop logs to it exactly as it logs to any TorchRL backend;
+:func:`read_metrics_csv` reads the table back (``skip_complete``'s check of a finished run,
+:mod:`torchrl_attention.experiments`' run folders).
 """
 from __future__ import annotations
 
@@ -13,11 +15,13 @@ import csv
 import math
 import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 from torchrl.record.loggers import Logger
 
-__all__ = ["COLUMNS", "LEARNING_COLUMNS", "MetricsTable", "make_backend_logger"]
+__all__ = ["COLUMNS", "LEARNING_COLUMNS", "MetricsTable", "make_backend_logger", "read_metrics_csv"]
 
 #: ``metrics.csv``'s columns, in order: an interface (README, "Metrics", gives each its meaning;
 #: ``torchrl_attention.experiments`` reads them back).
@@ -178,3 +182,58 @@ def make_backend_logger(cfg: Any, run_dir: str | os.PathLike) -> Logger | None:
         kwargs["wandb_kwargs"] = {"project": cfg.logger.get("project"), "dir": os.fspath(run_dir)}
     return get_logger(backend, logger_name=os.path.join(os.fspath(run_dir), "torchrl_logs"),
                       experiment_name=f"{cfg.env.name}_{cfg.variant.name}_seed{cfg.seed}", **kwargs)
+
+
+def read_metrics_csv(path) -> tuple[dict, list[str]]:
+    """Read ``metrics.csv`` into float64 columns (``NaN`` for an empty or unparsable cell).
+
+    A last line without a newline is being written by a live run and is
+    dropped; rows with no ``frames`` value are dropped.
+
+    Args:
+        path (path-like): the csv file; its first line names the columns.
+
+    Returns:
+        (columns, problems): column name -> array over the kept rows, and
+        notes on what was dropped.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     p = Path(tmp) / "metrics.csv"
+        ...     _ = p.write_text("iteration,frames,train/episode_return\\n0,100,\\n1,200,5.5\\n2,30")
+        ...     cols, problems = read_metrics_csv(p)
+        >>> print(cols["frames"].tolist(), cols["train/episode_return"].tolist())
+        [100.0, 200.0] [nan, 5.5]
+        >>> problems
+        ['dropped a last line still being written']
+    """
+    text = Path(path).read_text()
+    problems = []
+    lines = text.splitlines()
+    if text and not text.endswith("\n") and len(lines) > 1:
+        lines = lines[:-1]
+        problems.append("dropped a last line still being written")
+    reader = csv.reader(lines)
+    header = next(reader, None)
+    if not header:
+        return {}, problems + ["metrics.csv has no header"]
+    rows = []
+    for row in reader:
+        values = []
+        for i in range(len(header)):
+            cell = row[i].strip() if i < len(row) else ""
+            try:
+                values.append(float(cell) if cell else math.nan)
+            except ValueError:
+                values.append(math.nan)
+        rows.append(values)
+    table = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(header))
+    columns = {name: table[:, i].copy() for i, name in enumerate(header)}
+    if "frames" not in columns:
+        return {}, problems + ["metrics.csv has no 'frames' column"]
+    keep = ~np.isnan(columns["frames"])
+    if not keep.all():
+        problems.append(f"dropped {int((~keep).sum())} rows without a frames value")
+        columns = {name: col[keep] for name, col in columns.items()}
+    return columns, problems
