@@ -5,12 +5,13 @@
     python scripts/bench_training.py --whole-run                      # IDP, reward_norm, 100k: ppo vs att_ppo
     python scripts/bench_training.py --device cuda --no-sb3           # on a GPU: networks, memory, estimator there
 
-``--whole-run`` times what a sweep pays: ppo and att_ppo, interleaved, on
-InvertedDoublePendulum-v5 with reward normalisation for 100,000 frames (the
-thesis budget; the policy converges, the memory's states cluster, and late
-iterations cost the most). It prints each phase's mean seconds per iteration
-over iterations 1-10, 20-30 and 40-50, and the whole-run ratio of att_ppo's
-summed iteration time to ppo's.
+``--whole-run`` times what a sweep pays: ppo, att_ppo and att_ppo with the
+critic's sampled softmax (``--memory-sample``, default 1500), interleaved, on
+InvertedDoublePendulum-v5 (or ``--env``) with reward normalisation for 100,000
+frames (the thesis budget; the policy converges, the memory's states cluster,
+and late iterations cost the most). It prints each phase's mean seconds per
+iteration over iterations 1-10, 20-30 and 40-50, each phase's share of the
+run, and the whole-run ratio of each run's summed iteration time to ppo's.
 
 Each run is a fresh process of ``scripts/train.py`` (one torch thread, no
 evaluation, no checkpoint, no logger backend); its frames/s is the run's frames
@@ -92,27 +93,38 @@ def stage_phases(rows: list[dict[str, str]], stages=STAGES) -> dict[tuple[int, i
 
 
 def whole_run(args: argparse.Namespace) -> None:
-    """ppo and att_ppo interleaved over ``--repeats`` rounds: phases per stage, whole-run ratio."""
-    seconds: dict[str, list[float]] = {"ppo": [], "att_ppo": []}
-    stages: dict[str, list[dict]] = {"ppo": [], "att_ppo": []}
+    """ppo, att_ppo and att_ppo at each ``--memory-sample``, interleaved over ``--repeats``
+    rounds: phases per stage, each phase's share of the run, whole-run ratios to ppo."""
+    runs = {"ppo": ("ppo",), "att_ppo": ("att_ppo",)}
+    runs.update({f"att_ppo memory_sample={k}": ("att_ppo", f"memory_sample={k}") for k in args.memory_sample})
+    seconds: dict[str, list[float]] = {name: [] for name in runs}
+    totals: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
+    stages: dict[str, list[dict]] = {name: [] for name in runs}
     start = time.perf_counter()
     for round_ in range(args.repeats):
-        for variant in seconds:
-            rows = run_rows(variant, args, "reward_norm=true")
-            seconds[variant].append(sum(float(r[f"time/{p}_s"]) for r in rows for p in PHASES))
-            stages[variant].append(stage_phases(rows))
-            print(f"round {round_ + 1}/{args.repeats} {variant}: {seconds[variant][-1]:.0f} s "
+        for name, (variant, *extra) in runs.items():
+            rows = run_rows(variant, args, "reward_norm=true", *extra)
+            totals[name].append({p: sum(float(r[f"time/{p}_s"]) for r in rows) for p in PHASES})
+            seconds[name].append(sum(totals[name][-1].values()))
+            stages[name].append(stage_phases(rows))
+            print(f"round {round_ + 1}/{args.repeats} {name}: {seconds[name][-1]:.0f} s "
                   f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
     print(f"\n{args.env}, reward_norm=true, {args.frames} frames, {args.frames_per_batch} per batch, "
           f"1 thread, median of {args.repeats} interleaved rounds; seconds per iteration")
     print("| run | iterations | collect s | estimate s | optimise s |\n|---|---|---:|---:|---:|")
-    for variant in seconds:
-        for stage in stages[variant][0]:
-            cells = " | ".join(f"{statistics.median(s[stage][p] for s in stages[variant]):.2f}" for p in PHASES)
-            print(f"| {variant} | {stage[0]}-{stage[1]} | {cells} |")
-    ppo, att = statistics.median(seconds["ppo"]), statistics.median(seconds["att_ppo"])
-    print(f"\nwhole run (summed iteration seconds): ppo {ppo:.0f} s, att_ppo {att:.0f} s, "
-          f"att_ppo / ppo = {att / ppo:.2f}x")
+    for name in runs:
+        for stage in stages[name][0]:
+            cells = " | ".join(f"{statistics.median(s[stage][p] for s in stages[name]):.2f}" for p in PHASES)
+            print(f"| {name} | {stage[0]}-{stage[1]} | {cells} |")
+    ppo = statistics.median(seconds["ppo"])
+    print("\n| run | whole run s | / ppo | collect share | estimate share | optimise share |\n"
+          "|---|---:|---:|---:|---:|---:|")
+    for name in runs:
+        total = statistics.median(seconds[name])
+        shares = " | ".join(f"{100 * statistics.median(t[p] / sum(t.values()) for t in totals[name]):.0f}%"
+                            for p in PHASES)
+        print(f"| {name} | {total:.0f} | {total / ppo:.2f}x | {shares} |")
+    print("(whole run: the summed iteration seconds of collect, estimate and optimise)")
 
 
 def summarise(rows: list[dict[str, str]]) -> tuple[float, dict[str, float]]:
@@ -150,6 +162,8 @@ def main() -> None:
     parser.add_argument("--no-sb3", action="store_true", help="skip the Stable-Baselines3 reference")
     parser.add_argument("--whole-run", action="store_true",
                         help="ppo vs att_ppo on InvertedDoublePendulum-v5, reward_norm, 100k frames, per stage")
+    parser.add_argument("--memory-sample", type=int, nargs="*", default=[1500],
+                        help="--whole-run: also att_ppo with each of these memory_sample values")
     args = parser.parse_args()
     if args.whole_run:
         if args.variants != parser.get_default("variants"):

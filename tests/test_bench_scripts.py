@@ -77,8 +77,13 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
     ).stdout
     assert "InvertedDoublePendulum-v5, reward_norm=true, 2000 frames" in out
     assert "| ppo | 1-10 |" in out and "| att_ppo | 1-10 |" in out
-    ratio = float(out.split("att_ppo / ppo = ")[1].split("x")[0])
-    assert ratio > 0
+    assert "| att_ppo memory_sample=1500 | 1-10 |" in out
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
+            for line in out.splitlines() if line.startswith("| ") and line.count("%") == 3}
+    assert set(rows) == {"ppo", "att_ppo", "att_ppo memory_sample=1500"}
+    assert rows["ppo"][2] == "1.00x" and float(rows["att_ppo"][2].rstrip("x")) > 0
+    for cells in rows.values():  # the three phases' shares of the run add up to 100%
+        assert abs(sum(float(c.rstrip("%")) for c in cells[3:]) - 100) <= 2
 
 
 def test_bench_training_whole_run_refuses_variants():
@@ -103,7 +108,7 @@ def test_bench_critic_flops_count_every_product():
 def test_bench_critic_runs_on_the_committed_snapshot_and_prints_both_floors():
     snapshot = ROOT / "docs" / "benchmarks" / "late_idp_att_ppo_rn_seed0.npz"
     out = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "bench_critic.py"), "--steps", "3", str(snapshot)],
+        [sys.executable, str(ROOT / "scripts" / "bench_critic.py"), "--steps", "3", str(snapshot), "--samples"],
         check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
     ).stdout
     row = next(line for line in out.splitlines() if line.startswith("| late_idp_att_ppo_rn_seed0.npz"))
@@ -114,6 +119,36 @@ def test_bench_critic_runs_on_the_committed_snapshot_and_prints_both_floors():
     assert "| GEMM floor ms | GEMM floor / FLOP floor |" in out  # the products alone, at their shapes
     gemm = float(cells[10])
     assert 0 < gemm < step and abs(float(cells[11].rstrip("x")) - gemm / floor) < 0.02
+
+
+SNAPSHOTS = {name: ROOT / "docs" / "benchmarks" / f"late_{name}_att_ppo_rn_seed0.npz" for name in ("ip", "idp", "pusher")}
+
+
+@pytest.mark.parametrize("name", sorted(SNAPSHOTS))
+def test_memory_sample_gradient_is_nearly_unbiased_on_the_committed_snapshots(name):
+    """A quarter of the memory per step: each step's encoder gradient is noisy, their mean is the
+    exact one's direction (measured: mean cosine 0.99-1.00 over 32 draws on these snapshots)."""
+    bench = _load("bench_critic.py")
+    r = bench.compare_sampled(SNAPSHOTS[name], 1500, draws=16)
+    assert r["memory"] == 6000
+    assert r["mean_cosine"] > 0.95 and 0.3 < r["cosine"] < 1.0
+    assert 0 < r["value_error"] < 0.4
+    exact = bench.compare_sampled(SNAPSHOTS[name], 6000, draws=1)  # the whole memory: the exact step
+    assert exact["value_error"] == 0 and exact["cosine"] == pytest.approx(1.0)
+
+
+def test_bench_critic_prints_the_options_table_and_subnormal_counts():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_critic.py"), "--no-floors", "--steps", "3", "--draws", "2",
+         "--samples", "1500", "--subnormals", str(SNAPSHOTS["ip"])],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    assert "| step / FLOP floor |" not in out
+    rows = [line for line in out.splitlines() if line.startswith("| late_ip_att_ppo_rn_seed0.npz")]
+    assert len(rows) == 2 and "| exact |" in rows[0]
+    cells = [c.strip() for c in rows[1].strip("|").split("|")]
+    assert cells[2] == "1500" and float(cells[3]) > 0 and float(cells[4].rstrip("x")) > 0
+    assert "late_ip_att_ppo_rn_seed0.npz estimator: 0 (none)" in out
 
 
 def test_bench_estimator_late_reports_the_ratio_and_the_float64_error():

@@ -9,10 +9,10 @@ ordinary one, in every product they enter):
 - a kernel value below ``exp(-64) ~ 1.6e-28`` is set to exactly 0 (:data:`_WEIGHT_FLOOR`):
   the logit ``beta * k`` moves by at most ``beta * 1.6e-28``, and the critic's backward,
   which multiplies weights by kernel values, meets zeros instead of ``1e-38 * 1e-9``;
-- a weight's exponent relative to its row's largest is clamped at ``-64``: a weight below
-  ``1.6e-28`` of the row's largest is rounded up to it, a change of at most
-  ``N * 1.6e-28`` of the row's mass, and a normalised weight stays above ``1.6e-28 / N``,
-  a normal float for any N below ``10^9``.
+- a weight's exponent relative to its row's largest is floored at ``-64``: in the critic's
+  weights (with gradient, above ``beta = 64``) a weight below ``1.6e-28`` of the row's largest
+  is 0, elsewhere it is rounded up to that, a change of at most ``N * 1.6e-28`` of the row's
+  mass; a normalised weight stays above ``1.6e-28 / N``, a normal float for any N below ``10^9``.
 
 Both changes lie below float32's resolution (``6e-8``) and float64's (``1.1e-16``).
 
@@ -94,8 +94,9 @@ def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude)
 
     ``-beta_ker * d^2`` comes from one matrix product of augmented vectors, the softmax is
     PyTorch's fused one.  A kernel value below ``exp(-64)`` is 0.  For ``beta > 64`` the logits are
-    shifted by their row max (the excluded key left out of it) and clamped at -64, so that no
-    weight is a subnormal float (below ``beta = 64`` the logits lie in ``[0, beta]`` already).  ``exclude`` is
+    shifted by their row max (the excluded key left out of it) and a weight below ``exp(-64)`` of
+    the row's largest is 0, so that no weight, nor its product with a kernel value in the
+    backward, is a subnormal float (below ``beta = 64`` the logits lie in ``[0, beta]`` already).  ``exclude`` is
     applied by index, one entry per row, not as an [M, N] mask.  Differentiable by autograd
     (:func:`attention_weights`); :class:`_AttentionValue` uses it as its forward.
     """
@@ -107,8 +108,9 @@ def _weights(query: Tensor, keys: Tensor, beta: float, beta_ker: float, exclude)
         rows = torch.nonzero(exclude >= 0).squeeze(-1)
         left_out = (rows, exclude[rows])
         logits.index_put_(left_out, logits.new_zeros(()))  # logits >= 0: 0 never raises the max
-    if beta > -_WEIGHT_FLOOR:
-        logits = (logits - logits.amax(-1, keepdim=True).detach()).clamp(min=_WEIGHT_FLOOR)
+    if beta > -_WEIGHT_FLOOR:  # a weight below e^-64 of its row's largest is 0, so is its product with kern
+        shifted = logits - logits.amax(-1, keepdim=True).detach()
+        logits = torch.nn.functional.threshold(shifted, _WEIGHT_FLOOR, float("-inf"))
     if exclude is not None:
         logits.index_put_(left_out, logits.new_full((), float("-inf")))
     w = torch.softmax(logits, dim=-1)
