@@ -30,6 +30,7 @@ def test_bad_inputs_doc_tables_hold_the_cases_of_the_issue():
     assert len(CONFIG_ROWS) >= 25 and len(API_ROWS) >= 25
     assert all(case.startswith("python scripts/train.py ") for case in configs)
     assert "python scripts/train.py optim.epochs=true" in configs
+    assert "python scripts/train.py seed=-1" in configs  # a gymnasium traceback before validate_config checked it
     calls = " ".join(case for case, _ in API_ROWS)
     for needle in ("math.nan", "math.inf", "beta=-1.0", ".double()", "value_network=mlp)"):
         assert needle in calls, needle

@@ -182,6 +182,7 @@ _UNIT = (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and 0
 #: but for the required ones (the relations below need them).  The types are the schema's.
 _RULES = (
     ("variant.name", *_one_of(VARIANTS)),
+    ("seed", lambda v: _is_int(v) and v >= 0, "must be an int >= 0 (gymnasium seeds are non-negative)"),
     ("total_frames", *_POSITIVE_INT),
     ("frames_per_batch", *_POSITIVE_INT),
     ("num_envs", *_POSITIVE_INT),
