@@ -7,6 +7,7 @@ import random
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 from torchrl.checkpoint import Checkpoint, GlobalRNGState, StateDictCheckpointAdapter
 
 from configs import SMALL, compose_config
@@ -323,5 +324,86 @@ def test_continued_config_resumes_its_own_run_and_refuses_another(tmp_path):
     assert extended.total_frames == 800 and extended.resume == str(latest)
     with pytest.raises(ValueError, match=r"is of another run \(seed=0 there, 1 here\); remove the folder"):
         continued_config(compose_config("variant=ppo", *SMALL, "seed=1"), tmp_path / "checkpoints")
-    with pytest.raises(ValueError, match=r"another run \(variant\.critic\._target_="):
+    with pytest.raises(ValueError, match=r"another run \(variant\.name='ppo' there, 'att_critic' here\)"):
         continued_config(compose_config("variant=att_critic", *SMALL), tmp_path / "checkpoints")
+    with pytest.raises(ValueError, match=r"another run \(total_frames=400 there, 200 here\)"):  # the rule of resume=
+        continued_config(compose_config("variant=ppo", *[o for o in SMALL if "total" not in o], "total_frames=200"),
+                         tmp_path / "checkpoints")
+
+
+# ------------------------------------------------------------------- resume=: what it may change
+
+_SAVED = ["variant=att_ppo", *SMALL, "reward_norm=true", "checkpoint_every=1"]
+
+
+@pytest.fixture
+def saved_run(tmp_path):
+    """A run's ``checkpoints/`` folder whose latest checkpoint holds its config (``_SAVED``)."""
+    config = OmegaConf.to_container(compose_config(*_SAVED), resolve=False)
+    save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
+    return tmp_path / "checkpoints"
+
+
+def _resume(saved_run, *overrides):
+    """What ``python scripts/train.py resume=<saved_run> <overrides>`` runs (``resumed_config``)."""
+    given = [f"resume={saved_run}", *overrides]
+    return resumed_config(compose_config(*given), saved_run, saved_run.parent / "new", overrides=given)
+
+
+@pytest.mark.parametrize("overrides, conflict", [
+    (["env=hopper"], "env.name='InvertedPendulum-v5' there, 'Hopper-v5' here"),
+    (["variant=ppo"], "variant.name='att_ppo' there, 'ppo' here"),
+    (["seed=3"], "seed=0 there, 3 here"),
+    (["reward_norm=false"], "reward_norm=True there, False here"),
+    (["frames_per_batch=400"], "frames_per_batch=200 there, 400 here"),
+    (["variant.critic.beta=3"], "variant.critic.beta=10.0 there, 3 here"),  # ${beta_critic} there, resolved
+    (["optim.clip_grad=joint"], "optim.clip_grad='per_module' there, 'joint' here"),
+    (["eval_episodes=5"], "eval_episodes=2 there, 5 here"),  # what the run measures
+    (["device=cpu", "obs_norm=running"], "obs_norm='frozen' there, 'running' here"),  # the same device: no conflict
+])
+def test_resumed_config_refuses_a_conflicting_key_naming_both_values(saved_run, overrides, conflict):
+    latest = saved_run / "checkpoint-000000000002"
+    with pytest.raises(ValueError) as info:
+        _resume(saved_run, *overrides)
+    assert str(info.value) == (f"checkpoint {latest} is of another run ({conflict}); on resume only resume, "
+                               "skip_complete, progress, logger, checkpoint_every, eval_every, threads and a larger "
+                               "total_frames may change")
+
+
+def test_resumed_config_refuses_a_smaller_total_frames(saved_run):
+    with pytest.raises(ValueError, match=r"is of another run \(total_frames=400 there, 200 here\); on resume only"):
+        _resume(saved_run, "total_frames=200")
+    assert _resume(saved_run, "total_frames=400").total_frames == 400  # the same budget: nothing to extend
+
+
+def test_resumed_config_applies_the_keys_that_may_change(saved_run):
+    allowed = ["total_frames=1200", "progress=none", "logger=none", "checkpoint_every=0", "eval_every=1",
+               "threads=2", "skip_complete=true"]
+    # keys given with the checkpoint's own values (as written or once resolved) are no conflict
+    same = ["variant=att_ppo", "env=inverted_pendulum", "seed=0", "reward_norm=true", "memory_capacity=400",
+            "variant.critic.beta=10"]
+    out = _resume(saved_run, *allowed, *same)
+    assert (out.total_frames, out.progress, out.logger.backend, out.checkpoint_every, out.eval_every, out.threads,
+            out.skip_complete) == (1200, "none", None, 0, 1, 2, True)
+    saved = compose_config(*_SAVED)
+    for key in ("frames_per_batch", "num_envs", "obs_norm_warmup", "eval_episodes", "reward_norm", "memory_capacity"):
+        assert out[key] == saved[key], key  # the rest is the checkpoint's, not this command's defaults
+    assert out.variant.critic.beta == 10.0 and out.resume == str(saved_run / "checkpoint-000000000002")
+
+
+@pytest.mark.parametrize("override", ["experiment=quick", "cell=ppo_rn"])
+def test_resumed_config_refuses_a_global_group_override(saved_run, override):
+    with pytest.raises(ValueError, match=f"the group override '{override}' sets keys across the config"):
+        _resume(saved_run, override)
+
+
+def test_resumable_keys_are_listed_in_docs_training():
+    from pathlib import Path
+
+    from torchrl_attention.training.checkpointing import RESUMABLE_KEYS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
+    section = doc.split("## Checkpoint and resume", 1)[1]
+    listed = section.split("**May change on resume**", 1)[1].split("\n\n", 1)[0]
+    for key in RESUMABLE_KEYS:
+        assert f"`{key}`" in listed, key

@@ -292,6 +292,40 @@ def test_train_bad_config_exits_1_with_one_line(tmp_path):
     assert not (tmp_path / "metrics.csv").exists()
 
 
+def test_train_resume_refuses_a_key_the_checkpoint_fixes_with_one_line(tmp_path):
+    """``resume=`` with ``env=``, ``variant=`` or a smaller ``total_frames``: one line naming the key and both
+    values, exit status 1; a larger ``total_frames`` and the bookkeeping keys are applied (every kind of key:
+    tests/test_checkpointing.py). Through scripts/train.py (Hydra's overrides), without training."""
+    from omegaconf import OmegaConf
+    from torchrl.checkpoint import Checkpoint
+
+    from configs import SMALL, compose_config
+    from torchrl_attention.training.checkpointing import save_checkpoint
+
+    folder = tmp_path / "checkpoints"  # an att_ppo run of 400 frames on InvertedPendulum, stopped at iteration 2
+    save_checkpoint(Checkpoint(config=OmegaConf.to_container(compose_config("variant=att_ppo", *SMALL), resolve=False)),
+                    folder, 2)
+    cases = {"env=hopper": "env.name='InvertedPendulum-v5' there, 'Hopper-v5' here",
+             "variant=ppo": "variant.name='att_ppo' there, 'ppo' here",
+             "total_frames=200": "total_frames=400 there, 200 here"}
+    runs = [[f"resume={folder}", case] for case in cases] + [[f"resume={folder}", "total_frames=800", "logger=none"]]
+    out = subprocess.run([sys.executable, str(ROOT / "tests" / "train_cases.py"), str(tmp_path / "runs"),
+                          json.dumps(runs)], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stderr[-3000:]
+    *refused, extended = json.loads(out.stdout)
+    for result, conflict in zip(refused, cases.values()):
+        assert result["code"] == 1
+        assert result["stderr"] == (
+            f"train.py: cannot resume from {folder}: checkpoint {folder / 'checkpoint-000000000002'} is of another run "
+            f"({conflict}); on resume only resume, skip_complete, progress, logger, checkpoint_every, eval_every, "
+            "threads and a larger total_frames may change\n")
+    assert "this configuration passed validation: a run would start" in extended["stderr"]  # the run would start
+    config = yaml.safe_load((Path(extended["run_dir"]) / ".hydra" / "config.yaml").read_text())
+    assert (config["total_frames"], config["logger"]["backend"], config["env"]["name"], config["variant"]["name"],
+            config["frames_per_batch"]) == (800, None, "InvertedPendulum-v5", "att_ppo", 200)
+
+
 @pytest.mark.slow
 def test_train_critic_update_attends_over_the_memory_before_the_batch(tmp_path, monkeypatch):
     """Algorithm 1's order (SPEC rule 1): optimise over the old memory, then store the batch."""

@@ -65,13 +65,10 @@ from torchrl.checkpoint import (
 from torchrl_attention.experiments.run_folders import read_metrics_csv
 from torchrl_attention.training.config import check_types
 
-__all__ = ["EnvironmentState", "TrainingCheckpoint", "continued_config", "previous_attempt", "resumed_config",
-           "save_checkpoint", "verify_checkpoint"]
+__all__ = ["RESUMABLE_KEYS", "EnvironmentState", "TrainingCheckpoint", "config_conflict", "continued_config",
+           "previous_attempt", "resumed_config", "save_checkpoint", "verify_checkpoint"]
 
 log = logging.getLogger(__name__)
-
-#: Config groups: a group override cannot be applied to a saved config.
-_GROUPS = ("env", "variant", "logger", "experiment", "cell")
 
 # Derived simulator quantities that gymnasium's MuJoCo tasks read *before* the
 # next physics step (Ant's and Reacher's body positions, Humanoid's centre of
@@ -403,43 +400,170 @@ class TrainingCheckpoint:
         return int(self.run_state["iteration"]), [dict(r) for r in self.metrics["rows"]]
 
 
-def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path) -> DictConfig:
-    """The config of a resumed run: the checkpoint's, with this run's ``key=value`` overrides.
+# --------------------------------------------------------------------------- what a continued run may change
 
-    Config-group overrides (``env=``, ``variant=``, ...) cannot change a saved
-    run and are ignored with a warning; plain overrides apply on top (for
-    example ``total_frames=`` to extend a run). The effective config replaces
-    the run directory's ``.hydra/config.yaml``, so the run folder always says
-    what was run.
+#: Keys whose value may differ between a checkpoint's config and the run that continues it, by
+#: ``resume=`` or by ``skip_complete`` in the run's own folder: bookkeeping that changes nothing a run
+#: computes (where it reports, how often it saves, evaluates or prints, how many threads it uses).
+#: ``total_frames`` may grow besides (a larger budget extends the run), never shrink. Every other key
+#: (``tests/test_train_options.py`` shows that each one changes what a run computes, ``eval_episodes``
+#: what it measures) must be the checkpoint's.
+RESUMABLE_KEYS = ("resume", "skip_complete", "progress", "logger", "checkpoint_every", "eval_every", "threads")
+
+#: Config groups whose options are ``# @package _global_`` (they set keys anywhere in the config):
+#: on resume there is no saved value to check them against.
+_GLOBAL_GROUPS = ("experiment", "cell")
+
+_ABSENT = "<absent>"
+
+
+def _lookup(tree: Any, key: str) -> Any:
+    """The value at dotted ``key`` of a plain config container (list indices allowed), else ``_ABSENT``."""
+    for part in key.split(".") if key else ():
+        if isinstance(tree, Mapping) and part in tree:
+            tree = tree[part]
+        elif isinstance(tree, list) and part.isdigit() and int(part) < len(tree):
+            tree = tree[int(part)]
+        else:
+            return _ABSENT
+    return tree
+
+
+def _resolved(cfg: DictConfig, key: str, raw: Any) -> Any:
+    """``key``'s value in ``cfg`` with its interpolations resolved (``raw`` when they cannot be)."""
+    if raw is _ABSENT or raw == _ABSENT:
+        return _ABSENT
+    try:
+        value = OmegaConf.select(cfg, key, throw_on_resolution_failure=True)
+    except Exception:  # an interpolation that does not resolve here: compare as written
+        return raw
+    return OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
+
+
+def config_conflict(saved: Mapping | DictConfig, current: DictConfig, keys: list[str] | None = None) -> str | None:
+    """The first key a run continued from a checkpoint of ``saved`` cannot take from ``current``.
+
+    The one rule of ``resume=`` (:func:`resumed_config`, over the keys its command gives) and of
+    ``skip_complete`` (:func:`continued_config`, over the whole config): a key conflicts when its value
+    differs, unless it is one of :data:`RESUMABLE_KEYS`, or ``total_frames`` grown. Values are compared
+    as written, then resolved (``variant.critic.beta=10`` is ``${beta_critic}`` where that is 10).
+    Within a mapping ``name`` comes first, then the keys in sorted order (``variant=ppo`` against
+    att_ppo reports ``variant.name``).
+
+    Args:
+        saved: the checkpoint's config (its ``config`` component).
+        current: the config this invocation composed.
+        keys (list of str, optional): the dotted keys to compare (default: all).
+
+    Returns:
+        ``"<key>=<saved value> there, <current value> here"``, or ``None`` when nothing conflicts.
+
+    Examples:
+        >>> saved = {"seed": 0, "total_frames": 800, "progress": "auto", "env": {"name": "Hopper-v5"}}
+        >>> config_conflict(saved, OmegaConf.create({**saved, "total_frames": 1600, "progress": "none"}))
+        >>> config_conflict(saved, OmegaConf.create({**saved, "total_frames": 400}))
+        'total_frames=800 there, 400 here'
+        >>> config_conflict(saved, OmegaConf.create({**saved, "seed": 1, "env": {"name": "Ant-v5"}}), ["env"])
+        "env.name='Hopper-v5' there, 'Ant-v5' here"
+    """
+    saved_cfg = saved if isinstance(saved, DictConfig) else OmegaConf.create(saved)
+    saved_tree = OmegaConf.to_container(saved_cfg, resolve=False)
+    current_tree = OmegaConf.to_container(current, resolve=False)
+
+    def first(theirs: Any, ours: Any, key: str) -> str | None:
+        if any(key == k or key.startswith(f"{k}.") for k in RESUMABLE_KEYS):
+            return None
+        if isinstance(theirs, Mapping) and isinstance(ours, Mapping):
+            names = sorted(set(theirs) | set(ours), key=lambda n: (n != "name", str(n)))
+            for name in names:
+                found = first(theirs.get(name, _ABSENT), ours.get(name, _ABSENT), f"{key}.{name}" if key else str(name))
+                if found is not None:
+                    return found
+            return None
+        if theirs == ours:
+            return None
+        theirs, ours = _resolved(saved_cfg, key, theirs), _resolved(current, key, ours)
+        if theirs == ours or key == "total_frames" and isinstance(ours, int) and isinstance(theirs, int) and ours > theirs:
+            return None
+        return f"{key}={theirs!r} there, {ours!r} here"
+
+    for key in [""] if keys is None else keys:
+        found = first(_lookup(saved_tree, key), _lookup(current_tree, key), key)
+        if found is not None:
+            return found
+    return None
+
+
+def _given_keys(overrides: list[str]) -> list[str]:
+    """The config keys a command's task overrides set: ``a.b=1`` sets ``a.b``, ``env=hopper`` the group ``env``."""
+    keys = []
+    for override in overrides:
+        key = override.partition("=")[0].lstrip("+~")
+        group = key.split("/")[0].split("@")[0]
+        if group == "hydra":  # where and how Hydra runs the job, not the run's config
+            continue
+        if group in _GLOBAL_GROUPS:
+            raise ValueError(f"the group override {override!r} sets keys across the config and cannot be checked "
+                             "against the checkpoint's; a resumed run keeps the checkpoint's config: leave it out")
+        keys.append(group if "/" in key or "@" in key else key)
+    return keys
+
+
+def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path, *,
+                   overrides: list[str] | None = None) -> DictConfig:
+    """The config of a resumed run: the checkpoint's, with what this command gives that may change.
+
+    The keys this command gives (``key=value`` overrides; a group override such as ``env=hopper``
+    gives its whole group, ``env``) must have the checkpoint's values but for
+    :data:`RESUMABLE_KEYS` and a larger ``total_frames`` (:func:`config_conflict`); those are
+    applied, from this invocation's composed config (``logger=none`` too). A conflicting key is
+    refused, never ignored. The effective config replaces the run directory's
+    ``.hydra/config.yaml``, so the run folder always says what was run.
 
     Args:
         cfg (DictConfig): the config composed for this invocation.
         resume: the checkpoint (or a ``checkpoints/`` folder: its latest complete one).
         run_dir: this run's Hydra directory.
 
+    Keyword Args:
+        overrides (list of str, optional): this command's overrides (default: the Hydra run's
+            task overrides; none outside a Hydra app).
+
     Returns:
         The config to run, with ``resume`` set to the resolved checkpoint path.
 
     Raises:
-        ValueError: the checkpoint fails :func:`verify_checkpoint` (the message names the file).
+        ValueError: the checkpoint fails :func:`verify_checkpoint` (the message names the file);
+            a key given conflicts with the checkpoint's (one line naming the key and both values);
+            an ``experiment=`` or ``cell=`` override.
         FileNotFoundError: no checkpoint at ``resume``.
     """
     from hydra.core.hydra_config import HydraConfig
 
     path = _resolve(resume)
-    try:
-        task_overrides = list(HydraConfig.get().overrides.task)
-    except ValueError:
-        task_overrides = []
-    kept = []
-    for override in task_overrides:
-        key = override.partition("=")[0].lstrip("+~")
-        if key in _GROUPS or key.split("/")[0] in _GROUPS and "." not in key:
-            warnings.warn(f"resume: the group override {override!r} is ignored (the run keeps its own)",
-                          stacklevel=2)
-            continue
-        kept.append(override)
-    out = resume_config(cfg, path, overrides=kept)
+    if overrides is None:
+        try:
+            overrides = list(HydraConfig.get().overrides.task)
+        except ValueError:
+            overrides = []
+    keys = _given_keys(overrides)
+    saved = Checkpoint.read_component(path, "config", default=None)
+    out = resume_config(cfg, path, overrides=[])  # the saved config (this one, with a warning, if none)
+    if saved is not None:
+        conflict = config_conflict(saved, cfg, keys)
+        if conflict is not None:
+            raise ValueError(f"checkpoint {path} is of another run ({conflict}); on resume only "
+                             f"{', '.join(RESUMABLE_KEYS)} and a larger total_frames may change")
+        given = OmegaConf.to_container(cfg, resolve=False)
+        for key in keys:
+            value = _lookup(given, key)
+            if value is _ABSENT:  # ~key
+                parent, _, name = key.rpartition(".")
+                node = OmegaConf.select(out, parent) if parent else out
+                if OmegaConf.is_dict(node) and name in node:
+                    del node[name]
+            else:
+                OmegaConf.update(out, key, value, merge=False, force_add=True)
     check_types(out)  # the saved config and this run's overrides, against the schema's types
     out.resume = str(path)
     hydra_dir = Path(run_dir) / ".hydra"
@@ -449,11 +573,6 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path) -> 
 
 
 # --------------------------------------------------------------------------- skip_complete
-
-#: Keys whose value may differ between an interrupted run's checkpoint and the config continuing it
-#: in its own folder (``skip_complete``): they change nothing learned, or (``total_frames``) extend the run.
-_MAY_DIFFER = ("resume", "skip_complete", "progress", "total_frames")
-
 
 def previous_attempt(run_dir: str | Path, iterations: int) -> tuple[bool, Path | None]:
     """What an earlier attempt of a run left in its own folder (``skip_complete=true``).
@@ -486,28 +605,14 @@ def previous_attempt(run_dir: str | Path, iterations: int) -> tuple[bool, Path |
     return complete, folder if saved else None
 
 
-def _first_difference(saved: Any, current: Any, key: str = "") -> str | None:
-    """The first dotted key (sorted) whose value differs between two config containers, else ``None``."""
-    if isinstance(saved, Mapping) and isinstance(current, Mapping):
-        for name in sorted(set(saved) | set(current)):
-            dotted = f"{key}.{name}" if key else str(name)
-            if dotted in _MAY_DIFFER:
-                continue
-            found = _first_difference(saved.get(name, "<absent>"), current.get(name, "<absent>"), dotted)
-            if found is not None:
-                return found
-        return None
-    return None if saved == current else key
-
-
 def continued_config(cfg: DictConfig, checkpoints: str | Path) -> DictConfig:
     """The config that continues an interrupted run in its own folder (``skip_complete=true``).
 
-    Unlike :func:`resumed_config` (another folder, the checkpoint's config with this run's
+    Unlike :func:`resumed_config` (another folder, the checkpoint's config with this command's
     overrides), the run's own folder holds the checkpoint: this invocation's config is the run's,
-    and it must be the checkpoint's but for ``resume``, ``skip_complete``, ``progress`` and
-    ``total_frames`` (a larger budget extends the run), so a folder is never continued with
-    another run's settings.
+    and it must be the checkpoint's, every key of it, by the rule of ``resume=``
+    (:func:`config_conflict`: but for :data:`RESUMABLE_KEYS` and a larger ``total_frames``), so a
+    folder is never continued with another run's settings.
 
     Args:
         cfg (DictConfig): the config composed for this invocation.
@@ -518,17 +623,14 @@ def continued_config(cfg: DictConfig, checkpoints: str | Path) -> DictConfig:
         A copy of ``cfg`` with ``resume`` set to that checkpoint.
 
     Raises:
-        ValueError: the checkpoint fails :func:`verify_checkpoint`, or its config differs from
-            ``cfg`` (the message names the first key that differs).
+        ValueError: the checkpoint fails :func:`verify_checkpoint`, or its config conflicts with
+            ``cfg`` (the message names the first key that does, with both values).
     """
     path = _resolve(checkpoints)
     saved = Checkpoint.read_component(path, "config", default=None)
-    current = OmegaConf.to_container(cfg, resolve=False)
-    key = _first_difference(saved, current) if saved is not None else None
-    if key is not None:
-        ours = OmegaConf.select(cfg, key, default="<absent>")
-        theirs = OmegaConf.select(OmegaConf.create(saved), key, default="<absent>")
-        raise ValueError(f"its checkpoint {path} is of another run ({key}={theirs!r} there, {ours!r} here); "
+    conflict = config_conflict(saved, cfg) if saved is not None else None
+    if conflict is not None:
+        raise ValueError(f"its checkpoint {path} is of another run ({conflict}); "
                          "remove the folder to start over, or set skip_complete=false")
     out = cfg.copy()
     out.resume = str(path)
