@@ -303,8 +303,8 @@ def test_train_resume_refuses_a_key_the_checkpoint_fixes_with_one_line(tmp_path)
     from torchrl_attention.training.checkpointing import save_checkpoint
 
     folder = tmp_path / "checkpoints"  # an att_ppo run of 400 frames on InvertedPendulum, stopped at iteration 2
-    save_checkpoint(Checkpoint(config=OmegaConf.to_container(compose_config("variant=att_ppo", *SMALL), resolve=False)),
-                    folder, 2)
+    config = OmegaConf.to_container(compose_config("variant=att_ppo", *SMALL), resolve=False)
+    save_checkpoint(Checkpoint(config=config), folder, 2)
     cases = {"env=hopper": "env.name='InvertedPendulum-v5' there, 'Hopper-v5' here",
              "variant=ppo": "variant.name='att_ppo' there, 'ppo' here",
              "total_frames=200": "total_frames=400 there, 200 here"}
@@ -316,8 +316,9 @@ def test_train_resume_refuses_a_key_the_checkpoint_fixes_with_one_line(tmp_path)
     *refused, extended = json.loads(out.stdout)
     for result, conflict in zip(refused, cases.values()):
         assert result["code"] == 1
+        latest = folder / "checkpoint-000000000002"
         assert result["stderr"] == (
-            f"train.py: cannot resume from {folder}: checkpoint {folder / 'checkpoint-000000000002'} is of another run "
+            f"train.py: cannot resume from {folder}: checkpoint {latest} is of another run "
             f"({conflict}); on resume only resume, skip_complete, progress, logger, checkpoint_every, eval_every, "
             "threads and a larger total_frames may change\n")
     assert "this configuration passed validation: a run would start" in extended["stderr"]  # the run would start

@@ -476,14 +476,16 @@ def config_conflict(saved: Mapping | DictConfig, current: DictConfig, keys: list
         if isinstance(theirs, Mapping) and isinstance(ours, Mapping):
             names = sorted(set(theirs) | set(ours), key=lambda n: (n != "name", str(n)))
             for name in names:
-                found = first(theirs.get(name, _ABSENT), ours.get(name, _ABSENT), f"{key}.{name}" if key else str(name))
+                dotted = f"{key}.{name}" if key else str(name)
+                found = first(theirs.get(name, _ABSENT), ours.get(name, _ABSENT), dotted)
                 if found is not None:
                     return found
             return None
         if theirs == ours:
             return None
         theirs, ours = _resolved(saved_cfg, key, theirs), _resolved(current, key, ours)
-        if theirs == ours or key == "total_frames" and isinstance(ours, int) and isinstance(theirs, int) and ours > theirs:
+        grown = key == "total_frames" and isinstance(ours, int) and isinstance(theirs, int) and ours > theirs
+        if theirs == ours or grown:
             return None
         return f"{key}={theirs!r} there, {ours!r} here"
 
