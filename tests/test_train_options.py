@@ -50,7 +50,7 @@ CASES = [("att_ppo", case) for case in [
     "optim.epochs=1", "optim.minibatch_size=16",
     "loss.clip_epsilon=0.01", "loss.entropy_coeff=0.01", "loss.critic_coeff=1.0", "loss.loss_critic_type=l1",
     "loss.normalize_advantage=false",
-    "eval_every=1", "eval_episodes=2",
+    "eval_every=1", "eval_episodes=2", "memory_sample=16",
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64")]
 
@@ -60,6 +60,7 @@ NO_CASE = {
     "device": "where, not what: one device here (CUDA against CPU: tests/test_gpu.py)",
     "variant.encoder": "null for ppo (no encoder); the attention variants' encoder keys have cases",
     "variant.memory_capacity": "null for ppo (no memory); ${memory_capacity}, which has a case, for the others",
+    "variant.critic.memory_sample": "${memory_sample}, which has a case (att_critic's and att_ppo's critic)",
     "variant.encoder._target_": "the one encoder factory (variant= cases change the critic and the estimator)",
     "variant.critic._target_": "the variant=ppo case (MLP critic) changes it",
     "variant.estimator._target_": "the variant=att_critic case (TorchRL GAE) changes it",
