@@ -1,0 +1,106 @@
+"""Compare a sweep's runs with reference runs of the same variant, task by task (a learning check).
+
+Usage:
+    python scripts/compare_runs.py multirun/memory_sample --reference docs/results/thesis9/runs \
+        --variant att_ppo --reward-norm true --out docs/results/memory_sample [--label memory_sample=1500]
+
+For every task the sweep has (complete runs only), the reference's runs of the same task, variant
+and reward_norm setting, on the same seeds: each side's AUC (mean return over training) and final
+return (mean over the last 10% of frames), mean ± SE over seeds; the reference's 95% bootstrap
+interval of its mean AUC, and whether the sweep's mean lies in it; and the difference of the
+means (sweep − reference) with its 95% bootstrap interval and verdict. Writes ``compare.md`` and
+``compare.csv`` into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from torchrl_attention.experiments import run_folders, stats, tables  # noqa: E402
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="directories holding the sweep's run dirs")
+    parser.add_argument("--reference", nargs="+", type=Path, required=True, help="directories of reference runs")
+    parser.add_argument("--variant", default="att_ppo")
+    parser.add_argument("--reward-norm", choices=("true", "false"), default="true")
+    parser.add_argument("--label", default="sweep", help="name of the sweep's column")
+    parser.add_argument("--metric", default="train/episode_return")
+    parser.add_argument("--out", type=Path, required=True)
+    return parser.parse_args(argv)
+
+
+def _scores(runs, metric):
+    """{seed: (final, auc)} of complete runs."""
+    return {r.seed: tables.run_scores(r, metric=metric) for r in runs if r.status == run_folders.COMPLETE}
+
+
+def compare(sweep, reference, *, metric: str) -> list[dict]:
+    """One row per task of ``sweep``: both sides' scores on the seeds both have, and the difference."""
+    rows = []
+    for task in sorted({r.env_name for r in sweep}):
+        new = _scores([r for r in sweep if r.env_name == task], metric)
+        ref = _scores([r for r in reference if r.env_name == task], metric)
+        seeds = sorted(set(new) & set(ref))
+        if not seeds:
+            continue
+        a_auc, b_auc = (np.array([side[s][1] for s in seeds]) for side in (new, ref))
+        a_fin, b_fin = (np.array([side[s][0] for s in seeds]) for side in (new, ref))
+        if len(seeds) > 1:
+            _, ref_low, ref_high = stats.bootstrap_diff_ci(b_auc, [0.0])  # the reference mean's own interval
+            diff, low, high = stats.bootstrap_diff_ci(a_auc, b_auc)
+            fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin, b_fin)
+        else:  # one seed: the differences, no interval
+            nan = float("nan")
+            (diff, low, high), (fdiff, flow, fhigh) = (a_auc[0] - b_auc[0], nan, nan), (a_fin[0] - b_fin[0], nan, nan)
+            ref_low = ref_high = nan
+        rows.append({
+            "task": task, "seeds": " ".join(map(str, seeds)),
+            "auc": a_auc.mean(), "auc_se": stats.mean_se(a_auc)[1],
+            "ref_auc": b_auc.mean(), "ref_auc_se": stats.mean_se(b_auc)[1], "ref_auc_low": ref_low,
+            "ref_auc_high": ref_high, "inside": bool(ref_low <= a_auc.mean() <= ref_high) if len(seeds) > 1 else None,
+            "auc_diff": diff, "auc_diff_low": low, "auc_diff_high": high, "verdict": tables.verdict(low, high),
+            "final": a_fin.mean(), "ref_final": b_fin.mean(), "final_diff": fdiff, "final_diff_low": flow,
+            "final_diff_high": fhigh,
+        })
+    return rows
+
+
+def markdown(rows, label: str) -> str:
+    g = lambda x: f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"  # noqa: E731
+    lines = [f"| task | seeds | {label} AUC | reference AUC [95% CI of its mean] | inside | AUC difference [95% CI] "
+             f"| verdict | {label} final | reference final | final difference [95% CI] |",
+             "|---|---|---:|---:|---|---:|---|---:|---:|---:|"]
+    for r in rows:
+        lines.append(
+            f"| {r['task']} | {r['seeds']} | {g(r['auc'])} ± {g(r['auc_se'])} | {g(r['ref_auc'])} ± {g(r['ref_auc_se'])} "
+            f"[{g(r['ref_auc_low'])}, {g(r['ref_auc_high'])}] | { {True: 'yes', False: 'no', None: '-'}[r['inside']] } | "
+            f"{g(r['auc_diff'])} [{g(r['auc_diff_low'])}, {g(r['auc_diff_high'])}] | {r['verdict']} | "
+            f"{g(r['final'])} | {g(r['ref_final'])} | {g(r['final_diff'])} [{g(r['final_diff_low'])}, "
+            f"{g(r['final_diff_high'])}] |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    reward_norm = args.reward_norm == "true"
+    keep = lambda runs: [r for r in runs if r.variant == args.variant and r.reward_norm == reward_norm]  # noqa: E731
+    rows = compare(keep(run_folders.load_runs(args.dirs)), keep(run_folders.load_runs(args.reference)),
+                   metric=args.metric)
+    if not rows:
+        raise SystemExit("compare_runs: no task has complete runs on both sides with the same seeds")
+    args.out.mkdir(parents=True, exist_ok=True)
+    tables.write_csv(rows, args.out / "compare.csv")
+    text = markdown(rows, args.label)
+    (args.out / "compare.md").write_text(text)
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
