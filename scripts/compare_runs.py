@@ -8,8 +8,9 @@ For every task the sweep has (complete runs only), the reference's runs of the s
 and reward_norm setting, on the same seeds: each side's AUC (mean return over training) and final
 return (mean over the last 10% of frames), mean ± SE over seeds; the reference's 95% bootstrap
 interval of its mean AUC, and whether the sweep's mean lies in it; and the difference of the
-means (sweep − reference) with its 95% bootstrap interval and verdict. Writes ``compare.md`` and
-``compare.csv`` into ``--out``.
+means (sweep − reference) with its 95% bootstrap interval and verdict. Writes ``compare.md``,
+``compare.csv`` and ``compare.png`` (one panel per task: both sides' mean learning curve ± one
+standard error over the shared seeds) into ``--out``.
 """
 from __future__ import annotations
 
@@ -19,6 +20,10 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import run_folders, stats, tables  # noqa: E402
@@ -31,6 +36,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--variant", default="att_ppo")
     parser.add_argument("--reward-norm", choices=("true", "false"), default="true")
     parser.add_argument("--label", default="sweep", help="name of the sweep's column")
+    parser.add_argument("--reference-label", default="reference", help="name of the reference's column")
     parser.add_argument("--metric", default="train/episode_return")
     parser.add_argument("--out", type=Path, required=True)
     return parser.parse_args(argv)
@@ -72,10 +78,11 @@ def compare(sweep, reference, *, metric: str) -> list[dict]:
     return rows
 
 
-def markdown(rows, label: str) -> str:
+def markdown(rows, label: str, reference_label: str = "reference") -> str:
     g = lambda x: f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"  # noqa: E731
-    lines = [f"| task | seeds | {label} AUC | reference AUC [95% CI of its mean] | inside | AUC difference [95% CI] "
-             f"| verdict | {label} final | reference final | final difference [95% CI] |",
+    ref = reference_label
+    lines = [f"| task | seeds | {label} AUC | {ref} AUC [95% CI of its mean] | inside | AUC difference [95% CI] "
+             f"| verdict | {label} final | {ref} final | final difference [95% CI] |",
              "|---|---|---:|---:|---|---:|---|---:|---:|---:|"]
     for r in rows:
         lines.append(
@@ -87,18 +94,40 @@ def markdown(rows, label: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot(sweep, reference, rows, *, metric: str, label: str, reference_label: str, path) -> None:
+    """One panel per compared task: each side's mean curve ± SE over the seeds both have."""
+    fig, axes = plt.subplots(1, len(rows), figsize=(4.2 * len(rows), 3.4), squeeze=False)
+    for ax, row in zip(axes[0], rows):
+        seeds = {int(s) for s in row["seeds"].split()}
+        for runs, name, colour in ((reference, reference_label, "tab:blue"), (sweep, label, "tab:orange")):
+            used = [r for r in runs if r.env_name == row["task"] and r.seed in seeds
+                    and r.status == run_folders.COMPLETE]
+            ((frames, mean, se, _),) = tables.group_curves(used, metric=metric).values()
+            ax.plot(frames, mean, color=colour, label=name)
+            ax.fill_between(frames, mean - se, mean + se, color=colour, alpha=0.25, linewidth=0)
+        ax.set_title(f"{row['task']} ({len(seeds)} seeds)")
+        ax.set_xlabel("frames")
+    axes[0][0].set_ylabel(f"{metric}, mean ± SE")
+    axes[0][0].legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv=None) -> None:
     args = parse_args(argv)
     reward_norm = args.reward_norm == "true"
     keep = lambda runs: [r for r in runs if r.variant == args.variant and r.reward_norm == reward_norm]  # noqa: E731
-    rows = compare(keep(run_folders.load_runs(args.dirs)), keep(run_folders.load_runs(args.reference)),
-                   metric=args.metric)
+    sweep, reference = keep(run_folders.load_runs(args.dirs)), keep(run_folders.load_runs(args.reference))
+    rows = compare(sweep, reference, metric=args.metric)
     if not rows:
         raise SystemExit("compare_runs: no task has complete runs on both sides with the same seeds")
     args.out.mkdir(parents=True, exist_ok=True)
     tables.write_csv(rows, args.out / "compare.csv")
-    text = markdown(rows, args.label)
+    text = markdown(rows, args.label, args.reference_label)
     (args.out / "compare.md").write_text(text)
+    plot(sweep, reference, rows, metric=args.metric, label=args.label,
+         reference_label=args.reference_label, path=args.out / "compare.png")
     print(text, end="")
 
 

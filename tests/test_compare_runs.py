@@ -47,6 +47,7 @@ def test_compare_runs_scores_each_task_on_shared_seeds_and_writes_md_and_csv(tmp
     text = (out / "compare.md").read_text()
     assert "| new AUC |" in text and "| A-v5 | 0 1 2 |" in text and "| hurts |" in text
     assert (out / "compare.csv").read_text().startswith("task,seeds,")
+    assert (out / "compare.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_compare_runs_one_seed_gives_no_interval(tmp_path):
