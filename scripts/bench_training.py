@@ -5,8 +5,9 @@
     python scripts/bench_training.py --whole-run                      # IDP, reward_norm, 100k: ppo vs att_ppo
     python scripts/bench_training.py --device cuda --no-sb3           # on a GPU: networks, memory, estimator there
 
-``--whole-run`` times what a sweep pays: ppo, att_ppo and att_ppo with the
-critic's sampled softmax (``--memory-sample``, default 1500), interleaved, on
+``--whole-run`` times what a sweep pays: ppo, att_ppo with the exact critic
+(``memory_sample=null``) and att_ppo with the critic's sampled softmax
+(``--memory-sample``, default 1500, the app's default), interleaved, on
 InvertedDoublePendulum-v5 (or ``--env``) with reward normalisation for 100,000
 frames (the thesis budget; the policy converges, the memory's states cluster,
 and late iterations cost the most). It prints each phase's mean seconds per
@@ -93,9 +94,9 @@ def stage_phases(rows: list[dict[str, str]], stages=STAGES) -> dict[tuple[int, i
 
 
 def whole_run(args: argparse.Namespace) -> None:
-    """ppo, att_ppo and att_ppo at each ``--memory-sample``, interleaved over ``--repeats``
+    """ppo, exact att_ppo and att_ppo at each ``--memory-sample``, interleaved over ``--repeats``
     rounds: phases per stage, each phase's share of the run, whole-run ratios to ppo."""
-    runs = {"ppo": ("ppo",), "att_ppo": ("att_ppo",)}
+    runs = {"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}
     runs.update({f"att_ppo memory_sample={k}": ("att_ppo", f"memory_sample={k}") for k in args.memory_sample})
     seconds: dict[str, list[float]] = {name: [] for name in runs}
     totals: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
@@ -151,8 +152,9 @@ def run_sb3(args: argparse.Namespace) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="InvertedPendulum-v5", help="gymnasium id")
-    parser.add_argument("--frames", type=int, default=20_000, help="frames per run")
+    parser.add_argument("--env", help="gymnasium id (default InvertedPendulum-v5; InvertedDoublePendulum-v5 "
+                                      "with --whole-run)")
+    parser.add_argument("--frames", type=int, help="frames per run (default 20,000; 100,000 with --whole-run)")
     parser.add_argument("--frames-per-batch", type=int, default=2000)
     parser.add_argument("--num-envs", type=int, default=8)
     parser.add_argument("--device", default="cpu",
@@ -168,12 +170,12 @@ def main() -> None:
     if args.whole_run:
         if args.variants != parser.get_default("variants"):
             parser.error("--whole-run times ppo against att_ppo; --variants does not apply to it")
-        if args.env == parser.get_default("env"):
-            args.env = "InvertedDoublePendulum-v5"
-        if args.frames == parser.get_default("frames"):
-            args.frames = 100_000
+        args.env = args.env or "InvertedDoublePendulum-v5"
+        args.frames = args.frames or 100_000
         whole_run(args)
         return
+    args.env = args.env or "InvertedPendulum-v5"
+    args.frames = args.frames or 20_000
     try:
         import stable_baselines3  # noqa: F401
 

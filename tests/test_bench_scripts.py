@@ -76,14 +76,27 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
         check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
     ).stdout
     assert "InvertedDoublePendulum-v5, reward_norm=true, 2000 frames" in out
-    assert "| ppo | 1-10 |" in out and "| att_ppo | 1-10 |" in out
+    assert "| ppo | 1-10 |" in out and "| att_ppo memory_sample=null | 1-10 |" in out
     assert "| att_ppo memory_sample=1500 | 1-10 |" in out
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
             for line in out.splitlines() if line.startswith("| ") and line.count("%") == 3}
-    assert set(rows) == {"ppo", "att_ppo", "att_ppo memory_sample=1500"}
-    assert rows["ppo"][2] == "1.00x" and float(rows["att_ppo"][2].rstrip("x")) > 0
+    assert set(rows) == {"ppo", "att_ppo memory_sample=null", "att_ppo memory_sample=1500"}
+    assert rows["ppo"][2] == "1.00x" and float(rows["att_ppo memory_sample=null"][2].rstrip("x")) > 0
     for cells in rows.values():  # the three phases' shares of the run add up to 100%
         assert abs(sum(float(c.rstrip("%")) for c in cells[3:]) - 100) <= 2
+
+
+def test_bench_training_whole_run_takes_any_env_even_the_default_one(monkeypatch):
+    """--env InvertedPendulum-v5 (the frames/s benchmark's default task) must not become IDP."""
+    bench = _load("bench_training.py")
+    seen = []
+    monkeypatch.setattr(bench, "whole_run", lambda args: seen.append((args.env, args.frames)))
+    for argv, want in ((["--whole-run"], ("InvertedDoublePendulum-v5", 100_000)),
+                       (["--whole-run", "--env", "InvertedPendulum-v5"], ("InvertedPendulum-v5", 100_000)),
+                       (["--whole-run", "--env", "Pusher-v5", "--frames", "4000"], ("Pusher-v5", 4000))):
+        monkeypatch.setattr(sys, "argv", ["bench_training.py", *argv])
+        bench.main()
+        assert seen[-1] == want
 
 
 def test_bench_training_whole_run_refuses_variants():

@@ -143,3 +143,12 @@ def test_experiment_memory_sample_sweeps_the_15_runs_into_fixed_folders():
                 folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
     assert len(folders) == 15
     assert "multirun/memory_sample/Pusher-v5/rnTrue/att_ppo/memory_sample1500/seed3" in folders
+
+
+def test_app_default_samples_the_memory_and_the_presets_of_committed_runs_pin_the_exact_critic():
+    """memory_sample=1500 is the app's default since issue #24; quick, thesis9 and temperatures were run
+    with the whole memory, so their presets say so, and a rerun (or a resumed sitting) computes the same."""
+    assert compose_config().variant.critic.memory_sample == 1500
+    for preset in ("quick", "thesis9", "temperatures"):
+        cfg = compose_config(f"experiment={preset}", "variant=att_ppo", return_hydra_config=True)
+        assert cfg.memory_sample is None and cfg.variant.critic.memory_sample is None, preset

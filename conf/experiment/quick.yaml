@@ -7,6 +7,7 @@
 #   python scripts/train.py -m experiment=quick hydra/launcher=local
 total_frames: 100000
 frames_per_batch: 2000
+memory_sample: null  # the exact critic (the whole memory), as this preset's committed runs were made
 hydra:
   sweeper:
     params:

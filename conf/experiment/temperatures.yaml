@@ -11,6 +11,7 @@
 #   python scripts/plot_temperatures.py multirun/temperatures --baseline-runs multirun/thesis9
 total_frames: 100000
 frames_per_batch: 2000
+memory_sample: null  # the exact critic (the whole memory), as this preset's committed runs were made
 skip_complete: true
 hydra:
   sweeper:

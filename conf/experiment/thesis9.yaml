@@ -8,6 +8,7 @@
 # Tasks run in this order, the seven the project had never run first (the pendulums are in experiment=quick).
 total_frames: 100000
 frames_per_batch: 2000
+memory_sample: null  # the exact critic (the whole memory), as this preset's committed runs were made
 skip_complete: true
 hydra:
   sweeper:

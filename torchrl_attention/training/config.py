@@ -120,8 +120,10 @@ class TrainConfig:
     beta_ret: float = 100.0  # softmax temperature of attention-GAE's soft transitions
     beta_ker: float = 1.0  # RBF kernel inverse width
     # memory entries the critic attends over in each minibatch step (a uniform random subset, drawn
-    # anew each step: a sampled softmax); null: the whole memory.  The estimate phase uses all of it.
-    memory_sample: Optional[int] = None
+    # anew each step: a sampled softmax; a quarter of the 6,000 cut att_ppo's cost with learning as with
+    # the whole memory, docs/results/memory_sample/); null: the whole memory (the thesis's exact critic).
+    # The estimate phase always uses all of it.
+    memory_sample: Optional[int] = 1500
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
