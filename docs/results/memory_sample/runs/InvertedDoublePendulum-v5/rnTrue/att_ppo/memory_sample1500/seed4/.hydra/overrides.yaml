@@ -1,0 +1,4 @@
+- seed=4
+- env=inverted_double_pendulum
+- cell=att_ppo_rn
+- experiment=memory_sample
