@@ -24,10 +24,23 @@ def softmax_row(logits):
     return [x / s for x in e]
 
 
-def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None):
+def log_kernel(a, b, beta_ker=1.0):
+    return -beta_ker * sum((x - y) ** 2 for x, y in zip(a, b))
+
+
+def attention_logits(q, keys, beta, beta_ker=1.0, kind="rbf"):
+    """``beta * k(q, key_j)`` (``kind="rbf"``) or ``beta * log k(q, key_j)`` (``"gaussian"``) for each key."""
+    if kind == "rbf":
+        return [beta * kernel(q, k, beta_ker) for k in keys]
+    return [beta * log_kernel(q, k, beta_ker) for k in keys]
+
+
+def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None, kernel="rbf"):
+    """``beta``: a number, or a list with one per query row."""
     out = []
     for m, q in enumerate(query):
-        logits = [beta * kernel(q, k, beta_ker) for k in keys]
+        b = beta[m] if isinstance(beta, (list, tuple)) else beta
+        logits = attention_logits(q, keys, b, beta_ker, kind=kernel)
         if exclude is not None and exclude[m] >= 0:
             logits[exclude[m]] = -math.inf
         if all(x == -math.inf for x in logits):
@@ -36,6 +49,14 @@ def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None):
         w = softmax_row(logits)
         out.append(sum(wj * vj for wj, vj in zip(w, values)))
     return out
+
+
+def attention_value_beta_derivative(query, keys, values, beta, beta_ker=1.0, exclude=None, kernel="rbf",
+                                    step=1e-6):
+    """d V(q_m) / d beta for each query row, by a central difference of :func:`attention_value`."""
+    up = attention_value(query, keys, values, beta * (1 + step), beta_ker, exclude, kernel)
+    down = attention_value(query, keys, values, beta * (1 - step), beta_ker, exclude, kernel)
+    return [(u - d) / (2 * beta * step) for u, d in zip(up, down)]
 
 
 def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0):

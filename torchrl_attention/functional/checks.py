@@ -70,13 +70,38 @@ def _check_same_dim(name_a: str, a: Tensor, name_b: str, b: Tensor) -> None:
         raise ValueError(f"{name_a} and {name_b} have different dtypes ({a.dtype} and {b.dtype})")
 
 
-def _check_attention_inputs(query, keys, beta, beta_ker, exclude) -> None:
+#: The attention kernels: ``"rbf"`` (logits ``beta * k``, the thesis's) and ``"gaussian"``
+#: (logits ``beta * log k = -beta * beta_ker * d^2``: Nadaraya-Watson with a Gaussian kernel).
+KERNELS = ("rbf", "gaussian")
+
+
+def _check_kernel(kernel) -> None:
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
+
+
+def _check_beta(beta, query: Tensor) -> None:
+    """``beta``: a finite number > 0, or a tensor of query's dtype, 0-dim or ``[M]``, every entry > 0."""
+    if not isinstance(beta, Tensor):
+        _check_positive("beta", beta)
+        return
+    m = query.shape[0]
+    if beta.ndim > 1 or (beta.ndim == 1 and beta.shape[0] != m):
+        raise ValueError(f"beta must be a number, a 0-dim tensor or a [{m}] tensor, got shape {tuple(beta.shape)}")
+    if beta.dtype != query.dtype:
+        raise ValueError(f"beta has dtype {beta.dtype}, query has {query.dtype}")
+    if _inspectable(beta) and not bool(((beta > 0) & torch.isfinite(beta)).all()):
+        raise ValueError("beta must be finite and > 0 (every entry)")
+
+
+def _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel: str = "rbf") -> None:
     _check_matrix("query", query)
     _check_matrix("keys", keys)
     if keys.shape[0] == 0:
         raise ValueError("keys is empty: attention needs at least one key")
     _check_same_dim("query", query, "keys", keys)
-    _check_positive("beta", beta)
+    _check_beta(beta, query)
+    _check_kernel(kernel)
     _check_positive("beta_ker", beta_ker)
     if exclude is not None:
         if not isinstance(exclude, Tensor) or exclude.dtype not in (torch.int32, torch.int64):

@@ -1,0 +1,198 @@
+"""The critic's temperatures in torchrl_attention.functional (docs/temperatures.md): a tensor beta (learned,
+with its gradient), the gaussian kernel, per-row beta; against the float64 references in reference.py."""
+
+import pytest
+import torch
+
+import reference as ref
+from torchrl_attention.functional import attention_value, attention_weights
+from torchrl_attention.training.subnormals import SubnormalCounter
+
+
+def _data(m=6, n=9, d=2, *, seed=1, scale=1.0, dtype=torch.float64):
+    g = torch.Generator().manual_seed(seed)
+    q, k = torch.randn(m, d, generator=g) * scale, torch.randn(n, d, generator=g) * scale
+    return q.to(dtype), k.to(dtype), torch.randn(n, generator=g).to(dtype)
+
+
+_EXCLUDE = torch.tensor([0, -1, 3, 8, -1, 2])
+
+
+def _close(got, want, dtype):
+    torch.testing.assert_close(got.detach().double(), torch.tensor(want, dtype=torch.float64),
+                               rtol=1e-4 if dtype == torch.float32 else 1e-10,
+                               atol=1e-5 if dtype == torch.float32 else 1e-12)
+
+
+@pytest.mark.parametrize("beta", [0.05, 1.0, 10.0, 100.0])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("grad", [False, True])  # the no-grad path (estimator) and the autograd node
+def test_attention_value_gaussian_matches_reference(beta, dtype, grad):
+    q, k, v = (x.requires_grad_(grad) for x in _data(dtype=dtype))
+    got = attention_value(q, k, v, beta=beta, beta_ker=1.3, exclude=_EXCLUDE, kernel="gaussian")
+    want = ref.attention_value(q.double().tolist(), k.double().tolist(), v.double().tolist(), beta, 1.3,
+                               _EXCLUDE.tolist(), kernel="gaussian")
+    assert got.dtype == dtype
+    _close(got, want, dtype)
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("grad", [False, True])
+def test_attention_value_per_row_beta_matches_reference(kernel, dtype, grad):
+    q, k, v = (x.requires_grad_(grad) for x in _data(dtype=dtype))
+    beta = torch.tensor([0.3, 3.0, 30.0, 70.0, 300.0, 10.0], dtype=dtype)  # both sides of 64
+    got = attention_value(q, k, v, beta=beta, beta_ker=0.8, exclude=_EXCLUDE, kernel=kernel, chunk_size=4)
+    want = ref.attention_value(q.double().tolist(), k.double().tolist(), v.double().tolist(), beta.tolist(), 0.8,
+                               _EXCLUDE.tolist(), kernel=kernel)
+    _close(got, want, dtype)
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+@pytest.mark.parametrize("beta", [3.0, 63.0, 64.0, 65.0, 100.0])  # the rbf's row-max shift starts above 64
+def test_attention_value_tensor_beta_matches_reference_and_its_derivative(kernel, beta):
+    q, k, v = _data(scale=0.1 if kernel == "rbf" else 0.3)
+    b = torch.tensor(beta, dtype=torch.float64, requires_grad=True)
+    out = attention_value(q, k, v, beta=b, beta_ker=1.3, exclude=_EXCLUDE, kernel=kernel)
+    args = (q.tolist(), k.tolist(), v.tolist(), beta, 1.3, _EXCLUDE.tolist(), kernel)
+    _close(out, ref.attention_value(*args), torch.float64)
+    (grad,) = torch.autograd.grad(out.sum(), b)
+    torch.testing.assert_close(grad, torch.tensor(sum(ref.attention_value_beta_derivative(*args)),
+                                                  dtype=torch.float64), rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+@pytest.mark.parametrize("beta", [3.0, 100.0])
+@pytest.mark.parametrize("exclude", [None, torch.tensor([1, -1, 0, 5])])
+def test_attention_value_gradcheck_with_tensor_beta(kernel, beta, exclude):
+    g = torch.Generator().manual_seed(7)
+    # rbf above 64: kernel values spread over ~0.02, so beta * k spans a few units (not a one-hot softmax)
+    scale = {"rbf": 0.1 if beta == 100.0 else 1.0, "gaussian": 0.1 if beta == 100.0 else 0.5}[kernel]
+    q = (torch.randn(4, 2, generator=g, dtype=torch.float64) * scale).requires_grad_()
+    k = (torch.randn(6, 2, generator=g, dtype=torch.float64) * scale).requires_grad_()
+    v = torch.randn(6, generator=g, dtype=torch.float64, requires_grad=True)
+    b = torch.tensor(beta, dtype=torch.float64, requires_grad=True)
+    w = attention_weights(q.detach(), k.detach(), beta=beta, kernel=kernel)
+    assert 0.02 < float(w.max()) < 0.98
+    assert torch.autograd.gradcheck(
+        lambda q, k, v, b: attention_value(q, k, v, beta=b, exclude=exclude, kernel=kernel), (q, k, v, b))
+    assert torch.autograd.gradcheck(lambda b: attention_value(q.detach(), k.detach(), v.detach(), beta=b,
+                                                              exclude=exclude, kernel=kernel), (b,))
+    # attention_weights: plain autograd through the same forward
+    assert torch.autograd.gradcheck(lambda q, b: attention_weights(q, k.detach(), beta=b, exclude=exclude,
+                                                                   kernel=kernel), (q, b))
+
+
+@pytest.mark.parametrize("beta", [3.0, 100.0])
+def test_attention_value_gaussian_gradcheck(beta):
+    g = torch.Generator().manual_seed(5)
+    q = (torch.randn(4, 3, generator=g, dtype=torch.float64) * 0.3).requires_grad_()
+    k = (torch.randn(7, 3, generator=g, dtype=torch.float64) * 0.3).requires_grad_()
+    v = torch.randn(7, generator=g, dtype=torch.float64, requires_grad=True)
+    for exclude in (None, torch.tensor([1, -1, 0, 6])):
+        assert torch.autograd.gradcheck(
+            lambda q, k, v: attention_value(q, k, v, beta=beta / 30, beta_ker=30.0, exclude=exclude,
+                                            kernel="gaussian"), (q, k, v))
+
+
+def test_attention_value_tensor_beta_across_64_is_continuous():
+    """A learned beta crossing 64 (where the float path starts its row-max shift) moves V and dV/dbeta smoothly."""
+    q, k, v = _data(scale=0.1)
+    outs, grads = [], []
+    for beta in (63.999, 64.0, 64.001):
+        b = torch.tensor(beta, dtype=torch.float64, requires_grad=True)
+        out = attention_value(q, k, v, beta=b)
+        outs.append(out.detach())
+        grads.append(torch.autograd.grad(out.sum(), b)[0])
+        torch.testing.assert_close(outs[-1], attention_value(q, k, v, beta=beta), rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(outs[0], outs[2], rtol=0, atol=1e-3 * float(grads[1].abs()) + 1e-9)
+    torch.testing.assert_close(grads[0], grads[2], rtol=1e-3, atol=1e-9)
+
+
+@pytest.mark.parametrize("beta", [10.0, 100.0])
+def test_attention_value_tensor_beta_equals_the_float_path(beta):
+    q, k, v = _data(40, 30, 3, dtype=torch.float32)
+    q.requires_grad_()
+    want = attention_value(q, k, v, beta=beta)
+    b = torch.tensor(beta, requires_grad=True)
+    torch.testing.assert_close(attention_value(q, k, v, beta=b), want, rtol=1e-6, atol=1e-6)
+    (gq_float,) = torch.autograd.grad(want.sum(), q)
+    (gq_tensor,) = torch.autograd.grad(attention_value(q, k, v, beta=b).sum(), q)
+    torch.testing.assert_close(gq_tensor, gq_float, rtol=1e-5, atol=1e-6)
+    with torch.no_grad():  # no gradient recorded: the float path itself, bit for bit
+        assert torch.equal(attention_value(q, k, v, beta=b), attention_value(q, k, v, beta=beta))
+
+
+def test_attention_value_gaussian_no_grad_path_equals_autograd_path_and_is_chunk_invariant():
+    g = torch.Generator().manual_seed(8)
+    q, k = torch.randn(300, 4, generator=g) * 0.4, torch.randn(500, 4, generator=g) * 0.4
+    v = torch.randn(500, generator=g) * 10 + 50
+    exclude = torch.randint(-1, 500, (300,), generator=g)
+    for beta in (1.0, 30.0):
+        with torch.no_grad():
+            fast = attention_value(q, k, v, beta=beta, exclude=exclude, kernel="gaussian")
+            chunked = attention_value(q, k, v, beta=beta, exclude=exclude, chunk_size=7, kernel="gaussian")
+        node = attention_value(q.clone().requires_grad_(), k, v, beta=beta, exclude=exclude,
+                               kernel="gaussian").detach()
+        torch.testing.assert_close(fast, node, rtol=2e-5, atol=0)
+        torch.testing.assert_close(chunked, fast, rtol=1e-6, atol=0)
+
+
+def test_attention_weights_gaussian_is_not_capped_by_beta():
+    """rbf logits lie in [0, beta]: at beta = 1 the farthest key keeps weight >= e^-1 of the nearest's;
+    the gaussian's logits -beta * d^2 have no such floor."""
+    q, k = torch.zeros(1, 1), torch.tensor([[0.0], [3.0]])
+    rbf = attention_weights(q, k, beta=1.0)
+    gaussian = attention_weights(q, k, beta=1.0, kernel="gaussian")
+    assert float(rbf[0, 1] / rbf[0, 0]) >= torch.e ** -1
+    torch.testing.assert_close(gaussian[0, 1] / gaussian[0, 0], torch.tensor(torch.e ** -9))
+    torch.testing.assert_close(gaussian.sum(-1), torch.ones(1))
+
+
+@pytest.mark.parametrize("grad", [False, True])
+def test_attention_value_gaussian_all_excluded_is_zero_not_nan(grad):
+    q = torch.zeros(2, 2, requires_grad=grad)
+    out = attention_value(q, torch.zeros(1, 2), torch.ones(1), beta=10.0, exclude=torch.tensor([0, -1]),
+                          kernel="gaussian")
+    assert out.tolist() == [0.0, 1.0]
+
+
+def test_attention_value_gaussian_and_tensor_beta_give_no_subnormal():
+    g = torch.Generator().manual_seed(0)
+    keys = torch.randn(300, 4, generator=g) * 6.0
+    query = (keys[:64] + 0.1 * torch.randn(64, 4, generator=g)).requires_grad_()
+    keys.requires_grad_()
+    values = torch.randn(300, generator=g)
+    for kernel, beta in (("gaussian", 1.0), ("gaussian", 100.0), ("rbf", torch.tensor(10.0, requires_grad=True)),
+                         ("rbf", torch.tensor(100.0, requires_grad=True)),
+                         ("gaussian", torch.tensor(3.0, requires_grad=True))):
+        with SubnormalCounter() as counter:
+            out = attention_value(query, keys, values, beta=beta, kernel=kernel)
+            out.square().sum().backward()
+            with torch.no_grad():
+                attention_value(query, keys, values, beta=beta, kernel=kernel)
+                attention_value(query, keys, values, beta=torch.full((64,), 50.0), kernel=kernel)
+        assert counter.total == 0, (kernel, beta, counter.counts)
+
+
+_Q, _K, _V = torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4)
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: attention_value(_Q, _K, _V, beta=1.0, kernel="laplace"),
+         r"kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"),
+        (lambda: attention_weights(_Q, _K, beta=1.0, kernel=None), "kernel must be one of"),
+        (lambda: attention_value(_Q, _K, _V, beta=torch.ones(3)),
+         r"beta must be a number, a 0-dim tensor or a \[2\] tensor, got shape \(3,\)"),
+        (lambda: attention_value(_Q, _K, _V, beta=torch.ones(2, 1)), "beta must be a number, a 0-dim tensor"),
+        (lambda: attention_value(_Q, _K, _V, beta=torch.tensor(1.0, dtype=torch.float64)),
+         "beta has dtype torch.float64, query has torch.float32"),
+        (lambda: attention_value(_Q, _K, _V, beta=torch.tensor([1.0, -1.0])), r"beta must be finite and > 0"),
+        (lambda: attention_value(_Q, _K, _V, beta=torch.tensor(float("nan"))), r"beta must be finite and > 0"),
+    ],
+)
+def test_attention_value_bad_kernel_or_tensor_beta_raises(call, message):
+    with pytest.raises(ValueError, match=f"^{message}"):
+        call()
