@@ -324,3 +324,70 @@ def test_critic_memory_sample_attends_over_a_fresh_random_subset_under_grad_only
 def test_critic_bad_memory_sample_raises(bad):
     with pytest.raises(ValueError, match="^memory_sample must be a positive int or None"):
         AttentionValueOperator(make_encoder(4), AttentionMemory(10), memory_sample=bad)
+
+
+def test_critic_learn_beta_is_a_parameter_starting_at_beta_and_trained_by_the_critic_loss():
+    env, actor, memory, _, batch = _setup()
+    torch.manual_seed(1)
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, beta=10.0, learn_beta=True)
+    assert any(p is critic.log_beta for p in critic.parameters()) and critic.beta == pytest.approx(10.0)
+    assert "log_beta" in critic.state_dict()
+    memory.extend(with_targets(batch))
+    query = collect(env, actor, 10)
+    stored = memory.read()
+    obs, keys_obs, values = query["observation"], stored["observation"], stored["value_target"].reshape(-1)
+    with torch.no_grad():  # at its initial value the learned critic is the fixed one
+        fixed = attention_value(critic.encoder(obs), critic.encoder(keys_obs), values, beta=10.0)
+        torch.testing.assert_close(critic(query.clone())["state_value"].reshape(-1), fixed, rtol=0, atol=0)
+    # d loss / d log_beta = beta * d loss / d beta, by a central difference of the fixed-beta attention
+    out = critic(query.clone())["state_value"].reshape(-1)
+    (grad,) = torch.autograd.grad(out.square().sum(), critic.log_beta)
+    with torch.no_grad():
+        q, k = critic.encoder(obs).double(), critic.encoder(keys_obs).double()
+        f = [attention_value(q, k, values.double(), beta=b).square().sum() for b in (10.0 * 1.0001, 10.0 / 1.0001)]
+    torch.testing.assert_close(grad.double(), (f[0] - f[1]) / (2 * torch.log(torch.tensor(1.0001, dtype=torch.float64))),
+                               rtol=1e-3, atol=1e-5)
+    # inside ClipPPOLoss: the critic term reaches log_beta, and an Adam step over critic.parameters() moves it
+    loss = ClipPPOLoss(actor, critic, loss_critic_type="l2")
+    td = query.clone()
+    td["advantage"], td["value_target"] = torch.randn(10, 1), torch.randn(10, 1) * 5
+    loss(td)["loss_critic"].backward()
+    assert critic.log_beta.grad is not None and critic.log_beta.grad.abs() > 0
+    optimizer = torch.optim.Adam(critic.parameters(), lr=0.1)
+    optimizer.step()
+    assert critic.beta != pytest.approx(10.0)
+    # without gradients (the estimator's values) the current value is used
+    with torch.no_grad():
+        now = attention_value(critic.encoder(obs), critic.encoder(keys_obs), values, beta=critic.beta)
+        torch.testing.assert_close(critic(query.clone())["state_value"].reshape(-1), now, rtol=0, atol=0)
+
+
+def test_critic_learn_beta_under_stock_gae_vmap():
+    _, _, memory, _, batch = _setup()
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, beta=10.0, learn_beta=True)
+    memory.extend(with_targets(batch))
+    out = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(batch.clone())
+    torch.testing.assert_close(out["state_value"], critic(batch.clone())["state_value"].detach())
+
+
+def test_critic_gaussian_kernel_is_attention_with_the_gaussian_kernel():
+    env, actor, memory, _, batch = _setup()
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, beta=0.5, beta_ker=2.0, kernel="gaussian")
+    memory.extend(with_targets(batch))
+    query = collect(env, actor, 10)
+    stored = memory.read()
+    out = critic(query.clone())["state_value"].reshape(-1)
+    args = (critic.encoder(query["observation"]), critic.encoder(stored["observation"]),
+            stored["value_target"].reshape(-1))
+    want = attention_value(*args, beta=0.5, beta_ker=2.0, kernel="gaussian")
+    torch.testing.assert_close(out, want)
+    assert not torch.allclose(out, attention_value(*args, beta=0.5, beta_ker=2.0))
+    out.sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in critic.encoder.parameters())
+
+
+@pytest.mark.parametrize("kwargs, match", [({"learn_beta": "yes"}, "^learn_beta must be a bool, got 'yes'"),
+                                           ({"kernel": "laplace"}, r"^kernel must be one of \['rbf', 'gaussian'\]")])
+def test_critic_bad_learn_beta_or_kernel_raises(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AttentionValueOperator(make_encoder(4), AttentionMemory(10), **kwargs)

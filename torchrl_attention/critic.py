@@ -3,10 +3,14 @@
 The attention critic of the thesis (section 4.4, SPEC "Attention critic"): no value
 network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j))) v_j``
 over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
+Its temperature (docs/temperatures.md) is fixed (the thesis's), or learned (``learn_beta``), and its
+kernel the thesis's (``kernel="rbf"``: logits ``beta * k`` in ``[0, beta]``) or the gaussian one
+(logits ``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -15,6 +19,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_attention.functional import attention_value
+from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionValueOperator"]
@@ -42,8 +47,16 @@ class AttentionValueOperator(TensorDictModuleBase):
         memory: the :class:`AttentionMemory` to attend over.
 
     Keyword Args:
-        beta: softmax inverse temperature (beta_critic, thesis default 10).
+        beta: softmax inverse temperature (beta_critic, thesis default 10); with ``learn_beta``
+            its initial value.
         beta_ker: RBF kernel inverse width (default 1).
+        learn_beta: learn the temperature (default ``False``: fixed at ``beta``).  ``beta =
+            exp(log_beta)``, ``log_beta`` an ``nn.Parameter`` of this module initialised at
+            ``log(beta)``: :meth:`parameters` holds it with the encoder's, and the critic loss trains
+            it (the loss's keys are the memory before the batch is stored: a leave-one-out
+            cross-validation of the softmax's bandwidth).  :attr:`beta` reads its current value.
+        kernel: ``"rbf"`` (the thesis's: logits ``beta * exp(-beta_ker * d^2)``) or ``"gaussian"``
+            (logits ``-beta * beta_ker * d^2``); see :func:`~torchrl_attention.functional.attention_value`.
         in_keys: one observation key (default ``["observation"]``).
         out_keys: one value key (default ``["state_value"]``).
         empty_value: the value returned while the memory is empty.
@@ -67,6 +80,9 @@ class AttentionValueOperator(TensorDictModuleBase):
         torch.Size([5, 1])
         >>> critic(td)["state_value"].abs().sum().item()  # empty memory: empty_value
         0.0
+        >>> learned = AttentionValueOperator(make_encoder(3), memory, beta=10.0, learn_beta=True)
+        >>> "log_beta" in dict(learned.named_parameters()), round(learned.beta, 4)
+        (True, 10.0)
     """
 
     def __init__(
@@ -81,6 +97,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         empty_value: float = 0.0,
         empty_memory: str = "constant",
         memory_sample: int | None = None,
+        learn_beta: bool = False,
+        kernel: str = "rbf",
     ):
         super().__init__()
         if not isinstance(encoder, nn.Module):
@@ -96,7 +114,16 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.in_keys, self.out_keys = in_keys, out_keys
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
-        self.beta = float(beta)
+        if not isinstance(learn_beta, bool):
+            raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
+        self.learn_beta, self.kernel = learn_beta, kernel
+        if learn_beta:  # on the encoder's device (the critic itself is not moved by make_agent)
+            device = next(iter(encoder.parameters()), torch.empty(0)).device
+            self.log_beta = nn.Parameter(torch.tensor(math.log(beta), device=device))
+        else:
+            self._beta = float(beta)
         self.beta_ker = float(beta_ker)
         self.empty_value = float(empty_value)
         if empty_memory not in ("constant", "batch_returns"):
@@ -106,6 +133,19 @@ class AttentionValueOperator(TensorDictModuleBase):
                                               and memory_sample > 0):
             raise ValueError(f"memory_sample must be a positive int or None, got {memory_sample!r}")
         self.memory_sample = memory_sample
+
+    @property
+    def beta(self) -> float:
+        """The softmax temperature now: the fixed ``beta``, or ``exp(log_beta)`` when learned."""
+        return float(self.log_beta.detach().exp()) if self.learn_beta else self._beta
+
+    def temperature(self, dtype: torch.dtype | None = None) -> float | torch.Tensor:
+        """What the attention is given as ``beta``: the fixed float, or ``exp(log_beta)`` (a 0-dim
+        tensor of ``dtype``, with its gradient while gradients are recorded)."""
+        if not self.learn_beta:
+            return self._beta
+        beta = self.log_beta.exp()
+        return beta if dtype is None else beta.to(dtype)
 
     def _stored(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations [N, *obs], value targets [N])`` of the live (non-empty) memory.
@@ -141,7 +181,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         if memory_keys is None:
             return self._empty_value(embedding)
         keys, values = memory_keys
-        return attention_value(embedding, keys, values, beta=self.beta, beta_ker=self.beta_ker, exclude=exclude)
+        return attention_value(embedding, keys, values, beta=self.temperature(embedding.dtype),
+                               beta_ker=self.beta_ker, exclude=exclude, kernel=self.kernel)
 
     def _empty_value(self, embedding: torch.Tensor) -> torch.Tensor:
         """``empty_value`` for each row of ``embedding``, connected to the graph (zero gradient)."""
