@@ -145,6 +145,8 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             "memory/size": len(agent.memory) if agent.memory is not None else None,
             "estimate/solver_iterations": solve.iterations if solve is not None else None,
             "estimate/solver_residual": solve.residual if solve is not None else None,
+            # the attention critic's temperature after this iteration's update (fixed, or learned)
+            "critic/beta": agent.critic.beta if agent.memory is not None else None,
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:
             last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,

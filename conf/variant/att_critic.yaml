@@ -14,6 +14,8 @@ critic:
   beta_ker: ${beta_ker}
   empty_memory: constant   # first batch: constant (0) | batch_returns (leave-one-out over its own returns)
   memory_sample: ${memory_sample}   # keys per minibatch step (a random subset of the memory) | null: all
+  learn_beta: ${learn_beta_critic}   # beta learned by the critic loss (initialised at beta) | false: fixed
+  kernel: ${critic_kernel}   # rbf: logits beta*exp(-beta_ker d^2) | gaussian: logits -beta*beta_ker*d^2
 estimator:
   _target_: torchrl.objectives.value.GAE
   _partial_: true

@@ -19,6 +19,7 @@ import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.training.progress import MODES as PROGRESS_MODES
 from torchrl_attention.training.variants import VARIANTS
 
@@ -122,6 +123,11 @@ class TrainConfig:
     # memory entries the critic attends over in each minibatch step (a uniform random subset, drawn
     # anew each step: a sampled softmax); null: the whole memory.  The estimate phase uses all of it.
     memory_sample: Optional[int] = None
+    # the critic's temperature and kernel (docs/temperatures.md): learn beta_critic (beta = exp(log_beta),
+    # a critic parameter initialised at beta_critic, trained by the critic loss); the kernel: rbf (the
+    # thesis's, logits beta * exp(-beta_ker d^2) in [0, beta]) | gaussian (logits -beta * beta_ker * d^2)
+    learn_beta_critic: bool = False
+    critic_kernel: str = "rbf"
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
@@ -195,6 +201,9 @@ _RULES = (
     ("beta_ret", *_POSITIVE),
     ("beta_ker", *_POSITIVE),
     ("memory_sample", *_POSITIVE_INT),
+    ("critic_kernel", *_one_of(KERNELS)),
+    ("variant.critic.kernel", *_one_of(KERNELS)),
+    ("variant.critic.learn_beta", lambda v: isinstance(v, bool), "must be true or false"),
     ("variant.critic.beta", *_POSITIVE),
     ("variant.critic.beta_ker", *_POSITIVE),
     ("variant.estimator.beta_ret", *_POSITIVE),
