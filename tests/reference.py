@@ -59,6 +59,29 @@ def attention_value_beta_derivative(query, keys, values, beta, beta_ker=1.0, exc
     return [(u - d) / (2 * beta * step) for u, d in zip(up, down)]
 
 
+def effective_keys(weights):
+    return sum(weights) ** 2 / sum(w * w for w in weights)
+
+
+def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude=None, low=1e-4, high=1e8,
+                   steps=100):
+    """Per query row, bisection in log beta until the weights' effective number of keys is ``target_keys``."""
+    out = []
+    for m, q in enumerate(query):
+        lo, hi = math.log(low), math.log(high)
+        for _ in range(steps):
+            mid = (lo + hi) / 2
+            logits = attention_logits(q, keys, math.exp(mid), beta_ker, kind=kernel)
+            if exclude is not None and exclude[m] >= 0:
+                logits[exclude[m]] = -math.inf
+            if effective_keys(softmax_row(logits)) > target_keys:
+                lo = mid
+            else:
+                hi = mid
+        out.append(math.exp((lo + hi) / 2))
+    return out
+
+
 def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0):
     """W' as a list of rows over keys = transitions + dangling next states, and V(keys)."""
     n = len(embedding)

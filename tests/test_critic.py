@@ -11,6 +11,7 @@ from torchrl.objectives.value import GAE
 
 from pipeline import collect, make_actor, make_env, with_targets
 from torchrl_attention import AttentionMemory, AttentionValueOperator, attention_value, make_encoder
+from torchrl_attention.functional import calibrate_beta
 
 
 def _setup(capacity=64, steps=40):
@@ -389,5 +390,59 @@ def test_critic_gaussian_kernel_is_attention_with_the_gaussian_kernel():
 @pytest.mark.parametrize("kwargs, match", [({"learn_beta": "yes"}, "^learn_beta must be a bool, got 'yes'"),
                                            ({"kernel": "laplace"}, r"^kernel must be one of \['rbf', 'gaussian'\]")])
 def test_critic_bad_learn_beta_or_kernel_raises(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AttentionValueOperator(make_encoder(4), AttentionMemory(10), **kwargs)
+
+
+def test_critic_target_keys_calibrates_each_query_and_reports_the_mean_of_the_loss_calls():
+    env, actor, memory, _, batch = _setup()
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, target_keys=5.0, kernel="gaussian")
+    assert critic.beta is None  # no call with gradient yet
+    memory.extend(with_targets(batch))
+    queries = [collect(env, actor, 10), collect(env, actor, 6)]
+    stored = memory.read()
+    keys, values = critic.encoder(stored["observation"]), stored["value_target"].reshape(-1)
+    outs, betas = [], []
+    for query in queries:
+        outs.append(critic(query.clone())["state_value"].reshape(-1))
+        emb = critic.encoder(query["observation"])
+        betas.append(calibrate_beta(emb, keys, target_keys=5.0, kernel="gaussian"))
+        torch.testing.assert_close(outs[-1], attention_value(emb, keys, values, beta=betas[-1], kernel="gaussian"))
+    assert critic.beta == pytest.approx(float(torch.cat(betas).mean()), rel=1e-6)
+    outs[0].sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in critic.encoder.parameters())
+    with torch.no_grad():  # the estimator's calls are calibrated too, and not counted
+        critic(collect(env, actor, 4))
+    assert critic.beta == pytest.approx(float(torch.cat(betas).mean()), rel=1e-6)
+    memory.extend(with_targets(collect(env, actor, 20), seed=5))  # a new memory: a new mean from its first call
+    assert critic.beta == pytest.approx(float(torch.cat(betas).mean()), rel=1e-6)
+    critic(queries[1].clone())
+    stored = memory.read()
+    want = calibrate_beta(critic.encoder(queries[1]["observation"]), critic.encoder(stored["observation"]),
+                          target_keys=5.0, kernel="gaussian")
+    assert critic.beta == pytest.approx(float(want.mean()), rel=1e-6)
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+def test_critic_target_keys_under_stock_gae_vmap(kernel):
+    env, actor, memory, _, batch = _setup()
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, target_keys=5.0, kernel=kernel)
+    memory.extend(with_targets(collect(env, actor, 40), seed=3))
+    out = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(batch.clone())
+    with torch.no_grad():
+        want = critic(batch.clone())["state_value"]
+    # under vmap the encoder's output differs in its last bits (no fused node); these embeddings lie close
+    # (nearest key ~2e-3 away, median 0.1), where the rbf's calibrated beta is ~1e4 and float32 kernel values
+    # near 1 fix it to ~3e-3 of itself only (against float64; docs/temperatures.md); the gaussian, fed
+    # log k, is well conditioned
+    tol = {"rbf": 5e-2, "gaussian": 1e-5}[kernel]
+    torch.testing.assert_close(out["state_value"], want, rtol=tol, atol=tol)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"target_keys": 0.5}, r"^target_keys must be a number >= 1 or None, got 0.5"),
+    ({"target_keys": "64"}, r"^target_keys must be a number >= 1 or None, got '64'"),
+    ({"target_keys": 64, "learn_beta": True}, "^learn_beta and target_keys exclude each other")])
+def test_critic_bad_target_keys_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AttentionValueOperator(make_encoder(4), AttentionMemory(10), **kwargs)

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import reference as ref
-from torchrl_attention.functional import attention_value, attention_weights
+from torchrl_attention.functional import attention_value, attention_weights, calibrate_beta, effective_keys
 from torchrl_attention.training.subnormals import SubnormalCounter
 
 
@@ -196,3 +196,65 @@ _Q, _K, _V = torch.zeros(2, 3), torch.zeros(4, 3), torch.zeros(4)
 def test_attention_value_bad_kernel_or_tensor_beta_raises(call, message):
     with pytest.raises(ValueError, match=f"^{message}"):
         call()
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+@pytest.mark.parametrize("target", [1.5, 3.0, 6.0])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_calibrate_beta_matches_reference_and_hits_the_target(kernel, target, dtype):
+    q, k, _ = _data(6, 12, 2, seed=3, scale=0.4 if kernel == "rbf" else 1.0, dtype=dtype)
+    exclude = torch.tensor([0, -1, 3, 11, -1, 2])
+    beta = calibrate_beta(q, k, target_keys=target, beta_ker=1.3, kernel=kernel, exclude=exclude, chunk_size=4)
+    want = ref.calibrate_beta(q.double().tolist(), k.double().tolist(), target, 1.3, kernel, exclude.tolist())
+    assert beta.dtype == dtype and not beta.requires_grad
+    torch.testing.assert_close(beta.double(), torch.tensor(want, dtype=torch.float64),
+                               rtol=1e-3 if dtype == torch.float32 else 1e-6, atol=0)
+    w = attention_weights(q.double(), k.double(), beta=beta.double(), beta_ker=1.3, kernel=kernel, exclude=exclude)
+    torch.testing.assert_close(effective_keys(w), torch.full((6,), target, dtype=torch.float64),
+                               rtol=1e-4 if dtype == torch.float32 else 1e-6, atol=0)
+
+
+def test_calibrate_beta_out_of_reach_ends_at_the_bracket_and_is_subnormal_free():
+    q, k = torch.zeros(3, 2), torch.tensor([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    # row 0: 4 keys cannot give 9 (lower end); row 1: two tied nearest keys cannot give 1.2 (upper end)
+    beta = calibrate_beta(q, k, target_keys=9.0, beta_range=(0.01, 1e3))
+    torch.testing.assert_close(beta, torch.full((3,), 0.01), rtol=1e-6, atol=0)
+    beta = calibrate_beta(q, k, target_keys=1.2, beta_range=(0.01, 1e3), kernel="gaussian")
+    torch.testing.assert_close(beta, torch.full((3,), 1e3), rtol=1e-6, atol=0)
+    g = torch.Generator().manual_seed(0)
+    keys = torch.randn(300, 4, generator=g) * 6.0
+    query = keys[:64] + 0.1 * torch.randn(64, 4, generator=g)
+    for kernel in ("rbf", "gaussian"):
+        with SubnormalCounter() as counter:
+            beta = calibrate_beta(query, keys, target_keys=20.0, kernel=kernel)
+            attention_value(query.requires_grad_(), keys, torch.randn(300, generator=g), beta=beta,
+                            kernel=kernel).sum().backward()
+        assert counter.total == 0, (kernel, counter.counts)
+        query = query.detach()
+
+
+def test_attention_value_per_row_beta_gradcheck():
+    g = torch.Generator().manual_seed(9)
+    q = (torch.randn(4, 2, generator=g, dtype=torch.float64) * 0.5).requires_grad_()
+    k = (torch.randn(6, 2, generator=g, dtype=torch.float64) * 0.5).requires_grad_()
+    v = torch.randn(6, generator=g, dtype=torch.float64, requires_grad=True)
+    beta = torch.tensor([0.5, 3.0, 70.0, 10.0], dtype=torch.float64)
+    for kernel in ("rbf", "gaussian"):
+        assert torch.autograd.gradcheck(lambda q, k, v: attention_value(
+            q, k, v, beta=beta / (10.0 if kernel == "gaussian" else 1.0), kernel=kernel,
+            exclude=torch.tensor([1, -1, 0, 5])), (q, k, v))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"target_keys": 0.5}, "target_keys must be a number >= 1, got 0.5"),
+        ({"target_keys": True}, "target_keys must be a number >= 1, got True"),
+        ({"target_keys": 3.0, "beta_range": (1.0, 0.5)}, r"beta_range must be \(low, high\) with 0 < low < high < inf"),
+        ({"target_keys": 3.0, "steps": 0}, "steps must be a positive int, got 0"),
+        ({"target_keys": 3.0, "kernel": "laplace"}, "kernel must be one of"),
+    ],
+)
+def test_calibrate_beta_bad_input_raises(kwargs, message):
+    with pytest.raises(ValueError, match=f"^{message}"):
+        calibrate_beta(_Q, _K, **kwargs)

@@ -51,7 +51,8 @@ CASES = [("att_ppo", case) for case in [
     "loss.clip_epsilon=0.01", "loss.entropy_coeff=0.01", "loss.critic_coeff=1.0", "loss.loss_critic_type=l1",
     "loss.normalize_advantage=false",
     "eval_every=1", "eval_episodes=2", "memory_sample=16",
-    "learn_beta_critic=true", "critic_kernel=gaussian",  # the critic's temperature (docs/temperatures.md)
+    # the critic's temperature (docs/temperatures.md)
+    "learn_beta_critic=true", "critic_kernel=gaussian", "critic_target_keys=8",
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64")]
 

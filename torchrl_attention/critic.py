@@ -3,7 +3,8 @@
 The attention critic of the thesis (section 4.4, SPEC "Attention critic"): no value
 network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j))) v_j``
 over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
-Its temperature (docs/temperatures.md) is fixed (the thesis's), or learned (``learn_beta``), and its
+Its temperature (docs/temperatures.md) is fixed (the thesis's), learned (``learn_beta``), or calibrated
+per query to a target effective number of keys (``target_keys``), and its
 kernel the thesis's (``kernel="rbf"``: logits ``beta * k`` in ``[0, beta]``) or the gaussian one
 (logits ``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
 """
@@ -18,7 +19,7 @@ from tensordict import NestedKey, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from torchrl_attention.functional import attention_value
+from torchrl_attention.functional import attention_value, calibrate_beta
 from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.memory import AttentionMemory
 
@@ -57,6 +58,11 @@ class AttentionValueOperator(TensorDictModuleBase):
             cross-validation of the softmax's bandwidth).  :attr:`beta` reads its current value.
         kernel: ``"rbf"`` (the thesis's: logits ``beta * exp(-beta_ker * d^2)``) or ``"gaussian"``
             (logits ``-beta * beta_ker * d^2``); see :func:`~torchrl_attention.functional.attention_value`.
+        target_keys: calibrate the temperature instead (default ``None``: not): at every call, each
+            query's beta is the one at which its effective number of keys ``1 / sum_j w_j^2`` is
+            ``target_keys`` (:func:`~torchrl_attention.functional.calibrate_beta`, no gradient through
+            it; ``beta`` is then unused).  :attr:`beta` reads the mean calibrated beta over the query
+            rows of the calls with gradient (the loss's) on the memory as it stands or last stood.
         in_keys: one observation key (default ``["observation"]``).
         out_keys: one value key (default ``["state_value"]``).
         empty_value: the value returned while the memory is empty.
@@ -99,6 +105,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         memory_sample: int | None = None,
         learn_beta: bool = False,
         kernel: str = "rbf",
+        target_keys: float | None = None,
     ):
         super().__init__()
         if not isinstance(encoder, nn.Module):
@@ -118,7 +125,13 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
+        if target_keys is not None and not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
+                                            and math.isfinite(target_keys) and target_keys >= 1):
+            raise ValueError(f"target_keys must be a number >= 1 or None, got {target_keys!r}")
+        if target_keys is not None and learn_beta:
+            raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
         self.learn_beta, self.kernel = learn_beta, kernel
+        self.target_keys = None if target_keys is None else float(target_keys)
         if learn_beta:  # on the encoder's device (the critic itself is not moved by make_agent)
             device = next(iter(encoder.parameters()), torch.empty(0)).device
             self.log_beta = nn.Parameter(torch.tensor(math.log(beta), device=device))
@@ -135,8 +148,13 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.memory_sample = memory_sample
 
     @property
-    def beta(self) -> float:
-        """The softmax temperature now: the fixed ``beta``, or ``exp(log_beta)`` when learned."""
+    def beta(self) -> float | None:
+        """The softmax temperature now: the fixed ``beta``, ``exp(log_beta)`` when learned; calibrated
+        (``target_keys``): the mean beta over the query rows of the calls with gradient on the memory
+        as it stands or last stood (one iteration's optimise phase), ``None`` before any such call."""
+        if self.target_keys is not None:
+            trace = self.__dict__.get("_calibrated")
+            return None if trace is None else float(trace[1] / trace[2])
         return float(self.log_beta.detach().exp()) if self.learn_beta else self._beta
 
     def temperature(self, dtype: torch.dtype | None = None) -> float | torch.Tensor:
@@ -181,8 +199,18 @@ class AttentionValueOperator(TensorDictModuleBase):
         if memory_keys is None:
             return self._empty_value(embedding)
         keys, values = memory_keys
-        return attention_value(embedding, keys, values, beta=self.temperature(embedding.dtype),
-                               beta_ker=self.beta_ker, exclude=exclude, kernel=self.kernel)
+        if self.target_keys is None:
+            beta = self.temperature(embedding.dtype)
+        else:
+            beta = calibrate_beta(embedding, keys, target_keys=self.target_keys, beta_ker=self.beta_ker,
+                                  kernel=self.kernel, exclude=exclude)
+            if torch.is_grad_enabled():  # the loss's calls: their mean is what :attr:`beta` reports
+                trace = self.__dict__.get("_calibrated")
+                if trace is None or trace[0] != self.memory.version:
+                    trace = self.__dict__["_calibrated"] = [self.memory.version, 0.0, 0]
+                trace[1], trace[2] = trace[1] + beta.sum(), trace[2] + beta.numel()
+        return attention_value(embedding, keys, values, beta=beta, beta_ker=self.beta_ker, exclude=exclude,
+                               kernel=self.kernel)
 
     def _empty_value(self, embedding: torch.Tensor) -> torch.Tensor:
         """``empty_value`` for each row of ``embedding``, connected to the graph (zero gradient)."""

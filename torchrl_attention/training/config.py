@@ -128,6 +128,9 @@ class TrainConfig:
     # thesis's, logits beta * exp(-beta_ker d^2) in [0, beta]) | gaussian (logits -beta * beta_ker * d^2)
     learn_beta_critic: bool = False
     critic_kernel: str = "rbf"
+    # calibrate the critic's beta per query instead: each query's effective number of keys 1/sum(w^2)
+    # is this many (bisection, no gradient; beta_critic unused); null: beta fixed (or learned)
+    critic_target_keys: Optional[float] = None
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
@@ -187,6 +190,10 @@ _POSITIVE_NUMBER = (_is_positive, "must be a positive number")
 _POSITIVE = (_is_positive, "must be positive")
 _UNIT = (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0, "must be in [0, 1]")
 
+def _AT_LEAST_ONE(value: Any) -> bool:
+    return _is_positive(value) and value >= 1
+
+
 #: (key, check, what the value must be), each key once; a key that is absent or null is skipped
 #: but for the required ones (the relations below need them).  The types are the schema's.
 _RULES = (
@@ -204,6 +211,8 @@ _RULES = (
     ("critic_kernel", *_one_of(KERNELS)),
     ("variant.critic.kernel", *_one_of(KERNELS)),
     ("variant.critic.learn_beta", lambda v: isinstance(v, bool), "must be true or false"),
+    ("critic_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
+    ("variant.critic.target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
     ("variant.critic.beta", *_POSITIVE),
     ("variant.critic.beta_ker", *_POSITIVE),
     ("variant.estimator.beta_ret", *_POSITIVE),
@@ -276,6 +285,10 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must be a multiple of num_envs={cfg.num_envs}"
         )
+    learned, target = OmegaConf.select(cfg, "variant.critic.learn_beta"), OmegaConf.select(cfg, "variant.critic.target_keys")
+    if learned and target is not None:
+        raise ValueError(f"variant.critic.learn_beta=true (learn_beta_critic) and variant.critic.target_keys={target!r} "
+                         "(critic_target_keys) exclude each other: beta is learned or calibrated")
     minibatch = OmegaConf.select(cfg, "optim.minibatch_size")
     if minibatch is not None and minibatch > cfg.frames_per_batch:
         raise ValueError(
