@@ -82,7 +82,8 @@ def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude
     return out
 
 
-def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0):
+def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0,
+                     kernel="rbf"):
     """W' as a list of rows over keys = transitions + dangling next states, and V(keys)."""
     n = len(embedding)
     dangling = [i for i in range(n) if (done[i] or terminated[i]) and not terminated[i]]
@@ -93,16 +94,16 @@ def soft_transitions(embedding, next_embedding, done, terminated, value, next_va
         if terminated[i]:
             rows.append([0.0] * len(keys))
         else:
-            rows.append(softmax_row([beta_ret * kernel(next_embedding[i], k, beta_ker) for k in keys]))
+            rows.append(softmax_row(attention_logits(next_embedding[i], keys, beta_ret, beta_ker, kind=kernel)))
     return rows, key_values
 
 
 def attention_gae(embedding, next_embedding, reward, value, next_value, done, terminated,
-                  gamma, lmbda, beta_ret, beta_ker=1.0, recursion="implicit"):
+                  gamma, lmbda, beta_ret, beta_ker=1.0, recursion="implicit", kernel="rbf"):
     """(advantage, value_target) by the SPEC formulas, dense float64 solve."""
     n = len(embedding)
     rows, key_values = soft_transitions(embedding, next_embedding, done, terminated, value, next_value,
-                                        beta_ret, beta_ker)
+                                        beta_ret, beta_ker, kernel)
     delta = [reward[i] + gamma * sum(w * v for w, v in zip(rows[i], key_values)) - value[i] for i in range(n)]
     if recursion == "implicit":
         system = np.eye(n) - gamma * lmbda * np.array([row[:n] for row in rows])

@@ -1,11 +1,15 @@
-"""The critic's temperatures in torchrl_attention.functional (docs/temperatures.md): a tensor beta (learned,
-with its gradient), the gaussian kernel, per-row beta; against the float64 references in reference.py."""
+"""The temperatures in torchrl_attention.functional (docs/temperatures.md): a tensor beta (learned, with its
+gradient), the gaussian kernel (critic and attention-GAE), per-row beta and its calibration; against the
+float64 references in reference.py."""
 
 import pytest
 import torch
 
 import reference as ref
-from torchrl_attention.functional import attention_value, attention_weights, calibrate_beta, effective_keys
+from test_functional import _lists, _random_walk, _segments  # the attention-GAE data builders
+from torchrl_attention.functional import (attention_gae, attention_value, attention_weights, calibrate_beta,
+                                          effective_keys)
+from torchrl_attention.functional.soft_transitions import build_soft_transitions
 from torchrl_attention.training.subnormals import SubnormalCounter
 
 
@@ -258,3 +262,100 @@ def test_attention_value_per_row_beta_gradcheck():
 def test_calibrate_beta_bad_input_raises(kwargs, message):
     with pytest.raises(ValueError, match=f"^{message}"):
         calibrate_beta(_Q, _K, **kwargs)
+
+
+# --------------------------------------------------------------------------- attention-GAE's gaussian kernel
+
+def _relative_error(got, want):
+    want = torch.tensor(want, dtype=torch.float64)
+    return float((got - want).abs().max() / want.abs().max())
+
+
+@pytest.mark.parametrize("gamma, lmbda", [(0.0, 0.95), (0.9, 0.0), (0.99, 0.5), (0.99, 1.0)])
+@pytest.mark.parametrize("beta_ret", [0.3, 3.0, 30.0])
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+def test_attention_gae_gaussian_matches_reference(gamma, lmbda, beta_ret, recursion):
+    data = _segments(12, seed=4)
+    adv, target = attention_gae(*data, gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=0.7, recursion=recursion,
+                                kernel="gaussian")
+    want_adv, want_target = ref.attention_gae(*_lists(*data), gamma, lmbda, beta_ret, 0.7, recursion, kernel="gaussian")
+    torch.testing.assert_close(adv, torch.tensor(want_adv, dtype=torch.float64), rtol=1e-8, atol=1e-10)
+    torch.testing.assert_close(target, torch.tensor(want_target, dtype=torch.float64), rtol=1e-8, atol=1e-10)
+    rbf, _ = attention_gae(*data, gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=0.7, recursion=recursion)
+    assert gamma == 0.0 or not torch.allclose(adv, rbf)
+
+
+@pytest.mark.parametrize("scale, sparse", [(0.3, False), (4.0, True)])
+@pytest.mark.parametrize("chunk_size", [16, None])
+def test_attention_gae_gaussian_dense_sparse_and_mixed_chunks_match_reference(scale, sparse, chunk_size):
+    data = _segments(80, seed=18, d=2, scale=scale)
+    adv, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=30.0, kernel="gaussian",
+                                 chunk_size=chunk_size, return_info=True)
+    assert info.sparse is sparse and info.dropped_mass.max() < 1e-12
+    assert _relative_error(adv, ref.attention_gae(*_lists(*data), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
+    near, far = _segments(60, seed=21, d=2, scale=0.3), _segments(60, seed=22, d=2, scale=4.0)
+    for parts in ((near, far), (far, near)):  # dense chunks and sparse chunks in one call, either first
+        mixed = [torch.cat([a, b]) for a, b in zip(*parts)]
+        adv = attention_gae(*mixed, gamma=0.99, lmbda=0.95, beta_ret=30.0, kernel="gaussian",
+                            chunk_size=chunk_size)[0]
+        assert _relative_error(adv, ref.attention_gae(*_lists(*mixed), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("jitter, beta_ret", [(0.0, 100.0), (0.3, 10.0), (0.0, 0.3), (2.0, 1000.0)])
+def test_soft_transitions_gaussian_bound_first_cut_equals_row_minimum_cut(dtype, jitter, beta_ret):
+    emb, next_emb, done, terminated = _random_walk(600, 8, seed=3, dtype=dtype, jitter=jitter)
+    dangling = done & ~terminated
+    keys = torch.cat([emb, next_emb[dangling]])
+    successor = torch.full((600,), -1, dtype=torch.long)
+    successor[:-1][~done[:-1]] = torch.arange(1, 600)[~done[:-1]]
+    successor[dangling] = torch.arange(600, keys.shape[0])
+    args = (next_emb, keys, 600, terminated, beta_ret, 1.0, None, 1e-12, 128)
+    plain = build_soft_transitions(*args, kernel="gaussian")
+    bounded = build_soft_transitions(*args, successor=successor, kernel="gaussian")
+    torch.testing.assert_close(bounded.dense_transitions(), plain.dense_transitions(), rtol=0, atol=0)
+    torch.testing.assert_close(bounded.dense_dangling(), plain.dense_dangling(), rtol=0, atol=0)
+    torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)
+
+
+def test_attention_gae_gaussian_topk_reports_dropped_mass_and_matches_when_k_covers_all():
+    data = _segments(30, seed=6, d=2)
+    exact = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="gaussian")[0]
+    full, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="gaussian", topk=40,
+                                  return_info=True)
+    torch.testing.assert_close(full, exact, rtol=1e-8, atol=1e-10)
+    assert info.dropped_mass.max() < 1e-12
+    cut, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="gaussian", topk=3,
+                                 return_info=True)
+    assert info.dropped_mass.max() > 1e-3 and not torch.allclose(cut, exact)
+
+
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+def test_attention_gae_gaussian_hard_limit_is_gae(recursion):
+    data = _segments(40, seed=12, d=2, scale=3.0)
+    adv, _ = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=1e4, kernel="gaussian", recursion=recursion)
+    _, _, reward, value, next_value, done, terminated = _lists(*data)
+    # the true next value of a non-dangling transition is the value of the next transition's state
+    next_true = [value[i + 1] if (not done[i] and i + 1 < len(value)) else next_value[i] for i in range(len(value))]
+    want = ref.gae(reward, value, next_true, done, terminated, 0.99, 0.95)
+    torch.testing.assert_close(adv, torch.tensor(want, dtype=torch.float64), rtol=1e-8, atol=1e-8)
+
+
+def test_attention_gae_gaussian_far_states_give_no_subnormal_weight():
+    g = torch.Generator().manual_seed(0)
+    n = 400
+    emb = torch.randn(n, 4, generator=g) * 3.0
+    next_emb = emb + 0.05 * torch.randn(n, 4, generator=g)
+    done = torch.zeros(n, dtype=torch.bool)
+    done[99::100] = True
+    data = (emb, next_emb, torch.randn(n, generator=g), torch.randn(n, generator=g), torch.randn(n, generator=g),
+            done, torch.zeros(n, dtype=torch.bool))
+    for beta_ret, topk in ((0.1, None), (3.0, None), (100.0, None), (3.0, 8)):
+        with SubnormalCounter() as counter:
+            attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=beta_ret, kernel="gaussian", topk=topk)
+        assert counter.total == 0, (beta_ret, topk, counter.counts)
+
+
+def test_attention_gae_bad_kernel_raises():
+    with pytest.raises(ValueError, match=r"^kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"):
+        attention_gae(*_segments(5, seed=0), gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="laplace")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-from torchrl_attention.functional.checks import _check_gae_inputs, _check_unit, _check_vector
+from torchrl_attention.functional.checks import _check_gae_inputs, _check_kernel, _check_unit, _check_vector
 from torchrl_attention.functional.soft_transitions import SoftTransitions, build_soft_transitions
 from torchrl_attention.functional.solvers import _backward_recurrence, _default_tol, _fixed_point, _gmres
 
@@ -134,6 +134,7 @@ def attention_gae(
     chunk_size: int | None = None,
     workspace: Tensor | None = None,
     return_info: bool = False,
+    kernel: str = "rbf",
 ):
     """Attention-GAE: advantages over the implicit MDP in which next states soft-transition.
 
@@ -202,6 +203,9 @@ def attention_gae(
             thesis's sizes (~0.2 s a call); :class:`~torchrl_attention.estimator.AttentionGAE`
             keeps one.  Nothing returned refers to it.
         return_info: also return a :class:`SolveInfo`.
+        kernel: ``"rbf"`` (default, the thesis's ``beta_ret * k``) or ``"gaussian"``: ``W'[i, j] =
+            softmax_j(beta_ret * log k(e'_i, key_j)) = softmax_j(-beta_ret * beta_ker * d^2)``, whose
+            sharpness ``beta_ret`` does not cap (docs/temperatures.md); every path above has its form.
 
     Returns:
         ``(advantage, value_target)``, each ``[N]``; plus a :class:`SolveInfo` when
@@ -223,6 +227,7 @@ def attention_gae(
     _check_gae_inputs(embedding, next_embedding, reward, value, next_value, done, terminated,
                       gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=beta_ker, recursion=recursion,
                       solver=solver, topk=topk, max_iter=max_iter, tol=tol, prune=prune, workspace=workspace)
+    _check_kernel(kernel)
     n = embedding.shape[0]
     terminated = terminated.bool()
     done = done.bool() | terminated
@@ -240,7 +245,7 @@ def attention_gae(
     if workspace is not None and workspace.numel() < n * keys.shape[0]:
         workspace = None  # too small: W' (if dense) gets its own
     W = build_soft_transitions(next_embedding, keys, n, terminated, beta_ret, beta_ker, topk, prune, chunk_size,
-                               successor=successor, workspace=workspace)
+                               successor=successor, workspace=workspace, kernel=kernel)
     delta = reward + gamma * W.apply(key_values) - value
     advantage, info = _solve(W, delta, done, discount=gamma * lmbda, recursion=recursion, solver=solver,
                              tol=tol, max_iter=max_iter)

@@ -1,7 +1,8 @@
 """The soft-transition matrix W' of attention-GAE, built chunk by chunk.
 
 ``W'[i, j] = softmax_j(beta_ret * k(e'_i, key_j))`` over N transition keys and D dangling keys,
-row zero where ``terminated_i``.  :func:`build_soft_transitions` computes its rows chunk by
+row zero where ``terminated_i`` (``kernel="gaussian"``: ``softmax_j(beta_ret * log k) =
+softmax_j(-beta_ret * beta_ker * d^2)``, docs/temperatures.md; every cut below has its gaussian form).  :func:`build_soft_transitions` computes its rows chunk by
 chunk from squared distances and returns a :class:`SoftTransitions`.  Each chunk takes one of
 four ways, one function each:
 
@@ -105,7 +106,21 @@ def _d2_cut(k_max: Tensor, beta_ret: float, beta_ker: float, log_prune: float) -
                        torch.full_like(k_cut, float("inf")))
 
 
-def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune) -> Tensor:
+def _gaussian_cut(d2_min: Tensor, beta_ret: float, beta_ker: float, log_prune: float) -> Tensor:
+    """The gaussian kernel's :func:`_d2_cut` for a row whose smallest distance is ``d2_min``::
+
+        -beta * beta_ker * (d2 - d2_min) >= log(prune)  <=>  d2 <= d2_min - log(prune) / (beta * beta_ker)
+    """
+    return d2_min - log_prune / (beta_ret * beta_ker)
+
+
+def _gaussian_weights(d2: Tensor, d2_min: Tensor, beta_ret: float, beta_ker: float) -> Tensor:
+    """The gaussian kernel's weights relative to the row's largest, ``exp(-beta * beta_ker * (d2 - d2_min))``,
+    the exponent floored at ``-64`` (never a subnormal weight; the exact paths' cuts keep only weights far above it)."""
+    return torch.exp((-beta_ret * beta_ker * (d2 - d2_min)).clamp(min=_WEIGHT_FLOOR))
+
+
+def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune, kernel="rbf") -> Tensor:
     """Per-row ``d^2`` cut ``[N, 1]`` that keeps every key that can matter, found before any row minimum.
 
     The distance ``u`` to any one key (``successor``: the next transition's state, or the row's own
@@ -119,8 +134,8 @@ def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_pr
     u = (next_embedding - other).square().sum(-1)
     scale = next_embedding.square().sum(-1) + other.square().sum(-1) + 1.0
     u = u + 4.0 * (keys.shape[1] + 8) * torch.finfo(u.dtype).eps * scale
-    cut = torch.where(has, _d2_cut(torch.exp(-beta_ker * u), beta_ret, beta_ker, log_prune),
-                      torch.full_like(u, float("inf")))
+    cut = torch.where(has, _d2_cut(torch.exp(-beta_ker * u), beta_ret, beta_ker, log_prune) if kernel == "rbf"
+                      else _gaussian_cut(u, beta_ret, beta_ker, log_prune), torch.full_like(u, float("inf")))
     return torch.where(live, cut, torch.full_like(u, float("-inf"))).unsqueeze(-1)
 
 
@@ -140,27 +155,37 @@ def _csr(rows: Tensor, cols: Tensor, vals: Tensor, n_rows: int, n_cols: int) -> 
 # --------------------------------------------------------------------------- one chunk of rows
 
 
-def _dense_rows(d2: Tensor, beta_ret: float, beta_ker: float) -> None:
+def _dense_rows(d2: Tensor, beta_ret: float, beta_ker: float, kernel: str = "rbf") -> None:
     """Rows of W' from their squared distances, in place, every weight kept (a weight below
     e^-64 of its row's largest is rounded up to it, not dropped: after normalisation it stays a
     normal float, never a subnormal one, which would slow every product with W')."""
-    k_max = torch.exp(-beta_ker * d2.amin(-1, keepdim=True).clamp_min(0.0))
-    w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
+    if kernel == "rbf":
+        k_max = torch.exp(-beta_ker * d2.amin(-1, keepdim=True).clamp_min(0.0))
+        w = d2.mul_(-beta_ker).clamp_(_EXP_FLOOR, 0.0).exp_().sub_(k_max).mul_(beta_ret)
+    else:
+        d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
+        w = d2.clamp_(min=0.0).sub_(d2_min).mul_(-beta_ret * beta_ker)
     w = w.clamp_(min=_WEIGHT_FLOOR).exp_()
     w.div_(w.sum(-1, keepdim=True))
 
 
 def _sparse_rows(start: int, n_rows: int, r: Tensor, c: Tensor, d2: Tensor, n_keys: int,
-                 beta_ret: float, beta_ker: float, log_prune: float, prune: float) -> _Rows:
+                 beta_ret: float, beta_ker: float, log_prune: float, prune: float, kernel: str = "rbf") -> _Rows:
     """Rows ``start:start + n_rows`` from candidate entries ``(r, c)`` (chunk-local rows) with
     distances ``d2`` (the kept keys, or a superset of them holding each row's nearest): the exact
     row cut, then the weights."""
     d2_min = d2.new_full((n_rows,), float("inf")).scatter_reduce_(0, r, d2, "amin")
-    k_max = torch.exp(-beta_ker * d2_min)
-    sel = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)[r]
+    if kernel == "rbf":
+        k_max = torch.exp(-beta_ker * d2_min)
+        sel = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)[r]
+    else:
+        sel = d2 <= _gaussian_cut(d2_min, beta_ret, beta_ker, log_prune)[r]
     if not bool(sel.all()):  # the bound was loose somewhere
         r, c, d2 = r[sel], c[sel], d2[sel]
-    w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2) - k_max[r]))
+    if kernel == "rbf":
+        w = torch.exp(beta_ret * (torch.exp(-beta_ker * d2) - k_max[r]))
+    else:
+        w = _gaussian_weights(d2, d2_min[r], beta_ret, beta_ker)
     row_sum = d2.new_zeros(n_rows).index_add_(0, r, w)
     n_kept = torch.bincount(r, minlength=n_rows)
     # rows with no candidate are terminated ones (zeroed later): nothing dropped
@@ -176,30 +201,34 @@ def _entries(d2: Tensor, flat: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     return r, flat - r * n_keys, d2.view(-1)[flat].clamp_min_(0.0)
 
 
-def _bound_rows(d2: Tensor, start: int, bound: Tensor, beta_ret, beta_ker, log_prune, prune) -> _Rows | None:
+def _bound_rows(d2: Tensor, start: int, bound: Tensor, beta_ret, beta_ker, log_prune, prune,
+                kernel="rbf") -> _Rows | None:
     """Exact rows from the candidates within each row's bound cut (:func:`_bound_cut`), or None
     when more than 10% of the chunk are candidates (the row-minimum cut decides then)."""
     flat = (d2 <= bound).view(-1).nonzero().squeeze(-1)
     if flat.numel() > _SPARSE_DENSITY * d2.numel():
         return None
     return _sparse_rows(start, d2.shape[0], *_entries(d2, flat), d2.shape[1], beta_ret, beta_ker, log_prune,
-                        prune)
+                        prune, kernel)
 
 
-def _cut_rows(d2: Tensor, start: int, beta_ret, beta_ker, log_prune, prune) -> _Rows | None:
+def _cut_rows(d2: Tensor, start: int, beta_ret, beta_ker, log_prune, prune, kernel="rbf") -> _Rows | None:
     """Exact rows from the keys within each row's cut, computed from its minimum distance, or
     None when more than 10% of the chunk's weights matter (W' is dense from this chunk on)."""
     d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
-    k_max = torch.exp(-beta_ker * d2_min)
-    keep = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
+    if kernel == "rbf":
+        k_max = torch.exp(-beta_ker * d2_min)
+        keep = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
+    else:
+        keep = d2 <= _gaussian_cut(d2_min, beta_ret, beta_ker, log_prune)
     if int(torch.count_nonzero(keep)) > _SPARSE_DENSITY * d2.numel():
         return None
     flat = keep.view(-1).nonzero().squeeze(-1)
     return _sparse_rows(start, d2.shape[0], *_entries(d2, flat), d2.shape[1], beta_ret, beta_ker, log_prune,
-                        prune)
+                        prune, kernel)
 
 
-def _topk_rows(d2: Tensor, start: int, topk: int, beta_ret, beta_ker, log_prune, prune) -> _Rows:
+def _topk_rows(d2: Tensor, start: int, topk: int, beta_ret, beta_ker, log_prune, prune, kernel="rbf") -> _Rows:
     """Rows keeping each one's ``topk`` nearest keys, renormalised; ``dropped`` is the softmax mass
     outside them (summed over the whole row where the k-th nearest key still matters), plus the
     ``prune`` bound of the keys beyond the row's cut."""
@@ -207,17 +236,24 @@ def _topk_rows(d2: Tensor, start: int, topk: int, beta_ret, beta_ker, log_prune,
     near_d2, near = torch.topk(d2, topk, dim=-1, largest=False, sorted=False)
     near_d2 = near_d2.clamp_min(0.0)
     d2_min = near_d2.amin(-1, keepdim=True)
-    k_max = torch.exp(-beta_ker * d2_min)
-    d2_cut = _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
-    kept = torch.exp(beta_ret * (torch.exp(-beta_ker * near_d2) - k_max))
+    if kernel == "rbf":
+        k_max = torch.exp(-beta_ker * d2_min)
+        d2_cut = _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
+        kept = torch.exp(beta_ret * (torch.exp(-beta_ker * near_d2) - k_max))
+    else:
+        d2_cut = _gaussian_cut(d2_min, beta_ret, beta_ker, log_prune)
+        kept = _gaussian_weights(near_d2, d2_min, beta_ret, beta_ker)
     kept_sum = kept.sum(-1)
     row_sum = kept_sum.clone()
     # rows whose k-th nearest key still matters have mass beyond the top k: sum it all
     spill = torch.nonzero(near_d2.amax(-1) <= d2_cut.squeeze(-1)).flatten()
     if spill.numel():
         sub = d2[spill]
-        w = torch.exp(beta_ret * (torch.exp(-beta_ker * sub.clamp(0.0, -_EXP_FLOOR / beta_ker))
-                                  - k_max[spill]).clamp(min=_WEIGHT_FLOOR))
+        if kernel == "rbf":
+            w = torch.exp(beta_ret * (torch.exp(-beta_ker * sub.clamp(0.0, -_EXP_FLOOR / beta_ker))
+                                      - k_max[spill]).clamp(min=_WEIGHT_FLOOR))
+        else:
+            w = torch.exp((-beta_ret * beta_ker * (sub.clamp_min(0.0) - d2_min[spill])).clamp(min=_WEIGHT_FLOOR))
         row_sum[spill] = w.masked_fill(sub > d2_cut[spill], 0.0).sum(-1)
     n_kept = torch.full_like(kept_sum, float(topk))
     n_kept[spill] = (d2[spill] <= d2_cut[spill]).sum(-1).to(d2.dtype)
@@ -229,13 +265,13 @@ def _topk_rows(d2: Tensor, start: int, topk: int, beta_ret, beta_ker, log_prune,
 
 
 def _sparse_chunk(d2: Tensor, start: int, topk: int | None, bound: Tensor | None, beta_ret, beta_ker,
-                  log_prune, prune) -> _Rows | None:
+                  log_prune, prune, kernel="rbf") -> _Rows | None:
     """The chunk's rows by the first way that applies (top-k; the bound cut; the row-minimum cut),
     or None when too many of its weights matter for sparse rows."""
     if topk is not None:
-        return _topk_rows(d2, start, topk, beta_ret, beta_ker, log_prune, prune)
-    part = None if bound is None else _bound_rows(d2, start, bound, beta_ret, beta_ker, log_prune, prune)
-    return part if part is not None else _cut_rows(d2, start, beta_ret, beta_ker, log_prune, prune)
+        return _topk_rows(d2, start, topk, beta_ret, beta_ker, log_prune, prune, kernel)
+    part = None if bound is None else _bound_rows(d2, start, bound, beta_ret, beta_ker, log_prune, prune, kernel)
+    return part if part is not None else _cut_rows(d2, start, beta_ret, beta_ker, log_prune, prune, kernel)
 
 
 # --------------------------------------------------------------------------- the whole matrix
@@ -287,7 +323,8 @@ def _assemble_sparse(parts: list[_Rows], live: Tensor, successor: Tensor | None,
 
 def build_soft_transitions(next_embedding: Tensor, keys: Tensor, n: int, terminated: Tensor, beta_ret: float,
                            beta_ker: float, topk: int | None, prune: float, chunk_size: int | None,
-                           successor: Tensor | None = None, workspace: Tensor | None = None) -> SoftTransitions:
+                           successor: Tensor | None = None, workspace: Tensor | None = None,
+                           kernel: str = "rbf") -> SoftTransitions:
     """W' of the rows ``next_embedding`` [N, d] over ``keys`` [N + D, d] (see the module docstring).
 
     ``successor[t]`` (optional) is the index of row t's likely nearest key (the next transition's
@@ -304,13 +341,13 @@ def build_soft_transitions(next_embedding: Tensor, keys: Tensor, n: int, termina
     queries, keys_t = _augment(next_embedding, keys)
     keys_t = keys_t.T.contiguous()
     d2_bound = None if topk is not None or successor is None else _bound_cut(
-        next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune)
+        next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune, kernel)
     full, parts, nnz = None, [], 0  # full: the dense W', allocated at the first dense chunk
     buffer = None  # one buffer for every sparse chunk: thousands of fresh blocks fragment the heap
     for start in range(0, n, rows_per_chunk):
         stop = min(n, start + rows_per_chunk)
         if full is not None:  # W' is dense: the distances go straight into its rows, all kept
-            _dense_rows(torch.matmul(queries[start:stop], keys_t, out=full[start:stop]), beta_ret, beta_ker)
+            _dense_rows(torch.matmul(queries[start:stop], keys_t, out=full[start:stop]), beta_ret, beta_ker, kernel)
             nnz += (stop - start) * n_keys
             continue
         if buffer is None:
@@ -318,7 +355,7 @@ def build_soft_transitions(next_embedding: Tensor, keys: Tensor, n: int, termina
         # d2 may be rounded a hair below 0: every use clamps it at 0 the same way
         d2 = torch.matmul(queries[start:stop], keys_t, out=buffer[: stop - start])
         bound = None if d2_bound is None else d2_bound[start:stop]
-        part = _sparse_chunk(d2, start, topk, bound, beta_ret, beta_ker, log_prune, prune)
+        part = _sparse_chunk(d2, start, topk, bound, beta_ret, beta_ker, log_prune, prune, kernel)
         if part is not None:
             parts.append(part)
             dropped_mass[start:stop] = part.dropped
@@ -327,7 +364,7 @@ def build_soft_transitions(next_embedding: Tensor, keys: Tensor, n: int, termina
             full = _dense_matrix(n, n_keys, workspace, next_embedding)
             full[:start].zero_()  # the sparse rows before it: zero but for their triplets, scattered in at the end
             full[start:stop] = d2
-            _dense_rows(full[start:stop], beta_ret, beta_ker)
+            _dense_rows(full[start:stop], beta_ret, beta_ker, kernel)
             buffer = None
             nnz += d2.numel()
     dropped_mass.mul_(live)
