@@ -205,6 +205,7 @@ def test_estimator_set_keys():
         (dict(beta_ret=0.0), "beta_ret"),
         (dict(beta_ker=-1.0), "beta_ker"),
         (dict(recursion="nope"), "recursion"),
+        (dict(kernel="laplace"), r"^kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"),
     ],
 )
 def test_estimator_bad_arguments_raise(kwargs, match):
@@ -272,13 +273,15 @@ def _reference_over_memory(estimator, past, batch, *, leave_one_out=True, stored
     n_mem = len(past)
     keys, v_mem = emb[:n_mem], past["value_target"].reshape(-1).double().tolist()
     beta = critic.beta
-    value = (ref.attention_value(keys, keys, v_mem, beta, exclude=list(range(n_mem)) if leave_one_out else None)
-             + ref.attention_value(emb[n_mem:], keys, v_mem, beta))
-    next_value = [ref.attention_value([next_emb[i]], keys, v_mem, beta)[0] if done[i] and not terminated[i] else 0.0
-                  for i in range(len(emb))]
+    kernel = critic.kernel
+    value = (ref.attention_value(keys, keys, v_mem, beta, exclude=list(range(n_mem)) if leave_one_out else None,
+                                 kernel=kernel)
+             + ref.attention_value(emb[n_mem:], keys, v_mem, beta, kernel=kernel))
+    next_value = [ref.attention_value([next_emb[i]], keys, v_mem, beta, kernel=kernel)[0]
+                  if done[i] and not terminated[i] else 0.0 for i in range(len(emb))]
     adv, target = ref.attention_gae(emb, next_emb, reward.double().tolist(), value, next_value, done.tolist(),
                                     terminated.tolist(), estimator.gamma, estimator.lmbda, estimator.beta_ret,
-                                    recursion=estimator.recursion)
+                                    recursion=estimator.recursion, kernel=estimator.kernel)
     as_batch = lambda x: torch.tensor(x[n_mem:], dtype=torch.float64).reshape(-1, 1)  # noqa: E731
     return as_batch(adv), as_batch(target), as_batch(value)
 
@@ -289,6 +292,17 @@ def _float64(td):
 
 @pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
 def test_estimator_over_memory_matches_reference_at_finite_beta_ret(recursion):
+    _check_over_memory(recursion)
+
+
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+@pytest.mark.parametrize("critic_kernel, kernel", [("gaussian", "gaussian"), ("rbf", "gaussian"), ("gaussian", "rbf")])
+def test_estimator_gaussian_kernels_over_memory_match_reference(recursion, critic_kernel, kernel):
+    """The critic's kernel (its values) and the estimator's (the soft transitions), each on its own."""
+    _check_over_memory(recursion, critic_kernel=critic_kernel, kernel=kernel)
+
+
+def _check_over_memory(recursion, *, critic_kernel="rbf", kernel="rbf"):
     env, actor, batch = _batch_with_ends(steps=40)
     past = _float64(with_targets(collect(env, actor, 30)))  # stored transitions: truncations, terminations
     batch = _float64(batch)  # float64 end to end: the reference's own precision, a tight tolerance
@@ -299,8 +313,11 @@ def test_estimator_over_memory_matches_reference_at_finite_beta_ret(recursion):
     encoder = nn.Linear(4, 3).double()  # spreads the states about a kernel width apart: weights not uniform
     with torch.no_grad():
         encoder.weight.mul_(10.0)
-    critic = AttentionValueOperator(encoder, memory, beta=10.0)
-    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, beta_ret=5.0, recursion=recursion)
+    # the gaussian's logits -beta * d^2 span these spread states at a smaller beta than the rbf's beta * k
+    critic = AttentionValueOperator(encoder, memory, beta=10.0 if critic_kernel == "rbf" else 0.3,
+                                    kernel=critic_kernel)
+    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, beta_ret=5.0 if kernel == "rbf" else 0.5,
+                             recursion=recursion, kernel=kernel)
     out = estimator(batch.clone())
     want = _reference_over_memory(estimator, past, batch)
     for key, expected in zip(("advantage", "value_target", "state_value"), want):

@@ -52,7 +52,7 @@ CASES = [("att_ppo", case) for case in [
     "loss.normalize_advantage=false",
     "eval_every=1", "eval_episodes=2", "memory_sample=16",
     # the critic's temperature (docs/temperatures.md)
-    "learn_beta_critic=true", "critic_kernel=gaussian", "critic_target_keys=8",
+    "learn_beta_critic=true", "critic_kernel=gaussian", "critic_target_keys=8", "ret_kernel=gaussian",
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64")]
 

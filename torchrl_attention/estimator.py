@@ -16,6 +16,7 @@ from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.functional import attention_gae, segment_returns
+from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
@@ -68,6 +69,9 @@ class AttentionGAE(ValueEstimatorBase):
         beta_ret: softmax inverse temperature of the soft transitions (thesis default 100).
         beta_ker: RBF kernel inverse width (default 1).
         recursion: ``"implicit"`` (default) or ``"trajectory"``.
+        kernel: the soft transitions' kernel: ``"rbf"`` (default, ``softmax(beta_ret * k)``, the
+            thesis's) or ``"gaussian"`` (``softmax(-beta_ret * beta_ker * d^2)``, no cap on its
+            sharpness; docs/temperatures.md).
         average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
         observation_key: the observation key (default ``"observation"``).
         solver_kwargs: extra keyword arguments for ``attention_gae`` (``topk``, ``tol``, ...).
@@ -138,6 +142,7 @@ class AttentionGAE(ValueEstimatorBase):
         beta_ret: float = 100.0,
         beta_ker: float = 1.0,
         recursion: str = "implicit",
+        kernel: str = "rbf",
         average_gae: bool = False,
         observation_key: NestedKey = "observation",
         solver_kwargs: dict | None = None,
@@ -153,6 +158,9 @@ class AttentionGAE(ValueEstimatorBase):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
         if recursion not in ("implicit", "trajectory"):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
+        self.kernel = kernel
         attention_critic = isinstance(value_network, AttentionValueOperator)
         if memory is None and attention_critic:
             memory = value_network.memory
@@ -291,7 +299,7 @@ class AttentionGAE(ValueEstimatorBase):
                 embedding.reshape(obs.shape[0], -1), next_embedding.reshape(obs.shape[0], -1),
                 reward, value, next_value, done, terminated,
                 gamma=self.gamma, lmbda=self.lmbda, beta_ret=self.beta_ret, beta_ker=self.beta_ker,
-                recursion=self.recursion, return_info=True, **self._solve_kwargs(),
+                recursion=self.recursion, kernel=self.kernel, return_info=True, **self._solve_kwargs(),
             )
             self._keep_workspace(embedding, int(dangling.sum()))
         advantage, value_target, value = (x[n_memory:].reshape(*batch_shape, 1) for x in (advantage, value_target, value))

@@ -9,3 +9,4 @@ estimator:
   beta_ret: ${beta_ret}
   beta_ker: ${beta_ker}
   recursion: implicit
+  kernel: ${ret_kernel}   # the soft transitions: rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker * d^2)

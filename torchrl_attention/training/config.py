@@ -131,6 +131,7 @@ class TrainConfig:
     # calibrate the critic's beta per query instead: each query's effective number of keys 1/sum(w^2)
     # is this many (bisection, no gradient; beta_critic unused); null: beta fixed (or learned)
     critic_target_keys: Optional[float] = None
+    ret_kernel: str = "rbf"  # attention-GAE's soft transitions (att_ppo): rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker d^2)
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
@@ -211,6 +212,8 @@ _RULES = (
     ("critic_kernel", *_one_of(KERNELS)),
     ("variant.critic.kernel", *_one_of(KERNELS)),
     ("variant.critic.learn_beta", lambda v: isinstance(v, bool), "must be true or false"),
+    ("ret_kernel", *_one_of(KERNELS)),
+    ("variant.estimator.kernel", *_one_of(KERNELS)),
     ("critic_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
     ("variant.critic.target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
     ("variant.critic.beta", *_POSITIVE),
