@@ -146,13 +146,27 @@ def test_make_agent_variant_wires_critic_and_estimator(variant, estimator):
         assert type(agent.critic).__name__ == ("ValueOperator" if variant == "ppo" else "AttentionValueOperator")
         if variant != "ppo":
             assert agent.critic.memory is agent.memory and agent.critic.beta == 10.0
+            # the temperature's defaults are the thesis's fixed rbf pair (docs/temperatures.md)
+            assert (agent.critic.learn_beta, agent.critic.kernel, agent.critic.target_keys) == (False, "rbf", None)
+            assert not any("log_beta" in name for name, _ in agent.critic.named_parameters())
         if estimator == "GAE":
             assert isinstance(agent.estimator, GAE)
         else:
             assert agent.estimator.memory is agent.memory and agent.estimator.beta_ret == 100.0
+            assert agent.estimator.kernel == "rbf"
         # the collector acts with the actor alone: the critic is not in the acting path
         assert agent.collector.policy is agent.actor or agent.actor in agent.collector.policy.modules()
         assert not any(p is q for p in agent.critic.parameters() for q in agent.actor.parameters())
+    finally:
+        agent.close()
+
+
+def test_make_agent_learn_beta_critic_puts_log_beta_in_the_critic_param_group():
+    agent = make_agent(compose_config("variant=att_critic", "learn_beta_critic=true", "beta_critic=3", *SMALL))
+    try:
+        critic_group = next(g for g in agent.optimizer.param_groups if g["name"] == "critic")
+        assert any(p is agent.critic.log_beta for p in critic_group["params"])
+        assert agent.critic.beta == pytest.approx(3.0)
     finally:
         agent.close()
 
