@@ -38,6 +38,19 @@ def _rows(run_dir):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("option", ["learn_beta_critic=true", "critic_target_keys=16"])
+def test_train_logs_the_critic_temperature_it_learns_or_calibrates(tmp_path, option):
+    """critic/beta (docs/temperatures.md): the learned beta starts at beta_critic and moves once the memory
+    holds keys (the first iteration's critic loss is constant); the calibrated one is empty before any key."""
+    _train(tmp_path, "variant=att_ppo", "total_frames=600", "beta_critic=3", option, *TINY)
+    betas = [r["critic/beta"] for r in _rows(tmp_path)]
+    if option.startswith("learn"):
+        assert float(betas[0]) == pytest.approx(3.0) and len(set(betas[1:])) == 2 and 3.0 not in map(float, betas[1:])
+    else:
+        assert betas[0] == "" and all(float(b) > 0 for b in betas[1:]) and betas[1] != betas[2]
+
+
 def _learning(rows):
     """Every column but the timings."""
     return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]
@@ -56,6 +69,7 @@ def test_train_variant_writes_metrics_config_and_final_eval(tmp_path, variant):
         for key in ("loss/objective", "loss/critic", "loss/entropy", "time/fps", "time/wall_s"):
             float(r[key])
     assert (rows[0]["memory/size"] == "") == (variant == "ppo")
+    assert [r["critic/beta"] for r in rows] == (["", ""] if variant == "ppo" else ["10.0", "10.0"])
     for r in rows:  # attention-GAE's solve, reported per iteration
         assert (r["estimate/solver_iterations"] == "") == (variant != "att_ppo")
         if variant == "att_ppo":
