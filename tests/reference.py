@@ -24,10 +24,23 @@ def softmax_row(logits):
     return [x / s for x in e]
 
 
-def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None):
+def log_kernel(a, b, beta_ker=1.0):
+    return -beta_ker * sum((x - y) ** 2 for x, y in zip(a, b))
+
+
+def attention_logits(q, keys, beta, beta_ker=1.0, kind="rbf"):
+    """``beta * k(q, key_j)`` (``kind="rbf"``) or ``beta * log k(q, key_j)`` (``"gaussian"``) for each key."""
+    if kind == "rbf":
+        return [beta * kernel(q, k, beta_ker) for k in keys]
+    return [beta * log_kernel(q, k, beta_ker) for k in keys]
+
+
+def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None, kernel="rbf"):
+    """``beta``: a number, or a list with one per query row."""
     out = []
     for m, q in enumerate(query):
-        logits = [beta * kernel(q, k, beta_ker) for k in keys]
+        b = beta[m] if isinstance(beta, (list, tuple)) else beta
+        logits = attention_logits(q, keys, b, beta_ker, kind=kernel)
         if exclude is not None and exclude[m] >= 0:
             logits[exclude[m]] = -math.inf
         if all(x == -math.inf for x in logits):
@@ -38,7 +51,39 @@ def attention_value(query, keys, values, beta, beta_ker=1.0, exclude=None):
     return out
 
 
-def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0):
+def attention_value_beta_derivative(query, keys, values, beta, beta_ker=1.0, exclude=None, kernel="rbf",
+                                    step=1e-6):
+    """d V(q_m) / d beta for each query row, by a central difference of :func:`attention_value`."""
+    up = attention_value(query, keys, values, beta * (1 + step), beta_ker, exclude, kernel)
+    down = attention_value(query, keys, values, beta * (1 - step), beta_ker, exclude, kernel)
+    return [(u - d) / (2 * beta * step) for u, d in zip(up, down)]
+
+
+def effective_keys(weights):
+    return sum(weights) ** 2 / sum(w * w for w in weights)
+
+
+def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude=None, low=1e-4, high=1e8,
+                   steps=100):
+    """Per query row, bisection in log beta until the weights' effective number of keys is ``target_keys``."""
+    out = []
+    for m, q in enumerate(query):
+        lo, hi = math.log(low), math.log(high)
+        for _ in range(steps):
+            mid = (lo + hi) / 2
+            logits = attention_logits(q, keys, math.exp(mid), beta_ker, kind=kernel)
+            if exclude is not None and exclude[m] >= 0:
+                logits[exclude[m]] = -math.inf
+            if effective_keys(softmax_row(logits)) > target_keys:
+                lo = mid
+            else:
+                hi = mid
+        out.append(math.exp((lo + hi) / 2))
+    return out
+
+
+def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0,
+                     kernel="rbf"):
     """W' as a list of rows over keys = transitions + dangling next states, and V(keys)."""
     n = len(embedding)
     dangling = [i for i in range(n) if (done[i] or terminated[i]) and not terminated[i]]
@@ -49,16 +94,16 @@ def soft_transitions(embedding, next_embedding, done, terminated, value, next_va
         if terminated[i]:
             rows.append([0.0] * len(keys))
         else:
-            rows.append(softmax_row([beta_ret * kernel(next_embedding[i], k, beta_ker) for k in keys]))
+            rows.append(softmax_row(attention_logits(next_embedding[i], keys, beta_ret, beta_ker, kind=kernel)))
     return rows, key_values
 
 
 def attention_gae(embedding, next_embedding, reward, value, next_value, done, terminated,
-                  gamma, lmbda, beta_ret, beta_ker=1.0, recursion="implicit"):
+                  gamma, lmbda, beta_ret, beta_ker=1.0, recursion="implicit", kernel="rbf"):
     """(advantage, value_target) by the SPEC formulas, dense float64 solve."""
     n = len(embedding)
     rows, key_values = soft_transitions(embedding, next_embedding, done, terminated, value, next_value,
-                                        beta_ret, beta_ker)
+                                        beta_ret, beta_ker, kernel)
     delta = [reward[i] + gamma * sum(w * v for w, v in zip(rows[i], key_values)) - value[i] for i in range(n)]
     if recursion == "implicit":
         system = np.eye(n) - gamma * lmbda * np.array([row[:n] for row in rows])

@@ -3,10 +3,15 @@
 The attention critic of the thesis (section 4.4, SPEC "Attention critic"): no value
 network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j))) v_j``
 over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
+Its temperature (docs/temperatures.md) is fixed (the thesis's), learned (``learn_beta``), or calibrated
+per query to a target effective number of keys (``target_keys``), and its
+kernel the thesis's (``kernel="rbf"``: logits ``beta * k`` in ``[0, beta]``) or the gaussian one
+(logits ``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -14,7 +19,8 @@ from tensordict import NestedKey, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from torchrl_attention.functional import attention_value
+from torchrl_attention.functional import attention_value, calibrate_beta
+from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionValueOperator"]
@@ -42,8 +48,21 @@ class AttentionValueOperator(TensorDictModuleBase):
         memory: the :class:`AttentionMemory` to attend over.
 
     Keyword Args:
-        beta: softmax inverse temperature (beta_critic, thesis default 10).
+        beta: softmax inverse temperature (beta_critic, thesis default 10); with ``learn_beta``
+            its initial value.
         beta_ker: RBF kernel inverse width (default 1).
+        learn_beta: learn the temperature (default ``False``: fixed at ``beta``).  ``beta =
+            exp(log_beta)``, ``log_beta`` an ``nn.Parameter`` of this module initialised at
+            ``log(beta)``: :meth:`parameters` holds it with the encoder's, and the critic loss trains
+            it (the loss's keys are the memory before the batch is stored: a leave-one-out
+            cross-validation of the softmax's bandwidth).  :attr:`beta` reads its current value.
+        kernel: ``"rbf"`` (the thesis's: logits ``beta * exp(-beta_ker * d^2)``) or ``"gaussian"``
+            (logits ``-beta * beta_ker * d^2``); see :func:`~torchrl_attention.functional.attention_value`.
+        target_keys: calibrate the temperature instead (default ``None``: not): at every call, each
+            query's beta is the one at which its effective number of keys ``1 / sum_j w_j^2`` is
+            ``target_keys`` (:func:`~torchrl_attention.functional.calibrate_beta`, no gradient through
+            it; ``beta`` is then unused).  :attr:`beta` reads the mean calibrated beta over the query
+            rows of the calls with gradient (the loss's) on the memory as it stands or last stood.
         in_keys: one observation key (default ``["observation"]``).
         out_keys: one value key (default ``["state_value"]``).
         empty_value: the value returned while the memory is empty.
@@ -67,6 +86,9 @@ class AttentionValueOperator(TensorDictModuleBase):
         torch.Size([5, 1])
         >>> critic(td)["state_value"].abs().sum().item()  # empty memory: empty_value
         0.0
+        >>> learned = AttentionValueOperator(make_encoder(3), memory, beta=10.0, learn_beta=True)
+        >>> "log_beta" in dict(learned.named_parameters()), round(learned.beta, 4)
+        (True, 10.0)
     """
 
     def __init__(
@@ -81,6 +103,9 @@ class AttentionValueOperator(TensorDictModuleBase):
         empty_value: float = 0.0,
         empty_memory: str = "constant",
         memory_sample: int | None = None,
+        learn_beta: bool = False,
+        kernel: str = "rbf",
+        target_keys: float | None = None,
     ):
         super().__init__()
         if not isinstance(encoder, nn.Module):
@@ -96,7 +121,22 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.in_keys, self.out_keys = in_keys, out_keys
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
-        self.beta = float(beta)
+        if not isinstance(learn_beta, bool):
+            raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
+        if target_keys is not None and not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
+                                            and math.isfinite(target_keys) and target_keys >= 1):
+            raise ValueError(f"target_keys must be a number >= 1 or None, got {target_keys!r}")
+        if target_keys is not None and learn_beta:
+            raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
+        self.learn_beta, self.kernel = learn_beta, kernel
+        self.target_keys = None if target_keys is None else float(target_keys)
+        if learn_beta:  # on the encoder's device (the critic itself is not moved by make_agent)
+            device = next(iter(encoder.parameters()), torch.empty(0)).device
+            self.log_beta = nn.Parameter(torch.tensor(math.log(beta), device=device))
+        else:
+            self._beta = float(beta)
         self.beta_ker = float(beta_ker)
         self.empty_value = float(empty_value)
         if empty_memory not in ("constant", "batch_returns"):
@@ -106,6 +146,24 @@ class AttentionValueOperator(TensorDictModuleBase):
                                               and memory_sample > 0):
             raise ValueError(f"memory_sample must be a positive int or None, got {memory_sample!r}")
         self.memory_sample = memory_sample
+
+    @property
+    def beta(self) -> float | None:
+        """The softmax temperature now: the fixed ``beta``, ``exp(log_beta)`` when learned; calibrated
+        (``target_keys``): the mean beta over the query rows of the calls with gradient on the memory
+        as it stands or last stood (one iteration's optimise phase), ``None`` before any such call."""
+        if self.target_keys is not None:
+            trace = self.__dict__.get("_calibrated")
+            return None if trace is None else float(trace[1] / trace[2])
+        return float(self.log_beta.detach().exp()) if self.learn_beta else self._beta
+
+    def temperature(self, dtype: torch.dtype | None = None) -> float | torch.Tensor:
+        """What the attention is given as ``beta``: the fixed float, or ``exp(log_beta)`` (a 0-dim
+        tensor of ``dtype``, with its gradient while gradients are recorded)."""
+        if not self.learn_beta:
+            return self._beta
+        beta = self.log_beta.exp()
+        return beta if dtype is None else beta.to(dtype)
 
     def _stored(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations [N, *obs], value targets [N])`` of the live (non-empty) memory.
@@ -141,7 +199,18 @@ class AttentionValueOperator(TensorDictModuleBase):
         if memory_keys is None:
             return self._empty_value(embedding)
         keys, values = memory_keys
-        return attention_value(embedding, keys, values, beta=self.beta, beta_ker=self.beta_ker, exclude=exclude)
+        if self.target_keys is None:
+            beta = self.temperature(embedding.dtype)
+        else:
+            beta = calibrate_beta(embedding, keys, target_keys=self.target_keys, beta_ker=self.beta_ker,
+                                  kernel=self.kernel, exclude=exclude)
+            if torch.is_grad_enabled():  # the loss's calls: their mean is what :attr:`beta` reports
+                trace = self.__dict__.get("_calibrated")
+                if trace is None or trace[0] != self.memory.version:
+                    trace = self.__dict__["_calibrated"] = [self.memory.version, 0.0, 0]
+                trace[1], trace[2] = trace[1] + beta.sum(), trace[2] + beta.numel()
+        return attention_value(embedding, keys, values, beta=beta, beta_ker=self.beta_ker, exclude=exclude,
+                               kernel=self.kernel)
 
     def _empty_value(self, embedding: torch.Tensor) -> torch.Tensor:
         """``empty_value`` for each row of ``embedding``, connected to the graph (zero gradient)."""
