@@ -63,7 +63,7 @@ def _bench_critic():
 @pytest.mark.parametrize("name", ["late_ip", "late_idp", "idp", "late_pusher"])
 def test_no_subnormal_floats_on_the_committed_snapshots(name):
     """Measured before the floors on the late InvertedPendulum snapshot: the estimator made 24M
-    subnormal weights (37% of W'), the critic step ~1,900. Now the estimator makes none and the
+    subnormal weights (37% of W'), the critic step 1,160. Now the estimator makes none and the
     critic step at most a few hundred (of its 384,000 weights), in its gradient's last product."""
     path = {"late_ip": "late_ip_att_ppo_rn_seed0.npz", "late_idp": "late_idp_att_ppo_rn_seed0.npz",
             "idp": "idp_att_ppo_rn_seed0_it10.npz", "late_pusher": "late_pusher_att_ppo_rn_seed0.npz"}[name]
