@@ -423,6 +423,27 @@ def test_critic_target_keys_calibrates_each_query_and_reports_the_mean_of_the_lo
     assert critic.beta == pytest.approx(float(want.mean()), rel=1e-6)
 
 
+def test_critic_target_keys_under_memory_sample_calibrates_to_the_sampled_share():
+    env, actor, memory, _, batch = _setup()
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, target_keys=8.0, kernel="gaussian",
+                                    memory_sample=10)
+    memory.extend(with_targets(batch))  # 40 stored: a sampled call sees a quarter, so it targets 2 keys
+    query = collect(env, actor, 10)
+    stored = memory.read()
+    torch.manual_seed(3)
+    out = critic(query.clone())["state_value"].reshape(-1)
+    torch.manual_seed(3)
+    idx = torch.randperm(40)[:10]
+    both = critic.encoder(torch.cat([query["observation"], stored["observation"][idx]]))  # as forward runs it
+    emb, keys = both[:10], both[10:]  # (under grad: the path forward took; calibrated betas reach ~1e4 here)
+    beta = calibrate_beta(emb, keys, target_keys=2.0, kernel="gaussian")
+    want = attention_value(emb, keys, stored["value_target"].reshape(-1)[idx], beta=beta, kernel="gaussian")
+    unscaled = calibrate_beta(emb, keys, target_keys=8.0, kernel="gaussian")
+    torch.testing.assert_close(out.detach(), want.detach())
+    assert critic.beta == pytest.approx(float(beta.mean()), rel=1e-6)
+    assert float(unscaled.mean()) < 0.5 * float(beta.mean())  # 8 of 10 keys would be a far blunter softmax
+
+
 @pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
 def test_critic_target_keys_under_stock_gae_vmap(kernel):
     env, actor, memory, _, batch = _setup()

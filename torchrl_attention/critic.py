@@ -75,6 +75,9 @@ class AttentionValueOperator(TensorDictModuleBase):
             both estimated from the subset, and the encoder is run over the subset's states only,
             so a call costs about ``memory_sample / len(memory)`` of an exact one.  A call without
             gradients (an estimator's values, an evaluation) attends over the whole memory.
+            With ``target_keys``, a sampled call calibrates to ``target_keys * memory_sample /
+            len(memory)`` keys of its subset (at least 1), the same bandwidth the whole memory's
+            ``target_keys`` would give.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -188,11 +191,13 @@ class AttentionValueOperator(TensorDictModuleBase):
         keys = self.encoder(obs)
         return keys, values.to(keys.dtype)
 
-    def value(self, embedding: torch.Tensor, memory_keys=None, exclude: torch.Tensor | None = None) -> torch.Tensor:
+    def value(self, embedding: torch.Tensor, memory_keys=None, exclude: torch.Tensor | None = None,
+              share: float = 1.0) -> torch.Tensor:
         """V for query embeddings ``[M, d]`` (``exclude``: leave-one-out indices into the memory).
 
         ``memory_keys`` is what :meth:`memory_keys` returns (computed here when not given); with
-        no keys (empty memory) V is ``empty_value``.
+        no keys (empty memory) V is ``empty_value``.  ``share``: the keys' share of the memory
+        (a sampled call's ``memory_sample / len(memory)``), which scales ``target_keys``.
         """
         if memory_keys is None:
             memory_keys = self.memory_keys()
@@ -202,7 +207,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         if self.target_keys is None:
             beta = self.temperature(embedding.dtype)
         else:
-            beta = calibrate_beta(embedding, keys, target_keys=self.target_keys, beta_ker=self.beta_ker,
+            beta = calibrate_beta(embedding, keys, target_keys=max(1.0, self.target_keys * share), beta_ker=self.beta_ker,
                                   kernel=self.kernel, exclude=exclude)
             if torch.is_grad_enabled():  # the loss's calls: their mean is what :attr:`beta` reports
                 trace = self.__dict__.get("_calibrated")
@@ -279,12 +284,13 @@ class AttentionValueOperator(TensorDictModuleBase):
             value = self._empty_value(self.encoder(obs))
         else:  # queries and memory keys through the encoder in one call (one pass per layer)
             stored_obs, values = self._stored()
-            sample = self.memory_sample
+            sample, share = self.memory_sample, 1.0
             if sample is not None and sample < values.shape[0] and torch.is_grad_enabled():
                 idx = torch.randperm(values.shape[0], device=values.device)[:sample]
+                share = sample / values.shape[0]
                 stored_obs, values = stored_obs[idx], values[idx]
             embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
             n = obs.shape[0]
-            value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)))
+            value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)), share=share)
         tensordict.set(self.out_keys[0], value.reshape(*batch_shape, 1))
         return tensordict
