@@ -43,7 +43,7 @@ from torchrl_attention.training.checkpointing import (
 )
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
-from torchrl_attention.training.loop import adam_step_ratio, estimate, finished_episode_returns, optimise
+from torchrl_attention.training.loop import adam_step_ratio, estimate, finished_episode_returns, optimise, spread_signal
 from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
@@ -139,6 +139,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             **losses,
             "train/adam_step_actor": adam_steps[0], "train/adam_step_critic": adam_steps[1],
             "train/advantage_std": batch.get("advantage").std().item(),
+            "train/spread_signal": spread_signal(batch),
             "train/value_target_mean": batch.get("value_target").mean().item(),
             "train/reward_scale": (agent.reward_scaler.scale.item()
                                    if agent.reward_scaler is not None else None),

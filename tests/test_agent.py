@@ -9,7 +9,7 @@ from configs import CONF, SMALL, compose_config
 from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.config import validate_config
 from torchrl_attention.training.envs import evaluate
-from torchrl_attention.training.loop import clip_gradients, estimate, finished_episode_returns, mark_segment_ends
+from torchrl_attention.training.loop import clip_gradients, estimate, finished_episode_returns, mark_segment_ends, spread_signal
 from torchrl_attention.training.reward_norm import RewardScaler
 from torchrl.envs import ObservationNorm
 
@@ -453,3 +453,26 @@ def test_prepare_batch_scales_rewards_then_ends_segments_and_runs_no_estimator()
     plain = TensorDict({"next": {"reward": rewards.clone(), "done": torch.zeros(2, 3, 1, dtype=torch.bool)}}, [2, 3])
     prepare_batch(SimpleNamespace(reward_scaler=None), plain)
     assert torch.equal(plain["next", "reward"], rewards)  # no reward_norm: rewards untouched
+
+
+def test_spread_signal_is_the_correlation_of_advantage_and_squared_standardised_deviation():
+    from tensordict import TensorDict
+    g = torch.Generator().manual_seed(0)
+    loc, scale = torch.randn(4, 50, 2, generator=g), torch.rand(4, 50, 2, generator=g) + 0.2
+    z = torch.randn(4, 50, 2, generator=g)
+    batch = TensorDict({"action": loc + scale * z, "loc": loc, "scale": scale}, [4, 50])
+    u = (z.double() ** 2 - 1).mean(-1).reshape(-1)
+    for advantage, sign in ((-u + 0.3 * torch.randn(200, generator=g).double(), -1),  # far actions worse: narrows
+                            (u + 0.3 * torch.randn(200, generator=g).double(), 1)):
+        batch.set("advantage", advantage.float().reshape(4, 50, 1))
+        want = float(torch.corrcoef(torch.stack([advantage.float().double(), u]))[0, 1])
+        got = spread_signal(batch)
+        assert got == pytest.approx(want, abs=1e-5) and got * sign > 0.8
+        batch.set("advantage", 1e-3 * batch.get("advantage") + 7.0)  # scale-free: normalisation does not change it
+        assert spread_signal(batch) == pytest.approx(got, abs=1e-4)
+    batch.set("advantage", torch.ones(4, 50, 1))
+    assert spread_signal(batch) is None  # no spread in the advantages: nothing to correlate
+    batch.set("advantage", torch.ones(4, 50, 1))
+    with pytest.raises(ValueError, match="^batch: advantage has 100 entries for 200 actions"):
+        spread_signal(TensorDict({"action": batch["action"], "loc": loc, "scale": scale,
+                                  "advantage": torch.ones(4, 25, 1)}, [4]))

@@ -15,7 +15,7 @@ if TYPE_CHECKING:
     from torchrl_attention.training.agent import Agent
 
 __all__ = ["adam_step_ratio", "clip_gradients", "estimate", "finished_episode_returns", "mark_segment_ends",
-           "optimise", "prepare_batch"]
+           "optimise", "prepare_batch", "spread_signal"]
 
 
 def prepare_batch(agent: Agent, batch: TensorDictBase) -> TensorDictBase:
@@ -211,6 +211,42 @@ def finished_episode_returns(batch: TensorDictBase) -> torch.Tensor:
     """
     done = batch.get(("next", "done"))
     return batch.get(("next", "episode_reward"))[done]
+
+
+def spread_signal(batch: TensorDictBase) -> float | None:
+    """How the batch's advantages push the Gaussian policy's spread: ``corr(A, u)``, ``u = mean_d(z_d^2 - 1)``.
+
+    ``z = (action - loc) / scale`` is each action's standardised deviation under the policy that
+    collected it.  The policy-gradient term of a Gaussian's log standard deviation is
+    ``A * (z^2 - 1)`` per action dimension, so a negative correlation (actions far from the mean
+    have lower advantage) narrows the policy under the update and a positive one widens it; near 0
+    the advantages carry no information about the spread, and whatever the loss's per-minibatch
+    advantage normalisation scales up moves it at random.  The correlation is scale-free: what
+    normalisation does to ``A`` does not change it.
+
+    Args:
+        batch: a flat or ``[*B, T]`` batch with ``"advantage"``, ``"action"``, ``"loc"`` and ``"scale"``
+            (what :func:`~torchrl_attention.training.networks.make_actor`'s collector batches hold).
+
+    Returns:
+        The Pearson correlation over the batch's transitions, or None when either side has no spread.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> z = torch.tensor([[-2.0], [-0.5], [0.1], [1.5], [3.0]])
+        >>> batch = TensorDict({"action": 1.0 + 0.5 * z, "loc": torch.ones(5, 1), "scale": torch.full((5, 1), 0.5),
+        ...                     "advantage": -(z ** 2)}, [5])
+        >>> round(spread_signal(batch), 6)  # advantage falls with the distance from the mean: narrowing
+        -1.0
+    """
+    z = (batch.get("action") - batch.get("loc")) / batch.get("scale")
+    u = (z.square() - 1).mean(-1).reshape(-1).double()
+    advantage = batch.get("advantage").reshape(-1).double()
+    if advantage.numel() != u.numel():
+        raise ValueError(f"batch: advantage has {advantage.numel()} entries for {u.numel()} actions")
+    a, u = advantage - advantage.mean(), u - u.mean()
+    norm = float(a.norm() * u.norm())
+    return float(a @ u) / norm if norm > 0 else None
 
 
 def mark_segment_ends(batch: TensorDictBase) -> TensorDictBase:

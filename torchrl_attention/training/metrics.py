@@ -31,7 +31,7 @@ COLUMNS = (
     "loss/objective", "loss/critic", "loss/entropy", "loss/total",
     "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
     "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
-    "train/advantage_std", "train/value_target_mean", "train/reward_scale",
+    "train/advantage_std", "train/spread_signal", "train/value_target_mean", "train/reward_scale",
     "memory/size", "estimate/solver_iterations", "estimate/solver_residual", "critic/beta",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
 )
