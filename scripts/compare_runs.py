@@ -24,9 +24,8 @@ import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import run_folders, stats, tables  # noqa: E402
+from torchrl_attention.experiments import run_folders, tables  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -42,40 +41,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def _scores(runs, metric):
-    """{seed: (final, auc)} of complete runs."""
-    return {r.seed: tables.run_scores(r, metric=metric) for r in runs if r.status == run_folders.COMPLETE}
-
-
-def compare(sweep, reference, *, metric: str) -> list[dict]:
-    """One row per task of ``sweep``: both sides' scores on the seeds both have, and the difference."""
-    rows = []
-    for task in sorted({r.env_name for r in sweep}):
-        new = _scores([r for r in sweep if r.env_name == task], metric)
-        ref = _scores([r for r in reference if r.env_name == task], metric)
-        seeds = sorted(set(new) & set(ref))
-        if not seeds:
-            continue
-        a_auc, b_auc = (np.array([side[s][1] for s in seeds]) for side in (new, ref))
-        a_fin, b_fin = (np.array([side[s][0] for s in seeds]) for side in (new, ref))
-        if len(seeds) > 1:
-            _, ref_low, ref_high = stats.bootstrap_diff_ci(b_auc, [0.0])  # the reference mean's own interval
-            diff, low, high = stats.bootstrap_diff_ci(a_auc, b_auc)
-            fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin, b_fin)
-        else:  # one seed: the differences, no interval
-            nan = float("nan")
-            (diff, low, high), (fdiff, flow, fhigh) = (a_auc[0] - b_auc[0], nan, nan), (a_fin[0] - b_fin[0], nan, nan)
-            ref_low = ref_high = nan
-        rows.append({
-            "task": task, "seeds": " ".join(map(str, seeds)),
-            "auc": a_auc.mean(), "auc_se": stats.mean_se(a_auc)[1],
-            "ref_auc": b_auc.mean(), "ref_auc_se": stats.mean_se(b_auc)[1], "ref_auc_low": ref_low,
-            "ref_auc_high": ref_high, "inside": bool(ref_low <= a_auc.mean() <= ref_high) if len(seeds) > 1 else None,
-            "auc_diff": diff, "auc_diff_low": low, "auc_diff_high": high, "verdict": tables.verdict(low, high),
-            "final": a_fin.mean(), "ref_final": b_fin.mean(), "final_diff": fdiff, "final_diff_low": flow,
-            "final_diff_high": fhigh,
-        })
-    return rows
+#: one row per task of the sweep against the reference on their shared seeds (tables.compare_tasks)
+compare = tables.compare_tasks
 
 
 def markdown(rows, label: str, reference_label: str = "reference") -> str:

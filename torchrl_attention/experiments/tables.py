@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from torchrl_attention.experiments import stats
+from torchrl_attention.experiments.run_folders import COMPLETE
 from torchrl_attention.experiments.sweeps import costs_markdown
 from torchrl_attention.training.variants import VARIANTS
 
@@ -45,6 +46,7 @@ __all__ = [
     "ablation_cells",
     "summarise_cells",
     "aggregate_scores",
+    "compare_tasks",
     "group_curves",
     "group_runs",
     "verdict",
@@ -195,6 +197,58 @@ def verdict(ci_low: float, ci_high: float) -> str:
     if ci_high < 0:
         return "hurts"
     return "cannot be told apart"
+
+
+def _complete_scores(runs, metric):
+    """{seed: (final, auc)} of complete runs."""
+    return {r.seed: run_scores(r, metric=metric) for r in runs if r.status == COMPLETE}
+
+
+def compare_tasks(sweep, reference, *, metric: str) -> list[dict]:
+    """One row per task of ``sweep``: both sides' scores on the seeds both have, and the difference.
+
+    Args:
+        sweep, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run` (one
+            variant and reward setting each: the caller selects them); only complete runs count.
+
+    Keyword Args:
+        metric (str): the metrics.csv column scored (AUC and final return, :func:`run_scores`).
+
+    Returns:
+        One dict per task with complete runs on both sides on at least one shared seed:
+        ``task``, ``seeds`` (space-separated), ``auc``/``auc_se``, ``ref_auc``/``ref_auc_se``, the
+        reference mean's 95% bootstrap interval ``ref_auc_low``/``ref_auc_high`` and whether the
+        sweep's mean lies in it (``inside``), the difference of the means ``auc_diff`` with its
+        interval and :func:`verdict`, and the same for the final return (``final_diff`` ...).
+        One shared seed gives the differences without intervals (NaN, ``"no interval"``).
+    """
+    rows = []
+    for task in sorted({r.env_name for r in sweep}):
+        new = _complete_scores([r for r in sweep if r.env_name == task], metric)
+        ref = _complete_scores([r for r in reference if r.env_name == task], metric)
+        seeds = sorted(set(new) & set(ref))
+        if not seeds:
+            continue
+        a_auc, b_auc = (np.array([side[s][1] for s in seeds]) for side in (new, ref))
+        a_fin, b_fin = (np.array([side[s][0] for s in seeds]) for side in (new, ref))
+        if len(seeds) > 1:
+            _, ref_low, ref_high = stats.bootstrap_diff_ci(b_auc, [0.0])  # the reference mean's own interval
+            diff, low, high = stats.bootstrap_diff_ci(a_auc, b_auc)
+            fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin, b_fin)
+        else:  # one seed: the differences, no interval
+            nan = float("nan")
+            (diff, low, high), (fdiff, flow, fhigh) = (a_auc[0] - b_auc[0], nan, nan), (a_fin[0] - b_fin[0], nan, nan)
+            ref_low = ref_high = nan
+        rows.append({
+            "task": task, "seeds": " ".join(map(str, seeds)),
+            "auc": a_auc.mean(), "auc_se": stats.mean_se(a_auc)[1],
+            "ref_auc": b_auc.mean(), "ref_auc_se": stats.mean_se(b_auc)[1], "ref_auc_low": ref_low,
+            "ref_auc_high": ref_high, "inside": bool(ref_low <= a_auc.mean() <= ref_high) if len(seeds) > 1 else None,
+            "auc_diff": diff, "auc_diff_low": low, "auc_diff_high": high, "verdict": verdict(low, high),
+            "final": a_fin.mean(), "ref_final": b_fin.mean(), "final_diff": fdiff, "final_diff_low": flow,
+            "final_diff_high": fhigh,
+        })
+    return rows
 
 
 def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict:
