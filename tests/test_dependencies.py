@@ -84,3 +84,26 @@ def test_pyproject_declares_ranges_not_pins():
             operators = {specifier.operator for specifier in requirement.specifier}
             assert ">=" in operators and "<" in operators and "==" not in operators, (
                 f"pyproject.toml: {requirement} should be a range (>= known to work, < next that may break)")
+
+
+def test_every_third_party_import_of_the_package_is_declared():
+    """A module the package imports at its top level is a declared dependency (not only a transitive one)."""
+    import ast
+    import sys
+
+    names = {"torch", "torchrl", "tensordict", "gymnasium", "mujoco", "hydra", "omegaconf", "matplotlib", "numpy",
+             "tqdm", "imageio"}
+    provided = {"hydra": "hydra-core", "omegaconf": "hydra-core"}  # imported under another name, or through it
+    imported = set()
+    for path in (ROOT / "torchrl_attention").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                imported.add(node.module.split(".")[0])
+    third_party = {m for m in imported if m not in sys.stdlib_module_names and m != "torchrl_attention"}
+    unknown = third_party - names
+    assert not unknown, f"imports not in this test's list (declare them in pyproject, then add them here): {unknown}"
+    declared = _declared()
+    missing = [m for m in third_party if canonicalize_name(provided.get(m, m)) not in declared]
+    assert not missing, f"imported but not declared in pyproject.toml: {missing}"
