@@ -82,6 +82,27 @@ def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude
     return out
 
 
+def calibrate_beta_shared(query, keys, target_keys, beta_ker=1.0, kernel="rbf", max_rows=512, steps=100):
+    """One beta: the geometric mean of :func:`calibrate_beta` over the rows ``i * M // max_rows``
+    (``i < max_rows``; every row when ``M <= max_rows``)."""
+    m = len(query)
+    rows = list(range(m)) if m <= max_rows else [i * m // max_rows for i in range(max_rows)]
+    betas = calibrate_beta([query[r] for r in rows], keys, target_keys, beta_ker, kernel, steps=steps)
+    return math.exp(sum(math.log(b) for b in betas) / len(betas))
+
+
+def calibrate_beta_ret(embedding, next_embedding, done, terminated, target_keys, beta_ker=1.0, kernel="rbf",
+                       max_rows=512, steps=100):
+    """:func:`calibrate_beta_shared` over attention-GAE's soft transitions: the next states of the
+    non-terminated transitions as queries, the keys of :func:`soft_transitions` (None: all terminated)."""
+    n = len(embedding)
+    keys = list(embedding) + [next_embedding[i] for i in range(n) if (done[i] or terminated[i]) and not terminated[i]]
+    query = [next_embedding[i] for i in range(n) if not terminated[i]]
+    if not query:
+        return None
+    return calibrate_beta_shared(query, keys, target_keys, beta_ker, kernel, max_rows, steps)
+
+
 def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0,
                      kernel="rbf"):
     """W' as a list of rows over keys = transitions + dangling next states, and V(keys)."""

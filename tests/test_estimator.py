@@ -206,6 +206,10 @@ def test_estimator_set_keys():
         (dict(beta_ker=-1.0), "beta_ker"),
         (dict(recursion="nope"), "recursion"),
         (dict(kernel="laplace"), r"^kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"),
+        (dict(target_keys=0.5), r"^target_keys must be a number >= 1 or None, got 0.5"),
+        (dict(target_keys="8"), r"^target_keys must be a number >= 1 or None, got '8'"),
+        (dict(target_keys=True), r"^target_keys must be a number >= 1 or None, got True"),
+        (dict(target_keys=float("inf")), r"^target_keys must be a number >= 1 or None, got inf"),
     ],
 )
 def test_estimator_bad_arguments_raise(kwargs, match):
@@ -349,3 +353,75 @@ def test_estimator_reuses_a_workspace_once_w_is_dense_and_answers_alike():
             assert torch.equal(out[key], first[key]), key
     estimator._workspace.fill_(float("nan"))  # nothing returned refers to it
     assert torch.isfinite(first["advantage"]).all()
+
+
+# ------------------------------------------------------------- a calibrated beta_ret (docs/temperatures.md, 4)
+
+def _soft_transition_inputs(estimator, past, batch):
+    """embedding, next_embedding, done, terminated of memory + batch as attention_gae receives them (lists)."""
+    all_obs = torch.cat([past["observation"], batch["observation"]])
+    all_next = torch.cat([past["next", "observation"], batch["next", "observation"]])
+    batch_done = batch["next", "done"].reshape(-1).clone()
+    batch_done[-1] = True
+    done = torch.cat([past["next", "done"].reshape(-1), batch_done])
+    terminated = torch.cat([past["next", "terminated"], batch["next", "terminated"]]).reshape(-1)
+    if estimator.recursion == "trajectory":
+        done[:-1] |= (all_next[:-1] != all_obs[1:]).any(-1)
+    with torch.no_grad():
+        emb, next_emb = estimator.encoder(all_obs), estimator.encoder(all_next)
+    return emb.double().tolist(), next_emb.double().tolist(), done.tolist(), terminated.tolist()
+
+
+@pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+def test_estimator_target_keys_calibrates_beta_ret_and_is_attention_gae_at_it(recursion, kernel):
+    env, actor, batch = _batch_with_ends(steps=40)
+    past = _float64(with_targets(collect(env, actor, 30)))
+    batch = _float64(batch)
+    memory = AttentionMemory(100)
+    memory.extend(past)
+    torch.manual_seed(0)
+    encoder = nn.Linear(4, 3).double()
+    with torch.no_grad():
+        encoder.weight.mul_(3.0)
+    critic = AttentionValueOperator(encoder, memory, beta=10.0)
+    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, recursion=recursion, kernel=kernel,
+                             beta_ker=0.7, target_keys=4.0)
+    assert estimator.last_beta_ret is None
+    out = estimator(batch.clone())
+    # the beta_ret used: the shared calibration (float64 reference) over memory + batch, attention_gae's keys
+    want = ref.calibrate_beta_ret(*_soft_transition_inputs(estimator, past, batch), 4.0, 0.7, kernel)
+    assert isinstance(estimator.last_beta_ret, float)
+    assert estimator.last_beta_ret == pytest.approx(want, rel=1e-6) and estimator.last_beta_ret != 100.0
+    # and the outputs: those of the fixed estimator at that beta_ret, bit for bit
+    fixed = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, recursion=recursion, kernel=kernel,
+                         beta_ker=0.7, beta_ret=estimator.last_beta_ret)
+    again = fixed(batch.clone())
+    for key in ("advantage", "value_target", "state_value"):
+        assert torch.equal(out[key], again[key]), key
+    assert not torch.allclose(out["advantage"], AttentionGAE(
+        gamma=0.9, lmbda=0.8, value_network=critic, recursion=recursion, kernel=kernel, beta_ker=0.7)(
+        batch.clone())["advantage"])
+
+
+def test_estimator_target_keys_none_is_the_fixed_beta_ret_and_never_calibrates(monkeypatch):
+    import torchrl_attention.estimator as module
+
+    env, actor, batch = _batch_with_ends(steps=40)
+    memory = AttentionMemory(100)
+    memory.extend(with_targets(collect(env, actor, 30)))
+    critic = AttentionValueOperator(make_encoder(4, embed_dim=3), memory, beta=10.0)
+    before = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic)(batch.clone())
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("calibrate_beta_ret called with target_keys=None")
+
+    monkeypatch.setattr(module, "calibrate_beta_ret", refuse)
+    estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic)
+    assert estimator.target_keys is None and estimator.last_beta_ret is None
+    out = estimator(batch.clone())
+    assert estimator.last_beta_ret == 100.0
+    for key in ("advantage", "value_target", "state_value"):
+        assert torch.equal(out[key], before[key]), key
+    with pytest.raises(AssertionError, match="calibrate_beta_ret called"):
+        AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, target_keys=8)(batch.clone())

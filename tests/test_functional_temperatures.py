@@ -8,6 +8,7 @@ import torch
 import reference as ref
 from test_functional import _lists, _random_walk, _segments  # the attention-GAE data builders
 from torchrl_attention.functional import (attention_gae, attention_value, attention_weights, calibrate_beta,
+                                          calibrate_beta_ret, calibrate_beta_shared, strided_rows,
                                           effective_keys)
 from torchrl_attention.functional.soft_transitions import build_soft_transitions
 from torchrl_attention.training.subnormals import SubnormalCounter
@@ -359,3 +360,89 @@ def test_attention_gae_gaussian_far_states_give_no_subnormal_weight():
 def test_attention_gae_bad_kernel_raises():
     with pytest.raises(ValueError, match=r"^kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"):
         attention_gae(*_segments(5, seed=0), gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="laplace")
+
+
+# --------------------------------------------------------------------------- one shared beta (beta_ret)
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+@pytest.mark.parametrize("target", [1.5, 4.0])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("max_rows", [4, 512])  # a strided subset of the 10 rows, and all of them
+def test_calibrate_beta_shared_matches_reference(kernel, target, dtype, max_rows):
+    q, k, _ = _data(10, 14, 2, seed=5, scale=0.4 if kernel == "rbf" else 1.0, dtype=dtype)
+    got = calibrate_beta_shared(q, k, target_keys=target, beta_ker=1.3, kernel=kernel, max_rows=max_rows)
+    want = ref.calibrate_beta_shared(q.double().tolist(), k.double().tolist(), target, 1.3, kernel, max_rows)
+    assert got.shape == () and got.dtype == dtype and not got.requires_grad
+    torch.testing.assert_close(got.double(), torch.tensor(want, dtype=torch.float64),
+                               rtol=1e-3 if dtype == torch.float32 else 1e-6, atol=0)
+    # the geometric mean, not the arithmetic one: the per-row betas differ enough to tell them apart
+    per_row = calibrate_beta(q, k, target_keys=target, beta_ker=1.3, kernel=kernel)[strided_rows(10, max_rows)]
+    assert not torch.isclose(got, per_row.mean(), rtol=1e-2)
+
+
+def test_strided_rows_is_evenly_strided_and_all_rows_when_few():
+    assert strided_rows(10, 4).tolist() == [0, 2, 5, 7]
+    assert strided_rows(4, 4).tolist() == [0, 1, 2, 3] and strided_rows(0, 4).tolist() == []
+    rows = strided_rows(8000, 512)
+    assert rows.dtype == torch.int64 and rows.shape == (512,) and rows[0] == 0 and rows[-1] == 7984
+    gaps = rows.diff()
+    assert set(gaps.tolist()) == {15, 16} and torch.equal(rows, strided_rows(8000, 512))  # 8000/512 = 15.625
+
+
+def test_calibrate_beta_shared_reads_only_the_strided_rows():
+    q, k, _ = _data(10, 14, 2, seed=5, scale=0.4)
+    base = calibrate_beta_shared(q, k, target_keys=3.0, max_rows=4)
+    unread, read = q.clone(), q.clone()
+    unread[[1, 3, 4, 6, 8, 9]] += 5.0  # rows outside [0, 2, 5, 7]: not read
+    read[5] += 5.0
+    assert torch.equal(calibrate_beta_shared(unread, k, target_keys=3.0, max_rows=4), base)
+    assert not torch.isclose(calibrate_beta_shared(read, k, target_keys=3.0, max_rows=4), base)
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
+@pytest.mark.parametrize("max_rows", [5, 512])
+def test_calibrate_beta_ret_matches_reference_over_the_soft_transitions(kernel, max_rows):
+    emb, next_emb, _, _, _, done, terminated = _segments(24, seed=7, scale=0.5)
+    assert (done & ~terminated).sum() >= 2 and terminated.any()  # dangling keys and a terminated row
+    got = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=3.0, beta_ker=0.7, kernel=kernel,
+                             max_rows=max_rows)
+    want = ref.calibrate_beta_ret(*_lists(emb, next_emb, done, terminated), 3.0, 0.7, kernel, max_rows)
+    torch.testing.assert_close(got, torch.tensor(want, dtype=torch.float64), rtol=1e-6, atol=0)
+    # the keys are attention_gae's: without the dangling keys (or with the terminated row) it differs
+    no_dangling = ref.calibrate_beta_ret(*_lists(emb, next_emb, torch.zeros_like(done), terminated), 3.0, 0.7,
+                                         kernel, max_rows)
+    assert abs(no_dangling / want - 1) > 1e-3
+
+
+def test_calibrate_beta_ret_target_one_is_the_hard_limit_and_all_terminated_is_none():
+    emb, next_emb, done, terminated = _random_walk(200, 4, seed=2, dtype=torch.float64)
+    keys = torch.cat([emb, next_emb[done & ~terminated]])
+
+    def n_eff(beta):
+        return effective_keys(attention_weights(next_emb[~terminated], keys, beta=float(beta), kernel="gaussian"))
+
+    # n_eff -> 1: the typical row of W' is one-hot on its successor (distance 0), the hard-transition limit
+    sharp = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=1.0 + 1e-9, kernel="gaussian")
+    assert float(n_eff(sharp).median()) < 1.0 + 1e-8
+    soft = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=8.0, kernel="gaussian")
+    assert soft < sharp / 10 and 6.0 < float(n_eff(soft).log().mean().exp()) < 10.0  # about the target
+    everything = torch.ones(200, dtype=torch.bool)
+    assert calibrate_beta_ret(emb, next_emb, everything, everything, target_keys=8.0) is None
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: calibrate_beta_shared(_Q[:0], _K, target_keys=3.0), "query is empty"),
+        (lambda: calibrate_beta_shared(_Q, _K, target_keys=3.0, max_rows=0), "max_rows must be a positive int, got 0"),
+        (lambda: calibrate_beta_shared(_Q, _K, target_keys=0.5), "target_keys must be a number >= 1, got 0.5"),
+        (lambda: calibrate_beta_ret(_K, _K[:3], torch.zeros(4, dtype=torch.bool), torch.zeros(4, dtype=torch.bool),
+                                    target_keys=3.0), "next_embedding has length 3, expected 4"),
+        (lambda: calibrate_beta_ret(_K, _K, torch.zeros(3, dtype=torch.bool), torch.zeros(4, dtype=torch.bool),
+                                    target_keys=3.0), "done has length 3, expected 4"),
+        (lambda: strided_rows(10, 0), "max_rows must be a positive int, got 0"),
+    ],
+)
+def test_calibrate_beta_shared_bad_input_raises(call, message):
+    with pytest.raises(ValueError, match=f"^{message}"):
+        call()

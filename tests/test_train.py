@@ -51,6 +51,16 @@ def test_train_logs_the_critic_temperature_it_learns_or_calibrates(tmp_path, opt
         assert betas[0] == "" and all(float(b) > 0 for b in betas[1:]) and betas[1] != betas[2]
 
 
+@pytest.mark.slow
+def test_train_logs_the_calibrated_beta_ret(tmp_path):
+    """estimate/beta_ret (docs/temperatures.md, design 4): with ret_target_keys, attention-GAE's beta_ret
+    is calibrated at every estimate (the first included: the batch's own keys), so it moves as the memory
+    fills and the encoder learns; never the fixed beta_ret."""
+    _train(tmp_path, "variant=att_ppo", "total_frames=600", "ret_target_keys=8", *TINY)
+    betas = [float(r["estimate/beta_ret"]) for r in _rows(tmp_path)]
+    assert len(betas) == 3 and all(b > 0 for b in betas) and len(set(betas)) == 3 and 100.0 not in betas
+
+
 def _learning(rows):
     """Every column but the timings."""
     return [{k: v for k, v in r.items() if not k.startswith("time/")} for r in rows]
@@ -70,6 +80,7 @@ def test_train_variant_writes_metrics_config_and_final_eval(tmp_path, variant):
             float(r[key])
     assert (rows[0]["memory/size"] == "") == (variant == "ppo")
     assert [r["critic/beta"] for r in rows] == (["", ""] if variant == "ppo" else ["10.0", "10.0"])
+    assert [r["estimate/beta_ret"] for r in rows] == (["100.0", "100.0"] if variant == "att_ppo" else ["", ""])
     for r in rows:  # attention-GAE's solve, reported per iteration
         assert (r["estimate/solver_iterations"] == "") == (variant != "att_ppo")
         if variant == "att_ppo":

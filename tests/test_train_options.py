@@ -34,7 +34,7 @@ BASELINES = {"att_ppo": ["variant=att_ppo"], "ppo": ["variant=ppo"],
              "att_ppo_3": ["variant=att_ppo", "total_frames=192"]}
 #: Columns that report a setting rather than what was computed with it (a run that ignored
 #: ``reward_norm`` or ``memory_capacity`` would still report it)
-REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta")
+REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta", "estimate/beta_ret")
 
 #: (baseline, one option changed); the attention keys on att_ppo, the MLP critic's and TorchRL GAE's on ppo
 CASES = [("att_ppo", case) for case in [
@@ -53,6 +53,7 @@ CASES = [("att_ppo", case) for case in [
     "eval_every=1", "eval_episodes=2", "memory_sample=16",
     # the critic's temperature (docs/temperatures.md)
     "learn_beta_critic=true", "critic_kernel=gaussian", "critic_target_keys=8", "ret_kernel=gaussian",
+    "ret_target_keys=8",  # attention-GAE's beta_ret calibrated (docs/temperatures.md, design 4)
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64")]
 

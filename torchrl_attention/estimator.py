@@ -5,6 +5,7 @@ Keys and wiring only; the math is :func:`torchrl_attention.functional.attention_
 
 from __future__ import annotations
 
+import math
 from contextlib import nullcontext
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ from torchrl.objectives.utils import register_value_estimator
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
-from torchrl_attention.functional import attention_gae, segment_returns
+from torchrl_attention.functional import attention_gae, calibrate_beta_ret, segment_returns
 from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.memory import AttentionMemory
 
@@ -66,12 +67,19 @@ class AttentionGAE(ValueEstimatorBase):
             attention critic; none for any other value network: the batch alone).
         encoder: the embedding phi for the soft transitions (default: the critic's encoder for
             an attention critic; ``nn.Identity()``, the observation itself, for any other).
-        beta_ret: softmax inverse temperature of the soft transitions (thesis default 100).
+        beta_ret: softmax inverse temperature of the soft transitions (thesis default 100); unused
+            with ``target_keys`` (but for a call whose transitions are all terminated).
         beta_ker: RBF kernel inverse width (default 1).
         recursion: ``"implicit"`` (default) or ``"trajectory"``.
         kernel: the soft transitions' kernel: ``"rbf"`` (default, ``softmax(beta_ret * k)``, the
             thesis's) or ``"gaussian"`` (``softmax(-beta_ret * beta_ker * d^2)``, no cap on its
             sharpness; docs/temperatures.md).
+        target_keys: choose ``beta_ret`` from the data at every call instead (default ``None``: the
+            fixed ``beta_ret``): the geometric mean of the betas at which W''s rows have ``target_keys``
+            effective successors ``1 / sum_j W'_ij^2`` (>= 1; the true successor counts), calibrated on at
+            most 512 evenly strided rows (:func:`~torchrl_attention.functional.calibrate_beta_ret`, the
+            estimator's kernel and ``beta_ker``; docs/temperatures.md, design 4).  ``last_beta_ret`` holds
+            the ``beta_ret`` of the latest call (fixed or calibrated; ``None`` before any call).
         average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
         observation_key: the observation key (default ``"observation"``).
         solver_kwargs: extra keyword arguments for ``attention_gae`` (``topk``, ``tol``, ...).
@@ -143,6 +151,7 @@ class AttentionGAE(ValueEstimatorBase):
         beta_ker: float = 1.0,
         recursion: str = "implicit",
         kernel: str = "rbf",
+        target_keys: float | None = None,
         average_gae: bool = False,
         observation_key: NestedKey = "observation",
         solver_kwargs: dict | None = None,
@@ -160,7 +169,11 @@ class AttentionGAE(ValueEstimatorBase):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
+        if target_keys is not None and not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
+                                            and math.isfinite(target_keys) and target_keys >= 1):
+            raise ValueError(f"target_keys must be a number >= 1 or None, got {target_keys!r}")
         self.kernel = kernel
+        self.target_keys = None if target_keys is None else float(target_keys)
         attention_critic = isinstance(value_network, AttentionValueOperator)
         if memory is None and attention_critic:
             memory = value_network.memory
@@ -179,6 +192,7 @@ class AttentionGAE(ValueEstimatorBase):
         self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
+        self.last_beta_ret = None  # the beta_ret of the latest call (fixed, or calibrated: target_keys)
         self.__dict__["_workspace"] = None  # W' is written here once it is dense (see _solve_kwargs)
 
     def _solve_kwargs(self) -> dict:
@@ -295,10 +309,18 @@ class AttentionGAE(ValueEstimatorBase):
             embedding, next_embedding, value, next_value = self._values(
                 obs, next_obs, n_memory, memory_values, dangling, reward, done)
             reward = reward.to(embedding.dtype)
+            embedding = embedding.reshape(obs.shape[0], -1)
+            next_embedding = next_embedding.reshape(obs.shape[0], -1)
+            beta_ret = self.beta_ret
+            if self.target_keys is not None:  # one scalar for the call, over attention_gae's own rows and keys
+                calibrated = calibrate_beta_ret(embedding, next_embedding, done, terminated,
+                                                target_keys=self.target_keys, beta_ker=self.beta_ker,
+                                                kernel=self.kernel)
+                beta_ret = beta_ret if calibrated is None else float(calibrated)
+            self.last_beta_ret = beta_ret
             advantage, value_target, self.last_solve = attention_gae(
-                embedding.reshape(obs.shape[0], -1), next_embedding.reshape(obs.shape[0], -1),
-                reward, value, next_value, done, terminated,
-                gamma=self.gamma, lmbda=self.lmbda, beta_ret=self.beta_ret, beta_ker=self.beta_ker,
+                embedding, next_embedding, reward, value, next_value, done, terminated,
+                gamma=self.gamma, lmbda=self.lmbda, beta_ret=beta_ret, beta_ker=self.beta_ker,
                 recursion=self.recursion, kernel=self.kernel, return_info=True, **self._solve_kwargs(),
             )
             self._keep_workspace(embedding, int(dangling.sum()))

@@ -10,3 +10,4 @@ estimator:
   beta_ker: ${beta_ker}
   recursion: implicit
   kernel: ${ret_kernel}   # the soft transitions: rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker * d^2)
+  target_keys: ${ret_target_keys}   # beta_ret calibrated at every estimate to this many effective successors | null: fixed

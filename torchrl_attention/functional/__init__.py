@@ -6,7 +6,8 @@ input dtype and device, has no hidden state and never modifies its inputs.
 
 - :mod:`.attention`: :func:`rbf_kernel`, :func:`attention_weights`, :func:`attention_value`;
 - :mod:`.temperature`: :func:`calibrate_beta` (per-row beta for a target effective number of keys),
-  :func:`effective_keys`;
+  :func:`calibrate_beta_shared` (one beta: the geometric mean over a strided subset of rows),
+  :func:`calibrate_beta_ret` (attention-GAE's beta_ret from its soft transitions), :func:`effective_keys`;
 - :mod:`.soft_transitions`: the soft-transition matrix W' of attention-GAE, chunk by chunk;
 - :mod:`.solvers`: GMRES, fixed-point iteration, the backward recurrence;
 - :mod:`.gae`: :func:`attention_gae` (and its :class:`SolveInfo`), :func:`segment_returns`;
@@ -17,7 +18,9 @@ from torchrl_attention.functional.attention import attention_value, attention_we
 from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.functional.gae import SolveInfo, attention_gae, segment_returns
 from torchrl_attention.functional.solvers import _backward_recurrence
-from torchrl_attention.functional.temperature import calibrate_beta, effective_keys
+from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_beta_ret, calibrate_beta_shared,
+                                                       effective_keys, strided_rows)
 
 __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
-           "SolveInfo", "calibrate_beta", "effective_keys"]
+           "SolveInfo", "calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret", "effective_keys",
+           "strided_rows"]

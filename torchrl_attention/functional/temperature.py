@@ -12,6 +12,10 @@ Subnormal-free: the logits are shifted by their row max and a weight below ``exp
 largest is 0 (its square, which ``sum w^2`` needs, would fall below ``exp(-64)``); the effective number
 of keys moves by at most ``N * exp(-32) ~ N * 1.3e-14`` of itself, below float32's resolution for any
 memory under ~4 million keys.
+
+:func:`calibrate_beta_shared` is the one-scalar form (docs/temperatures.md, design 4): the geometric mean
+of the per-row betas of an evenly strided subset of the query rows (:func:`strided_rows`), and
+:func:`calibrate_beta_ret` applies it to attention-GAE's soft transitions (their query rows and keys).
 """
 
 from __future__ import annotations
@@ -22,9 +26,9 @@ import torch
 from torch import Tensor
 
 from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _augment, _chunk_rows
-from torchrl_attention.functional.checks import _check_attention_inputs, _check_positive_int
+from torchrl_attention.functional.checks import _check_attention_inputs, _check_matrix, _check_positive_int, _check_vector
 
-__all__ = ["calibrate_beta", "effective_keys"]
+__all__ = ["calibrate_beta", "calibrate_beta_ret", "calibrate_beta_shared", "effective_keys", "strided_rows"]
 
 _CALIBRATION_FLOOR = _WEIGHT_FLOOR / 2  # a weight kept is >= e^-32 of its row's largest: its square is normal
 
@@ -119,3 +123,140 @@ def calibrate_beta(
                 hi = torch.where(flat, hi, mid)
             out.append(((lo + hi) / 2).exp().squeeze(-1))
     return torch.cat(out) if out else query.new_zeros(0)
+
+
+def strided_rows(n_rows: int, max_rows: int) -> Tensor:
+    """The rows a shared calibration reads: all ``n_rows`` if they are at most ``max_rows``, else
+    ``max_rows`` of them evenly strided, ``floor(i * n_rows / max_rows)`` for ``i = 0 .. max_rows - 1``
+    (the first row always, a stride of ``n_rows / max_rows``; deterministic, no random numbers).
+
+    Args:
+        n_rows: rows to choose from, >= 0.
+        max_rows: most rows chosen, >= 1.
+
+    Returns:
+        ``[min(n_rows, max_rows)]`` increasing ``int64`` row indices.
+
+    Examples:
+        >>> strided_rows(10, 4)
+        tensor([0, 2, 5, 7])
+        >>> strided_rows(3, 4)
+        tensor([0, 1, 2])
+    """
+    if not (isinstance(n_rows, int) and not isinstance(n_rows, bool) and n_rows >= 0):
+        raise ValueError(f"n_rows must be an int >= 0, got {n_rows!r}")
+    _check_positive_int("max_rows", max_rows)
+    if n_rows <= max_rows:
+        return torch.arange(n_rows)
+    return torch.arange(max_rows) * n_rows // max_rows
+
+
+def calibrate_beta_shared(
+    query: Tensor,
+    keys: Tensor,
+    *,
+    target_keys: float,
+    beta_ker: float = 1.0,
+    kernel: str = "rbf",
+    max_rows: int = 512,
+    **calibrate_kwargs,
+) -> Tensor:
+    """One ``beta`` for all query rows: the geometric mean of :func:`calibrate_beta`'s per-row betas over
+    at most ``max_rows`` of them (:func:`strided_rows`).
+
+    ``exp(mean_m log beta_m)``: the betas of a memory spread over orders of magnitude (dense regions need
+    a larger beta than sparse ones), and the mean of ``log beta`` is the bisection's own scale.  The shared
+    beta gives each row about ``target_keys`` effective keys where the rows are alike; a row's own ``n_eff``
+    at the shared beta is above the target where its region is sparser than the typical one, below where
+    denser.  No key is left out.
+
+    Args:
+        query: ``[M, d]`` query embeddings, M >= 1.
+        keys: ``[N, d]`` key embeddings, N >= 1.
+
+    Keyword Args:
+        target_keys: the effective number of keys ``1 / sum_j w_j^2`` wanted per row, >= 1.
+        beta_ker: kernel inverse width, > 0.
+        kernel: ``"rbf"`` or ``"gaussian"``.
+        max_rows: most query rows calibrated, >= 1 (the cost is ``min(M, max_rows) * N`` per bisection step).
+        **calibrate_kwargs: ``beta_range``, ``steps``, ``chunk_size`` of :func:`calibrate_beta`.
+
+    Returns:
+        A 0-dim tensor of query's dtype, > 0 (no gradient).
+
+    Examples:
+        >>> keys = torch.arange(10.0).reshape(-1, 1) / 3
+        >>> beta = calibrate_beta_shared(torch.zeros(1, 1), keys, target_keys=3.0)
+        >>> beta.shape, bool(torch.isclose(beta, calibrate_beta(torch.zeros(1, 1), keys, target_keys=3.0)[0]))
+        (torch.Size([]), True)
+    """
+    _check_matrix("query", query)
+    if query.shape[0] == 0:
+        raise ValueError("query is empty: a shared calibration needs at least one query row")
+    _check_positive_int("max_rows", max_rows)
+    rows = strided_rows(query.shape[0], max_rows).to(query.device)
+    beta = calibrate_beta(query[rows], keys, target_keys=target_keys, beta_ker=beta_ker, kernel=kernel,
+                          **calibrate_kwargs)
+    return beta.log().mean().exp()
+
+
+def calibrate_beta_ret(
+    embedding: Tensor,
+    next_embedding: Tensor,
+    done: Tensor,
+    terminated: Tensor,
+    *,
+    target_keys: float,
+    beta_ker: float = 1.0,
+    kernel: str = "rbf",
+    max_rows: int = 512,
+    **calibrate_kwargs,
+) -> Tensor | None:
+    """attention-GAE's ``beta_ret`` from the data: :func:`calibrate_beta_shared` over its soft transitions.
+
+    The query rows are the next-state embeddings ``e'_i`` whose rows of W' are built (``terminated_i``
+    false), in their order; the keys are those :func:`~torchrl_attention.functional.attention_gae` attends
+    over with the same arguments: every state ``e_j``, then the next state of every dangling transition
+    (``done`` or ``terminated``, and not ``terminated``).  No key is left out: a row of W' holds its true
+    successor (``e_{i+1}`` or its own dangling key, at distance 0), so ``n_eff = 1`` is the hard-transition
+    limit, and ``target_keys`` counts the successor among the keys.
+
+    Args:
+        embedding: ``[N, d]`` embeddings of the states, N >= 1.
+        next_embedding: ``[N, d]`` embeddings of the next states.
+        done: ``[N]`` bool, as passed to ``attention_gae``.
+        terminated: ``[N]`` bool, as passed to ``attention_gae``.
+
+    Keyword Args:
+        target_keys: effective number of successors ``1 / sum_j W'_ij^2`` wanted, >= 1.
+        beta_ker: kernel inverse width, > 0.
+        kernel: ``"rbf"`` or ``"gaussian"``, the soft transitions' kernel.
+        max_rows: most query rows calibrated (:func:`strided_rows`), >= 1.
+        **calibrate_kwargs: ``beta_range``, ``steps``, ``chunk_size`` of :func:`calibrate_beta`.
+
+    Returns:
+        A 0-dim tensor of embedding's dtype, ``beta_ret`` to pass (as a float) to ``attention_gae``; ``None``
+        if every transition is terminated (W' is zero whatever ``beta_ret``).
+
+    Examples:
+        >>> e = torch.arange(6.0).reshape(-1, 1) / 4
+        >>> done = torch.tensor([False] * 5 + [True])
+        >>> beta = calibrate_beta_ret(e, e + 0.25, done, torch.zeros(6, dtype=torch.bool), target_keys=2.0)
+        >>> beta.shape, bool(beta > 0)
+        (torch.Size([]), True)
+    """
+    _check_matrix("embedding", embedding)
+    _check_matrix("next_embedding", next_embedding)
+    n = embedding.shape[0]
+    if next_embedding.shape[0] != n:
+        raise ValueError(f"next_embedding has length {next_embedding.shape[0]}, expected {n}")
+    for name, x in (("done", done), ("terminated", terminated)):
+        _check_vector(name, x, n, flag=True)
+    terminated = terminated.bool()
+    dangling = (done.bool() | terminated) & ~terminated  # attention_gae's dangling transitions
+    keys = torch.cat([embedding, next_embedding[dangling]])
+    query = next_embedding[~terminated]
+    if query.shape[0] == 0:
+        return None
+    return calibrate_beta_shared(query, keys, target_keys=target_keys, beta_ker=beta_ker, kernel=kernel,
+                                 max_rows=max_rows, **calibrate_kwargs)

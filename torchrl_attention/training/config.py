@@ -134,6 +134,10 @@ class TrainConfig:
     # is this many (bisection, no gradient; beta_critic unused); null: beta fixed (or learned)
     critic_target_keys: Optional[float] = None
     ret_kernel: str = "rbf"  # attention-GAE's soft transitions (att_ppo): rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker d^2)
+    # choose attention-GAE's beta_ret from the data at every estimate instead (att_ppo): one scalar, the
+    # geometric mean of the betas giving W''s rows this many effective successors 1/sum(W'^2) (512 strided
+    # rows); null: beta_ret fixed
+    ret_target_keys: Optional[float] = None
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
@@ -218,6 +222,8 @@ _RULES = (
     ("variant.estimator.kernel", *_one_of(KERNELS)),
     ("critic_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
     ("variant.critic.target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
+    ("ret_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta_ret fixed)"),
+    ("variant.estimator.target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta_ret fixed)"),
     ("variant.critic.beta", *_POSITIVE),
     ("variant.critic.beta_ker", *_POSITIVE),
     ("variant.estimator.beta_ret", *_POSITIVE),

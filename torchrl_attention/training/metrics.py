@@ -32,7 +32,8 @@ COLUMNS = (
     "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
     "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
     "train/advantage_std", "train/value_target_mean", "train/reward_scale",
-    "memory/size", "estimate/solver_iterations", "estimate/solver_residual", "critic/beta",
+    "memory/size", "estimate/solver_iterations", "estimate/solver_residual", "estimate/beta_ret",
+    "critic/beta",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
 )
 
