@@ -1,0 +1,5 @@
+- env=inverted_pendulum
+- variant=ppo
+- reward_norm=true
+- seed=1
+- total_frames=60000
