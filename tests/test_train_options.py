@@ -179,3 +179,14 @@ def test_train_obs_norm_running_updates_the_statistics_every_iteration(train):
     (the first alone would differ from the baseline too)."""
     assert train(*BASELINES["att_ppo"], "obs_norm=running")["obs_norm_updates"] == 2
     assert train(*BASELINES["att_ppo"])["obs_norm_updates"] == 0
+
+
+@pytest.mark.slow
+def test_train_calibrated_temperatures_leave_beta_critic_and_beta_ret_unused(train):
+    """Both temperatures calibrated (the cell att_ppo_rn_calibrated_both): the fixed ones are unused, so
+    that cell's runs at the temperature map's corners would compute what its main runs do."""
+    both = ["variant=att_ppo", "critic_kernel=gaussian", "critic_target_keys=8", "ret_target_keys=4"]
+    assert train(*both)["computed"] != train(*BASELINES["att_ppo"])["computed"]
+    assert train(*both, "beta_critic=3", "beta_ret=10")["computed"] == train(*both)["computed"]
+    # each calibration on its own still leaves the other temperature in use
+    assert train(*both[:3], "beta_ret=10")["computed"] != train(*both[:3])["computed"]
