@@ -154,21 +154,19 @@ def test_app_default_samples_the_memory_and_the_presets_of_committed_runs_pin_th
         assert cfg.memory_sample is None and cfg.variant.critic.memory_sample is None, preset
 
 
-def test_experiment_temperature_screen_sweeps_the_60_runs_and_its_corners_into_fixed_folders():
+def test_experiment_temperature_screen_sweeps_the_45_runs_and_its_corners_into_fixed_folders():
     grid = _sweep(compose_config("experiment=temperature_screen", return_hydra_config=True))
-    cells = ["att_ppo_rn_learned", "att_ppo_rn_gaussian", "att_ppo_rn_calibrated", "att_ppo_rn_calibrated_both"]
+    cells = ["att_ppo_rn_learned", "att_ppo_rn_gaussian", "att_ppo_rn_learned_ret"]
     assert grid == {"seed": [0, 1, 2], "env": ["inverted_double_pendulum", "inverted_pendulum", "pusher", "hopper",
                                                "half_cheetah"], "cell": cells}
     # each design sets its keys: (learn_beta, critic kernel, critic target_keys, estimator target_keys)
     design = {"att_ppo_rn_learned": (True, "rbf", None, None), "att_ppo_rn_gaussian": (False, "gaussian", None, None),
-              "att_ppo_rn_calibrated": (False, "gaussian", 64, None),
-              "att_ppo_rn_calibrated_both": (False, "gaussian", 64, 8)}
+              "att_ppo_rn_learned_ret": (True, "rbf", None, 8)}
     folders = set()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         for corner in ([], ["beta_ret=10", "beta_critic=3"], ["beta_ret=30", "beta_critic=30"]):
-            # the corners: the designs that take a temperature (calibrated_both uses neither)
-            for env in grid["env"] if not corner else ["inverted_double_pendulum"]:
-                for cell in cells if not corner else cells[:3]:
+            for env in grid["env"] if not corner else ["inverted_double_pendulum"]:  # the corners: on IDP
+                for cell in cells:
                     cfg = compose("config", overrides=["experiment=temperature_screen", f"env={env}", f"cell={cell}",
                                                        *corner], return_hydra_config=True)
                     assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
@@ -184,8 +182,8 @@ def test_experiment_temperature_screen_sweeps_the_60_runs_and_its_corners_into_f
                     for seed in grid["seed"]:
                         cfg.seed = seed
                         folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
-    assert len(folders) == 60 + 2 * 9  # one folder per run, named by the run alone
+    assert len(folders) == 45 + 2 * 9  # one folder per run, named by the run alone
     assert ("multirun/temperature_screen/Hopper-v5/rnTrue/att_ppo/att_ppo_rn_learned_beta_ret100.0_beta_critic10.0"
             "/seed2" in folders)
     assert ("multirun/temperature_screen/InvertedDoublePendulum-v5/rnTrue/att_ppo/"
-            "att_ppo_rn_calibrated_beta_ret10.0_beta_critic3.0/seed0" in folders)
+            "att_ppo_rn_learned_ret_beta_ret10.0_beta_critic3.0/seed0" in folders)

@@ -183,8 +183,8 @@ def test_train_obs_norm_running_updates_the_statistics_every_iteration(train):
 
 @pytest.mark.slow
 def test_train_calibrated_temperatures_leave_beta_critic_and_beta_ret_unused(train):
-    """Both temperatures calibrated (the cell att_ppo_rn_calibrated_both): the fixed ones are unused, so
-    that cell's runs at the temperature map's corners would compute what its main runs do."""
+    """Both temperatures calibrated: the fixed ones are unused (a corner of the temperature map means
+    nothing to such a run); with one calibrated, the other's fixed value is still used."""
     both = ["variant=att_ppo", "critic_kernel=gaussian", "critic_target_keys=8", "ret_target_keys=4"]
     assert train(*both)["computed"] != train(*BASELINES["att_ppo"])["computed"]
     assert train(*both, "beta_critic=3", "beta_ret=10")["computed"] == train(*both)["computed"]
