@@ -187,3 +187,30 @@ def test_experiment_temperature_screen_sweeps_the_45_runs_and_its_corners_into_f
             "/seed2" in folders)
     assert ("multirun/temperature_screen/InvertedDoublePendulum-v5/rnTrue/att_ppo/"
             "att_ppo_rn_learned_ret_beta_ret10.0_beta_critic3.0/seed0" in folders)
+
+
+def test_experiment_temperature_confirm_sweeps_the_90_runs_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=temperature_confirm", return_hydra_config=True))
+    assert grid["seed"] == [0, 1, 2, 3, 4] and grid["cell"] == ["att_ppo_rn_learned_ret", "att_ppo_raw_learned_ret"]
+    paper = _sweep(compose_config("experiment=paper", return_hydra_config=True))["env"]
+    assert sorted(grid["env"]) == sorted(paper)  # thesis9's nine tasks
+    runs, folders = set(), set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            for cell in grid["cell"]:
+                cfg = compose("config", overrides=["experiment=temperature_confirm", f"env={env}", f"cell={cell}"],
+                              return_hydra_config=True)
+                assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete, cfg.memory_sample) == (
+                    100_000, 2_000, True, 1500)
+                critic, estimator = cfg.variant.critic, cfg.variant.estimator
+                assert (cfg.variant.name, critic.learn_beta, critic.kernel, critic.target_keys) == (
+                    "att_ppo", True, "rbf", None)
+                assert (estimator.target_keys, estimator.kernel, critic.beta) == (8, "rbf", 10.0)
+                OmegaConf.set_readonly(cfg, False)
+                cfg.hydra.runtime.choices.cell = cell  # as the launched job has it
+                for seed in grid["seed"]:
+                    cfg.seed = seed
+                    runs.add((cfg.env.name, cfg.reward_norm, cfg.seed))
+                    folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    assert len(runs) == len(folders) == 90  # both reward settings of every task and seed, one folder each
+    assert "multirun/temperature_confirm/Ant-v5/rnFalse/att_ppo/att_ppo_raw_learned_ret/seed4" in folders
