@@ -53,7 +53,11 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def _g(x: float) -> str:
-    return "nan" if x != x else (f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}")
+    """A number for the table: 3 significant digits below 100, integers above, a minus sign for negatives."""
+    if x != x:
+        return "nan"
+    text = f"{abs(x):.3g}" if abs(x) < 100 else f"{abs(x):.0f}"
+    return ("−" if x < 0 else "") + text
 
 
 def corner_of(run) -> tuple:
@@ -149,7 +153,7 @@ def markdown(rows, *, baseline: str = "ppo") -> str:
         if r[f"{side}_diff"] is None:
             return "-"
         bold = "**" if r[f"{side}_verdict"] in ("helps", "hurts") else ""
-        return (f"{bold}{'+' if r[f'{side}_diff'] >= 0 else '−'}{_g(abs(r[f'{side}_diff']))}{bold} "
+        return (f"{bold}{'+' if r[f'{side}_diff'] >= 0 else ''}{_g(r[f'{side}_diff'])}{bold} "
                 f"[{_g(r[f'{side}_low'])}, {_g(r[f'{side}_high'])}]")
 
     lines = [f"| design | task | seeds | AUC | − {baseline} [95% CI] | − thesis pair [95% CI] | − fixed corner [95% CI] "
