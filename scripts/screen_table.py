@@ -17,7 +17,8 @@ corners). For every design and task, on the seeds both sides have:
 A corner design is also compared with the fixed-temperature run of the same corner (``--corners``: the
 temperature map's runs, told apart by their ``beta_ret``/``beta_critic`` overrides): did choosing the
 temperature from the data recover what fixing it there lost? Writes ``screen.md``, ``screen.csv`` and
-``screen.png`` (per task: each design's AUC per seed and mean, ppo's and the thesis pair's means).
+``screen.png`` (per task: each design's AUC per seed and mean, ppo's and the thesis pair's means on the
+seeds of the task's design with the most).
 """
 from __future__ import annotations
 
@@ -170,28 +171,34 @@ def markdown(rows, *, baseline: str = "ppo") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _short(design: str) -> str:
+    """``learned at beta_ret 10, beta_critic 3`` -> ``learned @ 10/3`` (a tick label)."""
+    name, _, corner = design.partition(" at ")
+    if not corner:
+        return name
+    return f"{name} @ " + "/".join(part.split()[-1] for part in corner.split(", "))
+
+
 def plot(rows, sweep, *, metric: str, path) -> None:
-    """Per task: each design's AUC per seed (dots) and mean (bar), the baseline's and the pair's means."""
+    """Per task: each design's AUC per seed (dots) and mean (a bar across them), ppo's and the pair's means."""
     tasks = sorted({r["task"] for r in rows})
-    designs = sorted({r["design"] for r in rows})
-    fig, axes = plt.subplots(1, len(tasks), figsize=(3.2 + 0.55 * len(designs) * len(tasks), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 4.0), squeeze=False)
     for ax, task in zip(axes[0], tasks):
-        here = {r["design"]: r for r in rows if r["task"] == task}
-        for x, design in enumerate(designs):
-            if design not in here:
-                continue
-            seeds = {int(s) for s in here[design]["seeds"].split()}
+        here = sorted((r for r in rows if r["task"] == task), key=lambda r: r["design"])
+        for x, row in enumerate(here):
+            seeds = {int(s) for s in row["seeds"].split()}
             scores = [tables.run_scores(r, metric=metric)[1] for r in sweep if r.env_name == task
-                      and r.seed in seeds and r.status == run_folders.COMPLETE and design_of(r) == design]
-            ax.bar(x, np.mean(scores), color="tab:orange", alpha=0.5)
-            ax.plot([x] * len(scores), scores, "k.", markersize=4)
-        some = next(iter(here.values()))
-        ax.axhline(some["vs_baseline_auc"], color="tab:blue", label="ppo (same seeds)")
-        ax.axhline(some["vs_pair_auc"], color="tab:green", linestyle="--", label="thesis pair (same seeds)")
-        ax.set_xticks(range(len(designs)), designs, rotation=60, ha="right", fontsize="x-small")
-        ax.set_title(f"{task} ({len(some['seeds'].split())} seeds)", fontsize="small")
-    axes[0][0].set_ylabel(f"AUC of {metric}")
-    axes[0][0].legend(loc="best", fontsize="x-small")
+                      and r.seed in seeds and r.status == run_folders.COMPLETE and design_of(r) == row["design"]]
+            ax.plot([x] * len(scores), scores, "o", color="tab:orange", markersize=4, alpha=0.8)
+            ax.plot([x - 0.3, x + 0.3], [np.mean(scores)] * 2, color="k", linewidth=2)
+        most = max(here, key=lambda r: len(r["seeds"].split()))
+        n = len(most["seeds"].split())
+        ax.axhline(most["vs_baseline_auc"], color="tab:blue", label=f"ppo ({n} seeds)")
+        ax.axhline(most["vs_pair_auc"], color="tab:green", linestyle="--", label=f"thesis pair ({n} seeds)")
+        ax.set_xticks(range(len(here)), [_short(r["design"]) for r in here], rotation=45, ha="right", fontsize="small")
+        ax.set_title(task, fontsize="small")
+        ax.legend(loc="best", fontsize="x-small")
+    axes[0][0].set_ylabel(f"AUC of {metric}\n(dots: seeds, bar: mean)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
