@@ -1,0 +1,4 @@
+- seed=1
+- env=half_cheetah
+- cell=att_ppo_rn_gaussian
+- experiment=temperature_screen

@@ -1,0 +1,6 @@
+- seed=0
+- env=inverted_double_pendulum
+- cell=att_ppo_rn_gaussian
+- experiment=temperature_screen
+- beta_ret=10
+- beta_critic=3

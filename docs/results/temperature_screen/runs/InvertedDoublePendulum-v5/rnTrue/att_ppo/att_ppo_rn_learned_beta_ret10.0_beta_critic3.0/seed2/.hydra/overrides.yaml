@@ -1,0 +1,6 @@
+- seed=2
+- env=inverted_double_pendulum
+- cell=att_ppo_rn_learned
+- experiment=temperature_screen
+- beta_ret=10
+- beta_critic=3

@@ -1,0 +1,6 @@
+- seed=1
+- env=inverted_double_pendulum
+- cell=att_ppo_rn_learned
+- experiment=temperature_screen
+- beta_ret=30
+- beta_critic=30
