@@ -20,7 +20,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_attention.functional import attention_value, calibrate_beta
-from torchrl_attention.functional.checks import KERNELS
+from torchrl_attention.functional.checks import _check_kernel, _check_target_keys
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionValueOperator"]
@@ -126,11 +126,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
         if not isinstance(learn_beta, bool):
             raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
-        if target_keys is not None and not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
-                                            and math.isfinite(target_keys) and target_keys >= 1):
-            raise ValueError(f"target_keys must be a number >= 1 or None, got {target_keys!r}")
+        _check_kernel(kernel)
+        _check_target_keys(target_keys, optional=True)
         if target_keys is not None and learn_beta:
             raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
         self.learn_beta, self.kernel = learn_beta, kernel

@@ -5,7 +5,6 @@ Keys and wiring only; the math is :func:`torchrl_attention.functional.attention_
 
 from __future__ import annotations
 
-import math
 from contextlib import nullcontext
 from dataclasses import dataclass
 
@@ -17,7 +16,7 @@ from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.functional import attention_gae, calibrate_beta_ret, segment_returns
-from torchrl_attention.functional.checks import KERNELS
+from torchrl_attention.functional.checks import _check_kernel, _check_target_keys
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
@@ -167,11 +166,8 @@ class AttentionGAE(ValueEstimatorBase):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
         if recursion not in ("implicit", "trajectory"):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
-        if target_keys is not None and not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
-                                            and math.isfinite(target_keys) and target_keys >= 1):
-            raise ValueError(f"target_keys must be a number >= 1 or None, got {target_keys!r}")
+        _check_kernel(kernel)
+        _check_target_keys(target_keys, optional=True)
         self.kernel = kernel
         self.target_keys = None if target_keys is None else float(target_keys)
         attention_critic = isinstance(value_network, AttentionValueOperator)

@@ -80,6 +80,15 @@ def _check_kernel(kernel) -> None:
         raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
 
 
+def _check_target_keys(target_keys, *, optional: bool = False) -> None:
+    """A calibration target: a finite number >= 1 (or ``None`` where ``optional``: not calibrated)."""
+    if optional and target_keys is None:
+        return
+    if not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
+            and math.isfinite(target_keys) and target_keys >= 1):
+        raise ValueError(f"target_keys must be a number >= 1{' or None' if optional else ''}, got {target_keys!r}")
+
+
 def _check_beta(beta, query: Tensor) -> None:
     """``beta``: a finite number > 0, or a tensor of query's dtype, 0-dim or ``[M]``, every entry > 0."""
     if not isinstance(beta, Tensor):

@@ -26,7 +26,8 @@ import torch
 from torch import Tensor
 
 from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _augment, _chunk_rows
-from torchrl_attention.functional.checks import _check_attention_inputs, _check_matrix, _check_positive_int, _check_vector
+from torchrl_attention.functional.checks import (_check_attention_inputs, _check_matrix, _check_positive_int,
+                                                 _check_target_keys, _check_vector)
 
 __all__ = ["calibrate_beta", "calibrate_beta_ret", "calibrate_beta_shared", "effective_keys", "strided_rows"]
 
@@ -93,9 +94,7 @@ def calibrate_beta(
         tensor([3.])
     """
     _check_attention_inputs(query, keys, 1.0, beta_ker, exclude, kernel)
-    if not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
-            and math.isfinite(target_keys) and target_keys >= 1):
-        raise ValueError(f"target_keys must be a number >= 1, got {target_keys!r}")
+    _check_target_keys(target_keys)
     low, high = beta_range if isinstance(beta_range, (tuple, list)) and len(beta_range) == 2 else (None, None)
     if not (isinstance(low, (int, float)) and isinstance(high, (int, float)) and 0 < low < high < math.inf):
         raise ValueError(f"beta_range must be (low, high) with 0 < low < high < inf, got {beta_range!r}")
