@@ -214,3 +214,30 @@ def test_experiment_temperature_confirm_sweeps_the_90_runs_into_fixed_folders():
                     folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
     assert len(runs) == len(folders) == 90  # both reward settings of every task and seed, one folder each
     assert "multirun/temperature_confirm/Ant-v5/rnFalse/att_ppo/att_ppo_raw_learned_ret/seed4" in folders
+
+
+def test_experiment_terminal_screen_sweeps_9_runs_of_the_reserve_cell_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=terminal_screen", return_hydra_config=True))
+    assert grid == {"seed": [0, 1, 2], "env": ["inverted_pendulum", "inverted_double_pendulum", "hopper"],
+                    "cell": ["att_ppo_rn_learned_ret_terminal"]}
+    folders = set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            cfg = compose("config", overrides=["experiment=terminal_screen", f"env={env}",
+                                               "cell=att_ppo_rn_learned_ret_terminal"], return_hydra_config=True)
+            base = compose("config", overrides=["experiment=temperature_screen", f"env={env}",
+                                                "cell=att_ppo_rn_learned_ret"], return_hydra_config=True)
+            # the screening's learned_ret run but for the reserve
+            assert cfg.variant.memory_terminal_capacity == 2000 and base.variant.memory_terminal_capacity == 0
+            for key in ("total_frames", "frames_per_batch", "memory_sample", "reward_norm", "memory_capacity"):
+                assert cfg[key] == base[key], key
+            for part in ("critic", "estimator"):
+                assert cfg.variant[part] == base.variant[part], part
+            OmegaConf.set_readonly(cfg, False)
+            cfg.hydra.runtime.choices.cell = "att_ppo_rn_learned_ret_terminal"
+            for seed in grid["seed"]:
+                cfg.seed = seed
+                folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    assert len(folders) == 9
+    assert ("multirun/terminal_screen/InvertedPendulum-v5/rnTrue/att_ppo/att_ppo_rn_learned_ret_terminal/seed0"
+            in folders)

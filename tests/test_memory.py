@@ -350,3 +350,123 @@ def test_version_changes_with_every_write_and_load():
     memory.load_state_dict(other.state_dict())  # same write count, other content
     seen.append(memory.version)
     assert len(set(seen)) == len(seen)
+
+
+# ------------------------------------------------------------ terminal reserve
+def _episodes(ids: torch.Tensor, done: torch.Tensor, terminated: torch.Tensor) -> TensorDict:
+    """``_batch(ids)`` with the given done / terminated flags (same shape as ids)."""
+    batch = _batch(ids)
+    batch["next", "done"] = done.unsqueeze(-1).clone()
+    batch["next", "terminated"] = terminated.unsqueeze(-1).clone()
+    return batch
+
+
+def _reference_reserve(batches, capacity, terminal_capacity):
+    """A slow reference: per row of each batch (last dim time), a transition's episode ends
+    terminated if the first done at or after it in its row is a termination; evictions of
+    such transitions (oldest first, the dropped head of an oversized batch last) go to a
+    second deque.  Returns the ids the memory must read: reserve, then recent."""
+    recent, reserve = deque(), deque(maxlen=terminal_capacity)
+    for ids, done, terminated in batches:
+        rows = ids.reshape(-1, ids.shape[-1]).tolist()
+        done_rows = done.reshape(-1, ids.shape[-1]).tolist()
+        term_rows = terminated.reshape(-1, ids.shape[-1]).tolist()
+        flat = []
+        for row, d_row, t_row in zip(rows, done_rows, term_rows):
+            for t, i in enumerate(row):
+                ends = next((t_row[u] for u in range(t, len(row)) if d_row[u]), False)
+                flat.append((i, ends))
+        for item in flat:
+            recent.append(item)
+            if len(recent) > capacity:
+                i, ends = recent.popleft()
+                if ends:
+                    reserve.append(i)
+    return list(reserve) + [i for i, _ in recent]
+
+
+@pytest.mark.parametrize("shape", [(40,), (3, 17), (2, 2, 9)])
+def test_terminal_reserve_matches_reference(shape):
+    gen = torch.Generator().manual_seed(0)
+    capacity, terminal_capacity = 30, 25
+    memory = AttentionMemory(capacity, terminal_capacity=terminal_capacity)
+    batches, start = [], 0
+    for size in (shape, shape, shape, (5,), shape, (70,)):  # wraps; the last is oversized
+        n = int(torch.tensor(size).prod())
+        ids = torch.arange(start, start + n).reshape(size)
+        start += n
+        done = torch.rand(size, generator=gen) < 0.2
+        terminated = done & (torch.rand(size, generator=gen) < 0.5)
+        batches.append((ids, done, terminated))
+        memory.extend(_episodes(ids, done, terminated))
+        expected = _reference_reserve(batches, capacity, terminal_capacity)
+        got = memory.read()["observation"][:, 0].long().tolist()
+        assert got == expected
+        assert len(memory) == len(expected)
+        assert memory.terminal_len == len(expected) - min(start, capacity)
+    assert memory.terminal_len == terminal_capacity  # the reserve filled up and evicts too
+
+
+def test_terminal_reserve_keeps_terminated_not_truncated_episodes():
+    ids = torch.arange(8)
+    done = torch.tensor([0, 1, 0, 1, 0, 0, 0, 0], dtype=torch.bool)
+    terminated = torch.tensor([0, 1, 0, 0, 0, 0, 0, 0], dtype=torch.bool)  # 2-3: a time limit
+    memory = AttentionMemory(4, terminal_capacity=10)
+    memory.extend(_episodes(ids, done, terminated))  # evicts 0-3
+    got = memory.read()
+    assert got["observation"][:, 0].tolist() == [0, 1, 4, 5, 6, 7]
+    # what is kept is the transitions themselves, flags included
+    assert got["next", "terminated"].squeeze(-1).tolist() == [False, True, False, False, False, False]
+    assert torch.equal(got["value_target"].squeeze(-1), -torch.tensor([0.0, 1, 4, 5, 6, 7]))
+
+
+def test_terminal_reserve_zero_is_the_plain_fifo():
+    ids = torch.arange(20)
+    done = ids % 4 == 3
+    batch = _episodes(ids, done, done)
+    plain, zero = AttentionMemory(6), AttentionMemory(6, terminal_capacity=0)
+    plain.extend(batch)
+    zero.extend(batch)
+    kept = AttentionMemory(6, terminal_capacity=3)
+    kept.extend(batch)
+    assert torch.equal(plain.read()["observation"], zero.read()["observation"])
+    assert len(kept) == 9 and kept.terminal_len == 3
+    assert torch.equal(kept.read()["observation"][3:], plain.read()["observation"])
+    # the newest evicted: 11 (its episode ends terminated at 11), 12-13 (theirs at 15, still stored)
+    assert kept.read()["observation"][:3, 0].tolist() == [11, 12, 13]
+
+
+def test_terminal_reserve_state_dict_round_trip_and_continues():
+    gen = torch.Generator().manual_seed(1)
+    def batch(start):
+        ids = torch.arange(start, start + 24).reshape(2, 12)
+        done = torch.rand(2, 12, generator=gen) < 0.3
+        return _episodes(ids, done, done & (torch.rand(2, 12, generator=gen) < 0.6))
+    memory = AttentionMemory(20, terminal_capacity=8)
+    for start in (0, 24, 48):
+        memory.extend(batch(start))
+    restored = AttentionMemory(20, terminal_capacity=8)
+    restored.load_state_dict(memory.state_dict())
+    assert torch.equal(restored.read()["observation"], memory.read()["observation"])
+    nxt = batch(72)
+    memory.extend(nxt)
+    restored.extend(nxt)  # the per-slot flags came back too: the same evictions are kept
+    assert torch.equal(restored.read()["observation"], memory.read()["observation"])
+    assert memory.terminal_len > 0
+
+
+def test_terminal_reserve_load_rejects_other_terminal_capacity():
+    memory = AttentionMemory(4, terminal_capacity=2)
+    memory.extend(_batch(torch.arange(6)))
+    with pytest.raises(ValueError, match="terminal_capacity"):
+        AttentionMemory(4).load_state_dict(memory.state_dict())
+    plain = AttentionMemory(4)
+    plain.extend(_batch(torch.arange(6)))
+    with pytest.raises(ValueError, match="terminal_capacity"):
+        AttentionMemory(4, terminal_capacity=2).load_state_dict(plain.state_dict())
+
+
+@pytest.mark.parametrize("terminal_capacity", [-1, 1.5, True, "3"])
+def test_init_rejects_bad_terminal_capacity(terminal_capacity):
+    with pytest.raises(ValueError, match="terminal_capacity"):
+        AttentionMemory(4, terminal_capacity=terminal_capacity)

@@ -157,6 +157,20 @@ def test_train_resume_from_a_mid_run_checkpoint_as_after_a_kill(tmp_path, varian
 
 
 @pytest.mark.slow
+def test_train_resume_with_a_terminal_reserve_equals_uninterrupted_run(tmp_path):
+    """The memory's terminal reserve (memory_terminal_capacity) is checkpointed with the memory: a run
+    resumed from its third of four checkpoints computes what the uninterrupted run did, and the
+    reserve holds evicted falls by then (the memory grows past its capacity)."""
+    common = ["variant=att_ppo", "checkpoint_every=1", *TINY, "memory_capacity=200",
+              "memory_terminal_capacity=300", "total_frames=800"]
+    _train(tmp_path / "full", *common)
+    full = _rows(tmp_path / "full")
+    assert [int(r["memory/size"]) for r in full][0] == 200 and int(full[-1]["memory/size"]) > 200
+    _train(tmp_path / "resumed", f"resume={tmp_path / 'full' / 'checkpoints' / 'checkpoint-000000000003'}")
+    assert _learning(_rows(tmp_path / "resumed")) == _learning(full)
+
+
+@pytest.mark.slow
 def test_train_same_seed_same_learning_columns(variant_runs):
     base, _ = variant_runs
     assert _learning(_rows(base / "full")) == _learning(_rows(base / "again"))

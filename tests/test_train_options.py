@@ -31,7 +31,9 @@ BASE = ["total_frames=128", "frames_per_batch=64", "num_envs=4", "obs_norm_warmu
         "optim.epochs=2", "optim.minibatch_size=32"]
 BASELINES = {"att_ppo": ["variant=att_ppo"], "ppo": ["variant=ppo"],
              # a third iteration: the critic attends over a memory that has overflowed (or not)
-             "att_ppo_3": ["variant=att_ppo", "total_frames=192"]}
+             "att_ppo_3": ["variant=att_ppo", "total_frames=192"],
+             # three iterations over a one-batch memory: the second store evicts the first batch's falls
+             "att_ppo_3_small": ["variant=att_ppo", "total_frames=192", "memory_capacity=64"]}
 #: Columns that report a setting rather than what was computed with it (a run that ignored
 #: ``reward_norm`` or ``memory_capacity`` would still report it)
 REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta", "estimate/beta_ret")
@@ -55,7 +57,7 @@ CASES = [("att_ppo", case) for case in [
     "learn_beta_critic=true", "critic_kernel=gaussian", "critic_target_keys=8", "ret_kernel=gaussian",
     "ret_target_keys=8",  # attention-GAE's beta_ret calibrated (docs/temperatures.md, design 4)
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
-      ] + [("att_ppo_3", "memory_capacity=64")]
+      ] + [("att_ppo_3", "memory_capacity=64"), ("att_ppo_3_small", "memory_terminal_capacity=64")]
 
 #: Keys with no must-differ case, and why.
 NO_CASE = {
@@ -63,6 +65,7 @@ NO_CASE = {
     "device": "where, not what: one device here (CUDA against CPU: tests/test_gpu.py)",
     "variant.encoder": "null for ppo (no encoder); the attention variants' encoder keys have cases",
     "variant.memory_capacity": "null for ppo (no memory); ${memory_capacity}, which has a case, for the others",
+    "variant.memory_terminal_capacity": "null for ppo (no memory); ${memory_terminal_capacity}, which has a case",
     "variant.critic.memory_sample": "${memory_sample}, which has a case (att_critic's and att_ppo's critic)",
     "variant.encoder._target_": "the one encoder factory (variant= cases change the critic and the estimator)",
     "variant.critic._target_": "the variant=ppo case (MLP critic) changes it",

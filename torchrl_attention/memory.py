@@ -18,6 +18,11 @@ Three things it adds to the plain replay buffer:
 - **Identity under copy.** The memory is shared state held by reference by the
   critic and the estimator (like a replay buffer); ``copy.deepcopy`` returns the
   same object, so a deep-copied critic still reads the live memory.
+
+An option the thesis does not have: ``terminal_capacity`` keeps transitions of
+episodes that ended in termination (a fall) after the FIFO evicts them, in a
+second FIFO of that size read before the recent ones (issue #25: a critic over
+the recent past forgets failures once the task is solved).
 """
 from __future__ import annotations
 
@@ -98,10 +103,23 @@ class AttentionMemory:
     a module holding it does not register its tensors as buffers; checkpoint it
     with :meth:`state_dict` / :meth:`load_state_dict`.
 
+    Terminal reserve. With ``terminal_capacity > 0`` a transition evicted from the
+    ``capacity`` most recent is not dropped if its episode ended in termination
+    (``terminated``, not a time-limit truncation) within the batch that brought
+    it: it moves to a second FIFO of ``terminal_capacity`` transitions, which
+    :meth:`read` returns before the recent ones. Episodes are told apart within
+    each batch's trajectories (the batch's last dim is time: ``[T]`` or
+    ``[num_envs, T]``); a segment cut by the end of its batch row counts as
+    ended only if it terminates in that row. ``len(memory)`` counts both parts.
+
     Args:
-        capacity (int): the number of transitions kept (the thesis uses 6000).
+        capacity (int): the number of most recent transitions kept (the thesis
+            uses 6000).
 
     Keyword Args:
+        terminal_capacity (int): room for evicted transitions of terminated
+            episodes, read before the recent ones. Defaults to ``0`` (none: the
+            thesis's FIFO).
         observation_key (NestedKey): observation key; the next observation is
             read from ``("next", *observation_key)``. Defaults to ``"observation"``.
         reward_key (NestedKey): reward key, under ``"next"``. Defaults to ``"reward"``.
@@ -134,12 +152,24 @@ class AttentionMemory:
         tensor([2., 3., 4., 5.])
         >>> memory.read()["value_target"].shape
         torch.Size([4, 1])
+
+        With a terminal reserve, the evicted transitions of an episode that
+        terminated stay (transitions 0-1 ended in a fall; 2 did not end):
+
+        >>> kept = AttentionMemory(2, terminal_capacity=2)
+        >>> first = batch(0, 3)
+        >>> first["next", "done"][1] = first["next", "terminated"][1] = True
+        >>> kept.extend(first)       # stores 1, 2; transition 0 is evicted but kept
+        >>> kept.extend(batch(3, 2))  # evicts 1 (kept) and 2 (dropped)
+        >>> len(kept), kept.read()["observation"].squeeze(-1)
+        (4, tensor([0., 1., 3., 4.]))
     """
 
     def __init__(
         self,
         capacity: int,
         *,
+        terminal_capacity: int = 0,
         observation_key: NestedKey = "observation",
         reward_key: NestedKey = "reward",
         done_key: NestedKey = "done",
@@ -154,6 +184,13 @@ class AttentionMemory:
         ):
             raise ValueError(f"capacity must be a positive int, got {capacity!r}")
         self._capacity = int(capacity)
+        if (
+            isinstance(terminal_capacity, bool)
+            or not isinstance(terminal_capacity, numbers.Integral)
+            or terminal_capacity < 0
+        ):
+            raise ValueError(f"terminal_capacity must be an int >= 0, got {terminal_capacity!r}")
+        self._terminal_capacity = int(terminal_capacity)
         self.tensor_keys = _AcceptedKeys(
             observation=_check_key("observation_key", observation_key),
             reward=_check_key("reward_key", reward_key),
@@ -181,6 +218,17 @@ class AttentionMemory:
         # oversized batches); its value modulo capacity is the write cursor.
         self._write_count = 0
         self._version = 0  # bumped by every write: readers may cache what they read per version
+        # the terminal reserve: a plain memory of evicted transitions of terminated episodes, and
+        # per storage slot of this one, whether the slot's transition belongs to such an episode
+        self._terminal: AttentionMemory | None = None
+        self._ends_terminated: torch.Tensor | None = None
+        if self._terminal_capacity:
+            self._terminal = AttentionMemory(
+                self._terminal_capacity, observation_key=keys.observation,
+                reward_key=keys.reward, done_key=keys.done, terminated_key=keys.terminated,
+                value_target_key=keys.value_target, device=self._device,
+            )
+            self._ends_terminated = torch.zeros(self._capacity, dtype=torch.bool, device=self._device)
 
     def _make_buffer(self) -> TensorDictReplayBuffer:
         return TensorDictReplayBuffer(
@@ -192,6 +240,16 @@ class AttentionMemory:
     def capacity(self) -> int:
         """The maximum number of transitions kept."""
         return self._capacity
+
+    @property
+    def terminal_capacity(self) -> int:
+        """Room for evicted transitions of terminated episodes (0: none)."""
+        return self._terminal_capacity
+
+    @property
+    def terminal_len(self) -> int:
+        """Transitions held in the terminal reserve (included in ``len``)."""
+        return 0 if self._terminal is None else len(self._terminal)
 
     @property
     def device(self) -> torch.device:
@@ -221,11 +279,12 @@ class AttentionMemory:
         return self._stored_keys
 
     def __len__(self) -> int:
-        return min(self._write_count, self._capacity)
+        return min(self._write_count, self._capacity) + self.terminal_len
 
     def __repr__(self) -> str:
+        reserve = f", terminal_capacity={self._terminal_capacity}" if self._terminal_capacity else ""
         return (
-            f"{type(self).__name__}(len={len(self)}, capacity={self._capacity}, "
+            f"{type(self).__name__}(len={len(self)}, capacity={self._capacity}{reserve}, "
             f"keys={list(self._stored_keys)}, device={self._device})"
         )
 
@@ -296,16 +355,58 @@ class AttentionMemory:
                     f"tensordict is missing the key {key!r} "
                     f"(the memory stores {list(self._stored_keys)})"
                 )
-        batch = tensordict.select(*self._stored_keys).reshape(-1)
+        selected = tensordict.select(*self._stored_keys)
+        batch = selected.reshape(-1)
         self._check_schema(batch)
         if batch.shape[0] == 0:
             return
+        ends_terminated = None
+        if self._terminal is not None:
+            ends_terminated = self._episode_ends_terminated(selected).reshape(-1)
+        batch = batch.detach().to(self._device)
+        if self._terminal is not None:
+            self._keep_terminal(batch, ends_terminated)
         if batch.shape[0] > self._capacity:
             batch = batch[-self._capacity :]
-        batch = batch.detach().to(self._device)
+            ends_terminated = None if ends_terminated is None else ends_terminated[-self._capacity :]
+        first_slot = self._write_count % self._capacity
         self._buffer.extend(batch)
+        if ends_terminated is not None:
+            slots = (torch.arange(batch.shape[0], device=self._device) + first_slot) % self._capacity
+            self._ends_terminated[slots] = ends_terminated.to(self._device)
         self._write_count += batch.shape[0]
         self._version += 1
+
+    def _episode_ends_terminated(self, batch: TensorDictBase) -> torch.Tensor:
+        """Per transition of ``batch`` (its last dim is time), whether the episode segment it
+        belongs to ends with ``terminated`` within its row: a backward scan over time."""
+        keys = self.tensor_keys
+        done = batch.get(("next", keys.done)).squeeze(-1).bool()
+        terminated = batch.get(("next", keys.terminated)).squeeze(-1).bool()
+        if done.ndim == 0:
+            done, terminated = done[None], terminated[None]
+        out = torch.zeros_like(done)
+        ends = torch.zeros_like(done[..., 0])  # whether the segment after step t ends terminated
+        for t in range(done.shape[-1] - 1, -1, -1):
+            ends = torch.where(done[..., t], terminated[..., t], ends)
+            out[..., t] = ends
+        return out
+
+    def _keep_terminal(self, batch: TensorDictBase, ends_terminated: torch.Tensor) -> None:
+        """Move what writing ``batch`` evicts, if its episode terminated, to the terminal
+        reserve, oldest first: stored transitions, then the head of a batch larger than the
+        capacity (which is never written)."""
+        incoming = batch.shape[0]
+        stored = min(self._write_count, self._capacity)
+        evicted = min(stored, stored + incoming - self._capacity)
+        if evicted > 0:
+            slots = self.chronological_index()[:evicted]
+            slots = slots[self._ends_terminated[slots]]
+            if slots.numel():
+                self._terminal.extend(self._buffer.storage.get(slice(None)).select(*self._stored_keys)[slots])
+        dropped = incoming - self._capacity
+        if dropped > 0 and bool(ends_terminated[:dropped].any()):
+            self._terminal.extend(batch[:dropped][ends_terminated[:dropped].to(self._device)])
 
     def _check_schema(self, batch: TensorDictBase) -> None:
         keys = self._stored_keys
@@ -354,7 +455,8 @@ class AttentionMemory:
 
     # ------------------------------------------------------------------ reads
     def chronological_index(self) -> torch.Tensor:
-        """Storage slots of the stored transitions, oldest first (a ``[len]`` long tensor).
+        """Storage slots of the recent transitions, oldest first (a long tensor; the
+        terminal reserve, if any, is not in it).
 
         Examples:
             >>> import torch
@@ -363,7 +465,7 @@ class AttentionMemory:
             >>> memory.chronological_index()
             tensor([], dtype=torch.int64)
         """
-        length = len(self)
+        length = min(self._write_count, self._capacity)
         start = (self._write_count - length) % self._capacity
         index = torch.arange(length, device=self._device)
         if start:
@@ -412,7 +514,10 @@ class AttentionMemory:
         if not storage.initialized:
             return TensorDict({}, batch_size=[0])
         stored = storage.get(slice(None)).select(*keys)  # a view of the slots
-        return stored[self.chronological_index()]  # advanced indexing: a copy
+        recent = stored[self.chronological_index()]  # advanced indexing: a copy
+        if self.terminal_len:
+            return torch.cat([self._terminal.read(list(keys)), recent], 0)
+        return recent
 
     # ------------------------------------------------------------- checkpoint
     def state_dict(self) -> dict[str, Any]:
@@ -425,7 +530,9 @@ class AttentionMemory:
 
         Returns:
             dict with ``"capacity"``, ``"write_count"``, ``"stored_keys"`` and
-            ``"buffer"`` (the TorchRL replay buffer's state dict).
+            ``"buffer"`` (the TorchRL replay buffer's state dict); with a terminal
+            reserve also ``"terminal_capacity"``, ``"terminal"`` (the reserve's
+            state dict) and ``"ends_terminated"`` (a flag per storage slot).
 
         Examples:
             >>> import torch
@@ -444,12 +551,17 @@ class AttentionMemory:
             >>> len(restored), torch.equal(restored.read()["observation"], batch["observation"][1:])
             (2, True)
         """
-        return {
+        state = {
             "capacity": self._capacity,
             "write_count": self._write_count,
             "stored_keys": tuple(self._stored_keys),
             "buffer": _clone_tree(self._buffer.state_dict()),
         }
+        if self._terminal is not None:
+            state["terminal_capacity"] = self._terminal_capacity
+            state["terminal"] = self._terminal.state_dict()
+            state["ends_terminated"] = self._ends_terminated.clone()
+        return state
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Restore a state from :meth:`state_dict`, replacing the current content.
@@ -461,8 +573,8 @@ class AttentionMemory:
             state_dict (dict): as returned by :meth:`state_dict`.
 
         Raises:
-            ValueError: ``state_dict`` is not such a dict, or its capacity or
-                keys differ from this memory's.
+            ValueError: ``state_dict`` is not such a dict, or its capacity,
+                terminal capacity or keys differ from this memory's.
         """
         expected = {"capacity", "write_count", "stored_keys", "buffer"}
         if not isinstance(state_dict, dict) or not expected <= set(state_dict):
@@ -474,6 +586,12 @@ class AttentionMemory:
             raise ValueError(
                 f"state_dict has capacity {state_dict['capacity']}, "
                 f"but this memory has capacity {self._capacity}"
+            )
+        terminal_capacity = state_dict.get("terminal_capacity", 0)
+        if terminal_capacity != self._terminal_capacity:
+            raise ValueError(
+                f"state_dict has terminal_capacity {terminal_capacity}, "
+                f"but this memory has terminal_capacity {self._terminal_capacity}"
             )
         saved_keys = tuple(unravel_key(k) for k in state_dict["stored_keys"])
         if saved_keys != self._stored_keys:
@@ -491,6 +609,15 @@ class AttentionMemory:
                 f"state_dict is inconsistent: write_count {write_count} with "
                 f"{len(buffer)} stored transitions and capacity {self._capacity}"
             )
+        if self._terminal is not None:
+            ends_terminated = state_dict["ends_terminated"]
+            if tuple(ends_terminated.shape) != (self._capacity,):
+                raise ValueError(
+                    f"state_dict's ends_terminated has shape {tuple(ends_terminated.shape)}, "
+                    f"expected ({self._capacity},)"
+                )
+            self._terminal.load_state_dict(state_dict["terminal"])
+            self._ends_terminated = ends_terminated.to(self._device, torch.bool, copy=True)
         self._buffer = buffer
         self._write_count = write_count
         self._version += 1

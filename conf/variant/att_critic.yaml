@@ -1,6 +1,7 @@
 # Attention critic (thesis 4.4) + TorchRL GAE.
 name: att_critic
 memory_capacity: ${memory_capacity}
+memory_terminal_capacity: ${memory_terminal_capacity}
 encoder:
   _target_: torchrl_attention.encoder.make_encoder
   _partial_: true

@@ -134,7 +134,8 @@ def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device,
         return critic.to(device), estimator, None, None
     from torchrl_attention.memory import AttentionMemory
 
-    memory = AttentionMemory(variant.memory_capacity, device=device)
+    memory = AttentionMemory(variant.memory_capacity, terminal_capacity=variant.get("memory_terminal_capacity") or 0,
+                             device=device)
     encoder = instantiate(variant.encoder)(obs_dim)
     if preprocess is not None:
         encoder = nn.Sequential(preprocess, encoder)

@@ -58,11 +58,13 @@ class EnvConfig:
 class VariantConfig:
     """``variant=<file>`` (``conf/variant/``): what to build, as Hydra ``_partial_`` targets.
 
-    ``encoder`` and ``memory_capacity`` are the attention variants' (``None`` for ``ppo``).
+    ``encoder``, ``memory_capacity`` and ``memory_terminal_capacity`` are the attention variants'
+    (``None`` for ``ppo``).
     """
 
     name: str = MISSING
     memory_capacity: Optional[int] = None
+    memory_terminal_capacity: Optional[int] = None
     encoder: Any = None
     critic: Any = MISSING
     estimator: Any = MISSING
@@ -117,6 +119,9 @@ class TrainConfig:
 
     # attention (att_critic / att_ppo; thesis 5.3). Top level, so one sweep over all variants sets them.
     memory_capacity: int = 6000  # transitions the attention memory keeps (>= frames_per_batch)
+    # room, besides, for transitions the memory evicts whose episode ended in termination (a fall): kept in a
+    # second FIFO that the critic and attention-GAE read too (AttentionMemory(terminal_capacity=)); 0: none
+    memory_terminal_capacity: int = 0
     beta_critic: float = 10.0  # softmax temperature of the attention critic
     beta_ret: float = 100.0  # softmax temperature of attention-GAE's soft transitions
     beta_ker: float = 1.0  # RBF kernel inverse width
@@ -215,6 +220,8 @@ _RULES = (
     ("beta_ret", *_POSITIVE),
     ("beta_ker", *_POSITIVE),
     ("memory_sample", *_POSITIVE_INT),
+    ("memory_terminal_capacity", *_NON_NEGATIVE_INT),
+    ("variant.memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("critic_kernel", *_one_of(KERNELS)),
     ("variant.critic.kernel", *_one_of(KERNELS)),
     ("variant.critic.learn_beta", lambda v: isinstance(v, bool), "must be true or false"),
