@@ -241,3 +241,13 @@ def test_experiment_terminal_screen_sweeps_9_runs_of_the_reserve_cell_into_fixed
     assert len(folders) == 9
     assert ("multirun/terminal_screen/InvertedPendulum-v5/rnTrue/att_ppo/att_ppo_rn_learned_ret_terminal/seed0"
             in folders)
+    # the confirmation's cells with the reserve: each is its cell without it, but for the reserve
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for setting in ("rn", "raw"):
+            cfg, base = (compose("config", overrides=["experiment=temperature_confirm", "env=hopper",
+                                                      f"cell=att_ppo_{setting}_learned_ret{suffix}"])
+                         for suffix in ("_terminal", ""))
+            assert (cfg.memory_terminal_capacity, base.memory_terminal_capacity) == (2000, 0)
+            OmegaConf.set_readonly(cfg, False)
+            cfg.memory_terminal_capacity = cfg.variant.memory_terminal_capacity = 0
+            assert cfg == base, setting

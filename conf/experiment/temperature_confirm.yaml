@@ -7,6 +7,10 @@
 # Run folders have fixed names and skip_complete is on: rerunning the same command after an interruption
 # skips the finished runs and continues the partial ones from their last checkpoint.
 #   python scripts/train.py -m experiment=temperature_confirm hydra/launcher=local
+# With the memory's terminal reserve (issue #25 item 4, cells att_ppo_{rn,raw}_learned_ret_terminal: 2,000 more
+# transitions for evicted ones of terminated episodes), in folders of their own:
+#   python scripts/train.py -m experiment=temperature_confirm cell=att_ppo_rn_learned_ret_terminal,att_ppo_raw_learned_ret_terminal hydra/launcher=local
+# Pusher, Reacher and HalfCheetah never terminate: there the reserve stays empty and the runs are the same.
 total_frames: 100000
 frames_per_batch: 2000
 skip_complete: true
