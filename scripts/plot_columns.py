@@ -5,7 +5,9 @@ Usage:
         train/spread_signal --out docs/results/ip_spread/columns.png [--smooth 3]
 
 Each run is drawn in its variant's colour (solid for its first seed, then dashed and dotted), its label
-``variant seed``; the title says how many runs of each variant. ``--smooth k`` draws the running mean over
+``variant seed``; the title says how many runs of each variant. ``--by cell`` groups, colours and labels
+the runs by the ``cell`` they were started with instead (their variant if none), to tell designs of one
+variant apart. ``--smooth k`` draws the running mean over
 ``k`` rows (empty cells skipped). Prints, per run and column, the mean over the rows after ``--after``
 frames (default 0: all rows).
 """
@@ -26,6 +28,7 @@ import numpy as np  # noqa: E402
 from torchrl_attention.experiments import run_folders, tables  # noqa: E402
 
 COLOURS = {"ppo": "tab:blue", "att_critic": "tab:green", "att_ppo": "tab:orange"}
+OTHER_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
 STYLES = ("-", "--", ":", "-.")
 
 
@@ -36,7 +39,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--smooth", type=int, default=1, help="running mean over this many rows")
     parser.add_argument("--after", type=float, default=0.0, help="the printed means use rows after these frames")
     parser.add_argument("--out", type=Path, required=True, help="the PNG file")
+    parser.add_argument("--by", choices=("variant", "cell"), default="variant",
+                        help="group runs by their variant or by the cell they were started with")
     return parser.parse_args(argv)
+
+
+def group_of(run, by: str = "variant") -> str:
+    """A run's group: its variant, or (``by="cell"``) its ``cell`` override, its variant if it has none."""
+    if by == "cell":
+        return run_folders.run_overrides(run.path).get("cell", run.variant)
+    return run.variant
 
 
 def smooth(values: np.ndarray, k: int) -> np.ndarray:
@@ -55,12 +67,13 @@ def smooth(values: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def column_means(runs, columns, *, after: float) -> list[dict]:
-    """Per run: ``variant``, ``seed`` and each column's mean over its finite rows after ``after`` frames."""
+def column_means(runs, columns, *, after: float, by: str = "variant") -> list[dict]:
+    """Per run: ``variant`` (its group, :func:`group_of`), ``seed`` and each column's mean over its finite
+    rows after ``after`` frames."""
     rows = []
     for run in runs:
         keep = run.metrics["frames"] > after
-        row = {"variant": run.variant, "seed": run.seed}
+        row = {"variant": group_of(run, by), "seed": run.seed}
         for c in columns:
             values = run.metrics.get(c, np.full(keep.shape, np.nan))[keep]
             row[c] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
@@ -76,16 +89,21 @@ def main(argv=None) -> None:
     missing = [c for c in args.columns if not any(c in r.metrics for r in runs)]
     if missing:
         raise SystemExit(f"plot_columns: no run has the column(s) {missing}")
-    runs.sort(key=lambda r: (tables.variant_sort_key(r.variant), r.seed))
+    runs.sort(key=lambda r: (tables.variant_sort_key(r.variant), group_of(r, args.by), r.seed))
     fig, axes = plt.subplots(1, len(args.columns), figsize=(4.4 * len(args.columns), 3.4), squeeze=False)
-    counts = {}
+    counts, colours = {}, {}
     for run in runs:
-        style = STYLES[counts.get(run.variant, 0) % len(STYLES)]
-        counts[run.variant] = counts.get(run.variant, 0) + 1
+        group = group_of(run, args.by)
+        if group not in colours:
+            taken = set(colours.values())
+            colours[group] = COLOURS.get(group) or next(
+                (c for c in (COLOURS.get(run.variant), *OTHER_COLOURS) if c and c not in taken), "tab:gray")
+        style = STYLES[counts.get(group, 0) % len(STYLES)]
+        counts[group] = counts.get(group, 0) + 1
         for ax, c in zip(axes[0], args.columns):
             if c in run.metrics:
                 ax.plot(run.metrics["frames"], smooth(run.metrics[c], args.smooth), style,
-                        color=COLOURS.get(run.variant, "tab:gray"), label=f"{run.variant} {run.seed}", linewidth=1.2)
+                        color=colours[group], label=f"{group} {run.seed}", linewidth=1.2)
     for ax, c in zip(axes[0], args.columns):
         ax.set_title(c + (f" (mean of {args.smooth} rows)" if args.smooth > 1 else ""), fontsize="small")
         ax.set_xlabel("frames")
@@ -95,9 +113,9 @@ def main(argv=None) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
     plt.close(fig)
-    print(f"| variant | seed | {' | '.join(args.columns)} |")
+    print(f"| {args.by} | seed | {' | '.join(args.columns)} |")
     print("|---|---|" + "---:|" * len(args.columns))
-    for row in column_means(runs, args.columns, after=args.after):
+    for row in column_means(runs, args.columns, after=args.after, by=args.by):
         print(f"| {row['variant']} | {row['seed']} | " + " | ".join(f"{row[c]:.4g}" for c in args.columns) + " |")
 
 

@@ -47,3 +47,21 @@ def test_smooth_is_a_running_mean_over_finite_rows():
     np.testing.assert_allclose(smooth(np.array([2.0, 4.0]), 1), [2.0, 4.0])
     with pytest.raises(ValueError, match="^k must be >= 1, got 0"):
         smooth(np.array([1.0]), 0)
+
+
+def test_plot_columns_by_cell_tells_designs_of_one_variant_apart(tmp_path, capsys):
+    for name, cell, level in (("a", "att_ppo_rn_x", 100.0), ("b", "att_ppo_rn_y", 200.0), ("c", None, 300.0)):
+        _run(tmp_path / "runs" / name, variant="att_ppo", seed=0, level=level)
+        if cell:
+            (tmp_path / "runs" / name / ".hydra" / "overrides.yaml").write_text(f"[seed=0, cell={cell}]")
+    module = _script()
+    runs = load_runs([tmp_path / "runs"])
+    assert sorted(module.group_of(r, "cell") for r in runs) == ["att_ppo", "att_ppo_rn_x", "att_ppo_rn_y"]
+    assert {module.group_of(r) for r in runs} == {"att_ppo"}
+    module.main([str(tmp_path / "runs"), "--columns", "train/episode_return", "--by", "cell",
+                 "--out", str(tmp_path / "fig.png")])
+    out = capsys.readouterr().out
+    assert out.startswith("| cell | seed |")
+    assert "| att_ppo_rn_x | 0 |" in out and "| att_ppo_rn_y | 0 |" in out and "| att_ppo | 0 |" in out
+    module.main([str(tmp_path / "runs"), "--columns", "train/episode_return", "--out", str(tmp_path / "fig2.png")])
+    assert capsys.readouterr().out.count("| att_ppo | 0 |") == 3
