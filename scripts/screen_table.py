@@ -14,6 +14,9 @@ corners). For every design and task, on the seeds both sides have:
   (:func:`~torchrl_attention.experiments.tables.compare_tasks`);
 - the critic's temperature at the end (``critic/beta`` of the last row, mean over seeds).
 
+``--design NAME`` counts every run of the dirs as one design instead (runs of two cells that compute the
+same, e.g. a memory option that never acts on tasks without terminations; no corners).
+
 A corner design is also compared with the fixed-temperature run of the same corner (``--corners``: the
 temperature map's runs, told apart by their ``beta_ret``/``beta_critic`` overrides): did choosing the
 temperature from the data recover what fixing it there lost? Writes ``screen.md``, ``screen.csv`` and
@@ -49,6 +52,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                              "beta_ret/beta_critic overrides")
     parser.add_argument("--baseline-variant", default="ppo")
     parser.add_argument("--metric", default="train/episode_return")
+    parser.add_argument("--design", default=None,
+                        help="count every run of the dirs as this one design, whatever its cell (e.g. one design's "
+                             "runs from two cells that compute the same runs); default: by cell and corner")
     parser.add_argument("--out", type=Path, required=True)
     return parser.parse_args(argv)
 
@@ -85,7 +91,8 @@ def final_beta(runs, task: str, seeds: list[int]) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metric: str) -> list[dict]:
+def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metric: str,
+           design: str | None = None) -> list[dict]:
     """One row per (design, task): the design against the baseline, the thesis's pair and its corner's run.
 
     Args:
@@ -96,6 +103,7 @@ def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metri
         corners: fixed-temperature runs of the sweep's variant (the temperature map).
         baseline_variant: the reference's variant the designs must beat.
         metric: the metrics.csv column scored.
+        design: a name for every run of ``sweep`` (one design); default: :func:`design_of` each.
 
     Returns:
         dicts with ``design``, ``task``, ``seeds``, ``auc``, ``auc_se``, ``final_beta`` and, for each of
@@ -108,8 +116,11 @@ def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metri
     sides = {"vs_baseline": same(reference, baseline_variant), "vs_pair": same(reference, variant)}
     corner_runs = same(corners, variant)
     rows = []
-    for design in sorted({design_of(r) for r in sweep}):
-        runs = [r for r in sweep if design_of(r) == design]
+    if design is not None and any(corner_of(r) for r in sweep):
+        raise ValueError(f"design={design!r} names every run one design, but some runs start from a corner")
+    name_of = design_of if design is None else (lambda run: design)
+    for name in sorted({name_of(r) for r in sweep}):
+        runs = [r for r in sweep if name_of(r) == name]
         corner = corner_of(runs[0])
         against = dict(sides)
         if corner:
@@ -126,7 +137,7 @@ def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metri
             if not seeds:
                 continue
             keep = lambda runs_: [r for r in runs_ if r.seed in seeds]  # noqa: E731
-            row = {"design": design, "task": task, "seeds": " ".join(map(str, seeds)), "auc": None, "auc_se": None}
+            row = {"design": name, "task": task, "seeds": " ".join(map(str, seeds)), "auc": None, "auc_se": None}
             row.update({f"{side}_{k}": None for side in ("vs_baseline", "vs_pair", "vs_corner")
                         for k in ("auc", "diff", "low", "high", "verdict")})
             for side in found:
@@ -179,7 +190,7 @@ def _short(design: str) -> str:
     return f"{name} @ " + "/".join(part.split()[-1] for part in corner.split(", "))
 
 
-def plot(rows, sweep, *, metric: str, path) -> None:
+def plot(rows, sweep, *, metric: str, path, design: str | None = None) -> None:
     """Per task: each design's AUC per seed (dots) and mean (a bar across them), ppo's and the pair's means."""
     tasks = sorted({r["task"] for r in rows})
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.4 * len(tasks), 4.0), squeeze=False)
@@ -188,7 +199,8 @@ def plot(rows, sweep, *, metric: str, path) -> None:
         for x, row in enumerate(here):
             seeds = {int(s) for s in row["seeds"].split()}
             scores = [tables.run_scores(r, metric=metric)[1] for r in sweep if r.env_name == task
-                      and r.seed in seeds and r.status == run_folders.COMPLETE and design_of(r) == row["design"]]
+                      and r.seed in seeds and r.status == run_folders.COMPLETE
+                      and (design or design_of(r)) == row["design"]]
             ax.plot([x] * len(scores), scores, "o", color="tab:orange", markersize=4, alpha=0.8)
             ax.plot([x - 0.3, x + 0.3], [np.mean(scores)] * 2, color="k", linewidth=2)
         most = max(here, key=lambda r: len(r["seeds"].split()))
@@ -208,14 +220,15 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     sweep = run_folders.load_runs(args.dirs)
     rows = screen(sweep, run_folders.load_runs(args.reference), corners=run_folders.load_runs(args.corners)
-                  if args.corners else [], baseline_variant=args.baseline_variant, metric=args.metric)
+                  if args.corners else [], baseline_variant=args.baseline_variant, metric=args.metric,
+                  design=args.design)
     if not rows:
         raise SystemExit("screen_table: no design has complete runs on seeds the references have")
     args.out.mkdir(parents=True, exist_ok=True)
     tables.write_csv(rows, args.out / "screen.csv")
     text = markdown(rows, baseline=args.baseline_variant)
     (args.out / "screen.md").write_text(text)
-    plot(rows, sweep, metric=args.metric, path=args.out / "screen.png")
+    plot(rows, sweep, metric=args.metric, path=args.out / "screen.png", design=args.design)
     print(text, end="")
 
 

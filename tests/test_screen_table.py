@@ -62,3 +62,25 @@ def test_screen_table_without_shared_seeds_stops_with_a_message(tmp_path):
     _run(tmp_path / "r" / "0", seed=1, level=20.0, variant="ppo")
     with pytest.raises(SystemExit, match="no design has complete runs on seeds the references have"):
         _script().main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
+
+
+def test_screen_table_design_counts_two_cells_as_one_design(tmp_path):
+    sweep, ref, out = (tmp_path / d for d in ("sweep", "ref", "out"))
+    for s in range(3):
+        _run(ref / f"ppo{s}", seed=s, level=100, variant="ppo", overrides=["cell=ppo_rn"])
+        _run(ref / f"pair{s}", seed=s, level=200, overrides=["cell=att_ppo_rn"])
+        _run(sweep / f"x{s}", seed=s, level=300, overrides=["cell=att_ppo_rn_x"])
+        _run(sweep / f"y{s}", seed=s, level=400, env_name="B-v5", overrides=["cell=att_ppo_rn_x_plus"])
+        _run(ref / f"ppoB{s}", seed=s, level=100, variant="ppo", env_name="B-v5", overrides=["cell=ppo_rn"])
+        _run(ref / f"pairB{s}", seed=s, level=200, env_name="B-v5", overrides=["cell=att_ppo_rn"])
+    module = _script()
+    assert {r["design"] for r in module.screen(load_runs([sweep]), load_runs([ref]), metric="train/episode_return")} \
+        == {"x", "x_plus"}
+    rows = module.screen(load_runs([sweep]), load_runs([ref]), metric="train/episode_return", design="x_plus")
+    assert {(r["design"], r["task"]) for r in rows} == {("x_plus", "A-v5"), ("x_plus", "B-v5")}
+    assert module.tally(rows) == {"x_plus": {"helps": 2, "hurts": 0, "cannot be told apart": 0, "no interval": 0}}
+    module.main([str(sweep), "--reference", str(ref), "--design", "x_plus", "--out", str(out)])
+    assert "| x_plus | 2 | 2 | 0 | 0 | 2 | 0 |" in (out / "screen.md").read_text()
+    _run(sweep / "corner", seed=0, level=1, overrides=["cell=att_ppo_rn_x", "beta_ret=10"])
+    with pytest.raises(ValueError, match="design='x_plus' names every run one design, but some runs start from a corner"):
+        module.screen(load_runs([sweep]), load_runs([ref]), metric="train/episode_return", design="x_plus")
