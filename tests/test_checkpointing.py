@@ -407,3 +407,40 @@ def test_resumable_keys_are_listed_in_docs_training():
     listed = section.split("**May change on resume**", 1)[1].split("\n\n", 1)[0]
     for key in RESUMABLE_KEYS:
         assert f"`{key}`" in listed, key
+
+
+def test_continued_config_takes_a_checkpoint_that_predates_added_keys_at_their_old_value(tmp_path):
+    """ADDED_KEYS: a checkpoint written before a key existed continues where the key has the value that computes
+    what the run did then (here a temperature_screen-era att_ppo run, without memory_terminal_capacity), and is
+    refused where it has another."""
+    from torchrl_attention.training.checkpointing import ADDED_KEYS
+
+    cfg = compose_config("variant=att_ppo", *SMALL, "learn_beta_critic=true", "ret_target_keys=8")
+    config = OmegaConf.to_container(cfg, resolve=False)
+    del config["memory_terminal_capacity"], config["variant"]["memory_terminal_capacity"]
+    save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
+    out = continued_config(cfg, tmp_path / "checkpoints")
+    assert out.resume == str(tmp_path / "checkpoints" / "checkpoint-000000000002")
+    with pytest.raises(ValueError, match=r"another run \(memory_terminal_capacity='<absent>' there, 2000 here\)"):
+        continued_config(compose_config("variant=att_ppo", *SMALL, "learn_beta_critic=true", "ret_target_keys=8",
+                                        "memory_terminal_capacity=2000"), tmp_path / "checkpoints")
+    # a thesis9-era run predates memory_sample too: it computed the exact critic, not today's default
+    thesis9 = {k: v for k, v in config.items() if k not in ("memory_sample", "learn_beta_critic", "critic_kernel",
+                                                             "critic_target_keys", "ret_kernel", "ret_target_keys")}
+    thesis9["variant"] = {**config["variant"], "critic": {k: v for k, v in config["variant"]["critic"].items()
+                                                          if k not in ("memory_sample", "learn_beta", "kernel",
+                                                                       "target_keys")},
+                          "estimator": {k: v for k, v in config["variant"]["estimator"].items()
+                                        if k not in ("kernel", "target_keys")}}
+    save_checkpoint(Checkpoint(config=thesis9), tmp_path / "old" / "checkpoints", 2)
+    with pytest.raises(ValueError, match=r"another run \(memory_sample='<absent>' there, 1500 here\)"):
+        continued_config(compose_config("variant=att_ppo", *SMALL), tmp_path / "old" / "checkpoints")
+    assert continued_config(compose_config("variant=att_ppo", *SMALL, "memory_sample=null"),
+                            tmp_path / "old" / "checkpoints").resume.endswith("checkpoint-000000000002")
+    # every added key is a key of the schema (of att_ppo's config), at a value it can take
+    keys = OmegaConf.to_container(compose_config("variant=att_ppo", *SMALL), resolve=True)
+    for key, value in ADDED_KEYS.items():
+        node = keys
+        for part in key.split("."):
+            node = node[part]
+        assert node == value or key in ("memory_sample", "variant.critic.memory_sample"), key

@@ -416,6 +416,19 @@ _GLOBAL_GROUPS = ("experiment", "cell")
 
 _ABSENT = "<absent>"
 
+#: Keys added to the schema after runs were checkpointed, each with the value under which a run computes
+#: what it did before the key existed (tested: the option's default path is the old computation). A
+#: checkpoint whose config lacks one continues where the key has that value, and is refused otherwise.
+ADDED_KEYS = {
+    "memory_sample": None, "variant.critic.memory_sample": None,  # absent: the exact critic
+    "learn_beta_critic": False, "variant.critic.learn_beta": False,
+    "critic_kernel": "rbf", "variant.critic.kernel": "rbf",
+    "critic_target_keys": None, "variant.critic.target_keys": None,
+    "ret_kernel": "rbf", "variant.estimator.kernel": "rbf",
+    "ret_target_keys": None, "variant.estimator.target_keys": None,
+    "memory_terminal_capacity": 0, "variant.memory_terminal_capacity": 0,
+}
+
 
 def _lookup(tree: Any, key: str) -> Any:
     """The value at dotted ``key`` of a plain config container (list indices allowed), else ``_ABSENT``."""
@@ -445,7 +458,8 @@ def config_conflict(saved: Mapping | DictConfig, current: DictConfig, keys: list
 
     The one rule of ``resume=`` (:func:`resumed_config`, over the keys its command gives) and of
     ``skip_complete`` (:func:`continued_config`, over the whole config): a key conflicts when its value
-    differs, unless it is one of :data:`RESUMABLE_KEYS`, or ``total_frames`` grown. Values are compared
+    differs, unless it is one of :data:`RESUMABLE_KEYS`, or ``total_frames`` grown, or one of
+    :data:`ADDED_KEYS` that the checkpoint predates, at its old behaviour's value. Values are compared
     as written, then resolved (``variant.critic.beta=10`` is ``${beta_critic}`` where that is 10).
     Within a mapping ``name`` comes first, then the keys in sorted order (``variant=ppo`` against
     att_ppo reports ``variant.name``).
@@ -465,6 +479,9 @@ def config_conflict(saved: Mapping | DictConfig, current: DictConfig, keys: list
         'total_frames=800 there, 400 here'
         >>> config_conflict(saved, OmegaConf.create({**saved, "seed": 1, "env": {"name": "Ant-v5"}}), ["env"])
         "env.name='Hopper-v5' there, 'Ant-v5' here"
+        >>> config_conflict(saved, OmegaConf.create({**saved, "memory_terminal_capacity": 0}))  # predates the key
+        >>> config_conflict(saved, OmegaConf.create({**saved, "memory_terminal_capacity": 2000}))
+        "memory_terminal_capacity='<absent>' there, 2000 here"
     """
     saved_cfg = saved if isinstance(saved, DictConfig) else OmegaConf.create(saved)
     saved_tree = OmegaConf.to_container(saved_cfg, resolve=False)
@@ -484,6 +501,8 @@ def config_conflict(saved: Mapping | DictConfig, current: DictConfig, keys: list
         if theirs == ours:
             return None
         theirs, ours = _resolved(saved_cfg, key, theirs), _resolved(current, key, ours)
+        if theirs == _ABSENT and key in ADDED_KEYS and ours == ADDED_KEYS[key] and type(ours) is type(ADDED_KEYS[key]):
+            return None  # a key the checkpoint predates, at the value that computes what it computed
         grown = key == "total_frames" and isinstance(ours, int) and isinstance(theirs, int) and ours > theirs
         if theirs == ours or grown:
             return None
