@@ -423,8 +423,11 @@ def _random_walk(n, d, seed, dtype, jitter=0.0):
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-@pytest.mark.parametrize("jitter, beta_ret", [(0.0, 100.0), (0.3, 100.0), (0.0, 3.0), (2.0, 1000.0)])
-def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, beta_ret):
+@pytest.mark.parametrize("kernel, jitter, beta_ret", [
+    ("rbf", 0.0, 100.0), ("rbf", 0.3, 100.0), ("rbf", 0.0, 3.0), ("rbf", 2.0, 1000.0),
+    ("gaussian", 0.0, 100.0), ("gaussian", 0.3, 10.0), ("gaussian", 0.0, 0.3), ("gaussian", 2.0, 1000.0),
+])
+def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, kernel, jitter, beta_ret):
     # the exact path cuts each row from an upper bound on its nearest key (the successor's
     # distance) before any row minimum: it must give the very matrix the row-minimum cut gives
     from torchrl_attention.functional.soft_transitions import build_soft_transitions
@@ -436,7 +439,8 @@ def test_soft_transitions_bound_first_cut_equals_row_minimum_cut(dtype, jitter, 
     successor[:-1][~done[:-1]] = torch.arange(1, 600)[~done[:-1]]
     successor[dangling] = torch.arange(600, keys.shape[0])
     args = (next_emb, keys, 600, terminated, beta_ret, 1.0, None, 1e-12, 128)
-    plain, bounded = build_soft_transitions(*args), build_soft_transitions(*args, successor=successor)
+    plain = build_soft_transitions(*args, kernel=kernel)
+    bounded = build_soft_transitions(*args, successor=successor, kernel=kernel)
     torch.testing.assert_close(bounded.dense_transitions(), plain.dense_transitions(), rtol=0, atol=0)
     torch.testing.assert_close(bounded.dense_dangling(), plain.dense_dangling(), rtol=0, atol=0)
     torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)

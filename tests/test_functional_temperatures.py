@@ -10,7 +10,6 @@ from test_functional import _lists, _random_walk, _segments  # the attention-GAE
 from torchrl_attention.functional import (attention_gae, attention_value, attention_weights, calibrate_beta,
                                           calibrate_beta_ret, calibrate_beta_shared, strided_rows,
                                           effective_keys)
-from torchrl_attention.functional.soft_transitions import build_soft_transitions
 from torchrl_attention.training.subnormals import SubnormalCounter
 
 
@@ -302,23 +301,6 @@ def test_attention_gae_gaussian_dense_sparse_and_mixed_chunks_match_reference(sc
         assert _relative_error(adv, ref.attention_gae(*_lists(*mixed), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-@pytest.mark.parametrize("jitter, beta_ret", [(0.0, 100.0), (0.3, 10.0), (0.0, 0.3), (2.0, 1000.0)])
-def test_soft_transitions_gaussian_bound_first_cut_equals_row_minimum_cut(dtype, jitter, beta_ret):
-    emb, next_emb, done, terminated = _random_walk(600, 8, seed=3, dtype=dtype, jitter=jitter)
-    dangling = done & ~terminated
-    keys = torch.cat([emb, next_emb[dangling]])
-    successor = torch.full((600,), -1, dtype=torch.long)
-    successor[:-1][~done[:-1]] = torch.arange(1, 600)[~done[:-1]]
-    successor[dangling] = torch.arange(600, keys.shape[0])
-    args = (next_emb, keys, 600, terminated, beta_ret, 1.0, None, 1e-12, 128)
-    plain = build_soft_transitions(*args, kernel="gaussian")
-    bounded = build_soft_transitions(*args, successor=successor, kernel="gaussian")
-    torch.testing.assert_close(bounded.dense_transitions(), plain.dense_transitions(), rtol=0, atol=0)
-    torch.testing.assert_close(bounded.dense_dangling(), plain.dense_dangling(), rtol=0, atol=0)
-    torch.testing.assert_close(bounded.dropped_mass, plain.dropped_mass, rtol=1e-12, atol=0)
-
-
 def test_attention_gae_gaussian_topk_reports_dropped_mass_and_matches_when_k_covers_all():
     data = _segments(30, seed=6, d=2)
     exact = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="gaussian")[0]
@@ -340,21 +322,6 @@ def test_attention_gae_gaussian_hard_limit_is_gae(recursion):
     next_true = [value[i + 1] if (not done[i] and i + 1 < len(value)) else next_value[i] for i in range(len(value))]
     want = ref.gae(reward, value, next_true, done, terminated, 0.99, 0.95)
     torch.testing.assert_close(adv, torch.tensor(want, dtype=torch.float64), rtol=1e-8, atol=1e-8)
-
-
-def test_attention_gae_gaussian_far_states_give_no_subnormal_weight():
-    g = torch.Generator().manual_seed(0)
-    n = 400
-    emb = torch.randn(n, 4, generator=g) * 3.0
-    next_emb = emb + 0.05 * torch.randn(n, 4, generator=g)
-    done = torch.zeros(n, dtype=torch.bool)
-    done[99::100] = True
-    data = (emb, next_emb, torch.randn(n, generator=g), torch.randn(n, generator=g), torch.randn(n, generator=g),
-            done, torch.zeros(n, dtype=torch.bool))
-    for beta_ret, topk in ((0.1, None), (3.0, None), (100.0, None), (3.0, 8)):
-        with SubnormalCounter() as counter:
-            attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=beta_ret, kernel="gaussian", topk=topk)
-        assert counter.total == 0, (beta_ret, topk, counter.counts)
 
 
 def test_attention_gae_bad_kernel_raises():

@@ -38,19 +38,24 @@ def test_far_keys_give_no_subnormal_in_the_critic_step_or_the_values():
         assert counter.total == 0, counter.counts
 
 
-def test_attention_gae_far_states_give_no_subnormal_weight():
+@pytest.mark.parametrize("kernel, scale, cases", [
+    ("rbf", 0.5, [(100.0, None)]),
+    ("gaussian", 3.0, [(0.1, None), (3.0, None), (100.0, None), (3.0, 8)]),  # (beta_ret, topk)
+])
+def test_attention_gae_far_states_give_no_subnormal_weight(kernel, scale, cases):
     """beta_ret = 100 over spread states: W' rows held weights down to e^-87 / N (subnormal)."""
     g = torch.Generator().manual_seed(0)
     n = 400
-    emb = torch.randn(n, 4, generator=g) * 0.5
+    emb = torch.randn(n, 4, generator=g) * scale
     next_emb = emb + 0.05 * torch.randn(n, 4, generator=g)
     done = torch.zeros(n, dtype=torch.bool)
     done[99::100] = True
     data = (emb, next_emb, torch.randn(n, generator=g), torch.randn(n, generator=g), torch.randn(n, generator=g),
             done, torch.zeros(n, dtype=torch.bool))
-    with SubnormalCounter() as counter:
-        attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=100.0)
-    assert counter.total == 0, counter.counts
+    for beta_ret, topk in cases:
+        with SubnormalCounter() as counter:
+            attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=beta_ret, kernel=kernel, topk=topk)
+        assert counter.total == 0, (beta_ret, topk, counter.counts)
 
 
 def _bench_critic():
