@@ -35,18 +35,14 @@ from omegaconf import DictConfig
 
 from torchrl_attention.experiments.failures import record_failure
 from torchrl_attention.training.agent import make_agent
-from torchrl_attention.training.checkpointing import (
-    TrainingCheckpoint,
-    continued_config,
-    previous_attempt,
-    resumed_config,
-)
+from torchrl_attention.training.checkpointing import TrainingCheckpoint
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
 from torchrl_attention.training.loop import adam_step_ratio, estimate, finished_episode_returns, optimise, spread_signal
 from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
+from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")

@@ -7,7 +7,6 @@ import random
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 from torchrl.checkpoint import Checkpoint, GlobalRNGState, StateDictCheckpointAdapter
 
 from configs import SMALL, compose_config
@@ -16,12 +15,10 @@ from torchrl_attention.training.loop import estimate
 from torchrl_attention.training.checkpointing import (
     EnvironmentState,
     TrainingCheckpoint,
-    continued_config,
-    previous_attempt,
-    resumed_config,
     save_checkpoint,
     verify_checkpoint,
 )
+from torchrl_attention.training.resume import resumed_config
 
 
 @pytest.mark.parametrize("env", ["inverted_pendulum", "hopper", "ant"])
@@ -293,154 +290,3 @@ def test_restore_damaged_latest_checkpoint_refused_naming_file_and_previous(tmp_
         assert all(torch.equal(v, before[k]) for k, v in agent.actor.state_dict().items())  # nothing loaded
     finally:
         agent.close()
-
-
-def test_previous_attempt_sees_complete_checkpoints_only(tmp_path):
-    assert previous_attempt(tmp_path, 2) == (False, None)
-    (tmp_path / "checkpoints" / ".checkpoint-000000000001.partial-0").mkdir(parents=True)  # a save killed midway
-    assert previous_attempt(tmp_path, 2) == (False, None)
-    (tmp_path / "checkpoints" / "checkpoint-000000000001").mkdir()
-    assert previous_attempt(tmp_path, 2) == (False, tmp_path / "checkpoints")
-    (tmp_path / "metrics.csv").write_text("iteration,frames\n1,200\n2,400")  # the last line still being written
-    (tmp_path / "final_eval.json").write_text("{}")
-    assert previous_attempt(tmp_path, 2)[0] is False
-    (tmp_path / "metrics.csv").write_text("iteration,frames\n1,200\n2,400\n")
-    assert previous_attempt(tmp_path, 2) == (True, tmp_path / "checkpoints")
-
-
-def test_continued_config_resumes_its_own_run_and_refuses_another(tmp_path):
-    cfg = compose_config("variant=ppo", *SMALL)
-    agent = make_agent(cfg)
-    try:
-        saver = TrainingCheckpoint(agent, cfg, tmp_path)
-        saver.save(1, [], force=True)
-        latest = saver.save(2, [], force=True)
-    finally:
-        agent.close()
-    out = continued_config(cfg, tmp_path / "checkpoints")
-    assert out.resume == str(latest) and cfg.resume is None
-    extended = continued_config(compose_config("variant=ppo", *SMALL, "total_frames=800", "skip_complete=true",
-                                               "progress=none"), tmp_path / "checkpoints")
-    assert extended.total_frames == 800 and extended.resume == str(latest)
-    with pytest.raises(ValueError, match=r"is of another run \(seed=0 there, 1 here\); remove the folder"):
-        continued_config(compose_config("variant=ppo", *SMALL, "seed=1"), tmp_path / "checkpoints")
-    with pytest.raises(ValueError, match=r"another run \(variant\.name='ppo' there, 'att_critic' here\)"):
-        continued_config(compose_config("variant=att_critic", *SMALL), tmp_path / "checkpoints")
-    with pytest.raises(ValueError, match=r"another run \(total_frames=400 there, 200 here\)"):  # the rule of resume=
-        continued_config(compose_config("variant=ppo", *[o for o in SMALL if "total" not in o], "total_frames=200"),
-                         tmp_path / "checkpoints")
-
-
-# ------------------------------------------------------------------- resume=: what it may change
-
-_SAVED = ["variant=att_ppo", *SMALL, "reward_norm=true", "checkpoint_every=1"]
-
-
-@pytest.fixture
-def saved_run(tmp_path):
-    """A run's ``checkpoints/`` folder whose latest checkpoint holds its config (``_SAVED``)."""
-    config = OmegaConf.to_container(compose_config(*_SAVED), resolve=False)
-    save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
-    return tmp_path / "checkpoints"
-
-
-def _resume(saved_run, *overrides):
-    """What ``python scripts/train.py resume=<saved_run> <overrides>`` runs (``resumed_config``)."""
-    given = [f"resume={saved_run}", *overrides]
-    return resumed_config(compose_config(*given), saved_run, saved_run.parent / "new", overrides=given)
-
-
-@pytest.mark.parametrize("overrides, conflict", [
-    (["env=hopper"], "env.name='InvertedPendulum-v5' there, 'Hopper-v5' here"),
-    (["variant=ppo"], "variant.name='att_ppo' there, 'ppo' here"),
-    (["seed=3"], "seed=0 there, 3 here"),
-    (["reward_norm=false"], "reward_norm=True there, False here"),
-    (["frames_per_batch=400"], "frames_per_batch=200 there, 400 here"),
-    (["variant.critic.beta=3"], "variant.critic.beta=10.0 there, 3 here"),  # ${beta_critic} there, resolved
-    (["optim.clip_grad=joint"], "optim.clip_grad='per_module' there, 'joint' here"),
-    (["eval_episodes=5"], "eval_episodes=2 there, 5 here"),  # what the run measures
-    (["device=cpu", "obs_norm=running"], "obs_norm='frozen' there, 'running' here"),  # the same device: no conflict
-])
-def test_resumed_config_refuses_a_conflicting_key_naming_both_values(saved_run, overrides, conflict):
-    latest = saved_run / "checkpoint-000000000002"
-    with pytest.raises(ValueError) as info:
-        _resume(saved_run, *overrides)
-    assert str(info.value) == (f"checkpoint {latest} is of another run ({conflict}); on resume only resume, "
-                               "skip_complete, progress, logger, checkpoint_every, eval_every, threads and a larger "
-                               "total_frames may change")
-
-
-def test_resumed_config_refuses_a_smaller_total_frames(saved_run):
-    with pytest.raises(ValueError, match=r"is of another run \(total_frames=400 there, 200 here\); on resume only"):
-        _resume(saved_run, "total_frames=200")
-    assert _resume(saved_run, "total_frames=400").total_frames == 400  # the same budget: nothing to extend
-
-
-def test_resumed_config_applies_the_keys_that_may_change(saved_run):
-    allowed = ["total_frames=1200", "progress=none", "logger=none", "checkpoint_every=0", "eval_every=1",
-               "threads=2", "skip_complete=true"]
-    # keys given with the checkpoint's own values (as written or once resolved) are no conflict
-    same = ["variant=att_ppo", "env=inverted_pendulum", "seed=0", "reward_norm=true", "memory_capacity=400",
-            "variant.critic.beta=10"]
-    out = _resume(saved_run, *allowed, *same)
-    assert (out.total_frames, out.progress, out.logger.backend, out.checkpoint_every, out.eval_every, out.threads,
-            out.skip_complete) == (1200, "none", None, 0, 1, 2, True)
-    saved = compose_config(*_SAVED)
-    for key in ("frames_per_batch", "num_envs", "obs_norm_warmup", "eval_episodes", "reward_norm", "memory_capacity"):
-        assert out[key] == saved[key], key  # the rest is the checkpoint's, not this command's defaults
-    assert out.variant.critic.beta == 10.0 and out.resume == str(saved_run / "checkpoint-000000000002")
-
-
-@pytest.mark.parametrize("override", ["experiment=quick", "cell=ppo_rn"])
-def test_resumed_config_refuses_a_global_group_override(saved_run, override):
-    with pytest.raises(ValueError, match=f"the group override '{override}' sets keys across the config"):
-        _resume(saved_run, override)
-
-
-def test_resumable_keys_are_listed_in_docs_training():
-    from pathlib import Path
-
-    from torchrl_attention.training.checkpointing import RESUMABLE_KEYS
-
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
-    section = doc.split("## Checkpoint and resume", 1)[1]
-    listed = section.split("**May change on resume**", 1)[1].split("\n\n", 1)[0]
-    for key in RESUMABLE_KEYS:
-        assert f"`{key}`" in listed, key
-
-
-def test_continued_config_takes_a_checkpoint_that_predates_added_keys_at_their_old_value(tmp_path):
-    """ADDED_KEYS: a checkpoint written before a key existed continues where the key has the value that computes
-    what the run did then (here a temperature_screen-era att_ppo run, without memory_terminal_capacity), and is
-    refused where it has another."""
-    from torchrl_attention.training.checkpointing import ADDED_KEYS
-
-    cfg = compose_config("variant=att_ppo", *SMALL, "learn_beta_critic=true", "ret_target_keys=8")
-    config = OmegaConf.to_container(cfg, resolve=False)
-    del config["memory_terminal_capacity"], config["variant"]["memory_terminal_capacity"]
-    save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
-    out = continued_config(cfg, tmp_path / "checkpoints")
-    assert out.resume == str(tmp_path / "checkpoints" / "checkpoint-000000000002")
-    with pytest.raises(ValueError, match=r"another run \(memory_terminal_capacity='<absent>' there, 2000 here\)"):
-        continued_config(compose_config("variant=att_ppo", *SMALL, "learn_beta_critic=true", "ret_target_keys=8",
-                                        "memory_terminal_capacity=2000"), tmp_path / "checkpoints")
-    # a thesis9-era run predates memory_sample too: it computed the exact critic, not today's default
-    thesis9 = {k: v for k, v in config.items() if k not in ("memory_sample", "learn_beta_critic", "critic_kernel",
-                                                             "critic_target_keys", "ret_kernel", "ret_target_keys")}
-    thesis9["variant"] = {**config["variant"], "critic": {k: v for k, v in config["variant"]["critic"].items()
-                                                          if k not in ("memory_sample", "learn_beta", "kernel",
-                                                                       "target_keys")},
-                          "estimator": {k: v for k, v in config["variant"]["estimator"].items()
-                                        if k not in ("kernel", "target_keys")}}
-    save_checkpoint(Checkpoint(config=thesis9), tmp_path / "old" / "checkpoints", 2)
-    with pytest.raises(ValueError, match=r"another run \(memory_sample='<absent>' there, 1500 here\)"):
-        continued_config(compose_config("variant=att_ppo", *SMALL), tmp_path / "old" / "checkpoints")
-    assert continued_config(compose_config("variant=att_ppo", *SMALL, "memory_sample=null"),
-                            tmp_path / "old" / "checkpoints").resume.endswith("checkpoint-000000000002")
-    # every added key is a key of the schema (of att_ppo's config), at a value it can take
-    keys = OmegaConf.to_container(compose_config("variant=att_ppo", *SMALL), resolve=True)
-    for key, value in ADDED_KEYS.items():
-        node = keys
-        for part in key.split("."):
-            node = node[part]
-        assert node == value or key in ("memory_sample", "variant.critic.memory_sample"), key

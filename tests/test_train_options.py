@@ -23,7 +23,7 @@ from torch.optim.optimizer import register_optimizer_step_pre_hook
 
 from configs import compose_config
 from torchrl_attention.training import checkpointing
-from torchrl_attention.training.checkpointing import RESUMABLE_KEYS
+from torchrl_attention.training.resume import RESUMABLE_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ["total_frames=128", "frames_per_batch=64", "num_envs=4", "obs_norm_warmup=32", "memory_capacity=128",

@@ -3,6 +3,6 @@
 :mod:`.config` (the schema of ``conf/``, range checks), :mod:`.variants`, :mod:`.envs` (environments, evaluation),
 :mod:`.networks` (actor, MLP critic), :mod:`.agent` (:func:`~.agent.make_agent`: everything
 built from a config), :mod:`.loop` (the estimate and optimise phases), :mod:`.reward_norm`,
-:mod:`.obs_norm`, :mod:`.checkpointing`, :mod:`.metrics` (``metrics.csv``: its columns are an
+:mod:`.obs_norm`, :mod:`.checkpointing`, :mod:`.resume` (what a continued run may change), :mod:`.metrics` (``metrics.csv``: its columns are an
 interface), :mod:`.progress` and :mod:`.malloc`.
 """
