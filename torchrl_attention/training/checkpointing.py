@@ -61,7 +61,8 @@ from torchrl.checkpoint import (
     resolve_checkpoint_path,
 )
 
-__all__ = ["EnvironmentState", "TrainingCheckpoint", "save_checkpoint", "verify_checkpoint"]
+__all__ = ["CHECKPOINT_PREFIX", "EnvironmentState", "TrainingCheckpoint", "resolve_verified_checkpoint",
+           "save_checkpoint", "verify_checkpoint"]
 
 log = logging.getLogger(__name__)
 
@@ -156,7 +157,7 @@ class EnvironmentState:
 # --------------------------------------------------------------------------- integrity
 
 _MANIFEST = "manifest.json"
-_PREFIX = "checkpoint"
+CHECKPOINT_PREFIX = "checkpoint"  # checkpoint folders are <CHECKPOINT_PREFIX>-<iteration, 12 digits>
 
 
 def _digest(path: Path) -> dict[str, Any]:
@@ -225,9 +226,9 @@ def save_checkpoint(checkpoint: Checkpoint, directory: str | Path, step: int, *,
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     for leftover in directory.iterdir():  # a killed save's partial or stage folder, or a tombstone
-        if leftover.name.startswith(".") and leftover.name.lstrip(".").startswith(f"{_PREFIX}-"):
+        if leftover.name.startswith(".") and leftover.name.lstrip(".").startswith(f"{CHECKPOINT_PREFIX}-"):
             shutil.rmtree(leftover, ignore_errors=True) if leftover.is_dir() else leftover.unlink(missing_ok=True)
-    final = directory / f"{_PREFIX}-{step:012d}"
+    final = directory / f"{CHECKPOINT_PREFIX}-{step:012d}"
     partial = directory / f".{final.name}.partial-{uuid.uuid4().hex}"
     try:
         checkpoint.save(partial, metadata={"step": step})
@@ -248,7 +249,7 @@ def save_checkpoint(checkpoint: Checkpoint, directory: str | Path, step: int, *,
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
-    CheckpointRotation(directory, keep_last=keep_last, prefix=_PREFIX).prune()
+    CheckpointRotation(directory, keep_last=keep_last, prefix=CHECKPOINT_PREFIX).prune()
     return final
 
 
@@ -303,16 +304,26 @@ def verify_checkpoint(path: str | Path) -> None:
                              f"({got[:12]}... instead of {want['sha256'][:12]}...)")
 
 
-def _resolve(resume: str | Path) -> Path:
+def resolve_verified_checkpoint(resume: str | Path) -> Path:
     """The checkpoint ``resume`` names (a checkpoint, or a rotation folder: its latest), verified.
 
     A damaged latest checkpoint is refused, not skipped: the error names the previous one.
+
+    Args:
+        resume (str or Path): a checkpoint folder, or a folder of them (``<run>/checkpoints``).
+
+    Returns:
+        Path: the checkpoint, after :func:`verify_checkpoint` passed.
+
+    Raises:
+        ValueError: the checkpoint fails :func:`verify_checkpoint`.
+        FileNotFoundError: no checkpoint at ``resume``.
     """
     path = resolve_checkpoint_path(resume)
     try:
         verify_checkpoint(path)
     except ValueError as err:
-        ordered = list(CheckpointRotation(path.parent, keep_last=1, prefix=_PREFIX).checkpoints())
+        ordered = list(CheckpointRotation(path.parent, keep_last=1, prefix=CHECKPOINT_PREFIX).checkpoints())
         earlier = ordered[:ordered.index(path)] if path in ordered else []
         hint = f"; the previous checkpoint is {earlier[-1]}" if earlier else ""
         raise ValueError(f"{err}{hint}") from None
@@ -389,7 +400,7 @@ class TrainingCheckpoint:
         """
         if not self.resume:
             raise ValueError("restore needs cfg.resume, the checkpoint to continue from")
-        path = _resolve(self.resume)
+        path = resolve_verified_checkpoint(self.resume)
         RunCheckpointer(self.checkpoint, directory=None, interval=1, optional=(), resume_path=path).restore()
         log.info("restored checkpoint %s at iteration %s", path, self.run_state["iteration"])
         return int(self.run_state["iteration"]), [dict(r) for r in self.metrics["rows"]]

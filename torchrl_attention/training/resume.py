@@ -17,7 +17,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import Checkpoint, resume_config
 
-from torchrl_attention.training.checkpointing import _PREFIX, _resolve
+from torchrl_attention.training.checkpointing import CHECKPOINT_PREFIX, resolve_verified_checkpoint
 from torchrl_attention.training.config import check_types
 from torchrl_attention.training.metrics import read_metrics_csv
 
@@ -183,7 +183,7 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path, *,
     """
     from hydra.core.hydra_config import HydraConfig
 
-    path = _resolve(resume)
+    path = resolve_verified_checkpoint(resume)
     if overrides is None:
         try:
             overrides = list(HydraConfig.get().overrides.task)
@@ -244,7 +244,7 @@ def previous_attempt(run_dir: str | Path, iterations: int) -> tuple[bool, Path |
         columns, _ = read_metrics_csv(run_dir / "metrics.csv")
         complete = "frames" in columns and columns["frames"].size >= iterations
     folder = run_dir / "checkpoints"
-    saved = folder.is_dir() and any(p.is_dir() and p.name.startswith(f"{_PREFIX}-") for p in folder.iterdir())
+    saved = folder.is_dir() and any(p.is_dir() and p.name.startswith(f"{CHECKPOINT_PREFIX}-") for p in folder.iterdir())
     return complete, folder if saved else None
 
 
@@ -269,7 +269,7 @@ def continued_config(cfg: DictConfig, checkpoints: str | Path) -> DictConfig:
         ValueError: the checkpoint fails :func:`verify_checkpoint`, or its config conflicts with
             ``cfg`` (the message names the first key that does, with both values).
     """
-    path = _resolve(checkpoints)
+    path = resolve_verified_checkpoint(checkpoints)
     saved = Checkpoint.read_component(path, "config", default=None)
     conflict = config_conflict(saved, cfg) if saved is not None else None
     if conflict is not None:
