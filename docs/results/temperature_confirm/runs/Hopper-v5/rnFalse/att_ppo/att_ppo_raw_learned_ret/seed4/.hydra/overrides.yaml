@@ -1,0 +1,4 @@
+- seed=4
+- env=hopper
+- cell=att_ppo_raw_learned_ret
+- experiment=temperature_confirm

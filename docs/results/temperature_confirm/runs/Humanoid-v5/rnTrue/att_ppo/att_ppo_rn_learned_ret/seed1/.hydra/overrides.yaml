@@ -1,0 +1,4 @@
+- seed=1
+- env=humanoid
+- cell=att_ppo_rn_learned_ret
+- experiment=temperature_confirm

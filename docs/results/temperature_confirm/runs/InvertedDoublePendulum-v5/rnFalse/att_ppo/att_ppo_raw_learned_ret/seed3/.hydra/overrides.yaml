@@ -1,0 +1,4 @@
+- seed=3
+- env=inverted_double_pendulum
+- cell=att_ppo_raw_learned_ret
+- experiment=temperature_confirm

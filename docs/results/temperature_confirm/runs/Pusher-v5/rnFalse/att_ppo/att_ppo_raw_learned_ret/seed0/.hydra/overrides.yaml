@@ -1,0 +1,4 @@
+- seed=0
+- env=pusher
+- cell=att_ppo_raw_learned_ret
+- experiment=temperature_confirm
