@@ -1,0 +1,4 @@
+- seed=4
+- env=half_cheetah
+- cell=att_ppo_rn
+- experiment=memory_sample
