@@ -318,6 +318,14 @@ def resolve_verified_checkpoint(resume: str | Path) -> Path:
     Raises:
         ValueError: the checkpoint fails :func:`verify_checkpoint`.
         FileNotFoundError: no checkpoint at ``resume``.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     for step in (10, 20):
+        ...         _ = save_checkpoint(Checkpoint(net=torch.nn.Linear(2, 1)), Path(tmp) / "checkpoints", step)
+        ...     resolve_verified_checkpoint(Path(tmp) / "checkpoints").name  # the latest
+        'checkpoint-000000000020'
     """
     path = resolve_checkpoint_path(resume)
     try:
