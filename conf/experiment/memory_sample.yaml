@@ -6,6 +6,8 @@
 # thesis9's att_ppo_rn runs of the same seeds. Run folders have fixed names and skip_complete is on:
 # rerunning the same command after an interruption skips the finished runs and continues the partial ones.
 #   python scripts/train.py -m experiment=memory_sample hydra/launcher=local
+# A second set ran the same cell on InvertedPendulum, Hopper and HalfCheetah by overriding env= on that command
+# (docs/results/memory_sample/README.md).
 total_frames: 100000
 frames_per_batch: 2000
 skip_complete: true
