@@ -11,6 +11,7 @@ defaults:
   - _self_
   - optional experiment: null
   - optional cell: null    # conf/cell/: a (variant, reward_norm) pair, one axis of experiment=thesis9
+  - optional ratio: null   # conf/ratio/: frames per iteration with epochs for equal steps (experiment=ratio_screen)
 
 hydra:
   run:

@@ -251,3 +251,40 @@ def test_experiment_terminal_screen_sweeps_9_runs_of_the_reserve_cell_into_fixed
             OmegaConf.set_readonly(cfg, False)
             cfg.memory_terminal_capacity = cfg.variant.memory_terminal_capacity = 0
             assert cfg == base, setting
+
+
+@pytest.mark.parametrize("ratio,frames,envs,epochs", [("fpb2000", 2000, 8, 10), ("fpb1000", 1000, 8, 20),
+                                                     ("fpb500", 500, 4, 40), ("fpb250", 250, 2, 80)])
+def test_ratio_files_keep_the_gradient_steps_per_iteration_and_the_memory(ratio, frames, envs, epochs):
+    """Each ratio takes the thesis's 320 minibatch steps per iteration (ceil(frames / 64) x epochs, as
+    `optimise` cuts them), evaluates and checkpoints every 20,000 frames, and keeps the 6,000-transition
+    memory; fpb2000 is the thesis protocol itself."""
+    cfg = compose_config("experiment=ratio_screen", "cell=att_ppo_rn", f"ratio={ratio}")
+    assert (cfg.frames_per_batch, cfg.num_envs, cfg.optim.epochs) == (frames, envs, epochs)
+    assert -(-frames // cfg.optim.minibatch_size) * epochs == 320
+    assert cfg.eval_every * frames == cfg.checkpoint_every * frames == 20_000
+    assert cfg.memory_capacity == cfg.variant.memory_capacity == 6000 and cfg.memory_sample == 1500
+    if ratio == "fpb2000":
+        default = compose_config("cell=att_ppo_rn")
+        assert (cfg.frames_per_batch, cfg.num_envs, cfg.optim.epochs, cfg.eval_every) == (
+            default.frames_per_batch, default.num_envs, default.optim.epochs, default.eval_every)
+
+
+def test_experiment_ratio_screen_sweeps_108_runs_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=ratio_screen", return_hydra_config=True))
+    assert grid["seed"] == [0, 1, 2] and grid["ratio"] == ["fpb1000", "fpb500"]
+    assert grid["cell"] == ["ppo_rn", "att_ppo_rn"] and len(grid["env"]) == 9
+    folders = set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            for cell in grid["cell"]:
+                for ratio in grid["ratio"]:
+                    cfg = compose("config", overrides=["experiment=ratio_screen", f"env={env}", f"cell={cell}",
+                                                       f"ratio={ratio}"], return_hydra_config=True)
+                    assert (cfg.total_frames, cfg.skip_complete, cfg.reward_norm) == (100_000, True, True)
+                    OmegaConf.set_readonly(cfg, False)
+                    for seed in grid["seed"]:
+                        cfg.seed = seed
+                        folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    assert len(folders) == 108
+    assert "multirun/ratio_screen/Hopper-v5/rnTrue/ppo/fpb500/seed2" in folders
