@@ -179,10 +179,36 @@ def test_critic_bad_arguments_raise():
 
 
 def test_critic_configurable_keys():
-    memory = AttentionMemory(10)
+    memory = AttentionMemory(10, observation_key="obs")
     critic = AttentionValueOperator(nn.Identity(), memory, in_keys=["obs"], out_keys=["v"])
     td = critic(TensorDict({"obs": torch.zeros(3, 2)}, batch_size=[3]))
     assert td["v"].shape == (3, 1)
+    assert AttentionValueOperator(nn.Identity(), memory).in_keys == ["obs"]  # in_keys follow the memory
+
+
+def test_critic_refuses_an_input_key_other_than_the_memorys():
+    """Queries of one key against stored states of another would be silently wrong."""
+    with pytest.raises(ValueError, match=r"in_keys \['obs_n'\] is not the memory's observation key 'observation'"):
+        AttentionValueOperator(nn.Identity(), AttentionMemory(10), in_keys=["obs_n"])
+
+
+def test_critic_missing_input_key_is_named_also_through_clip_ppo_loss():
+    env = make_env()
+    critic = AttentionValueOperator(make_encoder(4), AttentionMemory(10, observation_key="obs_n"))
+    with pytest.raises(ValueError, match="tensordict is missing the critic's input key 'obs_n'"):
+        critic(TensorDict({"observation": torch.zeros(3, 4)}, batch_size=[3]))
+    actor = make_actor(env)  # reads "observation"; the batch has no "obs_n"
+    data = collect(env, actor, 3)
+    data["advantage"], data["value_target"] = torch.zeros(3, 1), torch.zeros(3, 1)
+    with pytest.raises(ValueError, match="tensordict is missing the critic's input key 'obs_n'"):
+        ClipPPOLoss(actor, critic)(data)
+
+
+def test_critic_takes_a_0_dim_tensor_beta():
+    memory = AttentionMemory(10)
+    assert AttentionValueOperator(nn.Identity(), memory, beta=torch.tensor(3.0)).beta == 3.0
+    with pytest.raises(ValueError, match=r"beta must be a number or a 0-dim tensor .* shape \(2,\)"):
+        AttentionValueOperator(nn.Identity(), memory, beta=torch.ones(2))
 
 
 def test_fast_tanh_is_tanh_with_tanh_gradient():

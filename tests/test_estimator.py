@@ -5,6 +5,7 @@ import torch
 from torch import nn
 from torchrl.objectives import A2CLoss, ClipPPOLoss, ReinforceLoss
 from torchrl.objectives.utils import build_value_estimator
+from torchrl.modules import ValueOperator
 from torchrl.objectives.value import GAE
 
 import reference as ref
@@ -425,3 +426,77 @@ def test_estimator_target_keys_none_is_the_fixed_beta_ret_and_never_calibrates(m
         assert torch.equal(out[key], before[key]), key
     with pytest.raises(AssertionError, match="calibrate_beta_ret called"):
         AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, target_keys=8)(batch.clone())
+
+
+def _renamed(batch):
+    """The batch with a normalised copy of its observations under "obs_n" (root and "next")."""
+    out = batch.clone()
+    out["obs_n"] = (batch["observation"] - 0.1) * 3.0
+    out["next", "obs_n"] = (batch["next", "observation"] - 0.1) * 3.0
+    return out
+
+
+@pytest.mark.parametrize("critic_kind", ["attention", "mlp"])
+def test_estimator_observation_key_follows_a_critic_on_a_renamed_key_and_matches_gae(critic_kind):
+    """A critic reading "obs_n" (its memory stores "obs_n"), the estimator built as GAE is built: it reads
+    "obs_n" too, so its state values are the critic's and, in the hard limit, its advantages GAE's."""
+    env, actor, batch = _batch_with_ends()
+    batch = _renamed(batch)
+    memory = AttentionMemory(200, observation_key="obs_n")
+    memory.extend(_renamed(with_targets(collect(env, actor, 60))))
+    torch.manual_seed(0)
+    if critic_kind == "attention":
+        critic = AttentionValueOperator(make_encoder(4), memory, beta=10.0)
+        estimator = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, beta_ret=1e7)
+    else:
+        critic = ValueOperator(nn.Linear(4, 1), in_keys=["obs_n"])
+        estimator = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, memory=memory, beta_ret=1e7)
+    assert estimator.observation_key == "obs_n"
+    ours = estimator(batch.clone())
+    with torch.no_grad():
+        torch.testing.assert_close(ours["state_value"], critic(batch.clone())["state_value"], rtol=1e-5, atol=1e-5)
+        stock = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(batch.clone())
+    torch.testing.assert_close(ours["advantage"], stock["advantage"], rtol=1e-4, atol=1e-4)
+    torch.testing.assert_close(ours["value_target"], stock["value_target"], rtol=1e-4, atol=1e-4)
+
+
+def test_estimator_refuses_an_observation_key_other_than_the_critics_or_the_memorys():
+    memory = AttentionMemory(10, observation_key="obs_n")
+    critic = AttentionValueOperator(make_encoder(4), memory)
+    with pytest.raises(ValueError, match=r"^observation_key 'observation' differs from the value_network's "
+                                         r"input key 'obs_n'"):
+        AttentionGAE(gamma=0.99, lmbda=0.95, value_network=critic, observation_key="observation")
+    mlp = ValueOperator(nn.Linear(4, 1), in_keys=["observation"])
+    with pytest.raises(ValueError, match=r"^observation_key 'observation' differs from the memory's "
+                                         r"observation key 'obs_n'"):
+        AttentionGAE(gamma=0.99, lmbda=0.95, value_network=mlp, memory=memory)
+
+
+def test_estimator_bad_calls_name_the_problem():
+    _, _, batch = _batch_with_ends()
+    memory = AttentionMemory(100)
+    memory.extend(with_targets(batch[:10]))
+    estimator = AttentionGAE(gamma=0.99, lmbda=0.95, value_network=AttentionValueOperator(make_encoder(4), memory))
+    with pytest.raises(ValueError, match=r"^tensordict is empty \(batch size \(0,\)\): no transition to estimate"):
+        estimator(batch[:0])
+    wide = batch.clone()
+    wide["observation"] = torch.zeros(batch.shape[0], 5)
+    wide["next", "observation"] = torch.zeros(batch.shape[0], 5)
+    with pytest.raises(ValueError, match=r"^the batch's 'observation' has per-transition shape \(5,\), but the "
+                                         r"memory stores 'observation' of shape \(4,\)"):
+        estimator(wide)
+    with pytest.raises(ValueError, match=r"^value_network is required"):
+        AttentionGAE(gamma=0.99, lmbda=0.95, value_network=None)
+
+
+def test_estimator_takes_0_dim_tensor_hyperparameters_as_their_numbers():
+    _, _, batch = _batch_with_ends()
+    critic = make_mlp_critic(make_env())
+    tensors = AttentionGAE(gamma=torch.tensor(0.9), lmbda=torch.tensor(0.8), value_network=critic,
+                           beta_ret=torch.tensor(100.0), beta_ker=torch.tensor(2.0))
+    floats = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, beta_ret=100.0, beta_ker=2.0)
+    assert (tensors.gamma, tensors.lmbda, tensors.beta_ret, tensors.beta_ker) == (
+        pytest.approx(0.9), pytest.approx(0.8), 100.0, 2.0)
+    torch.testing.assert_close(tensors(batch.clone())["advantage"], floats(batch.clone())["advantage"])
+    with pytest.raises(ValueError, match=r"^gamma must be a number or a 0-dim tensor"):
+        AttentionGAE(gamma=torch.full((3,), 0.9), lmbda=0.8, value_network=critic)

@@ -470,3 +470,36 @@ def test_terminal_reserve_load_rejects_other_terminal_capacity():
 def test_init_rejects_bad_terminal_capacity(terminal_capacity):
     with pytest.raises(ValueError, match="terminal_capacity"):
         AttentionMemory(4, terminal_capacity=terminal_capacity)
+
+
+@pytest.mark.parametrize("terminal_capacity", [0, 8])
+def test_memory_dumps_loads_round_trip_is_exact(tmp_path, terminal_capacity):
+    gen = torch.Generator().manual_seed(2)
+    def batch(start):
+        ids = torch.arange(start, start + 24).reshape(2, 12)
+        done = torch.rand(2, 12, generator=gen) < 0.3
+        return _episodes(ids, done, done & (torch.rand(2, 12, generator=gen) < 0.6))
+    memory = AttentionMemory(20, terminal_capacity=terminal_capacity)
+    for start in (0, 24, 48):  # wrapped: the cursor mid-ring
+        memory.extend(batch(start))
+    memory.dumps(tmp_path / "memory")
+    restored = AttentionMemory(20, terminal_capacity=terminal_capacity)
+    restored.loads(tmp_path / "memory")
+    assert restored.write_count == memory.write_count and restored.terminal_len == memory.terminal_len
+    assert (restored.read() == memory.read()).all()
+    nxt = batch(72)
+    memory.extend(nxt)
+    restored.extend(nxt)  # the cursor and the reserve's flags came back: the FIFO continues alike
+    assert (restored.read() == memory.read()).all()
+
+
+def test_memory_loads_refuses_a_folder_without_a_dump_and_another_capacity(tmp_path):
+    with pytest.raises(ValueError, match=r"^path '.*empty' holds no attention_memory.pt"):
+        AttentionMemory(5).loads(tmp_path / "empty")
+    memory = AttentionMemory(5)
+    memory.extend(_batch(torch.arange(0, 3)))
+    memory.dumps(tmp_path / "m")
+    other = AttentionMemory(6)
+    with pytest.raises(ValueError, match="state_dict has capacity 5, but this memory has capacity 6"):
+        other.loads(tmp_path / "m")
+    assert len(other) == 0

@@ -15,12 +15,12 @@ import math
 from collections.abc import Sequence
 
 import torch
-from tensordict import NestedKey, TensorDictBase
+from tensordict import NestedKey, TensorDictBase, unravel_key
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_attention.functional import attention_value, calibrate_beta
-from torchrl_attention.functional.checks import _check_kernel, _check_target_keys
+from torchrl_attention.functional.checks import _as_number, _check_kernel, _check_target_keys
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionValueOperator"]
@@ -63,7 +63,10 @@ class AttentionValueOperator(TensorDictModuleBase):
             ``target_keys`` (:func:`~torchrl_attention.functional.calibrate_beta`, no gradient through
             it; ``beta`` is then unused).  :attr:`beta` reads the mean calibrated beta over the query
             rows of the calls with gradient (the loss's) on the memory as it stands or last stood.
-        in_keys: one observation key (default ``["observation"]``).
+        in_keys: one observation key (default: the memory's observation key,
+            ``memory.tensor_keys.observation``, ``"observation"`` unless the memory was built with
+            another).  The critic compares the batch's states under this key with the memory's stored
+            states, so a key other than the memory's is refused.
         out_keys: one value key (default ``["state_value"]``).
         empty_value: the value returned while the memory is empty.
         empty_memory: what an estimator uses while the memory is empty: ``"constant"``
@@ -101,7 +104,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         *,
         beta: float = 10.0,
         beta_ker: float = 1.0,
-        in_keys: Sequence[NestedKey] = ("observation",),
+        in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] = ("state_value",),
         empty_value: float = 0.0,
         empty_memory: str = "constant",
@@ -115,12 +118,20 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         if not isinstance(memory, AttentionMemory):
             raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
+        beta, beta_ker = _as_number("beta", beta), _as_number("beta_ker", beta_ker)
         for name, value in (("beta", beta), ("beta_ker", beta_ker)):
             if not (isinstance(value, (int, float)) and value > 0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
-        in_keys, out_keys = list(in_keys), list(out_keys)
+        memory_key = memory.tensor_keys.observation
+        in_keys = [memory_key] if in_keys is None else [unravel_key(k) for k in in_keys]
+        out_keys = list(out_keys)
         if len(in_keys) != 1 or len(out_keys) != 1:
             raise ValueError(f"in_keys and out_keys must each hold one key, got {in_keys} and {out_keys}")
+        if in_keys[0] != memory_key:
+            raise ValueError(
+                f"in_keys {in_keys} is not the memory's observation key {memory_key!r}: the critic would "
+                f"compare the batch's {in_keys[0]!r} with stored {memory_key!r} states; build the memory "
+                f"with observation_key={in_keys[0]!r} (or leave in_keys out: it follows the memory)")
         self.in_keys, self.out_keys = in_keys, out_keys
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
@@ -274,7 +285,9 @@ class AttentionValueOperator(TensorDictModuleBase):
         return value, next_value
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = tensordict.get(self.in_keys[0])
+        obs = tensordict.get(self.in_keys[0], None)
+        if obs is None:
+            raise ValueError(f"tensordict is missing the critic's input key {self.in_keys[0]!r}")
         batch_shape = tensordict.batch_size
         obs = obs.reshape(-1, *obs.shape[len(batch_shape):])
         if len(self.memory) == 0:

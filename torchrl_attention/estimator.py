@@ -9,19 +9,47 @@ from contextlib import nullcontext
 from dataclasses import dataclass
 
 import torch
-from tensordict import NestedKey, TensorDict, TensorDictBase
+from tensordict import NestedKey, TensorDict, TensorDictBase, unravel_key
 from torch import nn
 from torchrl.objectives.utils import register_value_estimator
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.functional import attention_gae, calibrate_beta_ret, segment_returns
-from torchrl_attention.functional.checks import _check_kernel, _check_target_keys
+from torchrl_attention.functional.checks import _as_number, _check_kernel, _check_target_keys
 from torchrl_attention.memory import AttentionMemory
 
 __all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
 
 VALUE_ESTIMATOR_NAME = "attention_gae"
+
+
+#: GAE's arguments that cannot hold here, with the value AttentionGAE computes for and why.
+_REFUSED = (
+    ("differentiable", False, "the solve runs without gradient: the advantages and value targets are "
+                              "constants of the loss, as GAE's are with differentiable=False"),
+    ("skip_existing", None, "the values are computed over the memory and the batch at every call; a value "
+                            "already in the batch would mix another critic's (or an older memory's) into the solve"),
+    ("auto_reset_env", False, "the next state of a done step must be the episode's last state (TorchRL's "
+                              "collectors keep it under 'next'), not the reset state"),
+    ("group_key", None, "multi-agent groups are not supported: one agent's transitions per call"),
+)
+
+
+def _observation_key(value_network: nn.Module, memory: AttentionMemory | None, observation_key) -> NestedKey:
+    """The estimator's observation key: the one given, else the critic's input key (an attention critic's,
+    or any value network's with a single input key), else the memory's, else ``"observation"``.  The
+    batch's states are read under it, and the memory's under the memory's own key: a key given that
+    differs from the critic's or the memory's is refused, so states of two keys are never joined."""
+    in_keys = getattr(value_network, "in_keys", None)
+    critic_key = unravel_key(in_keys[0]) if isinstance(in_keys, (list, tuple)) and len(in_keys) == 1 else None
+    memory_key = None if memory is None else memory.tensor_keys.observation
+    key = unravel_key(observation_key) if observation_key is not None else critic_key or memory_key or "observation"
+    for who, other in (("the value_network's input key", critic_key), ("the memory's observation key", memory_key)):
+        if other is not None and other != key:
+            raise ValueError(f"observation_key {key!r} differs from {who} {other!r}: the estimator would "
+                             f"join states of two keys; leave observation_key out (it follows the critic)")
+    return key
 
 
 @register_value_estimator(VALUE_ESTIMATOR_NAME, default_kwargs={"gamma": 0.99, "lmbda": 0.95})
@@ -80,8 +108,20 @@ class AttentionGAE(ValueEstimatorBase):
             estimator's kernel and ``beta_ker``; docs/temperatures.md, design 4).  ``last_beta_ret`` holds
             the ``beta_ret`` of the latest call (fixed or calibrated; ``None`` before any call).
         average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
-        observation_key: the observation key (default ``"observation"``).
+        observation_key: the batch's observation key (default: the critic's input key, for an
+            attention critic or any value network with one input key; else the memory's; else
+            ``"observation"``).  The memory's rows are read under the memory's own key, so a key
+            given that differs from the critic's or the memory's is refused.
         solver_kwargs: extra keyword arguments for ``attention_gae`` (``topk``, ``tol``, ...).
+        time_dim: ``None`` or ``-1``: time is the last batch dim (the default of :meth:`forward`).
+        differentiable, skip_existing, auto_reset_env, group_key: :class:`~torchrl.objectives.value.GAE`'s,
+            taken at GAE's defaults only; any other value is refused with the reason
+            (docs/drop_in.md).
+        vectorized, shifted, deactivate_vmap, value_chunk_size, num_chunks, num_chunk, value_chunk_dim,
+            shifted_budget: :class:`~torchrl.objectives.value.GAE`'s, taken (and checked as GAE checks
+            them) but without effect: the values of memory, batch and next states are computed in
+            one pass, without ``vmap`` (docs/drop_in.md).
+        gamma, lmbda, beta_ret and beta_ker may be 0-dim tensors (as GAE's gamma and lmbda may).
 
     Examples:
         >>> from tensordict import TensorDict
@@ -141,23 +181,50 @@ class AttentionGAE(ValueEstimatorBase):
     def __init__(
         self,
         *,
-        gamma: float,
-        lmbda: float,
+        gamma: float | torch.Tensor,
+        lmbda: float | torch.Tensor,
         value_network: nn.Module,
         memory: AttentionMemory | None = None,
         encoder: nn.Module | None = None,
-        beta_ret: float = 100.0,
-        beta_ker: float = 1.0,
+        beta_ret: float | torch.Tensor = 100.0,
+        beta_ker: float | torch.Tensor = 1.0,
         recursion: str = "implicit",
         kernel: str = "rbf",
         target_keys: float | None = None,
         average_gae: bool = False,
-        observation_key: NestedKey = "observation",
+        observation_key: NestedKey | None = None,
         solver_kwargs: dict | None = None,
         device: torch.device | None = None,
+        time_dim: int | None = None,
+        differentiable: bool = False,
+        skip_existing: bool | None = None,
+        auto_reset_env: bool = False,
+        group_key: NestedKey | None = None,
+        vectorized: bool | None = None,
+        shifted: bool = False,
+        deactivate_vmap: bool = False,
+        value_chunk_size: int | None = None,
+        num_chunks: int | None = None,
+        num_chunk: int | None = None,
+        value_chunk_dim: int = 0,
+        shifted_budget: int = 1,
         **kwargs,
     ):
-        super().__init__(value_network=value_network, device=device, **kwargs)
+        if value_network is None:
+            raise ValueError("value_network is required: AttentionGAE values the states of the memory and the "
+                             "batch with it (an AttentionValueOperator, or any module writing the value key)")
+        if not callable(value_network):
+            raise ValueError(f"value_network must be a module, got {type(value_network).__name__}")
+        for name, value, why in _REFUSED:
+            if locals()[name] != value:
+                raise ValueError(f"{name}={locals()[name]!r} cannot hold here: {why}")
+        # GAE's arguments without effect here (docs/drop_in.md) are taken and checked as GAE checks them
+        super().__init__(value_network=value_network, device=device, shifted=shifted, deactivate_vmap=deactivate_vmap,
+                         value_chunk_size=value_chunk_size, num_chunks=num_chunks, num_chunk=num_chunk,
+                         value_chunk_dim=value_chunk_dim, shifted_budget=shifted_budget, **kwargs)
+        self.vectorized = vectorized
+        gamma, lmbda = _as_number("gamma", gamma), _as_number("lmbda", lmbda)
+        beta_ret, beta_ker = _as_number("beta_ret", beta_ret), _as_number("beta_ker", beta_ker)
         for name, value in (("gamma", gamma), ("lmbda", lmbda)):
             if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {value!r}")
@@ -166,6 +233,9 @@ class AttentionGAE(ValueEstimatorBase):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
         if recursion not in ("implicit", "trajectory"):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
+        if time_dim is not None and not (isinstance(time_dim, int) and time_dim == -1):
+            raise ValueError(f"time_dim must be None or -1 (time is the last batch dim), got {time_dim!r}")
+        self.time_dim = time_dim
         _check_kernel(kernel)
         _check_target_keys(target_keys, optional=True)
         self.kernel = kernel
@@ -183,7 +253,7 @@ class AttentionGAE(ValueEstimatorBase):
         self.beta_ret, self.beta_ker = float(beta_ret), float(beta_ker)
         self.recursion = recursion
         self.average_gae = bool(average_gae)
-        self.observation_key = observation_key
+        self.observation_key = _observation_key(value_network, memory, observation_key)
         self.solver_kwargs = dict(solver_kwargs or {})
         self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
@@ -267,6 +337,9 @@ class AttentionGAE(ValueEstimatorBase):
         """Write advantage, value target and state value into ``tensordict`` (``[*B, T]``, time last)."""
         if tensordict.batch_dims < 1:
             raise ValueError(f"tensordict must have at least one batch dim (time), got {tensordict.batch_size}")
+        if tensordict.batch_size.numel() == 0:
+            raise ValueError(f"tensordict is empty (batch size {tuple(tensordict.batch_size)}): no transition to estimate")
+        time_dim = self.time_dim if time_dim is None else time_dim
         if time_dim is not None and time_dim not in (-1, tensordict.batch_dims - 1):
             raise ValueError(f"time_dim must be the last batch dim, got {time_dim}")
         k = self.tensor_keys
@@ -288,6 +361,11 @@ class AttentionGAE(ValueEstimatorBase):
         if stored is not None:
             m_keys = self.memory.tensor_keys
             memory_values = stored.get(m_keys.value_target).reshape(-1)
+            stored_shape, batch_shape_obs = stored.get(m_keys.observation).shape[1:], obs.shape[1:]
+            if stored_shape != batch_shape_obs:
+                raise ValueError(
+                    f"the batch's {obs_key!r} has per-transition shape {tuple(batch_shape_obs)}, but the memory "
+                    f"stores {m_keys.observation!r} of shape {tuple(stored_shape)}: they cannot be attended together")
             obs = torch.cat([stored.get(m_keys.observation).to(obs.dtype), obs])
             next_obs = torch.cat([stored.get(("next", m_keys.observation)).to(obs.dtype), next_obs])
             reward = torch.cat([stored.get(("next", m_keys.reward)).reshape(-1).to(reward.dtype), reward])

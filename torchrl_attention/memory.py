@@ -30,6 +30,7 @@ import copy
 import numbers
 from collections import OrderedDict
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -37,6 +38,9 @@ from tensordict import NestedKey, TensorDict, TensorDictBase, unravel_key
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 __all__ = ["AttentionMemory"]
+
+#: The file :meth:`AttentionMemory.dumps` writes in its folder.
+DUMP_FILE = "attention_memory.pt"
 
 
 @dataclass(frozen=True)
@@ -621,3 +625,53 @@ class AttentionMemory:
         self._buffer = buffer
         self._write_count = write_count
         self._version += 1
+
+    def dumps(self, path: str | Path) -> None:
+        """Save the memory into the folder ``path`` (made if missing), as TorchRL's replay buffers do.
+
+        The folder holds one file, ``attention_memory.pt``: :meth:`state_dict` through ``torch.save``;
+        :meth:`loads` reads it back exactly (content, order, write cursor, terminal reserve).
+
+        Args:
+            path: a folder.
+
+        Examples:
+            >>> import tempfile, torch
+            >>> from tensordict import TensorDict
+            >>> n = 3
+            >>> batch = TensorDict({
+            ...     "observation": torch.randn(n, 2), "value_target": torch.randn(n, 1),
+            ...     "next": {"observation": torch.randn(n, 2), "reward": torch.randn(n, 1),
+            ...              "done": torch.zeros(n, 1, dtype=torch.bool),
+            ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)},
+            ... }, batch_size=[n])
+            >>> memory = AttentionMemory(5)
+            >>> memory.extend(batch)
+            >>> folder = tempfile.mkdtemp()
+            >>> memory.dumps(folder)
+            >>> restored = AttentionMemory(5)
+            >>> restored.loads(folder)
+            >>> len(restored), torch.equal(restored.read()["observation"], batch["observation"])
+            (3, True)
+        """
+        folder = Path(path)
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save(self.state_dict(), folder / DUMP_FILE)
+
+    def loads(self, path: str | Path) -> None:
+        """Restore what :meth:`dumps` saved in the folder ``path``, replacing the current content.
+
+        The memory keeps its identity (modules holding it see the restored content); as
+        :meth:`load_state_dict`, nothing is changed on error.
+
+        Args:
+            path: a folder written by :meth:`dumps`.
+
+        Raises:
+            ValueError: the folder holds no ``attention_memory.pt``, or what it holds is not this
+                memory's kind (another capacity, terminal capacity or keys).
+        """
+        file = Path(path) / DUMP_FILE
+        if not file.is_file():
+            raise ValueError(f"path {str(path)!r} holds no {DUMP_FILE} (written by AttentionMemory.dumps)")
+        self.load_state_dict(torch.load(file, weights_only=True))

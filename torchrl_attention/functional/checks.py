@@ -27,6 +27,17 @@ def _all_finite(x: Tensor) -> bool:
     return bool(torch.isfinite(x.sum())) or bool(torch.isfinite(x).all())
 
 
+def _as_number(name: str, value):
+    """A hyperparameter given as a 0-dim tensor, as the Python number it holds (as TorchRL's GAE takes gamma);
+    anything else as it is (the range checks that follow name what is wrong)."""
+    if isinstance(value, torch.Tensor):
+        if value.ndim != 0:
+            raise ValueError(f"{name} must be a number or a 0-dim tensor (one value for every transition), "
+                             f"got a tensor of shape {tuple(value.shape)}")
+        return value.item()
+    return value
+
+
 def _check_matrix(name: str, x: Tensor) -> None:
     if not isinstance(x, Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
