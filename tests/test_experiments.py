@@ -288,3 +288,24 @@ def test_experiment_ratio_screen_sweeps_108_runs_into_fixed_folders():
                         folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
     assert len(folders) == 108
     assert "multirun/ratio_screen/Hopper-v5/rnTrue/ppo/fpb500/seed2" in folders
+
+
+def test_experiment_paired_sample_runs_both_critics_on_the_same_unused_seeds():
+    grid = _sweep(compose_config("experiment=paired_sample", return_hydra_config=True))
+    assert grid == {"seed": list(range(10, 20)), "env": ["inverted_double_pendulum", "pusher"],
+                    "memory_sample": [1500, None], "cell": ["att_ppo_rn"]}
+    folders = set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            for sample in ("1500", "null"):
+                cfg = compose("config", overrides=["experiment=paired_sample", f"env={env}", "cell=att_ppo_rn",
+                                                   f"memory_sample={sample}"], return_hydra_config=True)
+                assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
+                assert (cfg.variant.name, cfg.reward_norm) == ("att_ppo", True)
+                assert cfg.variant.critic.memory_sample == (None if sample == "null" else 1500)
+                OmegaConf.set_readonly(cfg, False)
+                for seed in grid["seed"]:
+                    cfg.seed = seed
+                    folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    assert len(folders) == 40
+    assert "multirun/paired_sample/Pusher-v5/rnTrue/att_ppo/memory_sampleNone/seed12" in folders
