@@ -38,7 +38,8 @@ from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.checkpointing import TrainingCheckpoint
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
-from torchrl_attention.training.loop import adam_step_ratio, estimate, finished_episode_returns, optimise, spread_signal
+from torchrl_attention.training.loop import (adam_step_ratio, estimate, explained_variance, finished_episode_returns,
+                                             optimise, spread_signal)
 from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
@@ -109,6 +110,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         # each env's segment ends at the batch end (SPEC: done = termination, truncation or batch end)
         estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
+        held_out = explained_variance(batch)  # the critic's values before the update and the store
         t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
@@ -146,6 +148,8 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             "estimate/beta_ret": getattr(agent.estimator, "last_beta_ret", None),
             # the attention critic's temperature after this iteration's update (fixed, or learned)
             "critic/beta": agent.critic.beta if agent.memory is not None else None,
+            # how well the critic predicted this batch's value targets, before the update on it
+            "critic/explained_variance": held_out,
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:
             last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,

@@ -9,7 +9,8 @@ from configs import CONF, SMALL, compose_config
 from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.config import validate_config
 from torchrl_attention.training.envs import evaluate
-from torchrl_attention.training.loop import clip_gradients, estimate, finished_episode_returns, mark_segment_ends, spread_signal
+from torchrl_attention.training.loop import (clip_gradients, estimate, explained_variance, finished_episode_returns,
+                                             mark_segment_ends, spread_signal)
 from torchrl_attention.training.reward_norm import RewardScaler
 from torchrl.envs import ObservationNorm
 
@@ -476,3 +477,19 @@ def test_spread_signal_is_the_correlation_of_advantage_and_squared_standardised_
     with pytest.raises(ValueError, match="^batch: advantage has 100 entries for 200 actions"):
         spread_signal(TensorDict({"action": batch["action"], "loc": loc, "scale": scale,
                                   "advantage": torch.ones(4, 25, 1)}, [4]))
+
+
+def test_explained_variance_is_one_minus_the_residuals_share_of_the_targets_variance():
+    g = torch.Generator().manual_seed(0)
+    y = torch.randn(2, 50, 1, generator=g)  # [num_envs, T]: over all the batch's transitions
+    v = y + 0.3 * torch.randn(2, 50, 1, generator=g)
+    batch = TensorDict({"value_target": y, "state_value": v}, [2, 50])
+    yd, vd = y.double().flatten().numpy(), v.double().flatten().numpy()
+    want = 1.0 - float(((yd - vd) - (yd - vd).mean()).var()) / float(yd.var())
+    assert explained_variance(batch) == pytest.approx(want, abs=1e-12)
+    worse = TensorDict({"value_target": y, "state_value": y + 2.0 * torch.randn(2, 50, 1, generator=g)}, [2, 50])
+    assert explained_variance(worse) < 0 < explained_variance(batch) < 1  # must differ: the values matter
+    assert explained_variance(TensorDict({"value_target": torch.ones(4, 1), "state_value": torch.zeros(4, 1)},
+                                         [4])) is None  # targets that do not vary: nothing to explain
+    with pytest.raises(ValueError, match="state_value has 3 entries for 4 value targets"):
+        explained_variance(TensorDict({"value_target": torch.ones(4), "state_value": torch.zeros(3)}, []))

@@ -81,6 +81,10 @@ def test_train_variant_writes_metrics_config_and_final_eval(tmp_path, variant):
     assert (rows[0]["memory/size"] == "") == (variant == "ppo")
     assert [r["critic/beta"] for r in rows] == (["", ""] if variant == "ppo" else ["10.0", "10.0"])
     assert [r["estimate/beta_ret"] for r in rows] == (["100.0", "100.0"] if variant == "att_ppo" else ["", ""])
+    # held out: the first batch is valued before the update; an attention critic's empty memory gives
+    # every state the same value (0), which explains none of the targets' variance
+    ev = [float(r["critic/explained_variance"]) for r in rows]
+    assert (ev[0] == 0.0) == (variant != "ppo") and all(e <= 1.0 for e in ev)
     for r in rows:  # attention-GAE's solve, reported per iteration
         assert (r["estimate/solver_iterations"] == "") == (variant != "att_ppo")
         if variant == "att_ppo":

@@ -249,6 +249,37 @@ def spread_signal(batch: TensorDictBase) -> float | None:
     return float(a @ u) / norm if norm > 0 else None
 
 
+def explained_variance(batch: TensorDictBase) -> float | None:
+    """How much of the value targets' variance the critic's values explain: ``1 - Var(y - V) / Var(y)``.
+
+    ``y`` is the batch's ``"value_target"`` and ``V`` its ``"state_value"``, both as the estimate phase
+    wrote them: the critic's values of the batch before the update on it, and (for an attention
+    critic) before the batch joins the memory, so the batch is held out for every critic.  1 is a
+    perfect prediction, 0 no better than the targets' mean, below 0 worse (Stable-Baselines3 logs the
+    same as ``train/explained_variance``).
+
+    Args:
+        batch: a flat or ``[*B, T]`` batch with ``"value_target"`` and ``"state_value"``.
+
+    Returns:
+        The explained variance over the batch's transitions, or None when the targets do not vary.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> y = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+        >>> explained_variance(TensorDict({"value_target": y, "state_value": y + 0.5}, [4]))  # a constant offset
+        1.0
+        >>> explained_variance(TensorDict({"value_target": y, "state_value": torch.zeros(4, 1)}, [4]))
+        0.0
+    """
+    target = batch.get("value_target").reshape(-1).double()
+    value = batch.get("state_value").reshape(-1).double()
+    if target.numel() != value.numel():
+        raise ValueError(f"batch: state_value has {value.numel()} entries for {target.numel()} value targets")
+    spread = float(target.var(unbiased=False))
+    return 1.0 - float((target - value).var(unbiased=False)) / spread if spread > 0 else None
+
+
 def mark_segment_ends(batch: TensorDictBase) -> TensorDictBase:
     """Set ``("next", "done")`` at the last step of every environment's segment.
 
