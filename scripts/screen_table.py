@@ -1,4 +1,4 @@
-"""The temperature designs' screening table (issue #25): each design against ppo and the thesis's pair.
+"""The temperature designs' screening table: each design against ppo and the thesis's pair.
 
 Usage:
     python scripts/screen_table.py docs/results/temperature_screen/runs --reference docs/results/thesis9/runs \

@@ -106,7 +106,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         t1 = time.perf_counter()
 
         # estimate: (optionally scaled) rewards, then advantage and value target once per batch;
-        # each env's segment ends at the batch end (SPEC: done = termination, truncation or batch end)
+        # each env's segment ends at the batch end (docs/method.md#objects: done = termination, truncation or batch end)
         estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
         t2 = time.perf_counter()

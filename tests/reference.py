@@ -2,7 +2,7 @@
 
 Plain Python loops over ``math`` floats and a dense ``numpy.linalg.solve``: no
 clamping, no chunking, no log-space tricks beyond subtracting the row max, so each
-line reads as the formula in SPEC.md.
+line reads as the formula in docs/method.md.
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def soft_transitions(embedding, next_embedding, done, terminated, value, next_va
 
 def attention_gae(embedding, next_embedding, reward, value, next_value, done, terminated,
                   gamma, lmbda, beta_ret, beta_ker=1.0, recursion="implicit", kernel="rbf"):
-    """(advantage, value_target) by the SPEC formulas, dense float64 solve."""
+    """(advantage, value_target) by the formulas of docs/method.md, dense float64 solve."""
     n = len(embedding)
     rows, key_values = soft_transitions(embedding, next_embedding, done, terminated, value, next_value,
                                         beta_ret, beta_ker, kernel)

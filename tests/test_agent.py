@@ -333,7 +333,7 @@ def test_make_agent_obs_clip_bounds_collected_observations():
 
 
 def test_observation_norm_running_stores_raw_and_embeds_with_current_statistics():
-    """SPEC rule 3, second reading: raw observations stored, normalised at read time."""
+    """docs/method.md#what-is-stored, obs_norm=running: raw observations stored, normalised at read time."""
     agent = make_agent(compose_config("variant=att_ppo", "obs_norm=running", "obs_clip=5", *SMALL))
     try:
         collector = iter(agent.collector)

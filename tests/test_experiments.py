@@ -146,7 +146,7 @@ def test_experiment_memory_sample_sweeps_the_15_runs_into_fixed_folders():
 
 
 def test_app_default_samples_the_memory_and_the_presets_of_committed_runs_pin_the_exact_critic():
-    """memory_sample=1500 is the app's default since issue #24; quick, thesis9 and temperatures were run
+    """memory_sample=1500 is the app's default (docs/results/memory_sample); quick, thesis9 and temperatures were run
     with the whole memory, so their presets say so, and a rerun (or a resumed sitting) computes the same."""
     assert compose_config().variant.critic.memory_sample == 1500
     for preset in ("quick", "thesis9", "temperatures"):

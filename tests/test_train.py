@@ -368,7 +368,7 @@ def test_train_resume_refuses_a_key_the_checkpoint_fixes_with_one_line(tmp_path)
 
 @pytest.mark.slow
 def test_train_critic_update_attends_over_the_memory_before_the_batch(tmp_path, monkeypatch):
-    """Algorithm 1's order (SPEC rule 1): optimise over the old memory, then store the batch."""
+    """Algorithm 1's order (docs/method.md#no-self-leakage): optimise over the old memory, then store the batch."""
     import runpy
 
     import torch

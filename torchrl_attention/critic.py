@@ -1,6 +1,6 @@
 """AttentionValueOperator: V(s) as an attention average of the value targets in a memory.
 
-The attention critic of the thesis (section 4.4, SPEC "Attention critic"): no value
+The attention critic of the thesis (section 4.4, docs/method.md#the-attention-critic): no value
 network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j))) v_j``
 over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
 Its temperature (docs/temperatures.md) is fixed (the thesis's), learned (``learn_beta``), or calibrated
@@ -33,7 +33,7 @@ class AttentionValueOperator(TensorDictModuleBase):
     gradient flowing through the query and the key embeddings (phi is the only learned part).
     The memory is held by reference (not a buffer, not a key) and read on every call, so the
     keys are always the memory as it stands: add the current batch only after the update
-    (SPEC rule 1, no self-leakage).
+    (docs/method.md#no-self-leakage).
 
     Empty memory: before anything is stored there are no keys; V is then ``empty_value``
     (default 0) for every state, still connected to the graph (its gradient is zero), so a loss
@@ -41,7 +41,7 @@ class AttentionValueOperator(TensorDictModuleBase):
     that has the batch (:class:`~torchrl_attention.estimator.AttentionGAE`) values its states
     instead by leave-one-out attention over the batch's own Monte Carlo returns
     (:meth:`values_over_memory`); the critic's own forward, which the loss calls, keeps
-    ``empty_value``: the batch never serves as keys for its own critic regression (SPEC).
+    ``empty_value``: the batch never serves as keys for its own critic regression (docs/method.md#the-empty-memory).
 
     Args:
         encoder: any ``nn.Module`` mapping observations ``[*B, *obs_shape]`` to ``[*B, d]``.

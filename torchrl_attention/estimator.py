@@ -54,7 +54,7 @@ def _observation_key(value_network: nn.Module, memory: AttentionMemory | None, o
 
 @register_value_estimator(VALUE_ESTIMATOR_NAME, default_kwargs={"gamma": 0.99, "lmbda": 0.95})
 class AttentionGAE(ValueEstimatorBase):
-    """Attention-GAE (thesis 4.3, SPEC "Attention-GAE"): advantages over memory + batch.
+    """Attention-GAE (thesis 4.3, docs/method.md#attention-gae-and-attention-returns): advantages over memory + batch.
 
     The next state of every transition soft-transitions to similar states among all the
     transitions of the memory and the batch (and the dangling next states), with weights

@@ -1,6 +1,6 @@
 """AttentionMemory: the N most recent transitions, read back oldest-first.
 
-The memory B of the thesis (SPEC "Objects"): a FIFO store of past transitions
+The memory B of the thesis (docs/method.md#objects): a FIFO store of past transitions
 with their value targets, over which the attention critic and attention-GAE
 attend. It is a thin wrapper around TorchRL's
 :class:`~torchrl.data.TensorDictReplayBuffer` with a
@@ -21,7 +21,7 @@ Three things it adds to the plain replay buffer:
 
 An option the thesis does not have: ``terminal_capacity`` keeps transitions of
 episodes that ended in termination (a fall) after the FIFO evicts them, in a
-second FIFO of that size read before the recent ones (issue #25: a critic over
+second FIFO of that size read before the recent ones (docs/results/terminal_screen: a critic over
 the recent past forgets failures once the task is solved).
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
 # @package _global_
-# A cell of experiment=temperature_screen (issue #25): att_ppo with reward normalisation, the critic's
+# A cell of experiment=temperature_screen: att_ppo with reward normalisation, the critic's
 # beta calibrated per query to 64 effective keys of the memory (perplexity calibration, the gaussian
 # kernel: the well-conditioned pair; docs/temperatures.md, design 3). beta_critic is unused.
 defaults:

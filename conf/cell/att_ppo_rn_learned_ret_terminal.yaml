@@ -1,5 +1,5 @@
 # @package _global_
-# A cell of experiment=terminal_screen (issue #25, item 4): att_ppo_rn_learned_ret with a terminal reserve in
+# A cell of experiment=terminal_screen: att_ppo_rn_learned_ret with a terminal reserve in
 # the memory: 2,000 more transitions (one batch) for those the 6,000-transition FIFO evicts whose episode
 # ended in termination, so the critic still knows what falling looks like once the task is solved.
 defaults:

@@ -1,5 +1,5 @@
 # @package _global_
-# Issue #24, item 5: att_ppo with the critic's sampled softmax (memory_sample=1500: each minibatch step
+# att_ppo with the critic's sampled softmax (memory_sample=1500: each minibatch step
 # attends over a fresh random quarter of the 6,000-transition memory), reward normalisation on (cell
 # att_ppo_rn), on the three tasks where attention is ahead of ppo in thesis9: InvertedDoublePendulum,
 # Pusher and Reacher, seeds 0-4, 100k frames in batches of 2,000. 3 x 5 = 15 runs, compared with

@@ -1,5 +1,5 @@
 # @package _global_
-# Issue #25, item 3: the screening's design confirmed on the nine thesis9 tasks: att_ppo with the critic's
+# The screening's design confirmed on the nine thesis9 tasks: att_ppo with the critic's
 # beta learned and beta_ret calibrated to 8 effective successors (cells att_ppo_rn_learned_ret and
 # att_ppo_raw_learned_ret: reward normalisation on and off), seeds 0-4, 100k frames in batches of 2,000,
 # the app's default critic step (memory_sample=1500). 9 x 2 x 5 = 90 runs, set against thesis9's ppo runs
@@ -7,7 +7,7 @@
 # Run folders have fixed names and skip_complete is on: rerunning the same command after an interruption
 # skips the finished runs and continues the partial ones from their last checkpoint.
 #   python scripts/train.py -m experiment=temperature_confirm hydra/launcher=local
-# With the memory's terminal reserve (issue #25 item 4, cells att_ppo_{rn,raw}_learned_ret_terminal: 2,000 more
+# With the memory's terminal reserve (cells att_ppo_{rn,raw}_learned_ret_terminal: 2,000 more
 # transitions for evicted ones of terminated episodes), in folders of their own:
 #   python scripts/train.py -m experiment=temperature_confirm cell=att_ppo_rn_learned_ret_terminal,att_ppo_raw_learned_ret_terminal hydra/launcher=local
 # Pusher, Reacher and HalfCheetah never terminate: there the reserve stays empty and the runs are the same.

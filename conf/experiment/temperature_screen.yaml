@@ -1,5 +1,5 @@
 # @package _global_
-# Issue #25, item 2: the screening of the data-chosen temperatures (docs/temperatures.md): att_ppo with
+# The screening of the data-chosen temperatures (docs/temperatures.md): att_ppo with
 # reward normalisation and the critic's beta learned, its kernel gaussian, or its beta learned and beta_ret
 # calibrated to 8 effective successors (cells att_ppo_rn_learned, att_ppo_rn_gaussian, att_ppo_rn_learned_ret),
 # on InvertedDoublePendulum, InvertedPendulum, Pusher, Hopper and HalfCheetah, seeds 0-2, 100k frames in

@@ -1,5 +1,5 @@
 # @package _global_
-# The temperature map (issue #13, item 4): att_ppo with reward normalisation (cell att_ppo_rn) on
+# The temperature map (docs/results/temperatures): att_ppo with reward normalisation (cell att_ppo_rn) on
 # InvertedDoublePendulum, its two softmax temperatures crossed: beta_ret (attention-GAE's soft
 # transitions) in {10, 30, 100, 300, 1000} x beta_critic (the attention critic) in {3, 10, 30},
 # seeds 0-2, 100k frames in batches of 2,000. 5 x 3 x 3 = 45 runs. Both are top-level keys that

@@ -1,5 +1,5 @@
 # @package _global_
-# Issue #25, item 4: does a memory that keeps falls fix att_ppo on InvertedPendulum? The screening's design
+# Does a memory that keeps falls fix att_ppo on InvertedPendulum? The screening's design
 # (att_ppo_rn_learned_ret: learned critic beta, calibrated beta_ret) with a 2,000-transition terminal reserve
 # (cell att_ppo_rn_learned_ret_terminal), on InvertedPendulum and on the terminating tasks where it must not
 # hurt (InvertedDoublePendulum, where attention helps, and Hopper), seeds 0-2, as temperature_screen: 100k

@@ -3,7 +3,7 @@
 Theorem 1 compares the value ``V`` of a policy in the original MDP with the
 value ``V~`` of the implicit MDP in which the transition from ``s_t`` goes to
 buffer state ``s_i`` with probability ``w_{t+1, i} = softmax_i(beta *
-exp(-d(s_{t+1}, s_i)^2))`` (SPEC's ``W'`` with ``beta_ker = 1`` over raw
+exp(-d(s_{t+1}, s_i)^2))`` (docs/method.md's ``W'`` with ``beta_ker = 1`` over raw
 states). It claims, for every buffer state,
 
     |V(s_i) - V~(s_i)| <= gamma * L * D * n / ((1 - gamma) * sqrt(2 e beta)).

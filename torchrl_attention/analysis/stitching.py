@@ -1,11 +1,12 @@
 """Soft transitions and attention-return trees over a set of trajectories (thesis 6.1, Fig 6.2-6.3).
 
-The attention returns of SPEC ("Attention-GAE and attention returns", lambda
-= 1) are the values of an implicit MDP whose transition ``i`` moves, after its
-real step ``s_i -> s'_i``, to the state of transition ``j`` with probability
-``W'[i, j] = softmax_j(beta * k(s'_i, key_j))``. This module builds ``W'``
-exactly as SPEC does (keys are the states of all transitions plus the next
-states of dangling transitions; terminated rows are zero) from
+The attention returns (docs/method.md#attention-returns: attention-GAE at
+lambda = 1) are the values of an implicit MDP whose transition ``i`` moves,
+after its real step ``s_i -> s'_i``, to the state of transition ``j`` with
+probability ``W'[i, j] = softmax_j(beta * k(s'_i, key_j))``. This module builds
+``W'`` exactly as docs/method.md#keys-and-soft-transitions does (keys are the
+states of all transitions plus the next states of dangling transitions;
+terminated rows are zero) from
 :func:`torchrl_attention.functional.rbf_kernel`, and follows the implicit
 chain from one transition: which states it reaches (the "tree" of Fig 6.3)
 and which corridor paths it takes, with their exact probabilities.
@@ -76,7 +77,7 @@ def stack_trajectories(trajectories) -> dict[str, Tensor]:
 
 def soft_transitions(state: Tensor, next_state: Tensor, done: Tensor, terminated: Tensor, *,
                      beta: float, beta_ker: float = 1.0) -> tuple[Tensor, Tensor]:
-    """SPEC's soft-transition matrix ``W'`` and its keys.
+    """The soft-transition matrix ``W'`` of docs/method.md and its keys.
 
     Args:
         state (Tensor): ``[N, d]`` states (embeddings) of the transitions.

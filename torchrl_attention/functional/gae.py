@@ -1,4 +1,4 @@
-"""Attention-GAE: advantages over the implicit MDP in which next states soft-transition (SPEC).
+"""Attention-GAE: advantages over the implicit MDP in which next states soft-transition (docs/method.md).
 
 :func:`attention_gae` builds the soft-transition matrix W' (:mod:`.soft_transitions`), the
 attention TD errors, and solves ``(I - gamma*lmbda*W'_TT) A = delta`` (:func:`_solve`, with the

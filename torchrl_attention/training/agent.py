@@ -20,7 +20,7 @@ Design choices that matter for speed (the CPU target of the project):
 - observation normalisation statistics are measured once on a warm-up of
   random actions and then frozen, so a state stored in the attention memory
   and the same state queried later are normalised (and embedded) alike
-  (SPEC, third rule of the attention critic).
+  (docs/method.md#what-is-stored).
 """
 from __future__ import annotations
 

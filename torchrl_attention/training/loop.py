@@ -254,8 +254,9 @@ def mark_segment_ends(batch: TensorDictBase) -> TensorDictBase:
 
     A collected batch is ``[num_envs, T]``; the step at ``T - 1`` continues in
     the next batch, but within this batch (and once flattened into the
-    attention memory) its successor is not the following row. SPEC: ``done``
-    marks termination, truncation *or the end of a collected batch*;
+    attention memory) its successor is not the following row. ``done``
+    marks termination, truncation *or the end of a collected batch*
+    (docs/method.md#objects);
     ``terminated`` is untouched, so every estimator bootstraps there. Call it
     after reading episode statistics (it is not a finished episode).
 

@@ -3,9 +3,9 @@
 With ``obs_norm=frozen`` (the default) the environment normalises observations
 with statistics fixed after a warm-up, so what the attention memory stores is
 already normalised and stays comparable with later queries. With
-``obs_norm=running`` the statistics keep moving with training; SPEC's third
-rule of the attention critic then asks to store *raw* observations and
-normalise at read time with the current statistics. This module is that read
+``obs_norm=running`` the statistics keep moving with training, and the rule
+of docs/method.md#what-is-stored is then met by storing *raw* observations and
+normalising at read time with the current statistics. This module is that read
 time: the environment hands out raw observations, the memory stores them raw,
 and one shared :class:`RunningObservationNorm` is the first layer of the actor,
 the MLP critic and the attention encoder, so a stored state and the same state
