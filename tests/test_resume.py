@@ -106,7 +106,7 @@ def test_resumed_config_applies_the_keys_that_may_change(saved_run):
     assert out.variant.critic.beta == 10.0 and out.resume == str(saved_run / "checkpoint-000000000002")
 
 
-@pytest.mark.parametrize("override", ["experiment=quick", "cell=ppo_rn"])
+@pytest.mark.parametrize("override", ["experiment=quick", "cell=ppo_rn", "ratio=fpb500"])
 def test_resumed_config_refuses_a_global_group_override(saved_run, override):
     with pytest.raises(ValueError, match=f"the group override '{override}' sets keys across the config"):
         _resume(saved_run, override)

@@ -34,7 +34,7 @@ RESUMABLE_KEYS = ("resume", "skip_complete", "progress", "logger", "checkpoint_e
 
 #: Config groups whose options are ``# @package _global_`` (they set keys anywhere in the config):
 #: on resume there is no saved value to check them against.
-_GLOBAL_GROUPS = ("experiment", "cell")
+_GLOBAL_GROUPS = ("experiment", "cell", "ratio")
 
 _ABSENT = "<absent>"
 
