@@ -12,8 +12,12 @@ import math
 import numpy as np
 
 
+def squared_distance(a, b):
+    return sum((x - y) ** 2 for x, y in zip(a, b))
+
+
 def kernel(a, b, beta_ker=1.0):
-    return math.exp(-beta_ker * sum((x - y) ** 2 for x, y in zip(a, b)))
+    return math.exp(-beta_ker * squared_distance(a, b))
 
 
 def softmax_row(logits):

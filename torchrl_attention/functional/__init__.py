@@ -4,6 +4,7 @@ Every function here takes flat tensors (leading dim N = transitions), keeps the
 input dtype and device, has no hidden state and never modifies its inputs.
 ``tests/reference.py`` holds the slow float64 truths these are tested against.
 
+- :mod:`.distances`: :func:`squared_distances` (one matrix product, each row's nearest pairs exact);
 - :mod:`.attention`: :func:`rbf_kernel`, :func:`attention_weights`, :func:`attention_value`;
 - :mod:`.temperature`: :func:`calibrate_beta` (per-row beta for a target effective number of keys),
   :func:`calibrate_beta_shared` (one beta: the geometric mean over a strided subset of rows),
@@ -16,6 +17,7 @@ input dtype and device, has no hidden state and never modifies its inputs.
 
 from torchrl_attention.functional.attention import attention_value, attention_weights, rbf_kernel
 from torchrl_attention.functional.checks import _is_wrapped
+from torchrl_attention.functional.distances import squared_distances
 from torchrl_attention.functional.gae import SolveInfo, attention_gae, segment_returns
 from torchrl_attention.functional.solvers import _backward_recurrence
 from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_beta_ret, calibrate_beta_shared,
@@ -23,4 +25,4 @@ from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_
 
 __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
            "SolveInfo", "calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret", "effective_keys",
-           "strided_rows"]
+           "strided_rows", "squared_distances"]

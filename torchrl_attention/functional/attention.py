@@ -22,8 +22,13 @@ Two kernels (``kernel=``, docs/temperatures.md): ``"rbf"``, the thesis's logits 
 logits are always shifted by their row max and floored at ``-64`` as above.  ``beta`` may be a
 tensor: 0-dim with a gradient (a learned temperature), or one per query row.
 
-Squared distances come from one matrix product of augmented vectors (:func:`_augment`),
-everywhere in this package.
+Squared distances come from one matrix product of augmented vectors (:func:`_augment`, in
+:mod:`.distances`), everywhere in this package.  Where the order of near pairs decides the answer
+(:func:`rbf_kernel`, the soft transitions of attention-GAE, the temperature calibration) each row's
+nearest entries are then recomputed as direct differences (:func:`.distances.squared_distances`);
+the critic's attention here (:func:`attention_weights`, :func:`attention_value`) keeps the product
+alone, whose rounding (``E`` in :mod:`.distances`) moves a weight by at most a factor
+``exp(beta * beta_ker * E)``.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from torchrl_attention.functional.checks import (
     _check_vector,
     _is_wrapped,
 )
+from torchrl_attention.functional.distances import _augment, _squared_distances
 
 __all__ = ["attention_value", "attention_weights", "rbf_kernel"]
 
@@ -49,14 +55,6 @@ _EXP_FLOOR = -87.0  # exp(-87) ~ 1.6e-38; below it CPU exp is ~10x slower
 _WEIGHT_FLOOR = -64.0
 _KERNEL_ZERO = float(torch.tensor(_WEIGHT_FLOOR).exp()) * (1.0 + 1e-5)  # at or below: set to 0
 _CHUNK_ELEMENTS = 1 << 20  # ~4 MB of float32 per chunk of an attention matrix: its passes stay in cache
-
-
-def _augment(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
-    """``(a', b')`` with ``a' @ b'.T = ||a_m - b_n||^2``: the whole distance matrix in one product
-    (``a' = [a, |a|^2, 1]``, ``b' = [-2 b, 1, |b|^2]``).  Entries may be rounded a hair below 0."""
-    one_a, one_b = a.new_ones(a.shape[0], 1), b.new_ones(b.shape[0], 1)
-    return (torch.cat([a, (a * a).sum(-1, keepdim=True), one_a], -1),
-            torch.cat([-2.0 * b, one_b, (b * b).sum(-1, keepdim=True)], -1))
 
 
 def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
@@ -82,8 +80,7 @@ def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
     _check_matrix("b", b)
     _check_same_dim("a", a, "b", b)
     _check_positive("beta_ker", beta_ker)
-    a_aug, b_aug = _augment(a, b)
-    return torch.exp(-beta_ker * (a_aug @ b_aug.T).clamp_min(0.0))
+    return torch.exp(-beta_ker * _squared_distances(a, b).clamp_min(0.0))
 
 
 def _chunk_rows(n_rows: int, n_cols: int, chunk_size: int | None) -> int:
