@@ -95,15 +95,21 @@ class _Rows:
     dropped: Tensor
 
 
-def _d2_cut(k_max: Tensor, beta_ret: float, beta_ker: float, log_prune: float) -> Tensor:
-    """The ``d^2`` beyond which a weight falls below ``prune`` relative to a row whose largest
-    kernel value is ``k_max`` (``inf`` when every key matters)::
+def _d2_cut(d2_min: Tensor, beta_ret: float, beta_ker: float, log_prune: float) -> Tensor:
+    """The ``d^2`` beyond which a weight falls below ``prune`` relative to a row whose smallest
+    distance is ``d2_min`` (largest kernel value ``k_max = exp(-beta_ker * d2_min)``; ``inf`` when
+    every key matters)::
 
         beta * (k - k_max) >= log(prune)  <=>  d2 <= -log(k_max + log(prune) / beta) / beta_ker
+                                          <=>  d2 <= d2_min - log1p(log(prune) / (beta * k_max)) / beta_ker
+
+    The second form keeps the cut's distance from ``d2_min`` to the dtype's relative precision: the
+    first loses it once ``log(prune) / beta`` falls below the resolution of ``k_max`` (``beta`` above
+    ~``5e8`` in float32), where it rounds the cut to ``-log(k_max)``, 0 for a row at distance ~0,
+    which then keeps only the keys whose distance rounded to 0.
     """
-    k_cut = k_max + log_prune / beta_ret
-    return torch.where(k_cut > 0, -torch.log(k_cut.clamp_min(torch.finfo(k_max.dtype).tiny)) / beta_ker,
-                       torch.full_like(k_cut, float("inf")))
+    shortfall = log_prune / (beta_ret * torch.exp(-beta_ker * d2_min))  # k_cut / k_max - 1, -inf if k_max is 0
+    return d2_min - torch.log1p(shortfall.clamp_min(-1.0)) / beta_ker  # shortfall <= -1: inf, every key kept
 
 
 def _gaussian_cut(d2_min: Tensor, beta_ret: float, beta_ker: float, log_prune: float) -> Tensor:
@@ -134,7 +140,7 @@ def _bound_cut(next_embedding, keys, successor, live, beta_ret, beta_ker, log_pr
     u = (next_embedding - other).square().sum(-1)
     scale = next_embedding.square().sum(-1) + other.square().sum(-1) + 1.0
     u = u + 4.0 * (keys.shape[1] + 8) * torch.finfo(u.dtype).eps * scale
-    cut = torch.where(has, _d2_cut(torch.exp(-beta_ker * u), beta_ret, beta_ker, log_prune) if kernel == "rbf"
+    cut = torch.where(has, _d2_cut(u, beta_ret, beta_ker, log_prune) if kernel == "rbf"
                       else _gaussian_cut(u, beta_ret, beta_ker, log_prune), torch.full_like(u, float("inf")))
     return torch.where(live, cut, torch.full_like(u, float("-inf"))).unsqueeze(-1)
 
@@ -177,7 +183,7 @@ def _sparse_rows(start: int, n_rows: int, r: Tensor, c: Tensor, d2: Tensor, n_ke
     d2_min = d2.new_full((n_rows,), float("inf")).scatter_reduce_(0, r, d2, "amin")
     if kernel == "rbf":
         k_max = torch.exp(-beta_ker * d2_min)
-        sel = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)[r]
+        sel = d2 <= _d2_cut(d2_min, beta_ret, beta_ker, log_prune)[r]
     else:
         sel = d2 <= _gaussian_cut(d2_min, beta_ret, beta_ker, log_prune)[r]
     if not bool(sel.all()):  # the bound was loose somewhere
@@ -217,8 +223,7 @@ def _cut_rows(d2: Tensor, start: int, beta_ret, beta_ker, log_prune, prune, kern
     None when more than 10% of the chunk's weights matter (W' is dense from this chunk on)."""
     d2_min = d2.amin(-1, keepdim=True).clamp_min(0.0)
     if kernel == "rbf":
-        k_max = torch.exp(-beta_ker * d2_min)
-        keep = d2 <= _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
+        keep = d2 <= _d2_cut(d2_min, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
     else:
         keep = d2 <= _gaussian_cut(d2_min, beta_ret, beta_ker, log_prune)
     if int(torch.count_nonzero(keep)) > _SPARSE_DENSITY * d2.numel():
@@ -238,7 +243,7 @@ def _topk_rows(d2: Tensor, start: int, topk: int, beta_ret, beta_ker, log_prune,
     d2_min = near_d2.amin(-1, keepdim=True)
     if kernel == "rbf":
         k_max = torch.exp(-beta_ker * d2_min)
-        d2_cut = _d2_cut(k_max, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
+        d2_cut = _d2_cut(d2_min, beta_ret, beta_ker, log_prune)  # keys beyond it never matter
         kept = torch.exp(beta_ret * (torch.exp(-beta_ker * near_d2) - k_max))
     else:
         d2_cut = _gaussian_cut(d2_min, beta_ret, beta_ker, log_prune)
