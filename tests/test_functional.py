@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 import reference as ref
 from torchrl_attention.functional import (
@@ -198,6 +199,38 @@ def test_attention_gae_hard_limit_is_gae(recursion):
     next_true = [value[i + 1] if (not done[i] and i + 1 < len(value)) else next_value[i] for i in range(len(value))]
     want = ref.gae(reward, value, next_true, done, terminated, 0.99, 0.95)
     torch.testing.assert_close(adv, torch.tensor(want, dtype=torch.float64), rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("beta_ret", [1e9, 1e10, 1e12])
+def test_attention_gae_hard_limit_float32_true_successor_beats_a_near_decoy(beta_ret):
+    # 400 float32 transitions, embeddings of 64 entries of order one: a trajectory of 200 whose next
+    # states lie 1.7e-14 (squared) from their successors, and 200 one-step terminated transitions,
+    # each a decoy 1.1e-7 from one of those next states with a value 5 higher.  One matrix product
+    # rounds by ~1e-5 here, so the decoy wins some rows unless the nearest distances are exact.
+    g = torch.Generator().manual_seed(20)
+    n, d = 200, 64
+    walk = torch.randn(n + 1, d, generator=g)
+    walk[:, 0] = 0.0
+    embedding, next_embedding = walk[:-1], walk[1:].clone()
+    next_embedding[:, 0] = 1.3e-7
+    decoy = next_embedding.clone()
+    decoy[:, 1] += 3.3e-4
+    value = torch.randn(n, generator=g)
+    emb = torch.cat([embedding, decoy])
+    next_emb = torch.cat([next_embedding, torch.randn(n, d, generator=g)])
+    reward = torch.randn(2 * n, generator=g)
+    values = torch.cat([value, torch.cat([value[1:], value[-1:]]) + 5.0])
+    next_value = torch.randn(2 * n, generator=g)
+    done = torch.zeros(2 * n, dtype=torch.bool)
+    done[n - 1:] = True  # the trajectory's last step dangles (a batch end); every decoy step ends
+    terminated = torch.zeros_like(done)
+    terminated[n:] = True
+    adv, _ = attention_gae(emb, next_emb, reward, values, next_value, done, terminated, gamma=0.99, lmbda=0.95,
+                           beta_ret=beta_ret)
+    next_true = torch.cat([values[1:n], next_value[n - 1:]])  # the next transition's state, else V(s')
+    want, _ = generalized_advantage_estimate(0.99, 0.95, values.unsqueeze(-1), next_true.unsqueeze(-1),
+                                             reward.unsqueeze(-1), done.unsqueeze(-1), terminated.unsqueeze(-1))
+    torch.testing.assert_close(adv, want.squeeze(-1), rtol=1e-4, atol=1e-4)
 
 
 def test_attention_gae_known_chain_value():

@@ -3,7 +3,11 @@
 ``W'[i, j] = softmax_j(beta_ret * k(e'_i, key_j))`` over N transition keys and D dangling keys,
 row zero where ``terminated_i`` (``kernel="gaussian"``: ``softmax_j(beta_ret * log k) =
 softmax_j(-beta_ret * beta_ker * d^2)``, docs/temperatures.md; every cut below has its gaussian form).  :func:`build_soft_transitions` computes its rows chunk by
-chunk from squared distances and returns a :class:`SoftTransitions`.  Each chunk takes one of
+chunk from squared distances (:func:`~.distances._distance_rows`: one matrix product; where its
+rounding can move a logit by 1 or more, ``beta_ret * beta_ker * max E >= 1`` as in the
+hard-transition limit, each row's nearest keys recomputed exactly, so that the true successor
+keeps its place ahead of a key a hair farther) and returns a :class:`SoftTransitions`.  Each chunk
+takes one of
 four ways, one function each:
 
 - :func:`_topk_rows` (``topk`` given): each row keeps its ``topk`` nearest keys, renormalised;
@@ -29,7 +33,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _augment, _chunk_rows
+from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _chunk_rows
+from torchrl_attention.functional.distances import _augment, _distance_rows, _nearest_needed
 
 _MAX_DENSE_ELEMENTS = 1 << 28  # 1 GiB of float32: beyond this the exact path refuses
 # W' is stored sparse (CSR, int32 indices) while at most this share of a chunk's weights matter.
@@ -345,6 +350,7 @@ def build_soft_transitions(next_embedding: Tensor, keys: Tensor, n: int, termina
     dropped_mass = next_embedding.new_zeros(n)
     queries, keys_t = _augment(next_embedding, keys)
     keys_t = keys_t.T.contiguous()
+    nearest = _nearest_needed(queries, keys_t, beta_ret * beta_ker)  # 0 unless the rounding can move a logit by 1
     d2_bound = None if topk is not None or successor is None else _bound_cut(
         next_embedding, keys, successor, live, beta_ret, beta_ker, log_prune, kernel)
     full, parts, nnz = None, [], 0  # full: the dense W', allocated at the first dense chunk
@@ -352,13 +358,16 @@ def build_soft_transitions(next_embedding: Tensor, keys: Tensor, n: int, termina
     for start in range(0, n, rows_per_chunk):
         stop = min(n, start + rows_per_chunk)
         if full is not None:  # W' is dense: the distances go straight into its rows, all kept
-            _dense_rows(torch.matmul(queries[start:stop], keys_t, out=full[start:stop]), beta_ret, beta_ker, kernel)
+            d2 = _distance_rows(queries[start:stop], keys_t, next_embedding[start:stop], keys, out=full[start:stop],
+                                nearest=nearest)
+            _dense_rows(d2, beta_ret, beta_ker, kernel)
             nnz += (stop - start) * n_keys
             continue
         if buffer is None:
             buffer = next_embedding.new_empty(rows_per_chunk, n_keys)
         # d2 may be rounded a hair below 0: every use clamps it at 0 the same way
-        d2 = torch.matmul(queries[start:stop], keys_t, out=buffer[: stop - start])
+        d2 = _distance_rows(queries[start:stop], keys_t, next_embedding[start:stop], keys,
+                            out=buffer[: stop - start], nearest=nearest)
         bound = None if d2_bound is None else d2_bound[start:stop]
         part = _sparse_chunk(d2, start, topk, bound, beta_ret, beta_ker, log_prune, prune, kernel)
         if part is not None:

@@ -25,9 +25,10 @@ import math
 import torch
 from torch import Tensor
 
-from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _augment, _chunk_rows
+from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _chunk_rows
 from torchrl_attention.functional.checks import (_check_attention_inputs, _check_matrix, _check_positive_int,
                                                  _check_target_keys, _check_vector)
+from torchrl_attention.functional.distances import _augment, _distance_rows
 
 __all__ = ["calibrate_beta", "calibrate_beta_ret", "calibrate_beta_shared", "effective_keys", "strided_rows"]
 
@@ -102,11 +103,14 @@ def calibrate_beta(
     rows = _chunk_rows(query.shape[0], keys.shape[0], chunk_size)
     out = []
     with torch.no_grad():  # out of place throughout: TorchRL's GAE calls a critic under vmap
-        q_aug, k_aug = _augment(query.detach(), keys.detach())
-        q_aug, k_t = -beta_ker * q_aug, k_aug.T
+        query, keys = query.detach(), keys.detach()
+        q_aug, k_aug = _augment(query, keys)
+        k_t = k_aug.T
         for start in range(0, query.shape[0], rows):
             stop = min(query.shape[0], start + rows)
-            s = q_aug[start:stop] @ k_t  # -beta_ker * d^2 = log k
+            # log k = -beta_ker * d^2, each row's nearest keys exact: they decide n_eff at a large beta
+            # (always: the bracket reaches 1e8; under vmap no norm could be read to decide otherwise)
+            s = -beta_ker * _distance_rows(q_aug[start:stop], k_t, query[start:stop], keys)
             s = s.clamp(_EXP_FLOOR, 0.0).exp() if kernel == "rbf" else s.clamp(max=0.0)
             if exclude is not None:
                 hit = torch.nonzero(exclude[start:stop] >= 0).squeeze(-1)
