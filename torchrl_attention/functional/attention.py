@@ -23,12 +23,13 @@ logits are always shifted by their row max and floored at ``-64`` as above.  ``b
 tensor: 0-dim with a gradient (a learned temperature), or one per query row.
 
 Squared distances come from one matrix product of augmented vectors (:func:`_augment`, in
-:mod:`.distances`), everywhere in this package.  Where the order of near pairs decides the answer
-(:func:`rbf_kernel`, the soft transitions of attention-GAE, the temperature calibration) each row's
-nearest entries are then recomputed as direct differences (:func:`.distances.squared_distances`);
-the critic's attention here (:func:`attention_weights`, :func:`attention_value`) keeps the product
-alone, whose rounding (``E`` in :mod:`.distances`) moves a weight by at most a factor
-``exp(beta * beta_ker * E)``.
+:mod:`.distances`), everywhere in this package.  Where the order of near pairs can decide the
+answer, each row's nearest entries are then recomputed as direct differences
+(:func:`.distances.squared_distances`): always in :func:`rbf_kernel` and the temperature
+calibration, in the soft transitions of attention-GAE where the product's rounding ``E`` can move
+a logit by 1 or more (``beta_ret * beta_ker * E >= 1``, the hard-transition limit).  The critic's
+attention here (:func:`attention_weights`, :func:`attention_value`) keeps the product alone: its
+logits move by at most ``beta * beta_ker * E`` (``E`` bounded in :mod:`.distances`).
 """
 
 from __future__ import annotations

@@ -41,9 +41,12 @@ accuracy of a few weights per row, not change which key a row follows, while eve
 keeps the same bound.  Above it, as in the hard-transition limit, a misordered pair can hand a
 row to the wrong key.  At the thesis's ``beta_ret = 100`` with trained 16-dim embeddings
 (``||e||^2 <= 42``), ``delta_max`` is 0.01-0.03 and nothing is recomputed; on those late-training
-memories (8,000 transitions) the refinement, always on, took 6-9% of the whole ``AttentionGAE``
-call with another process on each core, and cut the float32 advantage's error against float64
-from ``9.2e-5`` to ``2.6e-5`` on one of three (no change on the others).
+memories (8,000 transitions) the refinement, always on, took 5-11% of the whole ``AttentionGAE``
+call (two other processes on the two cores), and cut the float32 advantage's error against
+float64 from ``9.2e-5`` to ``2.6e-5`` on one of three (no change on the others).  Where the rule
+turns it on it costs about 0.4 ms per chunk of 1M distances on a quiet core (more beside other
+processes): +35-55% of an ``attention_gae`` call at ``beta_ret = 1e10`` on random walks of 8,000
+steps, whose one-weight rows are cheap to build.
 
 Static shapes (no data-dependent sizes, no ``nonzero``): the ``nearest`` smallest entries of a row
 are found from the minima of its blocks of 64 columns (a row's ``k`` smallest entries lie in the

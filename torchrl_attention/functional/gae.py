@@ -149,7 +149,12 @@ def attention_gae(
         value_target = A + value
 
     ``lmbda = 0`` gives the attention TD error; ``lmbda = 1`` the attention returns.  When W'
-    is one-hot on the true next state (``beta_ret -> inf``) this is TorchRL's GAE.
+    is one-hot on the true next state (``beta_ret -> inf``) this is TorchRL's GAE.  In float32 that
+    holds where each true successor is nearer than any other key by a squared-distance gap above
+    the RBF kernel's resolution (about ``1e-7 / beta_ker``) and ``beta_ret * beta_ker * gap >> 1``:
+    at such ``beta_ret`` each row's nearest distances are recomputed exactly (one matrix product
+    alone rounds them by ~1e-5; :mod:`~torchrl_attention.functional.distances` says when an order
+    can still be wrong).
 
     Solver (implicit recursion): ``"gmres"`` (default) is restarted GMRES(40) on
     ``(I - gamma*lmbda*W'_TT) A = delta``, right-preconditioned by the exact inverse of

@@ -7,8 +7,7 @@ chunk from squared distances (:func:`~.distances._distance_rows`: one matrix pro
 rounding can move a logit by 1 or more, ``beta_ret * beta_ker * max E >= 1`` as in the
 hard-transition limit, each row's nearest keys recomputed exactly, so that the true successor
 keeps its place ahead of a key a hair farther) and returns a :class:`SoftTransitions`.  Each chunk
-takes one of
-four ways, one function each:
+takes one of four ways, one function each:
 
 - :func:`_topk_rows` (``topk`` given): each row keeps its ``topk`` nearest keys, renormalised;
   the softmax mass outside them is measured (``dropped_mass``);

@@ -102,7 +102,9 @@ def calibrate_beta(
     _check_positive_int("steps", steps)
     rows = _chunk_rows(query.shape[0], keys.shape[0], chunk_size)
     out = []
-    with torch.no_grad():  # out of place throughout: TorchRL's GAE calls a critic under vmap
+    # out of place throughout (but _distance_rows' index_put_, which vmap batches): TorchRL's GAE calls a
+    # critic under vmap
+    with torch.no_grad():
         query, keys = query.detach(), keys.detach()
         q_aug, k_aug = _augment(query, keys)
         k_t = k_aug.T
