@@ -111,12 +111,16 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
         held_out = explained_variance(batch)  # the critic's values before the update and the store
+        shadow_held_out = None
+        if agent.shadow is not None:  # the other kind of critic, on the same batch, held out too
+            shadow_held_out = explained_variance(batch.select("value_target").set(
+                "state_value", agent.shadow.values(batch).reshape(batch.shape + (1,))))
         t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
         losses = optimise(agent.loss, agent.optimizer, batch, epochs=cfg.optim.epochs,
                           minibatch_size=cfg.optim.minibatch_size, max_grad_norm=cfg.optim.max_grad_norm,
-                          per_module=per_module)
+                          per_module=per_module, after_step=agent.shadow.step if agent.shadow else None)
         t3 = time.perf_counter()
 
         # normalise: the batch joins the running observation statistics (obs_norm=running)
@@ -126,6 +130,8 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         # store: the batch with its value targets joins the attention memory
         if agent.memory is not None:
             agent.memory.extend(batch)
+        if agent.shadow is not None:
+            agent.shadow.store(batch)
 
         # log
         frames = iteration * cfg.frames_per_batch
@@ -150,6 +156,8 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             "critic/beta": agent.critic.beta if agent.memory is not None else None,
             # how well the critic predicted this batch's value targets, before the update on it
             "critic/explained_variance": held_out,
+            "shadow/explained_variance": shadow_held_out,
+            "shadow/loss": agent.shadow.mean_loss() if agent.shadow is not None else None,
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:
             last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,

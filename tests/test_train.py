@@ -545,3 +545,25 @@ def test_train_thesis9_multirun_rerun_finishes_the_sweep_without_repeating_work(
     rows = _rows(interrupted)
     assert rows[0] == uninterrupted[0] and _learning(rows) == _learning(uninterrupted)
     assert (interrupted / "final_eval.json").is_file()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["ppo", "att_ppo"])
+def test_train_shadow_critic_changes_nothing_the_run_computes_and_resumes(tmp_path, variant):
+    """shadow_critic=true: the run's own columns are those of the run without it, the shadow's columns are
+    logged (an attention shadow's first batch meets an empty memory: one value for every state, explained
+    variance 0), and a run resumed from its third checkpoint computes the shadow's columns too."""
+    common = [f"variant={variant}", "checkpoint_every=1", *TINY, "total_frames=800"]
+    _train(tmp_path / "off", *common)
+    _train(tmp_path / "on", *common, "shadow_critic=true")
+    off, on = _rows(tmp_path / "off"), _rows(tmp_path / "on")
+    shadow_columns = ("shadow/explained_variance", "shadow/loss")
+    def own(rows):
+        return [{k: v for k, v in r.items() if k not in shadow_columns} for r in _learning(rows)]
+    assert own(on) == own(off)
+    assert all(r[c] == "" for r in off for c in shadow_columns)
+    ev = [float(r["shadow/explained_variance"]) for r in on]
+    assert (ev[0] == 0.0) == (variant == "ppo") and all(float(r["shadow/loss"]) > 0 for r in on)
+    assert ev != [float(r["critic/explained_variance"]) for r in on]  # another critic's values
+    _train(tmp_path / "resumed", f"resume={tmp_path / 'on' / 'checkpoints' / 'checkpoint-000000000003'}")
+    assert _learning(_rows(tmp_path / "resumed")) == _learning(on)

@@ -70,6 +70,8 @@ NO_CASE = {
     "variant.encoder._target_": "the one encoder factory (variant= cases change the critic and the estimator)",
     "variant.critic._target_": "the variant=ppo case (MLP critic) changes it",
     "variant.estimator._target_": "the variant=att_critic case (TorchRL GAE) changes it",
+    "shadow_critic": "adds the shadow's columns and changes none of the run's own (tested in test_train.py: "
+                     "test_train_shadow_critic_changes_nothing_the_run_computes_and_resumes)",
     **{f"variant.{part}._partial_": "Hydra plumbing (a factory, not an option)"
        for part in ("encoder", "critic", "estimator")},
 }

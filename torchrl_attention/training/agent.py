@@ -40,6 +40,7 @@ from torchrl_attention.training.envs import make_env, observation_stats
 from torchrl_attention.training.networks import make_actor
 from torchrl_attention.training.obs_norm import RunningObservationNorm
 from torchrl_attention.training.reward_norm import RewardScaler
+from torchrl_attention.training.shadow import ShadowCritic
 
 __all__ = ["Agent", "make_agent", "seed_everything"]
 
@@ -66,6 +67,7 @@ class Agent:
         memory: the attention memory (``None`` for ``ppo``).
         encoder: the attention encoder (``None`` for ``ppo``).
         reward_scaler: a :class:`RewardScaler` when ``reward_norm`` is on.
+        shadow: a :class:`~torchrl_attention.training.shadow.ShadowCritic` when ``shadow_critic`` is on.
     """
 
     env: TransformedEnv
@@ -81,6 +83,7 @@ class Agent:
     memory: Any = None
     encoder: nn.Module | None = None
     reward_scaler: RewardScaler | None = None
+    shadow: Any = None
 
     def close(self) -> None:
         """Shut the collector and both environments down."""
@@ -221,12 +224,18 @@ def make_agent(cfg: DictConfig) -> Agent:
         track_traj_ids=False,
         auto_register_policy_transforms=False,
     )
+    shadow = None
+    if cfg.get("shadow_critic", False):  # the other kind of critic, in its own random stream
+        shadow = ShadowCritic("attention" if cfg.variant.name == "ppo" else "mlp", obs_dim, seed=cfg.seed,
+                              num_cells=num_cells, beta=cfg.beta_critic, memory_capacity=cfg.memory_capacity,
+                              lr=cfg.optim.lr, eps=cfg.optim.eps, max_grad_norm=cfg.optim.max_grad_norm,
+                              loss_critic_type=cfg.loss.loss_critic_type, preprocess=normalizer, device=device)
     return Agent(
         env=env, eval_env=eval_env, actor=actor, critic=critic, estimator=estimator,
         loss=loss, optimizer=optimizer, collector=collector,
         obs_norm=normalizer if normalizer is not None else _observation_norm(env),
         eval_obs_norm=normalizer if normalizer is not None else _observation_norm(eval_env),
         memory=memory, encoder=encoder,
-        reward_scaler=reward_scaler,
+        reward_scaler=reward_scaler, shadow=shadow,
     )
 

@@ -368,6 +368,8 @@ class TrainingCheckpoint:
             components["memory"] = agent.memory
         if agent.reward_scaler is not None:
             components["reward_scaler"] = agent.reward_scaler
+        if getattr(agent, "shadow", None) is not None:
+            components["shadow_critic"] = agent.shadow
         self.checkpoint = Checkpoint(**components)
         self.every = int(cfg.checkpoint_every)
         self.frames_per_batch = int(cfg.frames_per_batch)

@@ -144,6 +144,11 @@ class TrainConfig:
     # rows); null: beta_ret fixed
     ret_target_keys: Optional[float] = None
 
+    # train the other kind of critic beside the run's (ppo: an attention critic over its own memory; the
+    # attention variants: ppo's MLP critic) on the same minibatches and value targets, and log its held-out
+    # explained variance (training/shadow.py); it changes nothing the run computes
+    shadow_critic: bool = False
+
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
     obs_clip: Optional[float] = None  # clamp normalised observations to [-obs_clip, obs_clip] (None: no clamp)

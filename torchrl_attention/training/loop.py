@@ -5,6 +5,8 @@
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from typing import TYPE_CHECKING
 
 import torch
@@ -65,6 +67,7 @@ def optimise(
     minibatch_size: int,
     max_grad_norm: float,
     per_module: bool = True,
+    after_step: Callable[[TensorDictBase], None] | None = None,
 ) -> dict[str, float]:
     """The optimise phase: ``epochs`` passes of shuffled minibatches of the flat batch.
 
@@ -87,6 +90,8 @@ def optimise(
         minibatch_size: transitions per step.
         max_grad_norm: the gradient-norm bound.
         per_module: clip each parameter group to ``max_grad_norm`` on its own (else all together).
+        after_step: called with each minibatch after its step (a shadow critic's regression on the
+            same minibatches); it must not change the minibatch.
 
     Returns:
         Means over the steps, by ``metrics.csv`` column: ``loss/objective``, ``loss/critic``,
@@ -118,6 +123,8 @@ def optimise(
             for key, value in step.items():  # sums in the loss's dtype, from 0
                 sums[key] = sums.get(key, 0.0) + value.detach()
             steps += 1
+            if after_step is not None:
+                after_step(data[idx])
     return {key: (value / steps).item() for key, value in sums.items()}
 
 
