@@ -66,6 +66,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--confidence", type=float, default=0.95, help="coverage of the confidence intervals")
     parser.add_argument("--fraction", type=float, default=0.1, help="share of the frames averaged as final return")
     parser.add_argument("--baseline", default="ppo", help="variant the others are compared with")
+    parser.add_argument("--by-ratio", action="store_true",
+                        help="group by variant and frames_per_batch (labels ppo@1000): runs of one variant at "
+                             "other ratios are refused otherwise")
     parser.add_argument("--include-partial", action="store_true", help="also use runs that have not logged all rows")
     parser.add_argument("--expect", default=None, metavar="PRESET",
                         help="experiment preset whose runs are expected (missing ones are listed)")
@@ -169,6 +172,12 @@ def main(argv=None) -> None:
 
     # read every run and choose the usable ones
     runs = run_folders.load_runs(args.sweep_dirs, progress=True)
+    if args.by_ratio:
+        runs = run_folders.by_ratio(runs)
+    mixed = run_folders.mixed_ratios([r for r in runs if r.status != run_folders.INVALID])
+    if mixed:
+        raise SystemExit(f"{len(mixed)} groups mix frames_per_batch values (the first: {mixed[0]}): their runs are "
+                         "not seeds of one setting; pass --by-ratio to compare the ratios")
     used, notes = run_folders.select_runs(runs, metric=args.metric, include_partial=args.include_partial)
     header, expected = [], None
     if args.expect is None:

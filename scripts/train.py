@@ -38,8 +38,8 @@ from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.checkpointing import TrainingCheckpoint
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
-from torchrl_attention.training.loop import (adam_step_ratio, estimate, explained_variance, finished_episode_returns,
-                                             optimise, spread_signal)
+from torchrl_attention.training.loop import (adam_step_ratio, estimate, explained_variance_of, finished_episode_returns,
+                                             finished_returns, optimise, spread_signal)
 from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
@@ -110,11 +110,16 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         # each env's segment ends at the batch end (docs/method.md#objects: done = termination, truncation or batch end)
         estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
-        held_out = explained_variance(batch)  # the critic's values before the update and the store
-        shadow_held_out = None
+        # the critic's values before the update and the store, against the value targets and against
+        # the Monte Carlo returns of the episodes that end in the batch (targets no critic made)
+        target, value = batch.get("value_target").reshape(-1), batch.get("state_value").reshape(-1)
+        mc, finished = finished_returns(batch, gamma=cfg.gamma)
+        held_out = {"critic/explained_variance": explained_variance_of(target, value),
+                    "critic/explained_variance_mc": explained_variance_of(mc[finished], value[finished])}
         if agent.shadow is not None:  # the other kind of critic, on the same batch, held out too
-            shadow_held_out = explained_variance(batch.select("value_target").set(
-                "state_value", agent.shadow.values(batch).reshape(batch.shape + (1,))))
+            shadow = agent.shadow.values(batch).to(target.dtype)
+            held_out.update({"shadow/explained_variance": explained_variance_of(target, shadow),
+                             "shadow/explained_variance_mc": explained_variance_of(mc[finished], shadow[finished])})
         t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
@@ -155,8 +160,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             # the attention critic's temperature after this iteration's update (fixed, or learned)
             "critic/beta": agent.critic.beta if agent.memory is not None else None,
             # how well the critic predicted this batch's value targets, before the update on it
-            "critic/explained_variance": held_out,
-            "shadow/explained_variance": shadow_held_out,
+            **held_out,
             "shadow/loss": agent.shadow.mean_loss() if agent.shadow is not None else None,
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:

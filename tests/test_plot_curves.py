@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from fake_sweep import make_sweep, write_config
+from fake_sweep import make_sweep, write_config, write_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
@@ -150,3 +150,22 @@ def test_plot_curves_expect_draws_every_expected_panel_even_without_runs(tmp_pat
     for name in ("curves_rn_off.png", "curves_rn_on.png"):  # the off figure: nine empty panels
         assert (tmp_path / "out" / name).read_bytes().startswith(b"\x89PNG")
     assert "**1 of 225 runs of `experiment=thesis9` complete**" in (tmp_path / "out" / "results.md").read_text()
+
+
+def test_plot_curves_refuses_to_pool_two_ratios_and_compares_them_with_by_ratio(tmp_path):
+    """A run of ppo at another frames_per_batch in the folder: not a fourth seed of ppo. Refused, naming the
+    group; with --by-ratio each (variant, ratio) is a group of its own (ppo@25 against ppo@50)."""
+    make_sweep(tmp_path)
+    fast = tmp_path / "multirun" / "fast"
+    write_config(fast, env_name=A, variant="ppo", seed=0, reward_norm=False, total_frames=500, frames_per_batch=25)
+    write_metrics(fast, 500.0)
+    (fast / "final_eval.json").write_text('{"eval/episode_return": 500.0}')
+    refused = _plot(tmp_path, "--num-resamples", "200", cwd=tmp_path)
+    assert refused.returncode != 0
+    assert "groups mix frames_per_batch values (the first: (False, 'InvertedPendulum-v5', 'ppo'))" in refused.stderr
+    done = _plot(tmp_path, "--by-ratio", "--baseline", "ppo@50", "--num-resamples", "200", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    rows = {(r["reward_norm"], r["env_name"], r["variant"]): r for r in _read_csv(tmp_path / "results.csv")}
+    assert float(rows[("False", A, "ppo@25")]["auc_mean"]) == pytest.approx(0.525 * 500.0)
+    assert float(rows[("False", A, "ppo@50")]["auc_mean"]) == pytest.approx(0.525 * 101.0)  # its 3 seeds alone
+    assert {r["variant"] for r in _read_csv(tmp_path / "aggregate.csv")} >= {"ppo@50", "att_ppo@50"}

@@ -557,7 +557,7 @@ def test_train_shadow_critic_changes_nothing_the_run_computes_and_resumes(tmp_pa
     _train(tmp_path / "off", *common)
     _train(tmp_path / "on", *common, "shadow_critic=true")
     off, on = _rows(tmp_path / "off"), _rows(tmp_path / "on")
-    shadow_columns = ("shadow/explained_variance", "shadow/loss")
+    shadow_columns = ("shadow/explained_variance", "shadow/explained_variance_mc", "shadow/loss")
     def own(rows):
         return [{k: v for k, v in r.items() if k not in shadow_columns} for r in _learning(rows)]
     assert own(on) == own(off)

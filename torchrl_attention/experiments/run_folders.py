@@ -22,17 +22,19 @@ traceback); :func:`read_run` gives such a run the status ``failed``.
 
 from __future__ import annotations
 
+
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from torchrl_attention.training.metrics import read_metrics_csv
 
-__all__ = ["Run", "find_run_dirs", "load_runs", "missing_combinations", "read_run", "run_overrides", "select_runs"]
+__all__ = ["Run", "by_ratio", "find_run_dirs", "load_runs", "missing_combinations", "mixed_ratios", "read_run",
+           "run_overrides", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -271,6 +273,34 @@ def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
         if progress and (i + 1) % 50 == 0:
             print(f"read {i + 1}/{len(dirs)} runs", flush=True)
     return runs
+
+
+def mixed_ratios(runs) -> list[tuple]:
+    """The groups (:attr:`Run.group`) whose runs differ in ``frames_per_batch``: their tables would
+    pool two update-to-data ratios as if they were seeds of one setting.
+
+    Examples:
+        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 2000), Run(Path("b"), "Hopper-v5", "ppo", 1, True, 100, 500)]
+        >>> mixed_ratios(runs)
+        [(True, 'Hopper-v5', 'ppo')]
+        >>> mixed_ratios(by_ratio(runs))
+        []
+    """
+    seen: dict[tuple, set] = {}
+    for run in runs:
+        seen.setdefault(run.group, set()).add(run.frames_per_batch)
+    return [group for group, ratios in seen.items() if len(ratios) > 1]
+
+
+def by_ratio(runs) -> list[Run]:
+    """The runs with their ratio in the variant's name (``ppo@500``: 500 frames per iteration), so that
+    each (variant, frames_per_batch) is a group of its own in every table and figure.
+
+    Examples:
+        >>> [r.variant for r in by_ratio([Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 500)])]
+        ['ppo@500']
+    """
+    return [replace(run, variant=f"{run.variant}@{run.frames_per_batch}") for run in runs]
 
 
 def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[list[Run], list[str]]:

@@ -6,12 +6,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-
 from typing import TYPE_CHECKING
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import LossModule
+
+from torchrl_attention.functional import segment_returns
 
 if TYPE_CHECKING:
     from torchrl_attention.training.agent import Agent
@@ -263,7 +264,7 @@ def explained_variance(batch: TensorDictBase) -> float | None:
     wrote them: the critic's values of the batch before the update on it, and (for an attention
     critic) before the batch joins the memory, so the batch is held out for every critic.  1 is a
     perfect prediction, 0 no better than the targets' mean, below 0 worse (Stable-Baselines3 logs the
-    same as ``train/explained_variance``).
+    same as ``train/explained_variance``).  :func:`explained_variance_of` is the same on tensors.
 
     Args:
         batch: a flat or ``[*B, T]`` batch with ``"value_target"`` and ``"state_value"``.
@@ -279,12 +280,66 @@ def explained_variance(batch: TensorDictBase) -> float | None:
         >>> explained_variance(TensorDict({"value_target": y, "state_value": torch.zeros(4, 1)}, [4]))
         0.0
     """
-    target = batch.get("value_target").reshape(-1).double()
-    value = batch.get("state_value").reshape(-1).double()
+    return explained_variance_of(batch.get("value_target"), batch.get("state_value"))
+
+
+def explained_variance_of(target: torch.Tensor, value: torch.Tensor) -> float | None:
+    """``1 - Var(target - value) / Var(target)`` over all entries (in float64), None when ``target``
+    does not vary (fewer than two entries included).
+
+    Examples:
+        >>> explained_variance_of(torch.tensor([1.0, 3.0]), torch.tensor([2.0, 2.0]))
+        0.0
+    """
+    target, value = target.reshape(-1).double(), value.reshape(-1).double()
     if target.numel() != value.numel():
         raise ValueError(f"batch: state_value has {value.numel()} entries for {target.numel()} value targets")
-    spread = float(target.var(unbiased=False))
+    spread = float(target.var(unbiased=False)) if target.numel() > 1 else 0.0
     return 1.0 - float((target - value).var(unbiased=False)) / spread if spread > 0 else None
+
+
+def finished_returns(batch: TensorDictBase, *, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Value targets that no critic made: each transition's discounted return to its episode's end.
+
+    Only a transition whose episode ends within the batch has one: the episode ended by termination
+    or by the time limit (``("next", "terminated")`` or ``("next", "truncated")``), not by the end of
+    the batch's row, which cuts the episode before its end.  The return after a time limit is left
+    out (it is a truncated sum), alike for every critic compared on these targets.  The rewards are the
+    batch's as they stand (after reward scaling, in the value targets' units).
+
+    Args:
+        batch: a ``[*B, T]`` batch (time last) with ``("next", "reward")``, ``("next", "done")``,
+            ``("next", "terminated")`` and ``("next", "truncated")``; its rows' last steps are
+            segment ends (``done``) or are taken as such.
+
+    Keyword Args:
+        gamma: the discount.
+
+    Returns:
+        ``(returns [N], finished [N])`` over the flat batch: the discounted return of every
+        transition, and whether its episode ends in the batch (where the return is a Monte Carlo
+        value target).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> flag = lambda *v: torch.tensor(v).reshape(1, 4, 1)
+        >>> batch = TensorDict({"next": {"reward": torch.ones(1, 4, 1), "done": flag(False, True, False, False),
+        ...                              "terminated": flag(False, True, False, False),
+        ...                              "truncated": flag(False, False, False, False)}}, [1, 4])
+        >>> returns, finished = finished_returns(batch, gamma=0.5)
+        >>> returns.tolist(), finished.tolist()  # the second episode is cut by the batch's end
+        ([1.5, 1.0, 1.5, 1.0], [True, True, False, False])
+    """
+    reward = batch.get(("next", "reward")).reshape(-1)
+    done = batch.get(("next", "done")).clone()
+    done[..., -1, :] = True  # a row's last step ends its segment
+    done = done.reshape(-1).bool()
+    ended = (batch.get(("next", "terminated")) | batch.get(("next", "truncated"))).reshape(-1).bool()
+    returns = segment_returns(reward, done, gamma=gamma)
+    index = torch.arange(done.numel(), device=done.device)
+    last = torch.where(done, index, done.numel())  # each segment's last transition: the next done at or after
+    last = torch.flip(torch.cummin(torch.flip(last, [0]), 0).values, [0])
+    return returns, ended[last]
 
 
 def mark_segment_ends(batch: TensorDictBase) -> TensorDictBase:

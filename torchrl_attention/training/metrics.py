@@ -33,7 +33,8 @@ COLUMNS = (
     "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
     "train/advantage_std", "train/spread_signal", "train/value_target_mean", "train/reward_scale",
     "memory/size", "estimate/solver_iterations", "estimate/solver_residual", "estimate/beta_ret",
-    "critic/beta", "critic/explained_variance", "shadow/explained_variance", "shadow/loss",
+    "critic/beta", "critic/explained_variance", "critic/explained_variance_mc",
+    "shadow/explained_variance", "shadow/explained_variance_mc", "shadow/loss",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
 )
 
