@@ -59,7 +59,7 @@ def _augment(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
             torch.cat([-2.0 * b, one_b, (b * b).sum(-1, keepdim=True)], -1))
 
 
-def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
+def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0, validate: bool = True) -> Tensor:
     """RBF kernel ``k(a_m, b_n) = exp(-beta_ker * ||a_m - b_n||^2)``.
 
     Args:
@@ -68,6 +68,9 @@ def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
 
     Keyword Args:
         beta_ker: kernel inverse width, > 0.
+        validate: check that ``a`` and ``b`` hold no NaN or inf (default ``True``); ``False`` skips
+            that check, which reads the tensors' values (a device sync).  Shapes and dtypes are
+            always checked; the value check is skipped anyway while ``torch.compile`` traces.
 
     Returns:
         Tensor of shape ``[M, N]`` with values in ``(0, 1]``.
@@ -78,8 +81,8 @@ def rbf_kernel(a: Tensor, b: Tensor, *, beta_ker: float = 1.0) -> Tensor:
         >>> rbf_kernel(a, b, beta_ker=2.0)
         tensor([[1.0000, 0.1353]])
     """
-    _check_matrix("a", a)
-    _check_matrix("b", b)
+    _check_matrix("a", a, validate=validate)
+    _check_matrix("b", b, validate=validate)
     _check_same_dim("a", a, "b", b)
     _check_positive("beta_ker", beta_ker)
     a_aug, b_aug = _augment(a, b)
@@ -220,6 +223,7 @@ def attention_weights(
     beta_ker: float = 1.0,
     exclude: Tensor | None = None,
     kernel: str = "rbf",
+    validate: bool = True,
 ) -> Tensor:
     """Dense attention weights ``softmax_j(beta * k(query_m, keys_j))`` (``kernel="rbf"``) or
     ``softmax_j(beta * log k(query_m, keys_j)) = softmax_j(-beta * beta_ker * d^2)`` (``"gaussian"``).
@@ -238,6 +242,10 @@ def attention_weights(
             query m must not attend to (``-1``: none).  A row left with no key is all zeros.
         kernel: ``"rbf"`` (the thesis's, logits in ``[0, beta]``) or ``"gaussian"`` (logits
             ``-beta * beta_ker * d^2``: no cap on the softmax's sharpness).
+        validate: run the checks that read tensor values (default ``True``): no NaN or inf in
+            ``query`` and ``keys``, a tensor ``beta`` finite and > 0, ``exclude`` within
+            ``[-1, N - 1]``.  ``False`` skips them (each is a device sync); shapes and dtypes are
+            always checked.  They are skipped anyway while ``torch.compile`` traces.
 
     Returns:
         ``[M, N]`` weights; each row sums to one (or is zero, see ``exclude``).
@@ -249,7 +257,7 @@ def attention_weights(
         >>> attention_weights(torch.zeros(1, 1), torch.tensor([[0.0], [1.0]]), beta=1.0, kernel="gaussian")
         tensor([[0.7311, 0.2689]])
     """
-    _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel)
+    _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel, validate=validate)
     return _weights(query, keys, _as_beta(beta, True), float(beta_ker), exclude, kernel)[0]
 
 
@@ -263,6 +271,7 @@ def attention_value(
     exclude: Tensor | None = None,
     chunk_size: int | None = None,
     kernel: str = "rbf",
+    validate: bool = True,
 ) -> Tensor:
     """Attention average of stored values: ``V(q) = sum_j softmax_j(beta * k(q, key_j)) * v_j``.
 
@@ -287,6 +296,12 @@ def attention_value(
         chunk_size: query rows per chunk (default: about 1M weights per chunk).
         kernel: ``"rbf"`` (logits ``beta * k``, the thesis's) or ``"gaussian"`` (logits
             ``beta * log k = -beta * beta_ker * d^2``, Nadaraya-Watson with a Gaussian kernel).
+        validate: run the checks that read tensor values (default ``True``): no NaN or inf in
+            ``query``, ``keys`` and ``values``, a tensor ``beta`` finite and > 0, ``exclude``
+            within ``[-1, N - 1]``.  ``False`` skips them (each is a device sync: a training step
+            that knows its inputs are finite need not pay for them); shapes and dtypes are always
+            checked.  They are skipped anyway while ``torch.compile`` traces, so that the whole
+            call, its backward included, compiles as one graph (``fullgraph=True``).
 
     Returns:
         ``[M]`` attention values.
@@ -305,8 +320,8 @@ def attention_value(
         >>> beta.grad.abs().item() > 0
         True
     """
-    _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel)
-    _check_vector("values", values, keys.shape[0])
+    _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel, validate=validate)
+    _check_vector("values", values, keys.shape[0], validate=validate)
     if values.dtype != keys.dtype:
         raise ValueError(f"values has dtype {values.dtype}, keys has {keys.dtype}")
     rows = _chunk_rows(query.shape[0], keys.shape[0], chunk_size)

@@ -1,7 +1,12 @@
 """Input checks of the functional API: each raises a ``ValueError`` that names the argument.
 
-The NaN / inf checks are skipped under ``torch.vmap`` / ``torch.func`` transforms (a wrapped
-tensor's values cannot drive Python control flow); the shape checks always run.
+Two kinds: the shape, dtype and argument checks read no tensor's values and always run; the value
+checks (NaN / inf, ``beta > 0`` for a tensor, ``exclude``'s range, ``done`` / ``terminated`` being
+0 or 1) read a tensor's values, which syncs the device and breaks a ``torch.compile`` graph.  A
+value check runs only where :func:`_inspectable` says so: when the caller's ``validate`` is true
+(the kernels' ``validate=`` keyword, default ``True``), not while ``torch.compile`` traces, and not
+under ``torch.vmap`` / ``torch.func`` transforms (a wrapped tensor's values cannot drive Python
+control flow).
 """
 
 from __future__ import annotations
@@ -11,14 +16,24 @@ import math
 import torch
 from torch import Tensor
 
-_is_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda x: False)
+_functorch_wrapped = getattr(torch._C._functorch, "is_functorch_wrapped_tensor", lambda x: False)
+_batched = getattr(torch._C._functorch, "is_batchedtensor", lambda x: False)
 
 
-def _inspectable(x: Tensor) -> bool:
-    """False under ``torch.vmap`` / ``torch.func`` transforms, where a tensor's values cannot
-    drive Python control flow (TorchRL's GAE calls value networks under vmap): the NaN/inf
-    checks are skipped there, the shape checks still run."""
-    return not _is_wrapped(x)
+def _is_wrapped(x: Tensor) -> bool:
+    """Whether ``x`` is wrapped by a ``torch.vmap`` / ``torch.func`` transform.  While
+    ``torch.compile`` traces, whether ``vmap`` batches it: Dynamo cannot call functorch's general
+    query (a graph break), but it evaluates this one while tracing."""
+    if torch.compiler.is_compiling():
+        return _batched(x)
+    return _functorch_wrapped(x)
+
+
+def _inspectable(x: Tensor, validate: bool = True) -> bool:
+    """Whether a value check may read ``x``'s values: the caller's ``validate`` is true, and
+    neither ``torch.compile`` traces (a value read is a graph break there) nor a ``torch.vmap`` /
+    ``torch.func`` transform wraps ``x`` (TorchRL's GAE calls value networks under vmap)."""
+    return validate and not torch.compiler.is_compiling() and not _functorch_wrapped(x)
 
 
 def _all_finite(x: Tensor) -> bool:
@@ -27,18 +42,18 @@ def _all_finite(x: Tensor) -> bool:
     return bool(torch.isfinite(x.sum())) or bool(torch.isfinite(x).all())
 
 
-def _check_matrix(name: str, x: Tensor) -> None:
+def _check_matrix(name: str, x: Tensor, *, validate: bool = True) -> None:
     if not isinstance(x, Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     if x.ndim != 2:
         raise ValueError(f"{name} must have shape [N, d] (2 dims), got shape {tuple(x.shape)}")
     if not x.is_floating_point():
         raise ValueError(f"{name} must be a floating-point tensor, got {x.dtype}")
-    if _inspectable(x) and not _all_finite(x):
+    if _inspectable(x, validate) and not _all_finite(x):
         raise ValueError(f"{name} contains NaN or inf")
 
 
-def _check_vector(name: str, x: Tensor, n: int, *, flag: bool = False) -> None:
+def _check_vector(name: str, x: Tensor, n: int, *, flag: bool = False, validate: bool = True) -> None:
     if not isinstance(x, Tensor):
         raise ValueError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
     if x.ndim != 1:
@@ -47,7 +62,7 @@ def _check_vector(name: str, x: Tensor, n: int, *, flag: bool = False) -> None:
         raise ValueError(f"{name} has length {x.shape[0]}, expected {n}")
     if not flag and not x.is_floating_point():
         raise ValueError(f"{name} must be a finite floating-point tensor, got {x.dtype}")
-    if not flag and _inspectable(x) and not _all_finite(x):
+    if not flag and _inspectable(x, validate) and not _all_finite(x):
         raise ValueError(f"{name} must be a finite floating-point tensor: it contains NaN or inf")
 
 
@@ -89,7 +104,7 @@ def _check_target_keys(target_keys, *, optional: bool = False) -> None:
         raise ValueError(f"target_keys must be a number >= 1{' or None' if optional else ''}, got {target_keys!r}")
 
 
-def _check_beta(beta, query: Tensor) -> None:
+def _check_beta(beta, query: Tensor, *, validate: bool = True) -> None:
     """``beta``: a finite number > 0, or a tensor of query's dtype, 0-dim or ``[M]``, every entry > 0."""
     if not isinstance(beta, Tensor):
         _check_positive("beta", beta)
@@ -99,17 +114,18 @@ def _check_beta(beta, query: Tensor) -> None:
         raise ValueError(f"beta must be a number, a 0-dim tensor or a [{m}] tensor, got shape {tuple(beta.shape)}")
     if beta.dtype != query.dtype:
         raise ValueError(f"beta has dtype {beta.dtype}, query has {query.dtype}")
-    if _inspectable(beta) and not bool(((beta > 0) & torch.isfinite(beta)).all()):
+    if _inspectable(beta, validate) and not bool(((beta > 0) & torch.isfinite(beta)).all()):
         raise ValueError("beta must be finite and > 0 (every entry)")
 
 
-def _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel: str = "rbf") -> None:
-    _check_matrix("query", query)
-    _check_matrix("keys", keys)
+def _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel: str = "rbf", *,
+                            validate: bool = True) -> None:
+    _check_matrix("query", query, validate=validate)
+    _check_matrix("keys", keys, validate=validate)
     if keys.shape[0] == 0:
         raise ValueError("keys is empty: attention needs at least one key")
     _check_same_dim("query", query, "keys", keys)
-    _check_beta(beta, query)
+    _check_beta(beta, query, validate=validate)
     _check_kernel(kernel)
     _check_positive("beta_ker", beta_ker)
     if exclude is not None:
@@ -117,7 +133,7 @@ def _check_attention_inputs(query, keys, beta, beta_ker, exclude, kernel: str = 
             raise ValueError("exclude must be an integer tensor of key indices (-1: none)")
         if exclude.shape != (query.shape[0],):
             raise ValueError(f"exclude must have shape [{query.shape[0]}], got {tuple(exclude.shape)}")
-        if ((exclude < -1) | (exclude >= keys.shape[0])).any():
+        if _inspectable(exclude, validate) and ((exclude < -1) | (exclude >= keys.shape[0])).any():
             raise ValueError(f"exclude holds indices outside [-1, {keys.shape[0] - 1}]")
 
 
@@ -128,10 +144,10 @@ def _check_positive_int(name: str, value) -> None:
 
 def _check_gae_inputs(embedding, next_embedding, reward, value, next_value, done, terminated, *,
                       gamma, lmbda, beta_ret, beta_ker, recursion, solver, topk, max_iter, tol, prune,
-                      workspace) -> None:
+                      workspace, validate=True) -> None:
     """The checks of :func:`~torchrl_attention.functional.attention_gae`, in the order of its arguments."""
-    _check_matrix("embedding", embedding)
-    _check_matrix("next_embedding", next_embedding)
+    _check_matrix("embedding", embedding, validate=validate)
+    _check_matrix("next_embedding", next_embedding, validate=validate)
     n = embedding.shape[0]
     if n == 0:
         raise ValueError("embedding is empty: attention_gae needs at least one transition")
@@ -139,12 +155,12 @@ def _check_gae_inputs(embedding, next_embedding, reward, value, next_value, done
         raise ValueError(f"next_embedding has length {next_embedding.shape[0]}, expected {n}")
     _check_same_dim("embedding", embedding, "next_embedding", next_embedding)
     for name, x in (("reward", reward), ("value", value), ("next_value", next_value)):
-        _check_vector(name, x, n)
+        _check_vector(name, x, n, validate=validate)
         if x.dtype != embedding.dtype:
             raise ValueError(f"{name} has dtype {x.dtype}, embedding has {embedding.dtype}")
     for name, x in (("done", done), ("terminated", terminated)):
         _check_vector(name, x, n, flag=True)
-        if x.dtype != torch.bool and not ((x == 0) | (x == 1)).all():
+        if x.dtype != torch.bool and _inspectable(x, validate) and not ((x == 0) | (x == 1)).all():
             raise ValueError(f"{name} must be boolean (or 0/1)")
     _check_unit("gamma", gamma)
     _check_unit("lmbda", lmbda)

@@ -42,7 +42,7 @@ class SolveInfo:
 
 
 
-def segment_returns(reward: Tensor, done: Tensor, *, gamma: float) -> Tensor:
+def segment_returns(reward: Tensor, done: Tensor, *, gamma: float, validate: bool = True) -> Tensor:
     """Discounted reward-to-go within segments: ``G_i = r_i + gamma * G_{i+1}``, cut where ``done_i``.
 
     The Monte Carlo return of every transition of a flat batch whose rows run in time order
@@ -55,6 +55,8 @@ def segment_returns(reward: Tensor, done: Tensor, *, gamma: float) -> Tensor:
 
     Keyword Args:
         gamma (float): discount in ``[0, 1]``.
+        validate (bool): check that ``reward`` holds no NaN or inf (default ``True``; ``False``
+            skips that read of its values; the shapes are always checked).
 
     Returns:
         ``[N]`` returns, ``reward``'s dtype.
@@ -65,7 +67,7 @@ def segment_returns(reward: Tensor, done: Tensor, *, gamma: float) -> Tensor:
     """
     if not isinstance(reward, Tensor) or reward.ndim != 1:
         raise ValueError(f"reward must be a flat [N] tensor, got {getattr(reward, 'shape', reward)!r}")
-    _check_vector("reward", reward, reward.shape[0])
+    _check_vector("reward", reward, reward.shape[0], validate=validate)
     _check_vector("done", done, reward.shape[0], flag=True)
     _check_unit("gamma", gamma)
     return _backward_recurrence(reward, gamma * (~done.bool()).to(reward.dtype))
@@ -135,6 +137,7 @@ def attention_gae(
     workspace: Tensor | None = None,
     return_info: bool = False,
     kernel: str = "rbf",
+    validate: bool = True,
 ):
     """Attention-GAE: advantages over the implicit MDP in which next states soft-transition.
 
@@ -206,6 +209,10 @@ def attention_gae(
         kernel: ``"rbf"`` (default, the thesis's ``beta_ret * k``) or ``"gaussian"``: ``W'[i, j] =
             softmax_j(beta_ret * log k(e'_i, key_j)) = softmax_j(-beta_ret * beta_ker * d^2)``, whose
             sharpness ``beta_ret`` does not cap (docs/temperatures.md); every path above has its form.
+        validate: run the checks that read tensor values (default ``True``): no NaN or inf in the
+            embeddings, rewards and values, ``done`` and ``terminated`` 0 or 1.  ``False`` skips
+            them (each is a device sync); shapes, dtypes and hyperparameters are always checked.
+            The solvers' convergence check is no input check: it always runs.
 
     Returns:
         ``(advantage, value_target)``, each ``[N]``; plus a :class:`SolveInfo` when
@@ -226,7 +233,8 @@ def attention_gae(
     """
     _check_gae_inputs(embedding, next_embedding, reward, value, next_value, done, terminated,
                       gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=beta_ker, recursion=recursion,
-                      solver=solver, topk=topk, max_iter=max_iter, tol=tol, prune=prune, workspace=workspace)
+                      solver=solver, topk=topk, max_iter=max_iter, tol=tol, prune=prune, workspace=workspace,
+                      validate=validate)
     _check_kernel(kernel)
     n = embedding.shape[0]
     terminated = terminated.bool()

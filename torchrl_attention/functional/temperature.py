@@ -61,6 +61,7 @@ def calibrate_beta(
     beta_range: tuple[float, float] = (1e-4, 1e8),
     steps: int = 30,
     chunk_size: int | None = None,
+    validate: bool = True,
 ) -> Tensor:
     """Per query row, the ``beta`` at which the attention's effective number of keys is ``target_keys``.
 
@@ -82,6 +83,8 @@ def calibrate_beta(
         beta_range: ``(low, high)``, ``0 < low < high``, the bracket searched.
         steps: halvings of the bracket, >= 1.
         chunk_size: query rows per chunk (default: about 1M weights per chunk).
+        validate: run the checks that read tensor values (default ``True``: no NaN or inf in
+            ``query`` and ``keys``, ``exclude`` within ``[-1, N - 1]``); ``False`` skips them.
 
     Returns:
         ``[M]`` betas of query's dtype, to pass to ``attention_value(..., beta=...)``.
@@ -93,7 +96,7 @@ def calibrate_beta(
         >>> effective_keys(attention_weights(query, keys, beta=beta)).round(decimals=4)
         tensor([3.])
     """
-    _check_attention_inputs(query, keys, 1.0, beta_ker, exclude, kernel)
+    _check_attention_inputs(query, keys, 1.0, beta_ker, exclude, kernel, validate=validate)
     _check_target_keys(target_keys)
     low, high = beta_range if isinstance(beta_range, (tuple, list)) and len(beta_range) == 2 else (None, None)
     if not (isinstance(low, (int, float)) and isinstance(high, (int, float)) and 0 < low < high < math.inf):
@@ -158,6 +161,7 @@ def calibrate_beta_shared(
     beta_ker: float = 1.0,
     kernel: str = "rbf",
     max_rows: int = 512,
+    validate: bool = True,
     **calibrate_kwargs,
 ) -> Tensor:
     """One ``beta`` for all query rows: the geometric mean of :func:`calibrate_beta`'s per-row betas over
@@ -178,6 +182,7 @@ def calibrate_beta_shared(
         beta_ker: kernel inverse width, > 0.
         kernel: ``"rbf"`` or ``"gaussian"``.
         max_rows: most query rows calibrated, >= 1 (the cost is ``min(M, max_rows) * N`` per bisection step).
+        validate: check that ``query`` and ``keys`` hold no NaN or inf (default ``True``; ``False``: not).
         **calibrate_kwargs: ``beta_range``, ``steps``, ``chunk_size`` of :func:`calibrate_beta`.
 
     Returns:
@@ -189,13 +194,13 @@ def calibrate_beta_shared(
         >>> beta.shape, bool(torch.isclose(beta, calibrate_beta(torch.zeros(1, 1), keys, target_keys=3.0)[0]))
         (torch.Size([]), True)
     """
-    _check_matrix("query", query)
+    _check_matrix("query", query, validate=validate)
     if query.shape[0] == 0:
         raise ValueError("query is empty: a shared calibration needs at least one query row")
     _check_positive_int("max_rows", max_rows)
     rows = strided_rows(query.shape[0], max_rows).to(query.device)
     beta = calibrate_beta(query[rows], keys, target_keys=target_keys, beta_ker=beta_ker, kernel=kernel,
-                          **calibrate_kwargs)
+                          validate=validate, **calibrate_kwargs)
     return beta.log().mean().exp()
 
 
@@ -209,6 +214,7 @@ def calibrate_beta_ret(
     beta_ker: float = 1.0,
     kernel: str = "rbf",
     max_rows: int = 512,
+    validate: bool = True,
     **calibrate_kwargs,
 ) -> Tensor | None:
     """attention-GAE's ``beta_ret`` from the data: :func:`calibrate_beta_shared` over its soft transitions.
@@ -231,6 +237,7 @@ def calibrate_beta_ret(
         beta_ker: kernel inverse width, > 0.
         kernel: ``"rbf"`` or ``"gaussian"``, the soft transitions' kernel.
         max_rows: most query rows calibrated (:func:`strided_rows`), >= 1.
+        validate: check that the embeddings hold no NaN or inf (default ``True``; ``False``: not).
         **calibrate_kwargs: ``beta_range``, ``steps``, ``chunk_size`` of :func:`calibrate_beta`.
 
     Returns:
@@ -244,8 +251,8 @@ def calibrate_beta_ret(
         >>> beta.shape, bool(beta > 0)
         (torch.Size([]), True)
     """
-    _check_matrix("embedding", embedding)
-    _check_matrix("next_embedding", next_embedding)
+    _check_matrix("embedding", embedding, validate=validate)
+    _check_matrix("next_embedding", next_embedding, validate=validate)
     n = embedding.shape[0]
     if next_embedding.shape[0] != n:
         raise ValueError(f"next_embedding has length {next_embedding.shape[0]}, expected {n}")
@@ -258,4 +265,4 @@ def calibrate_beta_ret(
     if query.shape[0] == 0:
         return None
     return calibrate_beta_shared(query, keys, target_keys=target_keys, beta_ker=beta_ker, kernel=kernel,
-                                 max_rows=max_rows, **calibrate_kwargs)
+                                 max_rows=max_rows, validate=validate, **calibrate_kwargs)
