@@ -1,16 +1,19 @@
-"""``validate=``: the value checks of the functional kernels can be turned off, and are off while
-``torch.compile`` traces; the dense soft-transition rows compile as one graph.
+"""``validate=`` and ``torch.compile``: the value checks can be turned off (and are off while compiling), and
+the critic's step and the dense soft-transition rows compile as one graph each.
 
 Compiling costs seconds: the graph-break checks use the ``aot_eager`` backend (Dynamo's capture and
-AOTAutograd's forward and backward graphs, no code generation).
+AOTAutograd's forward and backward graphs, no code generation); one test runs the default (inductor).
 """
 import math
 
 import pytest
 import torch
 import torch._dynamo
+from tensordict import TensorDict
+from torchrl.modules import ValueOperator
 
-from torchrl_attention import make_encoder
+from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
+from torchrl_attention.critic import critic_step
 from torchrl_attention.functional import (attention_gae, attention_value, attention_weights, calibrate_beta,
                                           calibrate_beta_ret, calibrate_beta_shared, rbf_kernel, segment_returns)
 from torchrl_attention.functional.soft_transitions import _dense_rows
@@ -75,6 +78,49 @@ def test_validate_false_gives_the_checked_answer_on_good_inputs():
                            attention_value(_Q, _K, _V, beta=3.0))
 
 
+def _critic(**kwargs):
+    torch.manual_seed(0)
+    memory = AttentionMemory(capacity=32)
+    n = 20
+    memory.extend(TensorDict({"observation": torch.randn(n, 3), "value_target": torch.randn(n, 1),
+                              "next": {"observation": torch.randn(n, 3), "reward": torch.randn(n, 1),
+                                       "done": torch.zeros(n, 1, dtype=torch.bool),
+                                       "terminated": torch.zeros(n, 1, dtype=torch.bool)}}, batch_size=[n]))
+    return AttentionValueOperator(make_encoder(3, embed_dim=4), memory, **kwargs)
+
+
+def test_critic_validate_false_lets_a_nan_observation_through():
+    td = TensorDict({"observation": _nan_at(torch.randn(4, 3))}, batch_size=[4])
+    with pytest.raises(ValueError, match="query contains NaN or inf"):
+        _critic()(td.clone())
+    value = _critic(validate=False)(td.clone())["state_value"]
+    assert value[0].isnan().all() and value[1:].isfinite().all()
+
+
+def test_estimator_validate_false_lets_a_nan_reward_through():
+    n = 6
+    batch = TensorDict({"observation": torch.randn(n, 3),
+                        "next": {"observation": torch.randn(n, 3), "reward": _nan_at(torch.ones(n, 1)),
+                                 "done": torch.zeros(n, 1, dtype=torch.bool),
+                                 "terminated": torch.zeros(n, 1, dtype=torch.bool)}}, batch_size=[n])
+    mlp = ValueOperator(torch.nn.Linear(3, 1), in_keys=["observation"])
+    with pytest.raises(ValueError, match="reward must be a finite"):
+        AttentionGAE(gamma=0.9, lmbda=0.5, value_network=mlp, recursion="trajectory")(batch.clone())
+    out = AttentionGAE(gamma=0.9, lmbda=0.5, value_network=mlp, recursion="trajectory", validate=False)(batch.clone())
+    assert out["advantage"][0].isnan().all()
+
+
+@pytest.mark.parametrize("kwargs", [{"validate": "no"}, {"compile": 1}])
+def test_critic_validate_and_compile_must_be_bools(kwargs):
+    with pytest.raises(ValueError, match=f"{next(iter(kwargs))} must be a bool"):
+        _critic(**kwargs)
+
+
+def test_critic_compile_refuses_target_keys():
+    with pytest.raises(ValueError, match="compile and target_keys exclude each other"):
+        _critic(compile=True, target_keys=4.0)
+
+
 # ------------------------------------------------------------------ graphs
 
 
@@ -90,6 +136,37 @@ def test_value_checks_are_skipped_while_compiling():
     with pytest.raises(ValueError, match="query contains NaN"):
         attention_value(query, _K, _V, beta=1.0)
     assert compiled(query, _K, _V, beta=1.0)[0].isnan()
+
+
+# Dynamo reads .grad of each tensor it is given (a learned beta is exp(log_beta), no leaf) and hides torch's
+# warning about it by replacing warnings.showwarning, which an "error" filter never calls
+@pytest.mark.filterwarnings("ignore:The .grad attribute of a Tensor that is not a leaf Tensor:UserWarning")
+@pytest.mark.parametrize("kernel, learned", [("rbf", False), ("gaussian", True)])
+def test_critic_step_compiles_to_one_graph_with_its_backward(kernel, learned):
+    """The encoder over queries and keys, the attention (its hand-written backward included): one graph, no
+    break, with the value checks on (skipped while tracing) or off; values and gradients are the eager step's."""
+    torch.manual_seed(0)
+    encoder = make_encoder(5, embed_dim=4)
+    obs, stored, values = torch.randn(8, 5), torch.randn(30, 5), torch.randn(30)
+    log_beta = torch.tensor(math.log(3.0), requires_grad=True)
+    beta = (lambda: log_beta.exp()) if learned else (lambda: 3.0)
+    for validate in (True, False):
+        assert _breaks(critic_step, encoder, obs, stored, values, beta(), kernel=kernel, validate=validate) == (1, 0)
+
+    def value_and_grads(step):
+        encoder.zero_grad(set_to_none=True)
+        log_beta.grad = None
+        value = step(encoder, obs, stored, values, beta(), kernel=kernel, validate=False)
+        value.square().sum().backward()
+        grads = [p.grad for p in encoder.parameters()] + ([log_beta.grad] if learned else [])
+        return value.detach(), grads
+
+    torch._dynamo.reset()
+    compiled = torch.compile(critic_step, fullgraph=True, backend="aot_eager")
+    (value, grads), (want, want_grads) = value_and_grads(compiled), value_and_grads(critic_step)
+    torch.testing.assert_close(value, want)
+    for grad, want_grad in zip(grads, want_grads, strict=True):
+        torch.testing.assert_close(grad, want_grad)
 
 
 def test_encoder_under_vmap_compiles_to_one_graph():
@@ -117,3 +194,25 @@ def test_dense_soft_transition_rows_compile_to_one_graph(kernel):
     _dense_rows(want, 100.0, 1.0, kernel)
     torch.testing.assert_close(got, want)
     torch.testing.assert_close(got.sum(-1), torch.ones(16))
+
+
+def test_critic_compile_runs_the_calls_with_gradient_through_the_compiled_step():
+    """``compile=True``: :attr:`step` is ``torch.compile(critic_step)`` (inductor, the default backend); the
+    loss's calls (with gradient) run it and match the eager critic, calls without gradient run eagerly."""
+    torch._dynamo.reset()
+    compiled, eager = _critic(compile=True, memory_sample=12), _critic(memory_sample=12)
+    assert eager.step is critic_step
+    assert compiled.step is not critic_step and compiled.step._torchdynamo_orig_callable is critic_step
+    compiled.encoder.load_state_dict(eager.encoder.state_dict())
+    td = TensorDict({"observation": torch.randn(6, 3)}, batch_size=[6])
+    for critic in (compiled, eager):
+        torch.manual_seed(1)  # the same memory_sample draw
+        critic(td.clone())["state_value"].square().sum().backward()
+    torch.testing.assert_close(compiled.encoder[0].weight.grad, eager.encoder[0].weight.grad, rtol=1e-4, atol=1e-6)
+
+    calls = []
+    compiled.step = lambda *args, **kwargs: calls.append(1) or critic_step(*args, **kwargs)
+    compiled(td.clone())
+    with torch.no_grad():
+        compiled(td.clone())
+    assert len(calls) == 1

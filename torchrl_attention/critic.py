@@ -20,10 +20,60 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_attention.functional import attention_value, calibrate_beta
-from torchrl_attention.functional.checks import _check_kernel, _check_target_keys
+from torchrl_attention.functional.checks import _check_kernel, _check_target_keys, _is_wrapped
 from torchrl_attention.memory import AttentionMemory
 
-__all__ = ["AttentionValueOperator"]
+__all__ = ["AttentionValueOperator", "critic_step"]
+
+
+def critic_step(
+    encoder: nn.Module,
+    obs: torch.Tensor,
+    stored_obs: torch.Tensor,
+    values: torch.Tensor,
+    beta: float | torch.Tensor,
+    *,
+    beta_ker: float = 1.0,
+    kernel: str = "rbf",
+    validate: bool = True,
+) -> torch.Tensor:
+    """The attention critic's values of ``obs`` over stored observations: a pure function of tensors.
+
+    ``attention_value(phi(obs), phi(stored_obs), values)``, the encoder run over the queries and the
+    keys in one call (one pass per layer).  This is what :class:`AttentionValueOperator` computes on a
+    non-empty memory once it has read it (and drawn its ``memory_sample``); it holds no memory, reads
+    no length and calls no ``.item()``, so ``torch.compile(critic_step, fullgraph=True)`` makes it one
+    graph, its backward (the attention's hand-written one and the encoder's) included: the value
+    checks are skipped while ``torch.compile`` traces.
+
+    Args:
+        encoder: phi, mapping ``[*, *obs_shape]`` to ``[*, d]``.
+        obs: ``[M, *obs_shape]`` query observations.
+        stored_obs: ``[N, *obs_shape]`` the keys' observations, N >= 1.
+        values: ``[N]`` the keys' value targets.
+        beta: the softmax temperature: a number, or a 0-dim tensor (a learned one: its gradient is
+            recorded).
+
+    Keyword Args:
+        beta_ker: kernel inverse width, > 0.
+        kernel: ``"rbf"`` or ``"gaussian"`` (see :func:`~torchrl_attention.functional.attention_value`).
+        validate: run the attention's value checks (see ``attention_value``).
+
+    Returns:
+        ``[M]`` values, the encoder's dtype.
+
+    Examples:
+        >>> from torchrl_attention.encoder import make_encoder
+        >>> encoder = make_encoder(3)
+        >>> critic_step(encoder, torch.randn(5, 3), torch.randn(20, 3), torch.randn(20), 10.0).shape
+        torch.Size([5])
+    """
+    embedding = encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
+    n = obs.shape[0]
+    if isinstance(beta, torch.Tensor):
+        beta = beta.to(embedding.dtype)
+    return attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), beta=beta, beta_ker=beta_ker,
+                           kernel=kernel, validate=validate)
 
 
 class AttentionValueOperator(TensorDictModuleBase):
@@ -78,6 +128,16 @@ class AttentionValueOperator(TensorDictModuleBase):
             With ``target_keys``, a sampled call calibrates to ``target_keys * memory_sample /
             len(memory)`` keys of its subset (at least 1), the same bandwidth the whole memory's
             ``target_keys`` would give.
+        validate: run the attention's value checks (NaN / inf in the embeddings and the stored
+            values, a device sync each; default ``True``); ``False`` skips them, shapes are still
+            checked (:func:`~torchrl_attention.functional.attention_value`'s ``validate``).
+        compile: run the calls with gradient (the loss's steps) through
+            ``torch.compile(critic_step, fullgraph=True)`` (default ``False``: eagerly), held as
+            :attr:`step`: the encoder over the queries and the keys, the attention and, on
+            ``backward``, its gradient, as compiled graphs.  The memory read and ``memory_sample``'s
+            draw stay eager; calls without gradient (an estimator's values) run eagerly.  Not with
+            ``target_keys`` (the calibration is no part of the step).  What it saves:
+            docs/benchmarks.md.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -109,6 +169,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         learn_beta: bool = False,
         kernel: str = "rbf",
         target_keys: float | None = None,
+        validate: bool = True,
+        compile: bool = False,
     ):
         super().__init__()
         if not isinstance(encoder, nn.Module):
@@ -146,6 +208,15 @@ class AttentionValueOperator(TensorDictModuleBase):
                                               and memory_sample > 0):
             raise ValueError(f"memory_sample must be a positive int or None, got {memory_sample!r}")
         self.memory_sample = memory_sample
+        for name, value in (("validate", validate), ("compile", compile)):
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be a bool, got {value!r}")
+        if compile and target_keys is not None:
+            raise ValueError("compile and target_keys exclude each other: the calibration is no part of the "
+                             "compiled step")
+        self.validate = validate
+        #: what the calls with gradient run: :func:`critic_step`, or its ``torch.compile`` (``compile=True``)
+        self.step = torch.compile(critic_step, fullgraph=True) if compile else critic_step
 
     @property
     def beta(self) -> float | None:
@@ -205,14 +276,14 @@ class AttentionValueOperator(TensorDictModuleBase):
             beta = self.temperature(embedding.dtype)
         else:
             beta = calibrate_beta(embedding, keys, target_keys=max(1.0, self.target_keys * share), beta_ker=self.beta_ker,
-                                  kernel=self.kernel, exclude=exclude)
+                                  kernel=self.kernel, exclude=exclude, validate=self.validate)
             if torch.is_grad_enabled():  # the loss's calls: their mean is what :attr:`beta` reports
                 trace = self.__dict__.get("_calibrated")
                 if trace is None or trace[0] != self.memory.version:
                     trace = self.__dict__["_calibrated"] = [self.memory.version, 0.0, 0]
                 trace[1], trace[2] = trace[1] + beta.sum(), trace[2] + beta.numel()
         return attention_value(embedding, keys, values, beta=beta, beta_ker=self.beta_ker, exclude=exclude,
-                               kernel=self.kernel)
+                               kernel=self.kernel, validate=self.validate)
 
     def _empty_value(self, embedding: torch.Tensor) -> torch.Tensor:
         """``empty_value`` for each row of ``embedding``, connected to the graph (zero gradient)."""
@@ -286,8 +357,13 @@ class AttentionValueOperator(TensorDictModuleBase):
                 idx = torch.randperm(values.shape[0], device=values.device)[:sample]
                 share = sample / values.shape[0]
                 stored_obs, values = stored_obs[idx], values[idx]
-            embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
-            n = obs.shape[0]
-            value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)), share=share)
+            if self.target_keys is None:  # the step with gradient runs compiled when asked (compile=True)
+                step = self.step if torch.is_grad_enabled() and not _is_wrapped(obs) else critic_step
+                value = step(self.encoder, obs, stored_obs, values, self.temperature(), beta_ker=self.beta_ker,
+                             kernel=self.kernel, validate=self.validate)
+            else:
+                embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
+                n = obs.shape[0]
+                value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)), share=share)
         tensordict.set(self.out_keys[0], value.reshape(*batch_shape, 1))
         return tensordict

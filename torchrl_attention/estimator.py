@@ -82,6 +82,9 @@ class AttentionGAE(ValueEstimatorBase):
         average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
         observation_key: the observation key (default ``"observation"``).
         solver_kwargs: extra keyword arguments for ``attention_gae`` (``topk``, ``tol``, ...).
+        validate: run the value checks of ``attention_gae`` and of the calibration (NaN / inf in
+            the embeddings, rewards and values; default ``True``); ``False`` skips them (shapes are
+            still checked).  An attention critic's values are checked by its own ``validate``.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -155,6 +158,7 @@ class AttentionGAE(ValueEstimatorBase):
         observation_key: NestedKey = "observation",
         solver_kwargs: dict | None = None,
         device: torch.device | None = None,
+        validate: bool = True,
         **kwargs,
     ):
         super().__init__(value_network=value_network, device=device, **kwargs)
@@ -185,6 +189,9 @@ class AttentionGAE(ValueEstimatorBase):
         self.average_gae = bool(average_gae)
         self.observation_key = observation_key
         self.solver_kwargs = dict(solver_kwargs or {})
+        if not isinstance(validate, bool):
+            raise ValueError(f"validate must be a bool, got {validate!r}")
+        self.validate = validate
         self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
@@ -240,7 +247,8 @@ class AttentionGAE(ValueEstimatorBase):
         if isinstance(critic, AttentionValueOperator):
             shared = critic.encoder is self.encoder  # the critic's embeddings are these: not recomputed
             # the batch's own returns are read by the empty-memory rule only: not computed otherwise
-            returns = segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma) if n_memory == 0 else None
+            returns = (segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma, validate=self.validate)
+                       if n_memory == 0 else None)
             value, next_value[dangling] = critic.values_over_memory(
                 obs, next_obs[dangling], n_memory=n_memory,
                 memory_values=embedding.new_zeros(0) if memory_values is None else memory_values,
@@ -311,13 +319,14 @@ class AttentionGAE(ValueEstimatorBase):
             if self.target_keys is not None:  # one scalar for the call, over attention_gae's own rows and keys
                 calibrated = calibrate_beta_ret(embedding, next_embedding, done, terminated,
                                                 target_keys=self.target_keys, beta_ker=self.beta_ker,
-                                                kernel=self.kernel)
+                                                kernel=self.kernel, validate=self.validate)
                 beta_ret = beta_ret if calibrated is None else float(calibrated)
             self.last_beta_ret = beta_ret
             advantage, value_target, self.last_solve = attention_gae(
                 embedding, next_embedding, reward, value, next_value, done, terminated,
                 gamma=self.gamma, lmbda=self.lmbda, beta_ret=beta_ret, beta_ker=self.beta_ker,
-                recursion=self.recursion, kernel=self.kernel, return_info=True, **self._solve_kwargs(),
+                recursion=self.recursion, kernel=self.kernel, return_info=True, validate=self.validate,
+                **self._solve_kwargs(),
             )
             self._keep_workspace(embedding, int(dangling.sum()))
         advantage, value_target, value = (x[n_memory:].reshape(*batch_shape, 1) for x in (advantage, value_target, value))
