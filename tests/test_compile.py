@@ -1,22 +1,32 @@
-"""``validate=`` and ``torch.compile``: the value checks can be turned off (and are off while compiling), and
-the critic's step and the dense soft-transition rows compile as one graph each.
+"""``validate=`` and ``torch.compile``: the value checks can be turned off (and are off while compiling), the
+critic's step and the dense soft-transition rows compile as one graph each, and ``compile=true`` reaches
+the critic of a training run.
 
 Compiling costs seconds: the graph-break checks use the ``aot_eager`` backend (Dynamo's capture and
 AOTAutograd's forward and backward graphs, no code generation); one test runs the default (inductor).
 """
+import functools
+import importlib.util
 import math
+import tempfile
+from pathlib import Path
 
 import pytest
 import torch
 import torch._dynamo
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.modules import ValueOperator
 
+from configs import compose_config
 from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
 from torchrl_attention.critic import critic_step
 from torchrl_attention.functional import (attention_gae, attention_value, attention_weights, calibrate_beta,
                                           calibrate_beta_ret, calibrate_beta_shared, rbf_kernel, segment_returns)
 from torchrl_attention.functional.soft_transitions import _dense_rows
+from torchrl_attention.training.config import validate_config
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _nan_at(x, row=0):
@@ -216,3 +226,59 @@ def test_critic_compile_runs_the_calls_with_gradient_through_the_compiled_step()
     with torch.no_grad():
         compiled(td.clone())
     assert len(calls) == 1
+
+
+# ------------------------------------------------------------------ the training option
+
+
+def test_config_compile_is_a_bool_for_the_attention_critic():
+    cfg = compose_config("compile=true")
+    validate_config(cfg)
+    assert cfg.variant.critic.compile is True and compose_config().variant.critic.compile is False
+    validate_config(compose_config("variant=att_critic", "compile=true"))
+    with pytest.raises(ValueError, match="variant 'ppo' has none"):
+        validate_config(compose_config("variant=ppo", "compile=true"))
+    validate_config(compose_config("variant=ppo"))
+    with pytest.raises(ValueError, match="exclude each other: the calibration is no part of the compiled step"):
+        validate_config(compose_config("compile=true", "critic_target_keys=8"))
+    bad = compose_config()
+    OmegaConf.set_struct(bad, False)
+    bad.variant.critic.compile = "yes"
+    with pytest.raises(ValueError, match="variant.critic.compile='yes' must be true or false"):
+        validate_config(bad)
+
+
+BASE = ["total_frames=128", "frames_per_batch=64", "num_envs=4", "obs_norm_warmup=32", "memory_capacity=128",
+        "eval_every=0", "eval_episodes=1", "checkpoint_every=0", "logger=none", "progress=none",
+        "optim.epochs=1", "optim.minibatch_size=32", "variant=att_ppo"]
+
+
+def test_train_compile_true_trains_with_the_compiled_critic_step(monkeypatch):
+    """A two-iteration run with ``compile=true``: make_agent's critic holds the compiled step, and the second
+    iteration's minibatch steps (the first has no memory yet) ran it as one graph. The backend is swapped for
+    ``aot_eager`` (inductor's build of the same graphs is the test above's)."""
+    from torchrl_attention.training.agent import make_agent
+
+    monkeypatch.setattr(torch, "compile", functools.partial(torch.compile, backend="aot_eager"))
+    agent = make_agent(compose_config(*BASE, "compile=true"))
+    try:
+        assert agent.critic.step._torchdynamo_orig_callable is critic_step
+    finally:
+        agent.close()
+    agent = make_agent(compose_config(*BASE))
+    assert agent.critic.step is critic_step
+    agent.close()
+
+    spec = importlib.util.spec_from_file_location("_train_script", ROOT / "scripts" / "train.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    torch._dynamo.reset()
+    counters = torch._dynamo.utils.counters
+    counters.clear()
+    validate_args = torch.distributions.Distribution._validate_args  # train() turns the checks off
+    with tempfile.TemporaryDirectory() as tmp:
+        script.train(compose_config(*BASE, "compile=true"), Path(tmp))
+        rows = (Path(tmp) / "metrics.csv").read_text().splitlines()
+    torch.distributions.Distribution.set_default_validate_args(validate_args)
+    assert len(rows) == 3  # a header and two iterations
+    assert counters["stats"]["unique_graphs"] >= 1 and not counters["graph_break"]

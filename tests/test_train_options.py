@@ -63,6 +63,9 @@ CASES = [("att_ppo", case) for case in [
 NO_CASE = {
     **{key: "bookkeeping: may change on resume (RESUMABLE_KEYS)" for key in RESUMABLE_KEYS if key != "eval_every"},
     "device": "where, not what: one device here (CUDA against CPU: tests/test_gpu.py)",
+    "compile": "how, not what: the same step compiled (tests/test_compile.py: taken, its values and gradients "
+               "the eager step's, and a run with it)",
+    "variant.critic.compile": "${compile} (see compile)",
     "variant.encoder": "null for ppo (no encoder); the attention variants' encoder keys have cases",
     "variant.memory_capacity": "null for ppo (no memory); ${memory_capacity}, which has a case, for the others",
     "variant.memory_terminal_capacity": "null for ppo (no memory); ${memory_terminal_capacity}, which has a case",

@@ -18,6 +18,7 @@ critic:
   learn_beta: ${learn_beta_critic}   # beta learned by the critic loss (initialised at beta) | false: fixed
   kernel: ${critic_kernel}   # rbf: logits beta*exp(-beta_ker d^2) | gaussian: logits -beta*beta_ker*d^2
   target_keys: ${critic_target_keys}   # beta calibrated per query to this effective number of keys | null: not
+  compile: ${compile}   # the minibatch step through torch.compile(fullgraph=True) | false: eager
 estimator:
   _target_: torchrl.objectives.value.GAE
   _partial_: true

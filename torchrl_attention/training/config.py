@@ -143,6 +143,10 @@ class TrainConfig:
     # geometric mean of the betas giving W''s rows this many effective successors 1/sum(W'^2) (512 strided
     # rows); null: beta_ret fixed
     ret_target_keys: Optional[float] = None
+    # run the attention critic's minibatch step (encoder over queries and keys, attention, their backward)
+    # through torch.compile(critic_step, fullgraph=True); false: eagerly (attention variants only; not with
+    # critic_target_keys). What it costs and saves: docs/benchmarks.md
+    compile: bool = False
 
     obs_norm_warmup: int = 1000  # frames of random actions that fix (then freeze) the observation statistics
     obs_norm: str = "frozen"  # frozen (after the warm-up, in the env) | running (updated every iteration)
@@ -225,6 +229,8 @@ _RULES = (
     ("critic_kernel", *_one_of(KERNELS)),
     ("variant.critic.kernel", *_one_of(KERNELS)),
     ("variant.critic.learn_beta", lambda v: isinstance(v, bool), "must be true or false"),
+    ("compile", lambda v: isinstance(v, bool), "must be true or false"),
+    ("variant.critic.compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("ret_kernel", *_one_of(KERNELS)),
     ("variant.estimator.kernel", *_one_of(KERNELS)),
     ("critic_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
@@ -307,6 +313,11 @@ def validate_config(cfg: DictConfig) -> None:
     if learned and target is not None:
         raise ValueError(f"variant.critic.learn_beta=true (learn_beta_critic) and variant.critic.target_keys={target!r} "
                          "(critic_target_keys) exclude each other: beta is learned or calibrated")
+    if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "compile"):
+        raise ValueError("compile=true compiles the attention critic's step: variant 'ppo' has none")
+    if OmegaConf.select(cfg, "variant.critic.compile") and target is not None:
+        raise ValueError(f"variant.critic.compile=true (compile) and variant.critic.target_keys={target!r} "
+                         "(critic_target_keys) exclude each other: the calibration is no part of the compiled step")
     minibatch = OmegaConf.select(cfg, "optim.minibatch_size")
     if minibatch is not None and minibatch > cfg.frames_per_batch:
         raise ValueError(

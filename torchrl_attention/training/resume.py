@@ -49,6 +49,7 @@ ADDED_KEYS = {
     "ret_kernel": "rbf", "variant.estimator.kernel": "rbf",
     "ret_target_keys": None, "variant.estimator.target_keys": None,
     "memory_terminal_capacity": 0, "variant.memory_terminal_capacity": 0,
+    "compile": False, "variant.critic.compile": False,  # absent: the eager step
 }
 
 
