@@ -2,6 +2,7 @@
 
     python scripts/bench_critic.py docs/benchmarks/*.npz     # one row per snapshot (stage of a run)
     python scripts/bench_critic.py --quick SNAPSHOT.npz      # fewer steps, for a smoke run
+    python scripts/bench_critic.py --compile --no-floors --samples 1500 SNAPSHOT.npz   # eager against compiled
 
 One critic step is what ClipPPOLoss's critic half does on every minibatch of the optimise
 phase: the encoder over the 64 minibatch observations and the whole memory in one call, the
@@ -21,6 +22,13 @@ per hidden unit) is not in it. The GEMM floor is those same matrix products run 
 their own shapes (skinny products: 6,064 x 9 @ 9 x 64 runs far below the 1024^3 rate), nothing
 else: no implementation of the step that computes them with PyTorch's CPU BLAS is faster.
 Times are medians over ``--steps`` steps, one torch thread.
+
+``--compile`` times the same step (the critic's forward through the TensorDict and the loss's
+backward) eager, with its value checks (``validate=True``, the default) and without them, and with
+the critic's ``compile=True`` (``torch.compile(critic_step, fullgraph=True)``), interleaved in one
+process, over the whole memory and each ``--samples`` subset, ``--minibatch`` queries per step; the
+first compiled call (compile and run) is timed on its own. Each row compiles anew
+(``torch._dynamo.reset()``): graphs of the row's shapes, as a run whose shapes do not change gets.
 """
 
 import argparse
@@ -37,6 +45,7 @@ from torch import nn  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_estimator import load_snapshot  # noqa: E402
 
+from torchrl_attention.critic import critic_step  # noqa: E402
 from torchrl_attention.functional import attention_value  # noqa: E402
 from torchrl_attention.training.malloc import keep_freed_memory  # noqa: E402
 
@@ -157,14 +166,14 @@ def bench_snapshot(path, steps):
     }
 
 
-def _minibatch(critic, batch, seed=0):
+def _minibatch(critic, batch, seed=0, size=MINIBATCH):
     """A fixed minibatch of the snapshot's next batch and value targets of the memory's scale."""
     flat = batch.reshape(-1)
     g = torch.Generator().manual_seed(seed)
-    idx = torch.randperm(flat.shape[0], generator=g)[:MINIBATCH]
+    idx = torch.randperm(flat.shape[0], generator=g)[:size]
     with torch.no_grad():
         stored_targets = critic.memory.read(keys=["value_target"])["value_target"].reshape(-1)
-    target = stored_targets[torch.randint(stored_targets.shape[0], (MINIBATCH,), generator=g)].reshape(-1, 1)
+    target = stored_targets[torch.randint(stored_targets.shape[0], (size,), generator=g)].reshape(-1, 1)
     return flat[idx].select("observation").clone(), target, stored_targets
 
 
@@ -229,6 +238,38 @@ def sampled_step_ms(path, samples, steps):
     return {sample: 1e3 * statistics.median(t) for sample, t in times.items()}
 
 
+def compiled_step_ms(path, samples, steps, minibatch=MINIBATCH):
+    """The critic step eager (value checks on; off) and compiled, interleaved, at each ``memory_sample``
+    (``None``: the whole memory): ``{sample: {"eager": ms, "eager_unchecked": ms, "compiled": ms,
+    "first_call_s": s, "keys": n}}``, medians over ``steps`` steps."""
+    estimator, batch = load_snapshot(path)
+    critic = estimator.value_network
+    minibatch_td, target, stored_targets = _minibatch(critic, batch, size=minibatch)
+    out = {}
+    for sample in samples:
+        critic.memory_sample = sample
+        torch._dynamo.reset()  # this row's own graphs (a shape seen before would make them dynamic)
+        compiled = torch.compile(critic_step, fullgraph=True)
+        modes = {"eager": (critic_step, True), "eager_unchecked": (critic_step, False), "compiled": (compiled, True)}
+        critic.step = compiled
+        start = time.perf_counter()
+        _value_and_grad(critic, minibatch_td, target)
+        first_call = time.perf_counter() - start
+        times = {mode: [] for mode in modes}
+        for round_ in range(5 + steps):
+            for mode, (step, validate) in modes.items():
+                critic.step, critic.validate = step, validate
+                start = time.perf_counter()
+                _value_and_grad(critic, minibatch_td, target)
+                if round_ >= 5:  # after 5 warm-up rounds
+                    times[mode].append(time.perf_counter() - start)
+        critic.step, critic.validate = critic_step, True
+        keys = stored_targets.shape[0] if sample is None else min(sample, stored_targets.shape[0])
+        out[sample] = {mode: 1e3 * statistics.median(t) for mode, t in times.items()}
+        out[sample].update(first_call_s=first_call, keys=keys)
+    return out
+
+
 def subnormal_counts(path):
     """Subnormal floats produced by one critic step and by one estimator call on a snapshot,
     with the operations that produced most of them (:class:`SubnormalCounter`)."""
@@ -258,6 +299,9 @@ def main():
     parser.add_argument("--floors", action=argparse.BooleanOptionalAction, default=True,
                         help="the exact step against its floors (first table)")
     parser.add_argument("--subnormals", action="store_true", help="count subnormal floats per operation")
+    parser.add_argument("--compile", action="store_true",
+                        help="the step eager against compiled (torch.compile), over the memory and each --samples")
+    parser.add_argument("--minibatch", type=int, default=MINIBATCH, help="queries per step of the --compile table")
     args = parser.parse_args()
     steps = 20 if args.quick else args.steps
     draws = 4 if args.quick else args.draws
@@ -289,6 +333,17 @@ def main():
                       f"{r['mean_cosine']:.4f} |", flush=True)
         print("(value error: RMS of sampled - exact values over the minibatch / std of the memory's value "
               "targets; cosines: of the encoder's gradient with the exact one)")
+    if args.compile:
+        print(f"\ncritic step (forward and backward), eager against torch.compile(critic_step, fullgraph=True), "
+              f"minibatch {args.minibatch}, one thread (interleaved, median of {steps} steps)")
+        print("| snapshot | keys | eager ms | eager validate=False ms | compiled ms | eager / compiled "
+              "| first compiled call s |\n|---|---:|---:|---:|---:|---:|---:|")
+        for path in args.snapshots:
+            for r in compiled_step_ms(path, [None, *args.samples], steps, args.minibatch).values():
+                print(f"| {os.path.basename(path)} | {r['keys']} | {r['eager']:.2f} | {r['eager_unchecked']:.2f} | "
+                      f"{r['compiled']:.2f} | {r['eager'] / r['compiled']:.2f}x | {r['first_call_s']:.1f} |",
+                      flush=True)
+        print("(first compiled call: compiling the step's forward and backward graphs, and running them once)")
     if args.subnormals:
         print("\nsubnormal floats produced (one critic step; one estimator call), by operation")
         for path in args.snapshots:

@@ -4,6 +4,7 @@
     python scripts/bench_training.py --env Hopper-v5 --frames 20000 --repeats 3
     python scripts/bench_training.py --whole-run                      # IDP, reward_norm, 100k: ppo vs att_ppo
     python scripts/bench_training.py --device cuda --no-sb3           # on a GPU: networks, memory, estimator there
+    python scripts/bench_training.py --variants att_ppo --compile     # att_ppo eager and with compile=true
 
 ``--whole-run`` times what a sweep pays: ppo, att_ppo with the exact critic
 (``memory_sample=null``) and att_ppo with the critic's sampled softmax
@@ -24,6 +25,12 @@ minibatch 64, 10 epochs, Adam 3e-4, clip 0.2, 64x64 tanh, gamma / lambda as
 ours), timed over ``model.learn``. Runs are interleaved over ``--repeats``
 rounds and the median is reported, so a machine busy with something else
 slows every row alike.
+
+``--compile`` adds, next to each attention run, its twin with ``compile=true`` (the critic's
+minibatch step through ``torch.compile``). A compiled run pays for compiling in the iterations whose
+step shapes are new (iteration 2, the first with a memory, with the default ``memory_sample``): its
+frames/s counts that, its phases (once the memory is full) do not; the table's last column is
+iteration 2's optimise seconds, where the compile shows.
 """
 from __future__ import annotations
 
@@ -74,9 +81,22 @@ def run_rows(variant: str, args: argparse.Namespace, *extra: str) -> list[dict[s
             return list(csv.DictReader(f))
 
 
-def run_ours(variant: str, args: argparse.Namespace) -> tuple[float, dict[str, float]]:
-    """Frames/s of one ``scripts/train.py`` run and its seconds per phase (:func:`summarise`)."""
-    return summarise(run_rows(variant, args))
+def run_ours(variant: str, args: argparse.Namespace, *extra: str) -> tuple[float, dict[str, float], float | None]:
+    """Frames/s of one ``scripts/train.py`` run, its seconds per phase (:func:`summarise`) and its
+    second iteration's optimise seconds (``None`` for a one-iteration run)."""
+    rows = run_rows(variant, args, *extra)
+    second = float(rows[1]["time/optimise_s"]) if len(rows) > 1 else None
+    return (*summarise(rows), second)
+
+
+def with_compiled(runs: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """``runs`` (name: variant and overrides), each attention run followed by its ``compile=true`` twin."""
+    out = {}
+    for name, (variant, *extra) in runs.items():
+        out[name] = (variant, *extra)
+        if variant != "ppo":
+            out[f"{name} compile=true"] = (variant, *extra, "compile=true")
+    return out
 
 
 #: ``--whole-run``'s stages: 1-based iteration ranges, inclusive.
@@ -98,6 +118,8 @@ def whole_run(args: argparse.Namespace) -> None:
     rounds: phases per stage, each phase's share of the run, whole-run ratios to ppo."""
     runs = {"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}
     runs.update({f"att_ppo memory_sample={k}": ("att_ppo", f"memory_sample={k}") for k in args.memory_sample})
+    if args.compile:
+        runs = with_compiled(runs)
     seconds: dict[str, list[float]] = {name: [] for name in runs}
     totals: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
     stages: dict[str, list[dict]] = {name: [] for name in runs}
@@ -166,6 +188,8 @@ def main() -> None:
                         help="ppo vs att_ppo on InvertedDoublePendulum-v5, reward_norm, 100k frames, per stage")
     parser.add_argument("--memory-sample", type=int, nargs="*", default=[1500],
                         help="--whole-run: also att_ppo with each of these memory_sample values")
+    parser.add_argument("--compile", action="store_true",
+                        help="also each attention run with compile=true (the critic's step compiled)")
     args = parser.parse_args()
     if args.whole_run:
         if args.variants != parser.get_default("variants"):
@@ -184,18 +208,25 @@ def main() -> None:
         with_sb3 = False
         print("stable_baselines3 is not installed: no reference row", file=sys.stderr)
 
-    names = list(args.variants) + (["sb3_ppo"] if with_sb3 else [])
+    runs = {name: (name,) for name in args.variants}
+    if args.compile:
+        runs = with_compiled(runs)
+    names = list(runs) + (["sb3_ppo"] if with_sb3 else [])
     fps: dict[str, list[float]] = {name: [] for name in names}
-    phases: dict[str, list[dict[str, float]]] = {name: [] for name in args.variants}
+    phases: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
+    second: dict[str, list[float]] = {name: [] for name in runs}
     start = time.perf_counter()
     for round_ in range(args.repeats):
         for name in names:
             if name == "sb3_ppo":
                 fps[name].append(run_sb3(args))
             else:
-                value, split = run_ours(name, args)
+                variant, *extra = runs[name]
+                value, split, optimise_2 = run_ours(variant, args, *extra)
                 fps[name].append(value)
                 phases[name].append(split)
+                if optimise_2 is not None:
+                    second[name].append(optimise_2)
             print(f"round {round_ + 1}/{args.repeats} {name}: {fps[name][-1]:.0f} frames/s "
                   f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
 
@@ -203,13 +234,16 @@ def main() -> None:
     print(f"\n{args.env}, {args.frames} frames, {args.frames_per_batch} per batch, "
           f"num_envs={args.num_envs}, 1 thread, median of {args.repeats}; phases: mean seconds per "
           f"iteration once the memory is full")
-    print("| run | frames/s | vs ppo | vs sb3_ppo | collect s | estimate s | optimise s |\n"
-          "|---|---:|---:|---:|---:|---:|---:|")
+    extra_head = (" iteration 2 optimise s |", "---:|") if args.compile else ("", "")
+    print(f"| run | frames/s | vs ppo | vs sb3_ppo | collect s | estimate s | optimise s |{extra_head[0]}\n"
+          f"|---|---:|---:|---:|---:|---:|---:|{extra_head[1]}")
     for name in names:
         vs_ppo = f"{median[name] / median['ppo']:.2f}x" if "ppo" in median else "-"
         vs_sb3 = f"{median[name] / median['sb3_ppo']:.2f}x" if "sb3_ppo" in median else "-"
         split = " | ".join(f"{statistics.median(p[phase] for p in phases[name]):.3f}" for phase in PHASES) \
             if name in phases else "- | - | -"
+        if args.compile:
+            split += f" | {statistics.median(second[name]):.3f}" if second.get(name) else " | -"
         print(f"| {name} | {median[name]:.0f} | {vs_ppo} | {vs_sb3} | {split} |")
 
 

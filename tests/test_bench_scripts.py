@@ -99,6 +99,43 @@ def test_bench_training_whole_run_takes_any_env_even_the_default_one(monkeypatch
         assert seen[-1] == want
 
 
+def test_bench_training_compile_adds_a_compiled_twin_of_each_attention_run(monkeypatch, capsys):
+    bench = _load("bench_training.py")
+    calls = []
+
+    def fake_rows(variant, args, *extra):
+        calls.append((variant, *extra))
+        slow = 3.0 if "compile=true" in extra else 1.0  # iteration 2 pays for compiling
+        return [_row(2000, "2000", 1.0, 0.0, 1.0), _row(4000, "4000", 1.0, 1.0, slow), _row(6000, "4000", 1.0, 1.0, 0.5)]
+
+    monkeypatch.setattr(bench, "run_rows", fake_rows)
+    monkeypatch.setattr(sys, "argv", ["bench_training.py", "--variants", "ppo", "att_ppo", "--compile", "--no-sb3"])
+    bench.main()
+    assert calls == [("ppo",), ("att_ppo",), ("att_ppo", "compile=true")]
+    out = capsys.readouterr().out
+    assert "| iteration 2 optimise s |" in out
+    row = next(line for line in out.splitlines() if line.startswith("| att_ppo compile=true |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[6] == "0.500" and cells[7] == "3.000"  # optimise on the full memory; iteration 2
+    assert bench.with_compiled({"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}) == {
+        "ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null"),
+        "att_ppo memory_sample=null compile=true": ("att_ppo", "memory_sample=null", "compile=true")}
+
+
+@pytest.mark.slow
+def test_bench_training_compile_runs_both_and_prints_them():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_training.py"), "--frames", "2000", "--frames-per-batch", "1000",
+         "--num-envs", "2", "--no-sb3", "--variants", "att_critic", "--compile"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
+            for line in out.splitlines() if line.startswith("| att_critic")}
+    assert set(rows) == {"att_critic", "att_critic compile=true"}
+    for cells in rows.values():
+        assert float(cells[1]) > 0 and float(cells[7]) > 0
+
+
 def test_bench_training_whole_run_refuses_variants():
     out = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "bench_training.py"), "--whole-run", "--variants", "ppo"],
@@ -162,6 +199,19 @@ def test_bench_critic_prints_the_options_table_and_subnormal_counts():
     cells = [c.strip() for c in rows[1].strip("|").split("|")]
     assert cells[2] == "1500" and float(cells[3]) > 0 and float(cells[4].rstrip("x")) > 0
     assert "late_ip_att_ppo_rn_seed0.npz estimator: 0 (none)" in out
+
+
+def test_bench_critic_compile_prints_eager_and_compiled_steps():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_critic.py"), "--compile", "--no-floors", "--samples",
+         "--steps", "3", "--minibatch", "16", str(SNAPSHOTS["ip"])],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    assert "minibatch 16" in out and "| eager validate=False ms | compiled ms |" in out
+    (row,) = [line for line in out.splitlines() if line.startswith("| late_ip_att_ppo_rn_seed0.npz")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "6000" and all(float(c) > 0 for c in cells[2:5])
+    assert float(cells[5].rstrip("x")) > 0 and float(cells[6]) > 0
 
 
 def test_bench_estimator_late_reports_the_ratio_and_the_float64_error():
