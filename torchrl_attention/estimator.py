@@ -122,6 +122,9 @@ class AttentionGAE(ValueEstimatorBase):
             them) but without effect: the values of memory, batch and next states are computed in
             one pass, without ``vmap`` (docs/drop_in.md).
         gamma, lmbda, beta_ret and beta_ker may be 0-dim tensors (as GAE's gamma and lmbda may).
+        validate: run the value checks of ``attention_gae`` and of the calibration (NaN / inf in
+            the embeddings, rewards and values; default ``True``); ``False`` skips them (shapes are
+            still checked).  An attention critic's values are checked by its own ``validate``.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -208,6 +211,7 @@ class AttentionGAE(ValueEstimatorBase):
         num_chunk: int | None = None,
         value_chunk_dim: int = 0,
         shifted_budget: int = 1,
+        validate: bool = True,
         **kwargs,
     ):
         if value_network is None:
@@ -255,6 +259,9 @@ class AttentionGAE(ValueEstimatorBase):
         self.average_gae = bool(average_gae)
         self.observation_key = _observation_key(value_network, memory, observation_key)
         self.solver_kwargs = dict(solver_kwargs or {})
+        if not isinstance(validate, bool):
+            raise ValueError(f"validate must be a bool, got {validate!r}")
+        self.validate = validate
         self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
@@ -310,7 +317,8 @@ class AttentionGAE(ValueEstimatorBase):
         if isinstance(critic, AttentionValueOperator):
             shared = critic.encoder is self.encoder  # the critic's embeddings are these: not recomputed
             # the batch's own returns are read by the empty-memory rule only: not computed otherwise
-            returns = segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma) if n_memory == 0 else None
+            returns = (segment_returns(reward.to(embedding.dtype), done, gamma=self.gamma, validate=self.validate)
+                       if n_memory == 0 else None)
             value, next_value[dangling] = critic.values_over_memory(
                 obs, next_obs[dangling], n_memory=n_memory,
                 memory_values=embedding.new_zeros(0) if memory_values is None else memory_values,
@@ -389,13 +397,14 @@ class AttentionGAE(ValueEstimatorBase):
             if self.target_keys is not None:  # one scalar for the call, over attention_gae's own rows and keys
                 calibrated = calibrate_beta_ret(embedding, next_embedding, done, terminated,
                                                 target_keys=self.target_keys, beta_ker=self.beta_ker,
-                                                kernel=self.kernel)
+                                                kernel=self.kernel, validate=self.validate)
                 beta_ret = beta_ret if calibrated is None else float(calibrated)
             self.last_beta_ret = beta_ret
             advantage, value_target, self.last_solve = attention_gae(
                 embedding, next_embedding, reward, value, next_value, done, terminated,
                 gamma=self.gamma, lmbda=self.lmbda, beta_ret=beta_ret, beta_ker=self.beta_ker,
-                recursion=self.recursion, kernel=self.kernel, return_info=True, **self._solve_kwargs(),
+                recursion=self.recursion, kernel=self.kernel, return_info=True, validate=self.validate,
+                **self._solve_kwargs(),
             )
             self._keep_workspace(embedding, int(dangling.sum()))
         advantage, value_target, value = (x[n_memory:].reshape(*batch_shape, 1) for x in (advantage, value_target, value))

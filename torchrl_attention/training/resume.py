@@ -50,6 +50,7 @@ ADDED_KEYS = {
     "ret_target_keys": None, "variant.estimator.target_keys": None,
     "memory_terminal_capacity": 0, "variant.memory_terminal_capacity": 0,
     "shadow_critic": False,
+    "compile": False, "variant.critic.compile": False,  # absent: the eager step
 }
 
 
