@@ -6,7 +6,10 @@
     python scripts/bench_training.py --device cuda --no-sb3           # on a GPU: networks, memory, estimator there
     python scripts/bench_training.py --variants att_ppo --compile     # att_ppo eager and with compile=true
 
-``--whole-run`` times what a sweep pays: ppo, att_ppo with the exact critic
+``--whole-run`` times what a user pays, under two protocols (``--protocols``): one
+run alone on the machine (``alone``), and one run per core with the other core
+busy with a run of the same kind (``busy``, a sweep with one job per core: the
+timed run pinned to the first core, its companion to the second). It times ppo, att_ppo with the exact critic
 (``memory_sample=null``) and att_ppo with the critic's sampled softmax
 (``--memory-sample``, default 1500, the app's default), interleaved, on
 InvertedDoublePendulum-v5 (or ``--env``) with reward normalisation for 100,000
@@ -65,18 +68,42 @@ print("FPS", frames / (time.perf_counter() - start))
 """
 
 
-def run_rows(variant: str, args: argparse.Namespace, *extra: str) -> list[dict[str, str]]:
-    """The ``metrics.csv`` rows of one ``scripts/train.py`` run (no eval, checkpoint or logger)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        cmd = [
-            sys.executable, str(ROOT / "scripts" / "train.py"),
-            f"variant={variant}", f"env.name={args.env}", f"total_frames={args.frames}",
-            f"frames_per_batch={args.frames_per_batch}", f"num_envs={args.num_envs}",
-            "eval_every=0", "checkpoint_every=0", "logger=none", "progress=none", f"device={args.device}",
-            f"hydra.run.dir={tmp}", *extra,
-        ]
-        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL,
-                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+def _pinned(core: int | None):
+    """A ``preexec_fn`` that pins the child process to ``core`` (None: no pinning)."""
+    if core is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    return lambda: os.sched_setaffinity(0, {core})
+
+
+def run_rows(variant: str, args: argparse.Namespace, *extra: str, busy: bool = False) -> list[dict[str, str]]:
+    """The ``metrics.csv`` rows of one ``scripts/train.py`` run (no eval, checkpoint or logger).
+
+    ``busy``: the run is pinned to the first core and, for all of its time, a second run of the
+    same kind (same variant and options, seed 1) works on the second core, as in a sweep with one
+    job per core; the second run is stopped when the timed one ends."""
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as other:
+        def command(run_dir, seed):
+            return [
+                sys.executable, str(ROOT / "scripts" / "train.py"),
+                f"variant={variant}", f"env.name={args.env}", f"total_frames={args.frames}",
+                f"frames_per_batch={args.frames_per_batch}", f"num_envs={args.num_envs}",
+                "eval_every=0", "checkpoint_every=0", "logger=none", "progress=none", f"device={args.device}",
+                f"seed={seed}", f"hydra.run.dir={run_dir}", *extra,
+            ]
+        env = {**os.environ, "OMP_NUM_THREADS": "1"}
+        two_cores = busy and (os.cpu_count() or 1) >= 2
+        companion = None
+        if busy:
+            companion = subprocess.Popen(command(other, 1), cwd=ROOT, stdout=subprocess.DEVNULL,
+                                         stderr=subprocess.DEVNULL, env=env,
+                                         preexec_fn=_pinned(1 if two_cores else None))
+        try:
+            subprocess.run(command(tmp, 0), check=True, cwd=ROOT, stdout=subprocess.DEVNULL, env=env,
+                           preexec_fn=_pinned(0 if two_cores else None))
+        finally:
+            if companion is not None:
+                companion.kill()
+                companion.wait()
         with open(Path(tmp) / "metrics.csv") as f:
             return list(csv.DictReader(f))
 
@@ -113,41 +140,53 @@ def stage_phases(rows: list[dict[str, str]], stages=STAGES) -> dict[tuple[int, i
     return out
 
 
+#: ``--whole-run``'s protocols: one run alone on the machine, and one run per core with the other
+#: core busy with a run of the same kind (a sweep with one job per core).
+PROTOCOLS = ("alone", "busy")
+
+
 def whole_run(args: argparse.Namespace) -> None:
     """ppo, exact att_ppo and att_ppo at each ``--memory-sample``, interleaved over ``--repeats``
-    rounds: phases per stage, each phase's share of the run, whole-run ratios to ppo."""
+    rounds, under each of ``--protocols``: phases per stage, each phase's share of the run, whole-run
+    seconds (median and range) and their ratios to ppo's under the same protocol."""
     runs = {"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}
     runs.update({f"att_ppo memory_sample={k}": ("att_ppo", f"memory_sample={k}") for k in args.memory_sample})
     if args.compile:
         runs = with_compiled(runs)
-    seconds: dict[str, list[float]] = {name: [] for name in runs}
-    totals: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
-    stages: dict[str, list[dict]] = {name: [] for name in runs}
     start = time.perf_counter()
-    for round_ in range(args.repeats):
-        for name, (variant, *extra) in runs.items():
-            rows = run_rows(variant, args, "reward_norm=true", *extra)
-            totals[name].append({p: sum(float(r[f"time/{p}_s"]) for r in rows) for p in PHASES})
-            seconds[name].append(sum(totals[name][-1].values()))
-            stages[name].append(stage_phases(rows))
-            print(f"round {round_ + 1}/{args.repeats} {name}: {seconds[name][-1]:.0f} s "
-                  f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
-    print(f"\n{args.env}, reward_norm=true, {args.frames} frames, {args.frames_per_batch} per batch, "
-          f"1 thread, median of {args.repeats} interleaved rounds; seconds per iteration")
-    print("| run | iterations | collect s | estimate s | optimise s |\n|---|---|---:|---:|---:|")
-    for name in runs:
-        for stage in stages[name][0]:
-            cells = " | ".join(f"{statistics.median(s[stage][p] for s in stages[name]):.2f}" for p in PHASES)
-            print(f"| {name} | {stage[0]}-{stage[1]} | {cells} |")
-    ppo = statistics.median(seconds["ppo"])
-    print("\n| run | whole run s | / ppo | collect share | estimate share | optimise share |\n"
-          "|---|---:|---:|---:|---:|---:|")
-    for name in runs:
-        total = statistics.median(seconds[name])
-        shares = " | ".join(f"{100 * statistics.median(t[p] / sum(t.values()) for t in totals[name]):.0f}%"
-                            for p in PHASES)
-        print(f"| {name} | {total:.0f} | {total / ppo:.2f}x | {shares} |")
-    print("(whole run: the summed iteration seconds of collect, estimate and optimise)")
+    for protocol in args.protocols:
+        seconds: dict[str, list[float]] = {name: [] for name in runs}
+        totals: dict[str, list[dict[str, float]]] = {name: [] for name in runs}
+        stages: dict[str, list[dict]] = {name: [] for name in runs}
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        for round_ in range(args.repeats):
+            for name, (variant, *extra) in runs.items():
+                rows = run_rows(variant, args, "reward_norm=true", *extra, busy=protocol == "busy")
+                totals[name].append({p: sum(float(r[f"time/{p}_s"]) for r in rows) for p in PHASES})
+                seconds[name].append(sum(totals[name][-1].values()))
+                stages[name].append(stage_phases(rows))
+                print(f"{protocol} round {round_ + 1}/{args.repeats} {name}: {seconds[name][-1]:.0f} s "
+                      f"({time.perf_counter() - start:.0f} s elapsed)", file=sys.stderr, flush=True)
+        what = ("one run alone" if protocol == "alone" else
+                "one run per core, the other core busy with a run of the same kind")
+        print(f"\n## {protocol}: {what}\n\n{args.env}, reward_norm=true, {args.frames} frames, "
+              f"{args.frames_per_batch} per batch, 1 thread, {args.repeats} interleaved rounds "
+              f"(1-minute load average {load:.2f} when the protocol began); seconds per iteration, medians")
+        print("| run | iterations | collect s | estimate s | optimise s |\n|---|---|---:|---:|---:|")
+        for name in runs:
+            for stage in stages[name][0]:
+                cells = " | ".join(f"{statistics.median(s[stage][p] for s in stages[name]):.2f}" for p in PHASES)
+                print(f"| {name} | {stage[0]}-{stage[1]} | {cells} |")
+        ppo = statistics.median(seconds["ppo"])
+        print("\n| run | whole run s, median [range] | / ppo | collect share | estimate share | optimise share |\n"
+              "|---|---:|---:|---:|---:|---:|")
+        for name in runs:
+            total = statistics.median(seconds[name])
+            shares = " | ".join(f"{100 * statistics.median(t[p] / sum(t.values()) for t in totals[name]):.0f}%"
+                                for p in PHASES)
+            spread = f"[{min(seconds[name]):.0f}, {max(seconds[name]):.0f}]"
+            print(f"| {name} | {total:.0f} {spread} | {total / ppo:.2f}x | {shares} |")
+        print("(whole run: the summed iteration seconds of collect, estimate and optimise)")
 
 
 def summarise(rows: list[dict[str, str]]) -> tuple[float, dict[str, float]]:
@@ -188,6 +227,9 @@ def main() -> None:
                         help="ppo vs att_ppo on InvertedDoublePendulum-v5, reward_norm, 100k frames, per stage")
     parser.add_argument("--memory-sample", type=int, nargs="*", default=[1500],
                         help="--whole-run: also att_ppo with each of these memory_sample values")
+    parser.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS,
+                        help="--whole-run: alone (one run on the machine) and/or busy (one run per core, the "
+                             "other core running one of the same kind)")
     parser.add_argument("--compile", action="store_true",
                         help="also each attention run with compile=true (the critic's step compiled)")
     args = parser.parse_args()

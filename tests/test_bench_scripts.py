@@ -76,6 +76,7 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
         check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
     ).stdout
     assert "InvertedDoublePendulum-v5, reward_norm=true, 2000 frames" in out
+    assert "## alone: one run alone" in out and "## busy: one run per core, the other core busy" in out
     assert "| ppo | 1-10 |" in out and "| att_ppo memory_sample=null | 1-10 |" in out
     assert "| att_ppo memory_sample=1500 | 1-10 |" in out
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
@@ -247,3 +248,42 @@ def test_bench_estimator_snapshot_of_a_tiny_run_reads_back_for_late(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_estimator.py"), "--late", str(snapshot),
                           "--repeats", "1"], check=True, capture_output=True, text=True, cwd=ROOT, env=env).stdout
     assert "| late training |" in out
+
+
+def test_bench_training_busy_protocol_runs_a_companion_of_the_same_kind_on_the_other_core(monkeypatch, tmp_path):
+    """--protocols busy: the timed run (seed 0) and, while it runs, one of the same variant and options
+    (seed 1) on the other core; the companion is stopped when the timed run ends."""
+    import argparse
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_training", ROOT / "scripts" / "bench_training.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    seen = []
+
+    class Companion:
+        def __init__(self, cmd, **kwargs):
+            seen.append(("companion", cmd, kwargs.get("preexec_fn") is not None))
+        def kill(self):
+            seen.append(("killed",))
+        def wait(self):
+            pass
+
+    def timed(cmd, **kwargs):
+        seen.append(("timed", cmd, kwargs.get("preexec_fn") is not None))
+        run_dir = Path(next(c for c in cmd if c.startswith("hydra.run.dir=")).split("=", 1)[1])
+        (run_dir / "metrics.csv").write_text("iteration,frames\n1,200\n")
+
+    monkeypatch.setattr(bench.subprocess, "Popen", Companion)
+    monkeypatch.setattr(bench.subprocess, "run", timed)
+    monkeypatch.setattr(bench.os, "cpu_count", lambda: 2)
+    args = argparse.Namespace(env="Hopper-v5", frames=200, frames_per_batch=200, num_envs=2, device="cpu")
+    rows = bench.run_rows("att_ppo", args, "reward_norm=true", busy=True)
+    assert rows == [{"iteration": "1", "frames": "200"}]
+    (kind_a, companion, pinned_a), (kind_b, run, pinned_b), killed = seen
+    assert (kind_a, kind_b, killed) == ("companion", "timed", ("killed",)) and pinned_a and pinned_b
+    strip = lambda cmd: [c for c in cmd if not c.startswith(("seed=", "hydra.run.dir="))]
+    assert strip(companion) == strip(run) and "seed=1" in companion and "seed=0" in run
+    seen.clear()
+    bench.run_rows("att_ppo", args, busy=False)
+    assert [k[0] for k in seen] == ["timed"]  # alone: no companion
