@@ -219,9 +219,11 @@ class AttentionGAE(ValueEstimatorBase):
                              "batch with it (an AttentionValueOperator, or any module writing the value key)")
         if not callable(value_network):
             raise ValueError(f"value_network must be a module, got {type(value_network).__name__}")
+        given = {"differentiable": differentiable, "skip_existing": skip_existing, "auto_reset_env": auto_reset_env,
+                 "group_key": group_key}
         for name, value, why in _REFUSED:
-            if locals()[name] != value:
-                raise ValueError(f"{name}={locals()[name]!r} cannot hold here: {why}")
+            if given[name] != value:
+                raise ValueError(f"{name}={given[name]!r} cannot hold here: {why}")
         # GAE's arguments without effect here (docs/drop_in.md) are taken and checked as GAE checks them
         super().__init__(value_network=value_network, device=device, shifted=shifted, deactivate_vmap=deactivate_vmap,
                          value_chunk_size=value_chunk_size, num_chunks=num_chunks, num_chunk=num_chunk,
