@@ -309,3 +309,17 @@ def test_experiment_paired_sample_runs_both_critics_on_the_same_unused_seeds():
                     folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
     assert len(folders) == 40
     assert "multirun/paired_sample/Pusher-v5/rnTrue/att_ppo/memory_sampleNone/seed12" in folders
+
+
+def test_experiment_critic_shadow_runs_both_variants_with_a_shadow_at_either_ratio():
+    grid = _sweep(compose_config("experiment=critic_shadow", return_hydra_config=True))
+    assert grid["seed"] == [0, 1, 2] and grid["cell"] == ["ppo_rn", "att_ppo_rn"] and len(grid["env"]) == 9
+    for ratio, frames in ((None, 2000), ("fpb1000", 1000)):
+        extra = [] if ratio is None else [f"ratio={ratio}"]
+        cfg = compose_config("experiment=critic_shadow", "cell=ppo_rn", "env=hopper", *extra,
+                             return_hydra_config=True)
+        assert (cfg.shadow_critic, cfg.frames_per_batch, cfg.skip_complete) == (True, frames, True)
+        OmegaConf.set_readonly(cfg, False)
+        cfg.seed = 1
+        assert f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}" == \
+            f"multirun/critic_shadow/Hopper-v5/rnTrue/ppo/fpb{frames}/seed1"
