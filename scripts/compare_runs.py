@@ -1,5 +1,9 @@
 """Compare a sweep's runs with reference runs of the same variant, task by task (a learning check).
 
+``--paired``: both sides ran the same seeds as pairs (same seed, two settings of one variant); the
+difference's interval is then a bootstrap of the per-seed differences, and ``compare.csv`` gives the
+AUC difference as a share of the reference's mean AUC (``auc_diff_share``).
+
 Usage:
     python scripts/compare_runs.py multirun/memory_sample --reference docs/results/thesis9/runs \
         --variant att_ppo --reward-norm true --out docs/results/memory_sample [--label memory_sample=1500]
@@ -38,6 +42,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--reference-label", default="reference", help="name of the reference's column")
     parser.add_argument("--metric", default="train/episode_return")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--paired", action="store_true",
+                        help="the two sides ran the same seeds as pairs: a paired bootstrap of the per-seed differences")
     return parser.parse_args(argv)
 
 
@@ -86,7 +92,7 @@ def main(argv=None) -> None:
     reward_norm = args.reward_norm == "true"
     keep = lambda runs: [r for r in runs if r.variant == args.variant and r.reward_norm == reward_norm]  # noqa: E731
     sweep, reference = keep(run_folders.load_runs(args.dirs)), keep(run_folders.load_runs(args.reference))
-    rows = compare(sweep, reference, metric=args.metric)
+    rows = compare(sweep, reference, metric=args.metric, paired=args.paired)
     if not rows:
         raise SystemExit("compare_runs: no task has complete runs on both sides with the same seeds")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -63,3 +63,22 @@ def test_compare_runs_without_common_seeds_stops_with_a_message(tmp_path):
     _run(tmp_path / "r" / "1", env_name="A-v5", seed=1, level=20.0)
     with pytest.raises(SystemExit, match="no task has complete runs on both sides"):
         _script().main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
+
+
+def test_compare_runs_paired_resamples_the_per_seed_differences(tmp_path):
+    """Seeds that move both sides alike (levels 100, 300, 500 and each +5): the unpaired interval spans the
+    seeds' spread and cannot tell the sides apart; the paired one is the constant difference itself."""
+    for s in range(3):
+        _run(tmp_path / "s" / f"{s}", env_name="A-v5", seed=s, level=100.0 + 200 * s + 5)
+        _run(tmp_path / "r" / f"{s}", env_name="A-v5", seed=s, level=100.0 + 200 * s)
+    sides = load_runs([tmp_path / "s"]), load_runs([tmp_path / "r"])
+    (unpaired,) = _script().compare(*sides, metric="train/episode_return")
+    (paired,) = _script().compare(*sides, metric="train/episode_return", paired=True)
+    assert unpaired["auc_diff"] == pytest.approx(paired["auc_diff"]) == pytest.approx(5 * AUC)
+    assert unpaired["verdict"] == "cannot be told apart"
+    assert paired["auc_diff_low"] == pytest.approx(5 * AUC) and paired["auc_diff_high"] == pytest.approx(5 * AUC)
+    assert paired["verdict"] != "cannot be told apart"
+    assert paired["auc_diff_share"] == pytest.approx(5 / 300) and "auc_diff_share" not in unpaired
+    out = tmp_path / "out"
+    _script().main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(out), "--paired"])
+    assert "auc_diff_share" in (out / "compare.csv").read_text().splitlines()[0]

@@ -206,8 +206,12 @@ def _complete_scores(runs, metric):
     return {r.seed: run_scores(r, metric=metric) for r in runs if r.status == COMPLETE}
 
 
-def compare_tasks(sweep, reference, *, metric: str) -> list[dict]:
+def compare_tasks(sweep, reference, *, metric: str, paired: bool = False) -> list[dict]:
     """One row per task of ``sweep``: both sides' scores on the seeds both have, and the difference.
+
+    ``paired``: the two sides ran the same seeds as a pair each (same seed, two settings): the
+    differences' interval resamples the per-seed differences (a paired bootstrap), not the two sides
+    independently, so what the seed fixes on both sides drops out of it.
 
     Args:
         sweep, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run` (one
@@ -222,7 +226,8 @@ def compare_tasks(sweep, reference, *, metric: str) -> list[dict]:
         reference mean's 95% bootstrap interval ``ref_auc_low``/``ref_auc_high`` and whether the
         sweep's mean lies in it (``inside``), the difference of the means ``auc_diff`` with its
         interval and :func:`verdict`, and the same for the final return (``final_diff`` ...).
-        One shared seed gives the differences without intervals (NaN, ``"no interval"``).
+        One shared seed gives the differences without intervals (NaN, ``"no interval"``). With
+        ``paired``, also ``auc_diff_share``: the AUC difference over the reference's mean AUC.
     """
     rows = []
     for task in sorted({r.env_name for r in sweep}):
@@ -235,8 +240,12 @@ def compare_tasks(sweep, reference, *, metric: str) -> list[dict]:
         a_fin, b_fin = (np.array([side[s][0] for s in seeds]) for side in (new, ref))
         if len(seeds) > 1:
             _, ref_low, ref_high = stats.bootstrap_diff_ci(b_auc, [0.0])  # the reference mean's own interval
-            diff, low, high = stats.bootstrap_diff_ci(a_auc, b_auc)
-            fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin, b_fin)
+            if paired:  # the mean of the per-seed differences, its interval over resampled seeds
+                diff, low, high = stats.bootstrap_diff_ci(a_auc - b_auc, [0.0])
+                fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin - b_fin, [0.0])
+            else:
+                diff, low, high = stats.bootstrap_diff_ci(a_auc, b_auc)
+                fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin, b_fin)
         else:  # one seed: the differences, no interval
             nan = float("nan")
             (diff, low, high), (fdiff, flow, fhigh) = (a_auc[0] - b_auc[0], nan, nan), (a_fin[0] - b_fin[0], nan, nan)
@@ -250,6 +259,8 @@ def compare_tasks(sweep, reference, *, metric: str) -> list[dict]:
             "final": a_fin.mean(), "ref_final": b_fin.mean(), "final_diff": fdiff, "final_diff_low": flow,
             "final_diff_high": fhigh,
         })
+        if paired:  # the difference as a share of the reference's mean AUC
+            rows[-1]["auc_diff_share"] = diff / abs(b_auc.mean()) if b_auc.mean() else float("nan")
     return rows
 
 
