@@ -110,7 +110,9 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         # each env's segment ends at the batch end (docs/method.md#objects: done = termination, truncation or batch end)
         estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
-        # the critic's values before the update and the store, against the value targets and against
+        t2 = time.perf_counter()
+
+        # held out: the critic's values before the update and the store, against the value targets and against
         # the Monte Carlo returns of the episodes that end in the batch (targets no critic made)
         target, value = batch.get("value_target").reshape(-1), batch.get("state_value").reshape(-1)
         mc, finished = finished_returns(batch, gamma=cfg.gamma)
@@ -120,9 +122,9 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             shadow = agent.shadow.values(batch).to(target.dtype)
             held_out.update({"shadow/explained_variance": explained_variance_of(target, shadow),
                              "shadow/explained_variance_mc": explained_variance_of(mc[finished], shadow[finished])})
-        t2 = time.perf_counter()
 
         # optimise: epochs of shuffled minibatches of the flat batch (critic keys = memory before store)
+        t_optimise = time.perf_counter()
         losses = optimise(agent.loss, agent.optimizer, batch, epochs=cfg.optim.epochs,
                           minibatch_size=cfg.optim.minibatch_size, max_grad_norm=cfg.optim.max_grad_norm,
                           per_module=per_module, after_step=agent.shadow.step if agent.shadow else None)
@@ -169,7 +171,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             metrics["eval/episode_return"] = last_eval[1].mean().item()
         t4 = time.perf_counter()
         metrics.update({
-            "time/collect_s": t1 - t0, "time/estimate_s": t2 - t1, "time/optimise_s": t3 - t2,
+            "time/collect_s": t1 - t0, "time/estimate_s": t2 - t1, "time/optimise_s": t3 - t_optimise,
             "time/fps": cfg.frames_per_batch / (t4 - t0),
             "time/wall_s": time.perf_counter() - wall_start,
         })
