@@ -253,6 +253,16 @@ def test_experiment_terminal_screen_sweeps_9_runs_of_the_reserve_cell_into_fixed
             assert cfg == base, setting
 
 
+def _seed_folders(cfg, seeds) -> set:
+    """The run folders a composed job of a preset gets for each of ``seeds`` (as Hydra's sweep names them)."""
+    OmegaConf.set_readonly(cfg, False)
+    folders = set()
+    for seed in seeds:
+        cfg.seed = seed
+        folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+    return folders
+
+
 @pytest.mark.parametrize("ratio,frames,envs,epochs", [("fpb2000", 2000, 8, 10), ("fpb1000", 1000, 8, 20),
                                                      ("fpb500", 500, 4, 40), ("fpb250", 250, 2, 80)])
 def test_ratio_files_keep_the_gradient_steps_per_iteration_and_the_memory(ratio, frames, envs, epochs):
@@ -282,10 +292,7 @@ def test_experiment_ratio_screen_sweeps_108_runs_into_fixed_folders():
                     cfg = compose("config", overrides=["experiment=ratio_screen", f"env={env}", f"cell={cell}",
                                                        f"ratio={ratio}"], return_hydra_config=True)
                     assert (cfg.total_frames, cfg.skip_complete, cfg.reward_norm) == (100_000, True, True)
-                    OmegaConf.set_readonly(cfg, False)
-                    for seed in grid["seed"]:
-                        cfg.seed = seed
-                        folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+                    folders |= _seed_folders(cfg, grid["seed"])
     assert len(folders) == 108
     assert "multirun/ratio_screen/Hopper-v5/rnTrue/ppo/fpb500/seed2" in folders
 
@@ -303,10 +310,7 @@ def test_experiment_paired_sample_runs_both_critics_on_the_same_unused_seeds():
                 assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
                 assert (cfg.variant.name, cfg.reward_norm) == ("att_ppo", True)
                 assert cfg.variant.critic.memory_sample == (None if sample == "null" else 1500)
-                OmegaConf.set_readonly(cfg, False)
-                for seed in grid["seed"]:
-                    cfg.seed = seed
-                    folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
+                folders |= _seed_folders(cfg, grid["seed"])
     assert len(folders) == 40
     assert "multirun/paired_sample/Pusher-v5/rnTrue/att_ppo/memory_sampleNone/seed12" in folders
 
