@@ -149,7 +149,9 @@ def whole_run(args: argparse.Namespace) -> None:
     """ppo, exact att_ppo and att_ppo at each ``--memory-sample``, interleaved over ``--repeats``
     rounds, under each of ``--protocols``: phases per stage, each phase's share of the run, whole-run
     seconds (median and range) and their ratios to ppo's under the same protocol."""
-    runs = {"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}
+    runs = {"ppo": ("ppo",)}
+    if not args.no_exact:
+        runs["att_ppo memory_sample=null"] = ("att_ppo", "memory_sample=null")
     runs.update({f"att_ppo memory_sample={k}": ("att_ppo", f"memory_sample={k}") for k in args.memory_sample})
     if args.compile:
         runs = with_compiled(runs)
@@ -227,6 +229,8 @@ def main() -> None:
                         help="ppo vs att_ppo on InvertedDoublePendulum-v5, reward_norm, 100k frames, per stage")
     parser.add_argument("--memory-sample", type=int, nargs="*", default=[1500],
                         help="--whole-run: also att_ppo with each of these memory_sample values")
+    parser.add_argument("--no-exact", action="store_true",
+                        help="--whole-run: leave out att_ppo with the exact critic (memory_sample=null)")
     parser.add_argument("--protocols", nargs="+", default=list(PROTOCOLS), choices=PROTOCOLS,
                         help="--whole-run: alone (one run on the machine) and/or busy (one run per core, the "
                              "other core running one of the same kind)")

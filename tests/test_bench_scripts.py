@@ -287,3 +287,40 @@ def test_bench_training_busy_protocol_runs_a_companion_of_the_same_kind_on_the_o
     seen.clear()
     bench.run_rows("att_ppo", args, busy=False)
     assert [k[0] for k in seen] == ["timed"]  # alone: no companion
+
+
+def test_bench_training_whole_run_no_exact_leaves_out_the_exact_critic_only(monkeypatch, capsys):
+    bench = _load("bench_training.py")
+    ran = []
+
+    def fake_rows(variant, args, *extra, busy=False):
+        ran.append((variant, extra, busy))
+        return [{"iteration": str(i), "time/collect_s": "1", "time/estimate_s": "1", "time/optimise_s": "1",
+                 "memory/size": ""} for i in range(1, 3)]
+
+    monkeypatch.setattr(bench, "run_rows", fake_rows)
+    for argv, exact in ((["--whole-run", "--no-exact"], False), (["--whole-run"], True)):
+        ran.clear()
+        monkeypatch.setattr(sys, "argv", ["bench_training.py", *argv, "--protocols", "alone"])
+        bench.main()
+        out = capsys.readouterr().out
+        assert ("| att_ppo memory_sample=null |" in out) == exact
+        assert "| att_ppo memory_sample=1500 |" in out and "| ppo |" in out
+        assert (("att_ppo", ("reward_norm=true", "memory_sample=null"), False) in ran) == exact
+
+
+def test_bench_warm_start_solves_each_full_memory_system_to_the_cold_answer():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_warm_start.py"), "--batch", "200", "--",
+         "env.name=InvertedPendulum-v5", "total_frames=1400", "num_envs=2", "memory_capacity=400"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert "iteration 1: cold" in out.stderr
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")]
+            for line in out.stdout.splitlines() if line.startswith("| ") and not line.startswith("| solves")}
+    # iterations 3-7 run on the full 400-transition memory with a previous solve of the same size
+    cells = rows["all, 4"]
+    cold, warm = int(cells[1]), [int(cells[2]), int(cells[5])]
+    assert cold > 0 and all(w > 0 for w in warm)
+    assert float(cells[4]) < 1e-4 and float(cells[7]) < 1e-4  # the same advantages, to the solver's tolerance
+    assert 0 < float(cells[3]) and 0 < float(cells[6])
