@@ -27,7 +27,7 @@ by directory names. Writes into ``--out`` (default: the first sweep dir):
 - ``costs.csv``: wall time of the complete runs per task, variant and reward_norm
   (the last ``time/wall_s`` of each), also tabulated in ``results.md``.
 
-With ``--expect PRESET`` (a file of ``conf/experiment/``), the runs the preset
+With ``--expect PRESET`` (a file of ``torchrl_attention/conf/experiment/``), the runs the preset
 sweeps are the expected ones: ``results.md`` opens with how many of them are
 complete and lists every one that is not (never started, partial, failed),
 so a sweep still running is never presented as whole.
@@ -48,9 +48,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from torchrl_attention.conf import CONFIG_DIR  # noqa: E402
 from torchrl_attention.experiments import run_folders, sweeps, tables  # noqa: E402
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = CONFIG_DIR
 
 #: Fig 6.1's colours: base PPO blue, Attention-Augmented PPO (att GAE + att critic) orange.
 COLOURS = {"ppo": "C0", "att_ppo": "C1", "att_critic": "C2"}

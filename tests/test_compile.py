@@ -6,7 +6,6 @@ Compiling costs seconds: the graph-break checks use the ``aot_eager`` backend (D
 AOTAutograd's forward and backward graphs, no code generation); one test runs the default (inductor).
 """
 import functools
-import importlib.util
 import math
 import tempfile
 from pathlib import Path
@@ -269,15 +268,13 @@ def test_train_compile_true_trains_with_the_compiled_critic_step(monkeypatch):
     assert agent.critic.step is critic_step
     agent.close()
 
-    spec = importlib.util.spec_from_file_location("_train_script", ROOT / "scripts" / "train.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    from torchrl_attention.training import app
     torch._dynamo.reset()
     counters = torch._dynamo.utils.counters
     counters.clear()
     validate_args = torch.distributions.Distribution._validate_args  # train() turns the checks off
     with tempfile.TemporaryDirectory() as tmp:
-        script.train(compose_config(*BASE, "compile=true"), Path(tmp))
+        app.train(compose_config(*BASE, "compile=true"), Path(tmp))
         rows = (Path(tmp) / "metrics.csv").read_text().splitlines()
     torch.distributions.Distribution.set_default_validate_args(validate_args)
     assert len(rows) == 3  # a header and two iterations

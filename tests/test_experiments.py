@@ -1,4 +1,4 @@
-"""conf/experiment presets: they compose, quick sweeps exactly what README documents, thesis9 its 225 runs,
+"""torchrl_attention/conf/experiment presets: they compose, quick sweeps exactly what README documents, thesis9 its 225 runs,
 temperatures its 45."""
 
 import pytest

@@ -2,23 +2,24 @@
 (``hydra/launcher=slurm``), run here by submitit's local executor (the plugin's own
 ``hydra/launcher=submitit_local``): each job a fresh process that unpickles the task function and its
 config, its output folder the one the joblib launcher gives it, ``skip_complete`` on a rerun, and a
-failing job reported as ``failed.json`` and in the sweep's summary. And ``conf/hydra/launcher/slurm.yaml``
+failing job reported as ``failed.json`` and in the sweep's summary. And ``torchrl_attention/conf/hydra/launcher/slurm.yaml``
 through the same launcher up to the ``sbatch`` script it would submit."""
 import csv
 import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import yaml
 
-from configs import CONF, SMALL, compose_config
+from configs import SMALL, compose_config
 from torchrl_attention.experiments import run_folders
 
 pytest.importorskip("hydra_plugins.hydra_submitit_launcher")  # the test and sweep extras install it
 
-ROOT = CONF.parent
+ROOT = Path(__file__).resolve().parents[1]
 # the smallest training of the end-to-end tests: ppo, 2 iterations of 200 frames, one evaluation
 TINY = ["variant=ppo", *SMALL, "eval_every=2", "progress=lines"]
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from fake_sweep import write_config, write_metrics
+from torchrl_attention.conf import CONFIG_DIR
 from torchrl_attention.experiments import run_folders, stats
 from torchrl_attention.experiments.temperatures import (
     BETA_CRITIC, BETA_RET, SEEDS, TemperatureGrid, baseline_scores, cell_differences, read_temperatures,
@@ -114,10 +115,10 @@ def test_summarise_grid_default_is_the_presets_45_runs():
 
 
 def test_grid_constants_are_the_ones_the_preset_sweeps():
-    """The module's default grid repeats conf/experiment/temperatures.yaml's sweep: they must not drift."""
+    """The module's default grid repeats torchrl_attention/conf/experiment/temperatures.yaml's sweep: they must not drift."""
     from omegaconf import OmegaConf
 
-    params = OmegaConf.load(ROOT / "conf" / "experiment" / "temperatures.yaml").hydra.sweeper.params
+    params = OmegaConf.load(CONFIG_DIR / "experiment" / "temperatures.yaml").hydra.sweeper.params
     assert tuple(float(v) for v in params.beta_ret.split(",")) == BETA_RET
     assert tuple(float(v) for v in params.beta_critic.split(",")) == BETA_CRITIC
     assert params.seed == f"range({len(SEEDS)})" and SEEDS == tuple(range(len(SEEDS)))

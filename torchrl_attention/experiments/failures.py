@@ -3,7 +3,7 @@
 A run that fails leaves ``failed.json`` in its directory (:func:`record_failure`: the error,
 its traceback). In a multirun the failing job does not raise, so Hydra goes on with the other
 jobs and keeps their results; at the end of the sweep :class:`FailedJobsReport` (a Hydra
-callback, ``conf/config.yaml``) lists the failed jobs and the sweep exits with status 1.
+callback, ``torchrl_attention/conf/config.yaml``) lists the failed jobs and the sweep exits with status 1.
 :func:`torchrl_attention.experiments.run_folders.read_run` gives such a run the status ``failed``.
 """
 
@@ -86,7 +86,7 @@ class FailedJobsReport(Callback):
     Hydra's sweeper raises the first failed job's exception once the whole batch has run, and
     a job's ``sys.exit`` stops a sweep at once; the training script instead catches its own
     failure (:func:`record_failure` with ``keep_going=True``), so every job runs and keeps its
-    results. This callback, named in ``conf/config.yaml`` under ``hydra.callbacks``, then makes
+    results. This callback, named in ``torchrl_attention/conf/config.yaml`` under ``hydra.callbacks``, then makes
     the failures impossible to miss: one line per failed job (its folder and error) on stderr,
     and exit status 1. A sweep without failures ends normally.
     """

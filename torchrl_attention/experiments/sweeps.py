@@ -50,14 +50,14 @@ def preset_runs(experiment: str, *, config_dir: str | Path) -> list[tuple]:
     that set several keys (``cell=att_ppo_raw``) give the values a run gets.
 
     Args:
-        experiment: a preset of ``conf/experiment/`` (``"thesis9"``).
-        config_dir: the ``conf/`` folder.
+        experiment: a preset of ``torchrl_attention/conf/experiment/`` (``"thesis9"``).
+        config_dir: the ``torchrl_attention/conf/`` folder.
 
     Returns:
         list of ``(env_name, variant, reward_norm, seed)``, sorted, without repeats.
 
     Examples:
-        >>> conf = Path(__file__).resolve().parents[2] / "conf"
+        >>> from torchrl_attention.conf import CONFIG_DIR as conf
         >>> runs = preset_runs("quick", config_dir=conf)
         >>> len(runs), runs[0]
         (36, ('InvertedDoublePendulum-v5', 'att_critic', False, 0))
@@ -65,7 +65,7 @@ def preset_runs(experiment: str, *, config_dir: str | Path) -> list[tuple]:
     from hydra import compose, initialize_config_dir
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    import torchrl_attention.training.config  # noqa: F401  (registers conf/config.yaml's schema, train_schema)
+    import torchrl_attention.training.config  # noqa: F401  (registers torchrl_attention/conf/config.yaml's schema, train_schema)
 
     if not isinstance(experiment, str) or not experiment:
         raise ValueError(f"experiment must be a preset name, got {experiment!r}")

@@ -37,7 +37,7 @@ __all__ = ["BETA_CRITIC", "BETA_RET", "SEEDS", "TemperatureGrid", "baseline_capt
            "cell_differences", "cell_label", "difference_label", "read_temperatures", "summarise_grid",
            "temperature_grid", "temperatures_markdown"]
 
-#: ``experiment=temperatures``'s axes (``conf/experiment/temperatures.yaml``).
+#: ``experiment=temperatures``'s axes (``torchrl_attention/conf/experiment/temperatures.yaml``).
 BETA_RET = (10.0, 30.0, 100.0, 300.0, 1000.0)
 BETA_CRITIC = (3.0, 10.0, 30.0)
 SEEDS = (0, 1, 2)

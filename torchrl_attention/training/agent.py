@@ -1,6 +1,6 @@
 """Assembly of an Attention-Augmented PPO agent from a config.
 
-This is the floor that builds, from a Hydra/OmegaConf config (``conf/``), the
+This is the floor that builds, from a Hydra/OmegaConf config (``torchrl_attention/conf/``), the
 objects ``scripts/train.py`` runs: the MuJoCo environment with its transforms
 (:mod:`~torchrl_attention.training.envs`), the actor, the critic of the variant
 (MLP or attention), its value estimator (TorchRL ``GAE`` or ``AttentionGAE``), the
@@ -164,7 +164,7 @@ def make_agent(cfg: DictConfig) -> Agent:
     the seeded environment.
 
     Args:
-        cfg (DictConfig): a composed ``conf/config.yaml``.
+        cfg (DictConfig): a composed ``torchrl_attention/conf/config.yaml``.
 
     Returns:
         :class:`Agent`.

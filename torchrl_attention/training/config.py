@@ -1,7 +1,7 @@
 """Training configuration: its schema (Hydra structured configs), the variants, and the range checks.
 
-The types of every key of ``conf/config.yaml`` come from the dataclasses here, registered in
-Hydra's ConfigStore as ``train_schema`` (``conf/config.yaml`` lists it first in its defaults):
+The types of every key of ``torchrl_attention/conf/config.yaml`` come from the dataclasses here, registered in
+Hydra's ConfigStore as ``train_schema`` (``torchrl_attention/conf/config.yaml`` lists it first in its defaults):
 Hydra refuses a value of the wrong type while composing (``optim.epochs=true``, ``seed=abc``),
 naming the key.  The defaults are the dataclasses' (the thesis protocol, standard MuJoCo PPO
 otherwise); a config group file holds only what differs.  What a type cannot say (ranges,
@@ -49,14 +49,14 @@ EVAL_SEED_OFFSET = 10_000
 
 @dataclass
 class EnvConfig:
-    """``env=<file>`` (``conf/env/``): the gymnasium id of a MuJoCo task."""
+    """``env=<file>`` (``torchrl_attention/conf/env/``): the gymnasium id of a MuJoCo task."""
 
     name: str = MISSING
 
 
 @dataclass
 class VariantConfig:
-    """``variant=<file>`` (``conf/variant/``): what to build, as Hydra ``_partial_`` targets.
+    """``variant=<file>`` (``torchrl_attention/conf/variant/``): what to build, as Hydra ``_partial_`` targets.
 
     ``encoder``, ``memory_capacity`` and ``memory_terminal_capacity`` are the attention variants'
     (``None`` for ``ppo``).
@@ -97,11 +97,11 @@ class LossConfig:
 
 @dataclass
 class TrainConfig:
-    """``conf/config.yaml``: every key of a training run, its type and its default."""
+    """``torchrl_attention/conf/config.yaml``: every key of a training run, its type and its default."""
 
     env: EnvConfig = field(default_factory=EnvConfig)
     variant: VariantConfig = field(default_factory=VariantConfig)
-    logger: Any = MISSING  # conf/logger/: metrics.csv is always written; backend: a TorchRL logger too
+    logger: Any = MISSING  # torchrl_attention/conf/logger/: metrics.csv is always written; backend: a TorchRL logger too
 
     seed: int = 0
     device: str = "cpu"
@@ -275,7 +275,7 @@ def validate_config(cfg: DictConfig) -> None:
     """Check a training config before anything is built; raise one clear error.
 
     Args:
-        cfg (DictConfig): the composed training config (``conf/config.yaml``).
+        cfg (DictConfig): the composed training config (``torchrl_attention/conf/config.yaml``).
 
     Raises:
         ValueError: naming the offending key: unknown environment id or variant,

@@ -1,4 +1,4 @@
-"""The variants of the thesis experiments, named once (``conf/variant/<name>.yaml``).
+"""The variants of the thesis experiments, named once (``torchrl_attention/conf/variant/<name>.yaml``).
 
 - ``ppo``: MLP critic + TorchRL GAE (the baseline);
 - ``att_critic``: attention critic + TorchRL GAE;

@@ -20,6 +20,7 @@ hydra:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${env.name}/${variant.name}/seed${seed}
   job:
+    name: train       # the run folder's train.log, as when the app was scripts/train.py
     chdir: false
   callbacks:
     failed_jobs:           # end of a multirun: list the jobs that left failed.json, exit status 1
