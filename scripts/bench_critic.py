@@ -34,7 +34,6 @@ first compiled call (compile and run) is timed on its own. Each row compiles ane
 import argparse
 import os
 import statistics
-import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -42,8 +41,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_estimator import load_snapshot  # noqa: E402
+from torchrl_attention.training.snapshots import load_snapshot  # noqa: E402
 
 from torchrl_attention.critic import critic_step  # noqa: E402
 from torchrl_attention.functional import attention_value  # noqa: E402

@@ -35,6 +35,7 @@ import torch  # noqa: E402
 
 from torchrl_attention.functional import attention_gae  # noqa: E402
 from torchrl_attention.training.malloc import keep_freed_memory  # noqa: E402
+from torchrl_attention.training.snapshots import load_snapshot, make_snapshot  # noqa: E402
 
 torch.set_num_threads(1)
 keep_freed_memory()  # as scripts/train.py does
@@ -105,83 +106,6 @@ def run_case(case):
     return {"seconds": t, "peak_mb": peak_mb, **info}
 
 
-def make_snapshot(run_dir, out):
-    """Write the late-training snapshot of ``run_dir``'s last checkpoint to ``out`` (npz)."""
-    import numpy as np
-    from omegaconf import OmegaConf
-    from torchrl.checkpoint import resolve_checkpoint_path
-
-    from torchrl_attention.training.agent import make_agent
-    from torchrl_attention.training.loop import prepare_batch
-    from torchrl_attention.training.checkpointing import TrainingCheckpoint
-    import tempfile
-
-    cfg = OmegaConf.load(os.path.join(run_dir, ".hydra", "config.yaml"))
-    if cfg.variant.name != "att_ppo":
-        raise SystemExit(f"bench_estimator: {run_dir} is a {cfg.variant.name} run, not att_ppo")
-    cfg.resume = str(resolve_checkpoint_path(os.path.join(run_dir, "checkpoints")))
-    agent = make_agent(cfg)
-    with tempfile.TemporaryDirectory() as scratch:
-        TrainingCheckpoint(agent, cfg, scratch).restore()
-    batch = next(iter(agent.collector))
-    prepare_batch(agent, batch)  # what the estimator sees in training: rewards scaled, segments ended
-    arrays = {}
-    for prefix, td in (("memory", agent.memory.read()), ("batch", batch)):
-        for key in ("observation", ("next", "observation"), ("next", "reward"), ("next", "done"),
-                    ("next", "terminated"), "value_target"):
-            if key in td.keys(include_nested=True):
-                name = "/".join((prefix,) + (key if isinstance(key, tuple) else (key,)))
-                arrays[name] = td.get(key).numpy()
-    for name, tensor in agent.encoder.state_dict().items():
-        arrays[f"encoder/{name}"] = tensor.numpy()
-    meta = {"config": OmegaConf.to_container(cfg.variant.encoder), "obs_dim": int(batch["observation"].shape[-1]),
-            "beta_critic": float(cfg.variant.critic.beta), "beta_ret": float(cfg.variant.estimator.beta_ret),
-            "beta_ker": float(cfg.beta_ker), "gamma": float(cfg.gamma), "lmbda": float(cfg.lmbda),
-            "capacity": int(cfg.memory_capacity), "checkpoint": os.path.relpath(cfg.resume)}
-    np.savez_compressed(out, meta=np.array(json.dumps(meta)), **arrays)
-    agent.close()
-
-
-def load_snapshot(path, dtype=torch.float32):
-    """``(estimator, batch)`` rebuilt from a snapshot written by :func:`make_snapshot`, its
-    floating-point data and encoder in ``dtype`` (float64: the reference of ``--late``)."""
-    import numpy as np
-    from tensordict import TensorDict
-
-    from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
-
-    data = np.load(path)
-    meta = json.loads(str(data["meta"]))
-    enc = meta["config"]
-    encoder = make_encoder(meta["obs_dim"], embed_dim=enc["embed_dim"], num_cells=enc["num_cells"])
-    encoder.load_state_dict({k[len("encoder/"):]: torch.from_numpy(data[k]) for k in data.files
-                             if k.startswith("encoder/")})
-    encoder.to(dtype)
-
-    def tensor(name):
-        x = torch.from_numpy(data[name])
-        return x.to(dtype) if x.is_floating_point() else x
-
-    def tensordict(prefix, batch_dims):
-        tree = {}
-        for k in data.files:
-            if k.startswith(prefix + "/"):
-                *parents, leaf = k[len(prefix) + 1:].split("/")
-                node = tree
-                for p in parents:
-                    node = node.setdefault(p, {})
-                node[leaf] = tensor(k)
-        shape = tree["observation"].shape[:batch_dims]
-        return TensorDict(tree, batch_size=shape)
-
-    memory = AttentionMemory(meta["capacity"])
-    memory.extend(tensordict("memory", 1))
-    critic = AttentionValueOperator(encoder, memory, beta=meta["beta_critic"], beta_ker=meta["beta_ker"])
-    estimator = AttentionGAE(gamma=meta["gamma"], lmbda=meta["lmbda"], value_network=critic,
-                             beta_ret=meta["beta_ret"], beta_ker=meta["beta_ker"])
-    return estimator, tensordict("batch", 2)
-
-
 def run_late(path, repeats):
     """Seconds of the whole estimator call on a snapshot, its floor, its solve, and its error
     against the same call in float64 (whose agreement with tests/reference.py the test suite checks)."""
@@ -226,7 +150,10 @@ def main():
         print(json.dumps(run_case(json.loads(args.case))))
         return
     if args.snapshot:
-        make_snapshot(*args.snapshot)
+        try:
+            make_snapshot(*args.snapshot)
+        except ValueError as err:
+            raise SystemExit(f"bench_estimator: {err}")
         print(f"wrote {args.snapshot[1]}")
         return
     if args.late:

@@ -1,32 +1,12 @@
 """Copy the finished runs' small files of a sweep into the folder that gets committed.
 
-    python scripts/collect_runs.py multirun/thesis9 docs/results/thesis9/runs
-
-Complete runs (every iteration in ``metrics.csv`` and ``final_eval.json``) and failed ones
-(``failed.json``) are copied with their path relative to the sweep folder: ``metrics.csv``,
-``final_eval.json``, ``failed.json``, ``.hydra/config.yaml``, ``.hydra/overrides.yaml``.
-Checkpoints, logs and partial runs stay behind. Copying them back into a sweep folder lets
-``skip_complete=true`` skip them in the next sitting:
-
-    cp -r docs/results/thesis9/runs/. multirun/thesis9/
+The tool ``python -m torchrl_attention.experiments collect_runs``, run from a checkout (the same arguments).
 """
-
-import argparse
 import os
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # before torch is imported: one thread
 
-from torchrl_attention.experiments.sweeps import collect_runs  # noqa: E402
-
-
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("source", help="sweep folder (multirun/thesis9)")
-    parser.add_argument("destination", help="where the copies go (docs/results/thesis9/runs)")
-    args = parser.parse_args(argv)
-    written = collect_runs(args.source, args.destination)
-    print(f"copied {len(written)} finished runs from {args.source} to {args.destination}")
-
+from torchrl_attention.experiments.tools.collect_runs import main  # noqa: E402
 
 if __name__ == "__main__":
     main()

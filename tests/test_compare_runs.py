@@ -1,21 +1,16 @@
 """scripts/compare_runs.py: a sweep against reference runs of the same variant, task by task."""
-import importlib.util
 from pathlib import Path
 
 import pytest
 
 from fake_sweep import write_config, write_metrics
 from torchrl_attention.experiments.run_folders import load_runs
+from torchrl_attention.experiments.tools import compare_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 AUC = 0.525  # fake_sweep's curve of level c over 20 rows: AUC 0.525 c (final return 0.975 c)
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("_compare_runs", ROOT / "scripts" / "compare_runs.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _run(run_dir, *, env_name, seed, level, variant="att_ppo", reward_norm=True, final=True):
@@ -36,9 +31,9 @@ def test_compare_runs_scores_each_task_on_shared_seeds_and_writes_md_and_csv(tmp
     _run(ref / "other", env_name="A-v5", seed=0, level=9999, variant="ppo")  # another variant
     _run(ref / "raw", env_name="A-v5", seed=1, level=9999, reward_norm=False)  # another setting
     _run(sweep / "partial", env_name="A-v5", seed=4, level=9999, final=False)  # not complete
-    _script().main([str(sweep), "--reference", str(ref), "--out", str(out), "--label", "new"])
+    compare_runs.main([str(sweep), "--reference", str(ref), "--out", str(out), "--label", "new"])
     sides = [[r for r in load_runs([d]) if r.variant == "att_ppo" and r.reward_norm] for d in (sweep, ref)]
-    rows = {r["task"]: r for r in _script().compare(*sides, metric="train/episode_return")}
+    rows = {r["task"]: r for r in compare_runs.compare(*sides, metric="train/episode_return")}
     a, b = rows["A-v5"], rows["B-v5"]
     assert a["seeds"] == "0 1 2"
     assert a["auc"] == pytest.approx(AUC * 101) and a["ref_auc"] == pytest.approx(AUC * 102)
@@ -53,7 +48,7 @@ def test_compare_runs_scores_each_task_on_shared_seeds_and_writes_md_and_csv(tmp
 def test_compare_runs_one_seed_gives_no_interval(tmp_path):
     _run(tmp_path / "s" / "0", env_name="A-v5", seed=0, level=10.0)
     _run(tmp_path / "r" / "0", env_name="A-v5", seed=0, level=20.0)
-    (row,) = _script().compare(load_runs([tmp_path / "s"]), load_runs([tmp_path / "r"]), metric="train/episode_return")
+    (row,) = compare_runs.compare(load_runs([tmp_path / "s"]), load_runs([tmp_path / "r"]), metric="train/episode_return")
     assert row["verdict"] == "no interval" and row["inside"] is None
     assert row["auc_diff"] == pytest.approx(-10 * AUC)
 
@@ -62,7 +57,7 @@ def test_compare_runs_without_common_seeds_stops_with_a_message(tmp_path):
     _run(tmp_path / "s" / "0", env_name="A-v5", seed=0, level=10.0)
     _run(tmp_path / "r" / "1", env_name="A-v5", seed=1, level=20.0)
     with pytest.raises(SystemExit, match="no task has complete runs on both sides"):
-        _script().main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
+        compare_runs.main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
 
 
 def test_compare_runs_paired_resamples_the_per_seed_differences(tmp_path):
@@ -72,13 +67,13 @@ def test_compare_runs_paired_resamples_the_per_seed_differences(tmp_path):
         _run(tmp_path / "s" / f"{s}", env_name="A-v5", seed=s, level=100.0 + 200 * s + 5)
         _run(tmp_path / "r" / f"{s}", env_name="A-v5", seed=s, level=100.0 + 200 * s)
     sides = load_runs([tmp_path / "s"]), load_runs([tmp_path / "r"])
-    (unpaired,) = _script().compare(*sides, metric="train/episode_return")
-    (paired,) = _script().compare(*sides, metric="train/episode_return", paired=True)
+    (unpaired,) = compare_runs.compare(*sides, metric="train/episode_return")
+    (paired,) = compare_runs.compare(*sides, metric="train/episode_return", paired=True)
     assert unpaired["auc_diff"] == pytest.approx(paired["auc_diff"]) == pytest.approx(5 * AUC)
     assert unpaired["verdict"] == "cannot be told apart"
     assert paired["auc_diff_low"] == pytest.approx(5 * AUC) and paired["auc_diff_high"] == pytest.approx(5 * AUC)
     assert paired["verdict"] != "cannot be told apart"
     assert paired["auc_diff_share"] == pytest.approx(5 / 300) and "auc_diff_share" not in unpaired
     out = tmp_path / "out"
-    _script().main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(out), "--paired"])
+    compare_runs.main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(out), "--paired"])
     assert "auc_diff_share" in (out / "compare.csv").read_text().splitlines()[0]

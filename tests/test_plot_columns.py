@@ -1,5 +1,4 @@
 """scripts/plot_columns.py: chosen metrics.csv columns of individual runs, a panel each."""
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -7,15 +6,11 @@ import pytest
 
 from fake_sweep import write_config, write_metrics
 from torchrl_attention.experiments.run_folders import load_runs
+from torchrl_attention.experiments.tools import plot_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("_plot_columns", ROOT / "scripts" / "plot_columns.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _run(run_dir, *, variant, seed, level):
@@ -27,7 +22,7 @@ def _run(run_dir, *, variant, seed, level):
 def test_plot_columns_draws_each_column_and_prints_means_after_a_frame(tmp_path, capsys):
     _run(tmp_path / "runs" / "a", variant="ppo", seed=0, level=100.0)
     _run(tmp_path / "runs" / "b", variant="att_ppo", seed=1, level=200.0)
-    module = _script()
+    module = plot_columns
     runs = load_runs([tmp_path / "runs"])
     # fake_sweep's train/episode_return is level * frames / 1000 over frames 50..1000 (rows 3 and 8 empty)
     (row,) = [r for r in module.column_means(runs, ["train/episode_return", "absent"], after=900) if r["seed"] == 1]
@@ -42,7 +37,7 @@ def test_plot_columns_draws_each_column_and_prints_means_after_a_frame(tmp_path,
 
 
 def test_smooth_is_a_running_mean_over_finite_rows():
-    smooth = _script().smooth
+    smooth = plot_columns.smooth
     np.testing.assert_allclose(smooth(np.array([2.0, 4.0, np.nan, 6.0, 8.0]), 2), [2.0, 3.0, np.nan, 5.0, 7.0])
     np.testing.assert_allclose(smooth(np.array([2.0, 4.0]), 1), [2.0, 4.0])
     with pytest.raises(ValueError, match="^k must be >= 1, got 0"):
@@ -54,7 +49,7 @@ def test_plot_columns_by_cell_tells_designs_of_one_variant_apart(tmp_path, capsy
         _run(tmp_path / "runs" / name, variant="att_ppo", seed=0, level=level)
         if cell:
             (tmp_path / "runs" / name / ".hydra" / "overrides.yaml").write_text(f"[seed=0, cell={cell}]")
-    module = _script()
+    module = plot_columns
     runs = load_runs([tmp_path / "runs"])
     assert sorted(module.group_of(r, "cell") for r in runs) == ["att_ppo", "att_ppo_rn_x", "att_ppo_rn_y"]
     assert {module.group_of(r) for r in runs} == {"att_ppo"}

@@ -1,21 +1,16 @@
 """scripts/screen_table.py: the temperature designs against ppo, the thesis's pair and their corner's run."""
-import importlib.util
 from pathlib import Path
 
 import pytest
 
 from fake_sweep import write_config, write_metrics
 from torchrl_attention.experiments.run_folders import load_runs
+from torchrl_attention.experiments.tools import screen_table
 
 ROOT = Path(__file__).resolve().parents[1]
 AUC = 0.525  # fake_sweep's curve of level c over 20 rows: AUC 0.525 c
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("_screen_table", ROOT / "scripts" / "screen_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _run(run_dir, *, seed, level, variant="att_ppo", env_name="A-v5", overrides=()):
@@ -37,7 +32,7 @@ def test_screen_table_compares_each_design_and_corner_on_shared_seeds(tmp_path):
         _run(corners / f"fixed{s}", seed=s, level=20, overrides=["cell=att_ppo_rn", "beta_ret=10", "beta_critic=3"])
         _run(corners / f"other{s}", seed=s, level=9999, overrides=["cell=att_ppo_rn", "beta_ret=30", "beta_critic=30"])
     _run(sweep / "learned3", seed=3, level=9999, overrides=["cell=att_ppo_rn_learned"])  # no reference seed 3
-    module = _script()
+    module = screen_table
     rows = {(r["design"], r["task"]): r for r in module.screen(load_runs([sweep]), load_runs([ref]),
                                                                  corners=load_runs([corners]),
                                                                  metric="train/episode_return")}
@@ -61,7 +56,7 @@ def test_screen_table_without_shared_seeds_stops_with_a_message(tmp_path):
     _run(tmp_path / "s" / "0", seed=0, level=10.0, overrides=["cell=att_ppo_rn_learned"])
     _run(tmp_path / "r" / "0", seed=1, level=20.0, variant="ppo")
     with pytest.raises(SystemExit, match="no design has complete runs on seeds the references have"):
-        _script().main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
+        screen_table.main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
 
 
 def test_screen_table_design_counts_two_cells_as_one_design(tmp_path):
@@ -73,7 +68,7 @@ def test_screen_table_design_counts_two_cells_as_one_design(tmp_path):
         _run(sweep / f"y{s}", seed=s, level=400, env_name="B-v5", overrides=["cell=att_ppo_rn_x_plus"])
         _run(ref / f"ppoB{s}", seed=s, level=100, variant="ppo", env_name="B-v5", overrides=["cell=ppo_rn"])
         _run(ref / f"pairB{s}", seed=s, level=200, env_name="B-v5", overrides=["cell=att_ppo_rn"])
-    module = _script()
+    module = screen_table
     assert {r["design"] for r in module.screen(load_runs([sweep]), load_runs([ref]), metric="train/episode_return")} \
         == {"x", "x_plus"}
     rows = module.screen(load_runs([sweep]), load_runs([ref]), metric="train/episode_return", design="x_plus")

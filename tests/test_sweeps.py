@@ -1,7 +1,6 @@
 """experiments.sweeps: a preset's runs, the copy of finished runs' small files, per-run costs."""
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -122,11 +121,7 @@ def test_costs_markdown_minutes_per_run_and_total():
 
 
 def test_collect_runs_script_copies_and_counts(tmp_path, capsys):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("collect_runs", Path(__file__).resolve().parents[1] / "scripts" / "collect_runs.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    from torchrl_attention.experiments.tools import collect_runs as script
     make_sweep(tmp_path)
     script.main([str(tmp_path / "multirun"), str(tmp_path / "copy")])
     assert "copied 34 finished runs" in capsys.readouterr().out

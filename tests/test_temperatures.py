@@ -1,7 +1,6 @@
 """The temperature map: runs placed by beta_ret x beta_critic, scored per cell, gaps reported; the script."""
 
 import csv
-import importlib.util
 import math
 import re
 from pathlib import Path
@@ -15,6 +14,7 @@ from torchrl_attention.experiments import run_folders, stats
 from torchrl_attention.experiments.temperatures import (
     BETA_CRITIC, BETA_RET, SEEDS, TemperatureGrid, baseline_scores, cell_differences, read_temperatures,
     summarise_grid, temperature_grid)
+from torchrl_attention.experiments.tools import plot_temperatures
 
 ROOT = Path(__file__).resolve().parents[1]
 IDP = "InvertedDoublePendulum-v5"
@@ -251,22 +251,15 @@ def test_baseline_scores_none_found(tmp_path):
 # ------------------------------------------------------------------ the script
 
 
-def _script():
-    """``scripts/plot_temperatures.py`` as a module (scripts are not a package)."""
-    path = ROOT / "scripts" / "plot_temperatures.py"
-    spec = importlib.util.spec_from_file_location("_script_plot_temperatures", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _main(*argv):
     """The script's ``main(argv)`` in this process."""
-    return _script().main([str(a) for a in argv])
+    return plot_temperatures.main([str(a) for a in argv])
 
 
 def test_colour_scale_diverges_at_the_baseline_only_where_the_cells_straddle_it():
-    colour_scale = _script().colour_scale
+    colour_scale = plot_temperatures.colour_scale
     mean = np.array([[100.0, 400.0], [np.nan, 2500.0]])
     cmap, norm, diverging = colour_scale(mean, 1589.0)
     assert diverging and cmap.name.startswith("RdBu")

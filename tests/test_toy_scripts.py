@@ -1,6 +1,6 @@
 """The three analysis scripts run end to end (fast mode) and write their figures and numbers."""
 
-import importlib.util
+import importlib
 import json
 from pathlib import Path
 
@@ -11,10 +11,9 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _run(script, tmp_path, *args):
-    """Run ``scripts/<script>``'s ``main(argv)`` in this process (scripts are not a package)."""
-    spec = importlib.util.spec_from_file_location(f"_script_{Path(script).stem}", ROOT / "scripts" / script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    """Run the analysis tool ``script`` (``toy_stitching.py``: ``python -m torchrl_attention.analysis
+    toy_stitching``)'s ``main(argv)`` in this process."""
+    module = importlib.import_module(f"torchrl_attention.analysis.tools.{Path(script).stem}")
     return module.main(["--out", str(tmp_path), *args])
 
 

@@ -432,16 +432,18 @@ def test_bench_estimator_late_snapshot_round_trip(att_ppo_runs, tmp_path):
     made = subprocess.run([sys.executable, script, "--snapshot", str(base / "full"), str(snap)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
     assert made.returncode == 0, made.stderr[-2000:]
-    import importlib.util
+    from torchrl_attention.training.snapshots import load_snapshot
 
-    spec = importlib.util.spec_from_file_location("_bench_estimator", script)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    estimator, batch = bench.load_snapshot(snap)
+    estimator, batch = load_snapshot(snap)
     assert len(estimator.memory) == 400 and batch.batch_size == torch.Size([2, 100])
     assert bool(batch["next", "done"][:, -1].all())  # segment ends marked, as in training
-    r = bench.run_late(snap, 1)
-    assert r["seconds"] > 0 and r["floor"] > 0 and r["n"] == 600 and r["n_keys"] >= 600 and r["residual"] < 1e-5
+    late = subprocess.run([sys.executable, script, "--late", str(snap), "--repeats", "1"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    assert late.returncode == 0, late.stderr[-2000:]
+    assert " N=600 keys=" in late.stdout
+    cells = [c.strip() for c in next(line for line in late.stdout.splitlines()
+                                     if line.startswith("| late training |")).strip("|").split("|")]
+    assert float(cells[1]) > 0 and float(cells[2]) > 0 and float(cells[5]) < 1e-5  # seconds, floor, residual
 
 
 # skip_complete=true (experiment=thesis9): rerunning a sweep skips finished runs and continues interrupted ones

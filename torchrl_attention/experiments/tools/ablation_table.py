@@ -1,0 +1,89 @@
+"""Tabulate and plot an ablation: runs grouped by the overrides in which they differ.
+
+Usage:
+    python -m torchrl_attention.experiments ablation_table runs/abl [more dirs ...] --out docs/results/raw_reward_ablation
+        [--metric train/episode_return] [--fraction 0.1]
+
+Runs are found by walking the dirs for ``.hydra/config.yaml`` (complete runs only: a run still
+going or crashed is listed, not scored). A cell is the set of command-line overrides
+(``.hydra/overrides.yaml``) that not every run shares, seed and variant aside. Writes into
+``--out``: ``ablation.md`` and ``ablation.csv`` (per cell and variant: final return and AUC,
+mean ± SE over seeds, and the mean per-module gradient norms and Adam step ratios where
+logged), ``ablation.png`` (one panel per variant, mean ± SE per cell), ``runs.csv``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from torchrl_attention.experiments import run_folders, stats, tables  # noqa: E402
+
+EXTRA = ("train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic")
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="directories holding run dirs")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--metric", default="train/episode_return", help="metrics.csv column scored")
+    parser.add_argument("--fraction", type=float, default=0.1, help="share of the frames averaged as final return")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    runs = run_folders.load_runs(args.dirs)
+    done = [r for r in runs if r.status == run_folders.COMPLETE]
+    cells = tables.ablation_cells(done, [run_folders.run_overrides(r.path) for r in done])
+    rows = tables.summarise_cells(cells, metric=args.metric, fraction=args.fraction, extra=EXTRA)
+    args.out.mkdir(parents=True, exist_ok=True)
+    tables.write_csv(rows, args.out / "ablation.csv")
+    tables.write_csv([{"path": os.path.relpath(r.path), "variant": r.variant, "seed": r.seed,
+                        "status": r.status} for r in runs], args.out / "runs.csv")
+    fmt = lambda m, se: f"{m:.0f} ± {se:.0f}" if np.isfinite(se) else f"{m:.0f}"  # noqa: E731
+    lines = [f"Metric `{args.metric}`; final = mean over the last {args.fraction:.0%} of frames; "
+             "AUC = mean over training (trapezoid); ± one standard error over seeds.", "",
+             "| cell | variant | seeds | AUC | final | grad norm actor / critic | Adam step actor / critic |",
+             "|---|---|---|---:|---:|---:|---:|"]
+    for r in rows:
+        g = " / ".join(f"{r[c]:.3g}" for c in EXTRA[:2]) if np.isfinite(r[EXTRA[0]]) else ""
+        a = " / ".join(f"{r[c]:.3g}" for c in EXTRA[2:]) if np.isfinite(r[EXTRA[2]]) else ""
+        lines.append(f"| {r['cell']} | {r['variant']} | {r['n_seeds']} ({r['seeds']}) | "
+                     f"{fmt(r['auc_mean'], r['auc_se'])} | {fmt(r['final_mean'], r['final_se'])} | {g} | {a} |")
+    unfinished = [r for r in runs if r.status != run_folders.COMPLETE]
+    if unfinished:
+        lines += ["", "Not scored (not complete): " + ", ".join(
+            f"`{os.path.relpath(r.path)}` ({r.status})" for r in unfinished)]
+    (args.out / "ablation.md").write_text("\n".join(lines) + "\n")
+
+    variants = sorted({v for _, v in cells}, key=tables.variant_sort_key)
+    fig, axes = plt.subplots(1, len(variants), figsize=(6 * len(variants), 4), squeeze=False)
+    for ax, variant in zip(axes[0], variants):
+        for (cell, v), members in cells.items():
+            if v != variant:
+                continue
+            frames, values = stats.align_curves([r.metrics["frames"] for r in members],
+                                                [r.metrics[args.metric] for r in members])
+            mean, se, _ = stats.mean_se(values, axis=0)
+            ax.plot(frames, mean, label=f"{cell} (n={len(members)})")
+            ax.fill_between(frames, mean - np.nan_to_num(se), mean + np.nan_to_num(se), alpha=0.2)
+        ax.set(title=variant, xlabel="frames", ylabel=args.metric)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{args.metric}: mean ± 1 standard error over seeds (n per cell in the legend), unsmoothed",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(args.out / "ablation.png", dpi=110)
+    print(f"{len(done)} complete runs of {len(runs)}; wrote {args.out}/ablation.md")
+
+
+if __name__ == "__main__":
+    main()

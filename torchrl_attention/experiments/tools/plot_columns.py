@@ -1,0 +1,123 @@
+"""Plot metrics.csv columns of individual runs, one panel per column, one line per run (a diagnosis figure).
+
+Usage:
+    python -m torchrl_attention.experiments plot_columns docs/results/ip_spread/runs --columns train/episode_return train/entropy \
+        train/spread_signal --out docs/results/ip_spread/columns.png [--smooth 3]
+
+Each run is drawn in its variant's colour (solid for its first seed, then dashed and dotted), its label
+``variant seed``; the title says how many runs of each variant. ``--by cell`` groups, colours and labels
+the runs by the ``cell`` they were started with instead (their variant if none), to tell designs of one
+variant apart. ``--smooth k`` draws the running mean over
+``k`` rows (empty cells skipped). Prints, per run and column, the mean over the rows after ``--after``
+frames (default 0: all rows).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from torchrl_attention.experiments import run_folders, tables  # noqa: E402
+
+COLOURS = {"ppo": "tab:blue", "att_critic": "tab:green", "att_ppo": "tab:orange"}
+OTHER_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+STYLES = ("-", "--", ":", "-.")
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="directories holding run dirs")
+    parser.add_argument("--columns", nargs="+", required=True, help="metrics.csv columns, one panel each")
+    parser.add_argument("--smooth", type=int, default=1, help="running mean over this many rows")
+    parser.add_argument("--after", type=float, default=0.0, help="the printed means use rows after these frames")
+    parser.add_argument("--out", type=Path, required=True, help="the PNG file")
+    parser.add_argument("--by", choices=("variant", "cell"), default="variant",
+                        help="group runs by their variant or by the cell they were started with")
+    return parser.parse_args(argv)
+
+
+def group_of(run, by: str = "variant") -> str:
+    """A run's group: its variant, or (``by="cell"``) its ``cell`` override, its variant if it has none."""
+    if by == "cell":
+        return run_folders.run_overrides(run.path).get("cell", run.variant)
+    return run.variant
+
+
+def smooth(values: np.ndarray, k: int) -> np.ndarray:
+    """Running mean over the last ``k`` finite values (NaN rows stay NaN).
+
+    Examples:
+        >>> smooth(np.array([1.0, np.nan, 3.0, 5.0]), 2).tolist()
+        [1.0, nan, 2.0, 4.0]
+    """
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    out = np.full(values.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(values))
+    for n, i in enumerate(finite):
+        out[i] = values[finite[max(0, n - k + 1):n + 1]].mean()
+    return out
+
+
+def column_means(runs, columns, *, after: float, by: str = "variant") -> list[dict]:
+    """Per run: ``variant`` (its group, :func:`group_of`), ``seed`` and each column's mean over its finite
+    rows after ``after`` frames."""
+    rows = []
+    for run in runs:
+        keep = run.metrics["frames"] > after
+        row = {"variant": group_of(run, by), "seed": run.seed}
+        for c in columns:
+            values = run.metrics.get(c, np.full(keep.shape, np.nan))[keep]
+            row[c] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+        rows.append(row)
+    return rows
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    runs = [r for r in run_folders.load_runs(args.dirs) if r.status == run_folders.COMPLETE]
+    if not runs:
+        raise SystemExit("plot_columns: no complete run")
+    missing = [c for c in args.columns if not any(c in r.metrics for r in runs)]
+    if missing:
+        raise SystemExit(f"plot_columns: no run has the column(s) {missing}")
+    runs.sort(key=lambda r: (tables.variant_sort_key(r.variant), group_of(r, args.by), r.seed))
+    fig, axes = plt.subplots(1, len(args.columns), figsize=(4.4 * len(args.columns), 3.4), squeeze=False)
+    counts, colours = {}, {}
+    for run in runs:
+        group = group_of(run, args.by)
+        if group not in colours:
+            taken = set(colours.values())
+            colours[group] = COLOURS.get(group) or next(
+                (c for c in (COLOURS.get(run.variant), *OTHER_COLOURS) if c and c not in taken), "tab:gray")
+        style = STYLES[counts.get(group, 0) % len(STYLES)]
+        counts[group] = counts.get(group, 0) + 1
+        for ax, c in zip(axes[0], args.columns):
+            if c in run.metrics:
+                ax.plot(run.metrics["frames"], smooth(run.metrics[c], args.smooth), style,
+                        color=colours[group], label=f"{group} {run.seed}", linewidth=1.2)
+    for ax, c in zip(axes[0], args.columns):
+        ax.set_title(c + (f" (mean of {args.smooth} rows)" if args.smooth > 1 else ""), fontsize="small")
+        ax.set_xlabel("frames")
+    axes[0][0].legend(loc="best", fontsize="x-small")
+    fig.suptitle(", ".join(f"{v}: {n} run{'s' if n > 1 else ''}" for v, n in counts.items()), fontsize="small")
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=110)
+    plt.close(fig)
+    print(f"| {args.by} | seed | {' | '.join(args.columns)} |")
+    print("|---|---|" + "---:|" * len(args.columns))
+    for row in column_means(runs, args.columns, after=args.after, by=args.by):
+        print(f"| {row['variant']} | {row['seed']} | " + " | ".join(f"{row[c]:.4g}" for c in args.columns) + " |")
+
+
+if __name__ == "__main__":
+    main()
