@@ -180,15 +180,18 @@ def whole_run(args: argparse.Namespace) -> None:
                 cells = " | ".join(f"{statistics.median(s[stage][p] for s in stages[name]):.2f}" for p in PHASES)
                 print(f"| {name} | {stage[0]}-{stage[1]} | {cells} |")
         ppo = statistics.median(seconds["ppo"])
-        print("\n| run | whole run s, median [range] | / ppo | collect share | estimate share | optimise share |\n"
-              "|---|---:|---:|---:|---:|---:|")
+        print("\n| run | whole run s, median [range] | / ppo | / ppo of the same round, median [range] "
+              "| collect share | estimate share | optimise share |\n|---|---:|---:|---:|---:|---:|---:|")
         for name in runs:
             total = statistics.median(seconds[name])
             shares = " | ".join(f"{100 * statistics.median(t[p] / sum(t.values()) for t in totals[name]):.0f}%"
                                 for p in PHASES)
             spread = f"[{min(seconds[name]):.0f}, {max(seconds[name]):.0f}]"
-            print(f"| {name} | {total:.0f} {spread} | {total / ppo:.2f}x | {shares} |")
-        print("(whole run: the summed iteration seconds of collect, estimate and optimise)")
+            paired = [s / p for s, p in zip(seconds[name], seconds["ppo"])]
+            per_round = f"{statistics.median(paired):.2f}x [{min(paired):.2f}, {max(paired):.2f}]"
+            print(f"| {name} | {total:.0f} {spread} | {total / ppo:.2f}x | {per_round} | {shares} |")
+        print("(whole run: the summed iteration seconds of collect, estimate and optimise; a round runs each "
+              "variant once, one after another, so its ratio compares runs that met the same machine)")
 
 
 def summarise(rows: list[dict[str, str]]) -> tuple[float, dict[str, float]]:

@@ -83,8 +83,9 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
             for line in out.splitlines() if line.startswith("| ") and line.count("%") == 3}
     assert set(rows) == {"ppo", "att_ppo memory_sample=null", "att_ppo memory_sample=1500"}
     assert rows["ppo"][2] == "1.00x" and float(rows["att_ppo memory_sample=null"][2].rstrip("x")) > 0
+    assert rows["ppo"][3] == "1.00x [1.00, 1.00]"  # each round's ratio to that round's ppo
     for cells in rows.values():  # the three phases' shares of the run add up to 100%
-        assert abs(sum(float(c.rstrip("%")) for c in cells[3:]) - 100) <= 2
+        assert abs(sum(float(c.rstrip("%")) for c in cells[4:]) - 100) <= 2
 
 
 def test_bench_training_whole_run_takes_any_env_even_the_default_one(monkeypatch):
@@ -324,3 +325,23 @@ def test_bench_warm_start_solves_each_full_memory_system_to_the_cold_answer():
     assert cold > 0 and all(w > 0 for w in warm)
     assert float(cells[4]) < 1e-4 and float(cells[7]) < 1e-4  # the same advantages, to the solver's tolerance
     assert 0 < float(cells[3]) and 0 < float(cells[6])
+
+
+def test_bench_training_whole_run_reports_each_rounds_ratio_to_its_own_ppo(monkeypatch, capsys):
+    bench = _load("bench_training.py")
+    times = {"ppo": iter([10.0, 20.0, 30.0]), "att_ppo": iter([20.0, 30.0, 90.0])}
+
+    def fake_rows(variant, args, *extra, busy=False):
+        t = next(times[variant]) / 3  # three phases of one iteration
+        return [{"iteration": "1", "time/collect_s": str(t), "time/estimate_s": str(t), "time/optimise_s": str(t),
+                 "memory/size": ""}]
+
+    monkeypatch.setattr(bench, "run_rows", fake_rows)
+    monkeypatch.setattr(sys, "argv", ["bench_training.py", "--whole-run", "--no-exact", "--protocols", "alone",
+                                      "--repeats", "3"])
+    bench.main()
+    (row,) = [line for line in capsys.readouterr().out.splitlines()
+              if line.startswith("| att_ppo memory_sample=1500 |") and line.count("%") == 3]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "30 [20, 90]" and cells[2] == "1.50x"  # the medians' ratio
+    assert cells[3] == "2.00x [1.50, 3.00]"  # rounds' ratios 2.0, 1.5, 3.0
