@@ -426,6 +426,64 @@ def aggregate_scores(
     return rows, notes
 
 
+def run_mean(run, column: str) -> float:
+    """The mean of one run's ``column`` over its iterations (those where it is logged), NaN if none.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200,
+        ...           metrics={"train/entropy": np.array([1.0, np.nan, 2.0])})
+        >>> run_mean(run, "train/entropy")
+        1.5
+    """
+    values = run.metrics.get(column)
+    if values is None:
+        return math.nan
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if values.size else math.nan
+
+
+def column_differences(runs, reference, *, columns, metric: str = "train/episode_return") -> list[dict]:
+    """What else differs between two groups of runs, task by task: each column's run means.
+
+    For each task both sides have complete runs of, the AUC of ``metric`` and each of ``columns``
+    as each run's mean over training (:func:`run_mean`), per side the mean over runs, and the
+    difference of the means (``runs`` minus ``reference``) with its 95% bootstrap interval over
+    runs (the two sides resampled independently: different variants are not pairs).
+
+    Args:
+        runs, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run`, one
+            variant and reward setting each (the caller selects them).
+
+    Keyword Args:
+        columns: metrics.csv columns; a column a side never logged is NaN there (no interval).
+        metric: the column whose AUC heads each row.
+
+    Returns:
+        One dict per task: ``task``, ``n``, ``ref_n`` and, for ``"auc"`` and each column ``c``,
+        ``c``, ``ref_c``, ``c_diff``, ``c_low``, ``c_high``.
+    """
+    rows = []
+    for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
+        a = [r for r in runs if r.env_name == task and r.status == COMPLETE]
+        b = [r for r in reference if r.env_name == task and r.status == COMPLETE]
+        if not a or not b:
+            continue
+        row = {"task": task, "n": len(a), "ref_n": len(b)}
+        measures = {"auc": lambda r: run_scores(r, metric=metric)[1],
+                    **{c: (lambda r, c=c: run_mean(r, c)) for c in columns}}
+        for name, measure in measures.items():
+            va, vb = np.array([measure(r) for r in a]), np.array([measure(r) for r in b])
+            row[name], row[f"ref_{name}"] = float(va.mean()), float(vb.mean())
+            if len(va) > 1 and len(vb) > 1 and np.isfinite(va).all() and np.isfinite(vb).all():
+                row[f"{name}_diff"], row[f"{name}_low"], row[f"{name}_high"] = stats.bootstrap_diff_ci(va, vb)
+            else:
+                row[f"{name}_diff"], row[f"{name}_low"], row[f"{name}_high"] = float(va.mean() - vb.mean()), math.nan, math.nan
+        rows.append(row)
+    return rows
+
+
 def critic_gap(run, *, first: int = 10, last: int = 29, suffix: str = "") -> np.ndarray:
     """Per iteration ``first..last`` of a run with a shadow critic: the attention critic's held-out
     explained variance minus the MLP critic's (``critic/explained_variance{suffix}`` and

@@ -1,0 +1,61 @@
+"""tables.column_differences / run_mean and the training_signals tool: what else differs between two variants."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_attention.experiments import tables
+from torchrl_attention.experiments.run_folders import COMPLETE, Run
+from torchrl_attention.experiments.tools import training_signals
+
+FRAMES = np.array([100.0, 200.0, 300.0, 400.0])
+
+
+def _run(task, variant, seed, *, level, entropy, status=COMPLETE, kl=None):
+    metrics = {"frames": FRAMES, "train/episode_return": level * FRAMES / 400.0,
+               "train/entropy": np.array([entropy, entropy, np.nan, entropy])}
+    if kl is not None:
+        metrics["train/kl_approx"] = np.full(4, kl)
+    return Run(Path(f"{task}/{variant}/{seed}"), task, variant, seed, True, 400, 100, metrics=metrics, status=status)
+
+
+def test_column_differences_take_each_runs_mean_and_the_difference_of_the_groups():
+    att = [_run("A-v5", "att_ppo", s, level=10 + s, entropy=1.0 + 0.01 * s, kl=0.02) for s in range(3)]
+    ppo = [_run("A-v5", "ppo", s, level=5 + s, entropy=2.0 + 0.01 * s) for s in range(3)]
+    ppo.append(_run("A-v5", "ppo", 3, level=999, entropy=999, status="partial"))  # not complete: left out
+    (row,) = tables.column_differences(att, ppo, columns=["train/entropy", "train/kl_approx"])
+    assert (row["task"], row["n"], row["ref_n"]) == ("A-v5", 3, 3)
+    assert row["train/entropy"] == pytest.approx(1.01) and row["ref_train/entropy"] == pytest.approx(2.01)
+    assert row["train/entropy_diff"] == pytest.approx(-1.0) and row["train/entropy_high"] < 0
+    assert row["auc"] == pytest.approx(tables.run_scores(att[1], metric="train/episode_return")[1])
+    assert row["auc_diff"] == pytest.approx(row["auc"] - row["ref_auc"]) and row["auc_low"] > 0
+    # a column one side never logged: its mean is NaN there, and no interval
+    assert math.isnan(row["ref_train/kl_approx"]) and math.isnan(row["train/kl_approx_low"])
+
+
+def test_column_differences_skip_tasks_one_side_lacks_and_give_one_run_no_interval():
+    att = [_run("A-v5", "att_ppo", 0, level=1, entropy=1.0), _run("B-v5", "att_ppo", 0, level=1, entropy=1.0)]
+    ppo = [_run("A-v5", "ppo", 0, level=1, entropy=3.0)]
+    (row,) = tables.column_differences(att, ppo, columns=["train/entropy"])
+    assert row["task"] == "A-v5" and row["train/entropy_diff"] == pytest.approx(-2.0)
+    assert math.isnan(row["train/entropy_low"])
+
+
+def test_training_signals_writes_the_table_and_bolds_an_interval_without_zero(tmp_path, monkeypatch):
+    runs = [_run("A-v5", "att_ppo", s, level=10 + s, entropy=1.0 + 0.01 * s) for s in range(3)]
+    runs += [_run("A-v5", "ppo", s, level=10 + s, entropy=2.0 + 0.01 * s) for s in range(3)]
+    monkeypatch.setattr(training_signals.run_folders, "load_runs", lambda dirs: runs)
+    training_signals.main(["x", "--columns", "train/entropy", "--out", str(tmp_path)])
+    (line,) = [l for l in (tmp_path / "signals.md").read_text().splitlines() if l.startswith("| A-v5")]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[1] == "3 vs 3" and "**" not in cells[2]  # same returns: the AUC interval holds 0
+    assert cells[3].startswith("1.01 vs 2.01: **-1 [")
+    assert (tmp_path / "signals.csv").read_text().startswith("task,n,ref_n,auc,")
+
+
+def test_training_signals_says_when_no_task_has_both(tmp_path, monkeypatch):
+    monkeypatch.setattr(training_signals.run_folders, "load_runs",
+                        lambda dirs: [_run("A-v5", "ppo", 0, level=1, entropy=1.0)])
+    with pytest.raises(SystemExit, match="no task has complete runs of both att_ppo and ppo"):
+        training_signals.main(["x", "--out", str(tmp_path)])
