@@ -268,7 +268,7 @@ def test_train_compile_true_trains_with_the_compiled_critic_step(monkeypatch):
     assert agent.critic.step is critic_step
     agent.close()
 
-    from torchrl_attention.training import app
+    from torchrl_attention import app
     torch._dynamo.reset()
     counters = torch._dynamo.utils.counters
     counters.clear()

@@ -1,142 +1,18 @@
-"""torchrl_attention.configs: a PPOTrainer from TorchRL's config entrypoint, the attention parts selected in YAML."""
+"""torchrl_attention.configs, run in a fresh interpreter (tests/torchrl_configs_cases.py says why)."""
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
 
-import textwrap
-
-import pytest
-import torch
-from hydra import compose, initialize_config_dir
-from hydra.core.config_store import ConfigStore
-from hydra.utils import instantiate
-
-import torchrl.trainers.algorithms.configs  # noqa: F401  (TorchRL's groups)
-from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator
-from torchrl_attention.configs import (AttentionEncoderConfig, AttentionGAEConfig, AttentionMemoryConfig,
-                                       AttentionValueConfig, make_attention_ppo_trainer)
-from torchrl_attention.hooks import AttentionMemoryHook
-
-FRAMES_PER_BATCH, ITERATIONS = 200, 3
-YAML = """
-defaults:
-  - env@training_env: gym
-  - model@models.policy_model: tanh_normal
-  - network@networks.policy_network: mlp
-  - network@networks.encoder: attention_encoder
-  - model@models.value_model: attention_value
-  - memory@memory: attention
-  - value@estimator: attention_gae
-  - collector@data_collector: sync
-  - replay_buffer@replay_buffer: base
-  - storage@storage: lazy_tensor
-  - sampler@sampler: without_replacement
-  - writer@writer: round_robin
-  - trainer@trainer: attention_ppo
-  - optimizer@optimizer: adam
-  - loss@loss: ppo
-  - _self_
-
-networks:
-  policy_network: {out_features: 2, in_features: 4, num_cells: [32, 32]}
-  encoder: {obs_dim: 4}
-models:
-  policy_model:
-    return_log_prob: true
-    in_keys: [observation]
-    param_keys: [loc, scale]
-    out_keys: [action]
-    network: ${networks.policy_network}
-    low: -3.0
-    high: 3.0
-  value_model: {encoder: "${networks.encoder}", beta: 10.0}
-memory: {capacity: 600}
-estimator: {beta_ret: 100.0}
-training_env: {env_name: InvertedPendulum-v5, double_to_float: true}
-storage: {max_size: 200, device: cpu, ndim: 1}
-replay_buffer: {storage: "${storage}", sampler: "${sampler}", writer: "${writer}", batch_size: 64}
-loss: {actor_network: "${models.policy_model}", loss_critic_type: l2}
-data_collector: {create_env_fn: "${training_env}", policy: "${models.policy_model}", total_frames: 600, frames_per_batch: 200,
-                 auto_register_policy_transforms: true}
-optimizer: {lr: 0.0003}
-trainer:
-  collector: ${data_collector}
-  optimizer: ${optimizer}
-  replay_buffer: ${replay_buffer}
-  loss_module: ${loss}
-  memory: ${memory}
-  critic: ${models.value_model}
-  estimator: ${estimator}
-  logger: null
-  total_frames: 600
-  save_trainer_file: null
-  optim_steps_per_batch: null
-  num_epochs: 2
-  progress_bar: false
-  enable_logging: false
-  seed: 0
-"""
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_the_attention_configs_are_stored_beside_torchrls():
-    repo = ConfigStore.instance().repo
-    for group, name in (("network", "attention_encoder"), ("memory", "attention"), ("model", "attention_value"),
-                        ("value", "attention_gae"), ("trainer", "attention_ppo"), ("trainer", "ppo"),
-                        ("value", "gae")):
-        assert f"{name}.yaml" in repo[group], (group, name)
-
-
-def test_the_parts_build_from_their_dataclasses_and_share_one_memory():
-    memory = instantiate(AttentionMemoryConfig(capacity=100, terminal_capacity=20))
-    critic = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=3, embed_dim=8), beta=5.0),
-                         memory=memory)
-    estimator = instantiate(AttentionGAEConfig(gamma=0.9, lmbda=0.5, beta_ret=50.0), value_network=critic)
-    assert isinstance(memory, AttentionMemory) and (memory.capacity, memory.terminal_capacity) == (100, 20)
-    assert isinstance(critic, AttentionValueOperator) and critic.memory is memory and critic.beta == 5.0
-    assert critic.encoder(torch.zeros(1, 3)).shape == (1, 8)
-    assert isinstance(estimator, AttentionGAE) and estimator.memory is memory
-    assert (estimator.gamma, estimator.lmbda, estimator.beta_ret) == (0.9, 0.5, 50.0)
-
-
-def test_the_trainer_factory_names_a_missing_node_and_a_gae_of_its_own():
-    with pytest.raises(ValueError, match="trainer=attention_ppo needs its critic node"):
-        make_attention_ppo_trainer(memory={}, critic=None, estimator={}, loss_module={})
-    with pytest.raises(ValueError, match="builds its gae from its estimator node: leave gae null"):
-        make_attention_ppo_trainer(memory={}, critic={}, estimator={}, loss_module={}, gae={"gamma": 0.9})
-    with pytest.raises(ValueError, match="add_gae must be true"):
-        make_attention_ppo_trainer(memory={}, critic={}, estimator={}, loss_module={}, add_gae=False)
-
-
-@pytest.mark.filterwarnings("ignore:.*is an experimental/prototype feature:UserWarning",
-                            "ignore:The '(optimizer|post_loss)' hook stage will be replaced:FutureWarning")
-def test_a_ppo_trainer_from_torchrls_entrypoint_trains_att_ppo(tmp_path):
-    from torchrl.trainers.algorithms import PPOTrainer
-    from torchrl.trainers.algorithms.configs.entrypoint import instantiate_trainer
-    from torchrl.objectives.value import GAE
-
-    (tmp_path / "config.yaml").write_text(textwrap.dedent(YAML))
-    with initialize_config_dir(config_dir=str(tmp_path), version_base="1.3"):
-        cfg = compose("config")
-    torch.manual_seed(0)
-    trainer = instantiate_trainer(cfg)
-    assert isinstance(trainer, PPOTrainer)
-    (hook,) = [m for m in trainer._modules.values() if isinstance(m, AttentionMemoryHook)]
-    memory, critic = hook.memory, trainer.loss_module.critic_network
-    assert isinstance(critic, AttentionValueOperator) and critic.memory is memory and memory.capacity == 600
-    estimator = trainer._modules["value_estimator"].value_estimator
-    assert isinstance(estimator, AttentionGAE) and estimator.memory is memory and estimator.beta_ret == 100.0
-
-    seen, sizes = [], []
-
-    def check(batch):  # each epoch, after the store's pre_epoch op
-        with torch.no_grad():
-            again = estimator(batch.clone())
-            stock = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(
-                batch.exclude("state_value", "advantage", "value_target").clone())
-        seen.append((len(memory), torch.equal(again["advantage"], batch["advantage"]),
-                     torch.allclose(stock["advantage"], batch["advantage"], atol=1e-3)))
-        return batch
-
-    trainer.register_op("pre_epoch", check)
-    trainer.register_op("post_steps", lambda: sizes.append(len(memory)))
-    trainer.train()
-    assert sizes == [FRAMES_PER_BATCH, 2 * FRAMES_PER_BATCH, 3 * FRAMES_PER_BATCH]
-    assert [n for n, _, _ in seen] == [0, 0, 200, 200, 400, 400]
-    assert all(same for _, same, _ in seen) and not any(gae for n, _, gae in seen if n)
+def test_torchrl_configs_cases_and_doctest_pass_in_their_own_process():
+    out = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--doctest-modules",
+         "--override-ini", "addopts=", str(ROOT / "tests" / "torchrl_configs_cases.py"),
+         str(ROOT / "torchrl_attention" / "configs.py")],
+        cwd=ROOT, capture_output=True, text=True, timeout=900, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
+    assert re.search(r"\b5 passed\b", out.stdout), out.stdout[-2000:]  # 4 cases and the module's doctest

@@ -39,13 +39,13 @@ def venv(tmp_path_factory):
 def test_the_wheel_carries_the_app_its_configs_and_the_tools(venv):
     _, _, wheel = venv
     names = set(zipfile.ZipFile(wheel).namelist())
-    for name in ("torchrl_attention/training/app.py", "torchrl_attention/conf/config.yaml",
+    for name in ("torchrl_attention/app.py", "torchrl_attention/conf/config.yaml",
                  "torchrl_attention/conf/env/hopper.yaml", "torchrl_attention/conf/experiment/thesis9.yaml",
                  "torchrl_attention/conf/hydra/launcher/slurm.yaml", "torchrl_attention/experiments/tools/plot_curves.py",
                  "torchrl_attention/analysis/tools/bound_check.py"):
         assert name in names, name
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
-    assert "torchrl-attention-train = torchrl_attention.training.app:main" in zipfile.ZipFile(wheel).read(
+    assert "torchrl-attention-train = torchrl_attention.app:main" in zipfile.ZipFile(wheel).read(
         entry_points).decode()
 
 

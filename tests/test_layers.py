@@ -10,12 +10,13 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_attention"
 #: Each part of the package and its floor, lowest first: STYLE.md's floors, with its third
 #: ("critic.py, then estimator.py") as two, since the estimator imports the critic.
 FLOORS = {
-    "functional": 1,
+    "functional": 1, "conf": 1,  # conf: the app's Hydra configs (CONFIG_DIR), no imports
     "memory": 2, "encoder": 2,
     "critic": 3,
     "estimator": 4,
-    "training": 5, "analysis": 5,
-    "experiments": 6,
+    "training": 5, "analysis": 5, "hooks": 5,  # hooks: the memory's store as TorchRL trainer ops
+    "experiments": 6, "configs": 6,  # configs: the parts as TorchRL trainer configs (they build hooks)
+    "app": 7,  # the training app: the loop over training's pieces, experiments' failure marker
 }
 #: The package's own ``__init__.py`` re-exports public names from every floor: it sits above them all,
 #: and a module that imports from it (``from torchrl_attention import AttentionGAE``) imports the top.

@@ -443,7 +443,7 @@ def test_bench_estimator_late_snapshot_round_trip(att_ppo_runs, tmp_path):
     assert " N=600 keys=" in late.stdout
     cells = [c.strip() for c in next(line for line in late.stdout.splitlines()
                                      if line.startswith("| late training |")).strip("|").split("|")]
-    assert float(cells[1]) > 0 and float(cells[2]) > 0 and float(cells[5]) < 1e-5  # seconds, floor, residual
+    assert float(cells[1]) > 0 and float(cells[2]) >= 0 and float(cells[5]) < 1e-5  # seconds, floor (3 decimals), residual
 
 
 # skip_complete=true (experiment=thesis9): rerunning a sweep skips finished runs and continues interrupted ones

@@ -10,7 +10,6 @@ here, is an interpolation of a key that has one, or is listed with the reason it
 mode (the raw-reward fix) on the gradients that reach Adam, ``obs_norm=running`` on its updates.
 """
 import csv
-import importlib.util
 import json
 import math
 import tempfile
@@ -87,14 +86,12 @@ def _key(case):
 
 @pytest.fixture(scope="module")
 def train():
-    """scripts/train.py's ``train(cfg, run_dir)`` over ``BASE`` and overrides, each run once (memoised; but
+    """The training app's ``train(cfg, run_dir)`` (``torchrl_attention.app``) over ``BASE`` and overrides, each run once (memoised; but
     ``again=True``). Checkpoint saves are skipped (they change nothing computed); spied on: the gradients
     each Adam step is given (per parameter group) and the updates of the running observation statistics."""
     from torchrl_attention.training.obs_norm import RunningObservationNorm
 
-    spec = importlib.util.spec_from_file_location("_train_script", ROOT / "scripts" / "train.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    from torchrl_attention import app as script
     spied = {"grads": [], "obs_norm_updates": 0}
 
     def record(optimizer, args, kwargs):

@@ -86,7 +86,10 @@ def load_snapshot(path: str | os.PathLike, dtype: torch.dtype = torch.float32):
     import numpy as np
     from tensordict import TensorDict
 
-    from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
+    from torchrl_attention.critic import AttentionValueOperator
+    from torchrl_attention.encoder import make_encoder
+    from torchrl_attention.estimator import AttentionGAE
+    from torchrl_attention.memory import AttentionMemory
 
     data = np.load(path)
     meta = json.loads(str(data["meta"]))

@@ -50,7 +50,7 @@ from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path="conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """The app: ``cfg`` composed by Hydra from the command line (see the module's docstring)."""
     hydra_cfg = HydraConfig.get()
