@@ -24,6 +24,11 @@ attention-GAE over that critic (the trainer's ``gae``), and the memory's store a
 update (:class:`~torchrl_attention.hooks.AttentionMemoryHook`, appended to ``hooks``); every other
 field is ``PPOTrainerConfig``'s and goes to TorchRL's own factory.
 
+Importing this module imports TorchRL's trainer configs, which fill Hydra's global ConfigStore
+(``logger/csv`` among them). The training app (``torchrl-attention-train``) is another Hydra app
+whose ``logger`` group has files of the same names, so the two are composed in separate
+processes: the app never imports this module.
+
 Examples:
     The parts as dataclasses (a TorchRL YAML selects them as ``model@models.value_model:
     attention_value`` and so on):

@@ -1,0 +1,128 @@
+"""torchrl_attention.training.config and the app's configs (torchrl_attention/conf/): groups compose, the schema's types, validate_config's one clear message."""
+import pytest
+from omegaconf import OmegaConf
+
+from configs import CONF, compose_config
+from torchrl_attention.training.config import validate_config
+
+
+@pytest.mark.parametrize("env", sorted(p.stem for p in (CONF / "env").glob("*.yaml")))
+def test_config_env_group_composes_to_a_registered_v5_task(env):
+    cfg = compose_config(f"env={env}")
+    assert cfg.env.name.endswith("-v5")
+    validate_config(cfg)
+
+
+def test_config_env_group_holds_the_ten_tasks():
+    names = {compose_config(f"env={p.stem}").env.name for p in (CONF / "env").glob("*.yaml")}
+    assert names == {f"{n}-v5" for n in ("InvertedPendulum", "InvertedDoublePendulum", "Hopper",
+                                         "HalfCheetah", "Walker2d", "Swimmer", "Reacher", "Pusher",
+                                         "Ant", "Humanoid")}
+
+
+@pytest.mark.parametrize("variant", ["ppo", "att_critic", "att_ppo"])
+def test_config_variant_group_composes(variant):
+    cfg = compose_config(f"variant={variant}")
+    assert cfg.variant.name == variant
+    OmegaConf.resolve(cfg)
+    validate_config(cfg)
+
+
+@pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb", "none"])
+def test_config_logger_group_composes(logger):
+    assert "backend" in compose_config(f"logger={logger}").logger
+
+
+@pytest.mark.parametrize("launcher", ["local", "slurm"])
+def test_config_launcher_group_composes(launcher):
+    pytest.importorskip({"local": "hydra_plugins.hydra_joblib_launcher",
+                         "slurm": "hydra_plugins.hydra_submitit_launcher"}[launcher])
+    cfg = compose_config(f"hydra/launcher={launcher}", return_hydra_config=True)
+    assert cfg.hydra.launcher._target_.startswith("hydra_plugins.")
+
+
+def test_config_defaults_are_the_thesis_protocol():
+    cfg = compose_config()
+    assert (cfg.env.name, cfg.variant.name) == ("InvertedPendulum-v5", "att_ppo")
+    assert (cfg.total_frames, cfg.frames_per_batch, cfg.memory_capacity) == (100_000, 2000, 6000)
+    assert (cfg.beta_ret, cfg.beta_critic, cfg.gamma, cfg.lmbda) == (100.0, 10.0, 0.99, 0.95)
+    assert cfg.variant.critic.beta == 10.0 and cfg.variant.estimator.beta_ret == 100.0
+    assert (cfg.optim.lr, cfg.optim.epochs, cfg.optim.minibatch_size, cfg.loss.clip_epsilon) == (
+        3e-4, 10, 64, 0.2)
+    # the raw-reward fix (docs/results/raw_reward_ablation), the same for every variant
+    assert cfg.optim.clip_grad == "per_module" and cfg.optim.max_grad_norm == 0.5
+    assert (cfg.obs_norm, cfg.obs_clip, cfg.num_envs) == ("frozen", None, 8)
+    assert cfg.variant.encoder.init == "default" and cfg.variant.critic.empty_memory == "constant"
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        (["env.name=NoSuchEnv-v5"], "env.name='NoSuchEnv-v5' is not a registered"),
+        (["variant.name=dqn"], "variant.name='dqn' is not one of"),
+        (["total_frames=1000", "frames_per_batch=2000"], "frames_per_batch=2000 must not exceed total_frames=1000"),
+        (["frames_per_batch=2001"], "frames_per_batch=2001 must be a multiple of num_envs=8"),
+        (["variant=att_ppo", "memory_capacity=1000"], "memory_capacity=1000 must be an int >= frames_per_batch=2000"),
+        (["variant=att_critic", "memory_capacity=1000"], "memory_capacity=1000 must be an int >= frames_per_batch"),
+        (["beta_ret=0"], "beta_ret=0.0 must be positive"),
+        (["beta_critic=-1"], "beta_critic=-1.0 must be positive"),
+        (["variant.critic.beta=0"], "variant.critic.beta=0 must be positive"),
+        (["gamma=1.5"], r"gamma=1.5 must be in \[0, 1\]"),
+        (["device=tpu9"], "device='tpu9' is not a torch device"),
+        (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),
+        (["checkpoint_every=-1"], "checkpoint_every=-1 must be an int >= 0"),
+        (["optim.clip_grad=global"], "optim.clip_grad='global' is not one of"),
+        (["obs_clip=0"], "obs_clip=0.0 must be a positive number or null"),
+    ],
+)
+def test_validate_config_bad_config_raises_one_clear_message(overrides, match):
+    with pytest.raises(ValueError, match=match):
+        validate_config(compose_config(*overrides))
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (["threads=0"], "threads=0 must be a positive int"),
+        (["optim.lr=-1"], "optim.lr=-1.0 must be a positive number"),
+        (["optim.max_grad_norm=0"], "optim.max_grad_norm=0.0 must be a positive number"),
+        (["loss.critic_coeff=nan"], "loss.critic_coeff=nan must be a number >= 0"),
+        (["network.num_cells=[]"], "network.num_cells=[] must be a non-empty list of positive ints"),
+        (["progress=fancy"], "progress='fancy' is not one of ['auto', 'bar', 'lines', 'none']"),
+        (["variant=att_ppo", "variant.encoder.embed_dim=0"], "variant.encoder.embed_dim=0 must be a positive int"),
+    ],
+)
+def test_validate_config_keys_that_failed_inside_a_run_raise_at_start(overrides, message):
+    with pytest.raises(ValueError) as info:
+        validate_config(compose_config(*overrides))
+    assert str(info.value) == message
+
+
+@pytest.mark.parametrize("override, key", [
+    ("optim.epochs=true", "optim.epochs"),  # a bool is not an int
+    ("optim.minibatch_size=false", "optim.minibatch_size"),
+    ("seed=abc", "seed"),
+    ("total_frames=1e5", "total_frames"),
+    ("reward_norm=maybe", "reward_norm"),
+    ("obs_clip=abc", "obs_clip"),
+])
+def test_config_schema_refuses_a_wrong_type_naming_the_key(override, key):
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException) as info:
+        compose_config(override)
+    message = f"{info.value}\n{info.value.__cause__}"
+    assert f"Error merging override {override}" in message and f"full_key: {key}" in message, message
+
+
+def test_validate_config_range_checks_untyped_configs_too():
+    # a config that did not come through the schema (OmegaConf.create) still gets the range checks
+    cfg = OmegaConf.create({"env": {"name": "InvertedPendulum-v5"}, "variant": {"name": "ppo"},
+                            "total_frames": 100, "frames_per_batch": 100, "num_envs": 4,
+                            "optim": {"epochs": True}})
+    with pytest.raises(ValueError, match=r"^optim.epochs=True must be a positive int$"):
+        validate_config(cfg)
+
+
+def test_validate_config_ppo_ignores_memory_capacity():
+    validate_config(compose_config("variant=ppo", "memory_capacity=10"))
