@@ -1,6 +1,6 @@
 """Theorem 1 of the thesis, checked: the implicit MDP's measured bias against the bias bound.
 
-The tool ``python -m torchrl_attention.analysis bound_check``, run from a checkout (the same arguments).
+The tool ``python -m torchrl_attention.experiments bound_check``, run from a checkout (the same arguments).
 """
 import os
 

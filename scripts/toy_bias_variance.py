@@ -1,6 +1,6 @@
 """Fig 6.4 of the thesis: the distribution of returns against that of attention returns in the rocks world.
 
-The tool ``python -m torchrl_attention.analysis toy_bias_variance``, run from a checkout (the same arguments).
+The tool ``python -m torchrl_attention.experiments toy_bias_variance``, run from a checkout (the same arguments).
 """
 import os
 

@@ -1,6 +1,6 @@
 """Fig 6.2 and 6.3 of the thesis: trajectories of the crossroad policy and their attention-return trees.
 
-The tool ``python -m torchrl_attention.analysis toy_stitching``, run from a checkout (the same arguments).
+The tool ``python -m torchrl_attention.experiments toy_stitching``, run from a checkout (the same arguments).
 """
 import os
 

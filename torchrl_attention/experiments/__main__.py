@@ -1,7 +1,8 @@
-"""The experiment tools (collect, compare, tabulate and plot runs) as subcommands: ``python -m torchrl_attention.experiments <tool> [arguments]``.
+"""The project's tools as subcommands: ``python -m torchrl_attention.experiments <tool> [arguments]``.
 
 ``python -m torchrl_attention.experiments`` alone lists them; ``<tool> --help`` gives each one's
-arguments.  Each tool is a module of :mod:`torchrl_attention.experiments.tools` with a ``main(argv)``
+arguments.  Each tool is a module with a ``main(argv)`` (:data:`torchrl_attention.experiments.tools.TOOLS`:
+the experiment tools, and the analysis tools of :mod:`torchrl_attention.analysis.tools`)
 (``scripts/<tool>.py`` in a checkout runs the same).
 """
 
@@ -21,14 +22,14 @@ def main(argv=None) -> None:
     if not argv or argv[0] in ("-h", "--help"):
         print(f"usage: {prog} <tool> [arguments]   (<tool> --help for its own)\n\ntools:")
         for name in TOOLS:
-            doc = importlib.import_module(f"torchrl_attention.experiments.tools.{name}").__doc__ or ""
+            doc = importlib.import_module(TOOLS[name]).__doc__ or ""
             print(f"  {name:<20} {doc.strip().splitlines()[0] if doc.strip() else ''}")
         return
     name, rest = argv[0], argv[1:]
     if name not in TOOLS:
         raise SystemExit(f"{prog}: unknown tool {name!r}; the tools are {', '.join(TOOLS)}")
     sys.argv = [f"{prog} {name}", *rest]  # argparse's prog in the tool's usage line
-    importlib.import_module(f"torchrl_attention.experiments.tools.{name}").main(rest)
+    importlib.import_module(TOOLS[name]).main(rest)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Theorem 1 of the thesis, checked: the implicit MDP's measured bias against the bias bound.
 
 Usage:
-    python -m torchrl_attention.analysis bound_check [--out docs/figures] [--seed 0] [--fast] [--instances 300]
+    python -m torchrl_attention.experiments bound_check [--out docs/figures] [--seed 0] [--fast] [--instances 300]
 
 On random deterministic instances (one trajectory per start, so V is each
 trajectory's discounted reward-to-go, known exactly) of length scales from

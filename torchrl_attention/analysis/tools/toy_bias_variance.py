@@ -1,7 +1,7 @@
 """Fig 6.4 of the thesis: the distribution of returns against that of attention returns in the rocks world.
 
 Usage:
-    python -m torchrl_attention.analysis toy_bias_variance [--out docs/figures] [--seed 0] [--fast]
+    python -m torchrl_attention.experiments toy_bias_variance [--out docs/figures] [--seed 0] [--fast]
         [--n 1000] [--betas 10 30 100 1000] [--step 0] [--gamma 0.99]
 
 The transition ``(s_t, a_t, r_t, s_{t+1})`` is step ``--step`` of a

@@ -1,7 +1,7 @@
 """Fig 6.2 and 6.3 of the thesis: trajectories of the crossroad policy and their attention-return trees.
 
 Usage:
-    python -m torchrl_attention.analysis toy_stitching [--out docs/figures] [--seed 12] [--focus 1]
+    python -m torchrl_attention.experiments toy_stitching [--out docs/figures] [--seed 12] [--focus 1]
         [--betas 10 30 1000] [--n-trajectories 8] [--gamma 0.99]
 
 Writes into ``--out``:
