@@ -42,3 +42,26 @@ def with_targets(batch, seed=0):
     g = torch.Generator().manual_seed(seed)
     out["value_target"] = torch.randn(*batch.batch_size, 1, generator=g)
     return out
+
+
+def watch_trainer(trainer, estimator, critic, memory):
+    """Register two ops on a TorchRL trainer that record, for the trainer-with-memory tests: each epoch
+    (``pre_epoch``, after the trainer's own ops) the memory's size, whether the batch's advantages are
+    ``estimator``'s (recomputed) and whether they are GAE's with the same critic; after each batch
+    (``post_steps``) the memory's size. Returns the two lists ``(seen, sizes)``, filled as it trains."""
+    from torchrl.objectives.value import GAE
+
+    seen, sizes = [], []
+
+    def check(batch):
+        with torch.no_grad():
+            again = estimator(batch.clone())
+            stock = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(
+                batch.exclude("state_value", "advantage", "value_target").clone())
+        seen.append((len(memory), torch.equal(again["advantage"], batch["advantage"]),
+                     torch.allclose(stock["advantage"], batch["advantage"], atol=1e-3)))
+        return batch
+
+    trainer.register_op("pre_epoch", check)
+    trainer.register_op("post_steps", lambda: sizes.append(len(memory)))
+    return seen, sizes

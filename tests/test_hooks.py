@@ -10,8 +10,8 @@ from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
 from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
 from torchrl.modules import ProbabilisticActor, TanhNormal
 from torchrl.objectives import ClipPPOLoss
-from torchrl.objectives.value import GAE
 
+from pipeline import watch_trainer
 from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
 from torchrl_attention.hooks import AttentionMemoryHook
 
@@ -51,20 +51,7 @@ def test_ppo_trainer_with_attention_gae_and_the_hook_trains_att_ppo():
     memory = AttentionMemory(capacity=FRAMES_PER_BATCH * ITERATIONS)
     trainer, critic, estimator = _trainer(memory)
     AttentionMemoryHook(memory).register(trainer)
-    seen = []
-
-    def check(batch):  # each epoch, after the hook: the memory as it stood before this batch
-        with torch.no_grad():
-            again = estimator(batch.clone())
-            stock = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(
-                batch.exclude("state_value", "advantage", "value_target").clone())
-        seen.append((len(memory), torch.equal(again["advantage"], batch["advantage"]),
-                     torch.allclose(stock["advantage"], batch["advantage"], atol=1e-3)))
-        return batch
-
-    sizes = []
-    trainer.register_op("pre_epoch", check)
-    trainer.register_op("post_steps", lambda: sizes.append(len(memory)))
+    seen, sizes = watch_trainer(trainer, estimator, critic, memory)
     trainer.train()
     assert sizes == [FRAMES_PER_BATCH, 2 * FRAMES_PER_BATCH, 3 * FRAMES_PER_BATCH]  # grows after each update
     assert [n for n, _, _ in seen] == [0, 0, FRAMES_PER_BATCH, FRAMES_PER_BATCH, 2 * FRAMES_PER_BATCH,

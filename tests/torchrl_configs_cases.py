@@ -14,6 +14,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.utils import instantiate
 
 import torchrl.trainers.algorithms.configs  # noqa: F401  (TorchRL's groups)
+from pipeline import watch_trainer
 from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator
 from torchrl_attention.configs import (AttentionEncoderConfig, AttentionGAEConfig, AttentionMemoryConfig,
                                        AttentionValueConfig, make_attention_ppo_trainer)
@@ -114,7 +115,6 @@ def test_the_trainer_factory_names_a_missing_node_and_a_gae_of_its_own():
 def test_a_ppo_trainer_from_torchrls_entrypoint_trains_att_ppo(tmp_path):
     from torchrl.trainers.algorithms import PPOTrainer
     from torchrl.trainers.algorithms.configs.entrypoint import instantiate_trainer
-    from torchrl.objectives.value import GAE
 
     (tmp_path / "config.yaml").write_text(textwrap.dedent(YAML))
     with initialize_config_dir(config_dir=str(tmp_path), version_base="1.3"):
@@ -128,19 +128,7 @@ def test_a_ppo_trainer_from_torchrls_entrypoint_trains_att_ppo(tmp_path):
     estimator = trainer._modules["value_estimator"].value_estimator
     assert isinstance(estimator, AttentionGAE) and estimator.memory is memory and estimator.beta_ret == 100.0
 
-    seen, sizes = [], []
-
-    def check(batch):  # each epoch, after the store's pre_epoch op
-        with torch.no_grad():
-            again = estimator(batch.clone())
-            stock = GAE(gamma=0.99, lmbda=0.95, value_network=critic)(
-                batch.exclude("state_value", "advantage", "value_target").clone())
-        seen.append((len(memory), torch.equal(again["advantage"], batch["advantage"]),
-                     torch.allclose(stock["advantage"], batch["advantage"], atol=1e-3)))
-        return batch
-
-    trainer.register_op("pre_epoch", check)
-    trainer.register_op("post_steps", lambda: sizes.append(len(memory)))
+    seen, sizes = watch_trainer(trainer, estimator, critic, memory)
     trainer.train()
     assert sizes == [FRAMES_PER_BATCH, 2 * FRAMES_PER_BATCH, 3 * FRAMES_PER_BATCH]
     assert [n for n, _, _ in seen] == [0, 0, 200, 200, 400, 400]
