@@ -279,7 +279,7 @@ def test_critic_learn_beta_is_a_parameter_starting_at_beta_and_trained_by_the_cr
     torch.manual_seed(1)
     critic = AttentionValueOperator(make_encoder(4, embed_dim=8), memory, beta=10.0, learn_beta=True)
     assert any(p is critic.log_beta for p in critic.parameters()) and critic.beta == pytest.approx(10.0)
-    assert "log_beta" in critic.state_dict()
+    assert "temperature.log_beta" in critic.state_dict()  # the learned temperature is a submodule
     memory.extend(with_targets(batch))
     query = collect(env, actor, 10)
     stored = memory.read()

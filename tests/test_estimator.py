@@ -406,7 +406,7 @@ def test_estimator_target_keys_calibrates_beta_ret_and_is_attention_gae_at_it(re
 
 
 def test_estimator_target_keys_none_is_the_fixed_beta_ret_and_never_calibrates(monkeypatch):
-    import torchrl_attention.estimator as module
+    import torchrl_attention.temperature as module  # where the estimator's calibration is called
 
     env, actor, batch = _batch_with_ends(steps=40)
     memory = AttentionMemory(100)

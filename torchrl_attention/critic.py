@@ -3,15 +3,15 @@
 The attention critic of the thesis (section 4.4, docs/method.md#the-attention-critic): no value
 network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j))) v_j``
 over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
-Its temperature (docs/temperatures.md) is fixed (the thesis's), learned (``learn_beta``), or calibrated
-per query to a target effective number of keys (``target_keys``), and its
+Its temperature (docs/temperatures.md) is an object passed in as ``temperature=``
+(:mod:`torchrl_attention.temperature`): fixed (the thesis's; a float is the short way to write it),
+learned, or calibrated per query to an effective number of keys; its
 kernel the thesis's (``kernel="rbf"``: logits ``beta * k`` in ``[0, beta]``) or the gaussian one
 (logits ``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import torch
@@ -19,9 +19,11 @@ from tensordict import NestedKey, TensorDictBase, unravel_key
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from torchrl_attention.functional import attention_value, calibrate_beta
+from torchrl_attention.functional import attention_value
 from torchrl_attention.functional.checks import _as_number, _check_kernel, _check_target_keys, _is_wrapped
 from torchrl_attention.memory import AttentionMemory
+from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
+                                           as_temperature)
 
 __all__ = ["AttentionValueOperator", "critic_step"]
 
@@ -98,21 +100,20 @@ class AttentionValueOperator(TensorDictModuleBase):
         memory: the :class:`AttentionMemory` to attend over.
 
     Keyword Args:
-        beta: softmax inverse temperature (beta_critic, thesis default 10); with ``learn_beta``
-            its initial value.
+        temperature: how the softmax's inverse temperature is set (default: a
+            :class:`~torchrl_attention.temperature.FixedTemperature` of 10, the thesis's beta_critic):
+            a :class:`~torchrl_attention.temperature.Temperature` (``FixedTemperature(beta)``,
+            ``LearnedTemperature(beta)``: ``exp(log_beta)``, a parameter of this module trained by the
+            critic loss; ``CalibratedTemperature(effective_keys)``: per query, no gradient through it),
+            or a number, short for a fixed one.  Held as the submodule :attr:`temperature`;
+            :attr:`beta` reads its value now.
+        beta, learn_beta, target_keys: the same, the older way: ``beta=b`` is ``temperature=b``,
+            ``learn_beta=True`` is ``LearnedTemperature(b)``, ``target_keys=n`` is
+            ``CalibratedTemperature(n)`` (learned and calibrated exclude each other).  Not with
+            ``temperature``.
         beta_ker: RBF kernel inverse width (default 1).
-        learn_beta: learn the temperature (default ``False``: fixed at ``beta``).  ``beta =
-            exp(log_beta)``, ``log_beta`` an ``nn.Parameter`` of this module initialised at
-            ``log(beta)``: :meth:`parameters` holds it with the encoder's, and the critic loss trains
-            it (the loss's keys are the memory before the batch is stored: a leave-one-out
-            cross-validation of the softmax's bandwidth).  :attr:`beta` reads its current value.
         kernel: ``"rbf"`` (the thesis's: logits ``beta * exp(-beta_ker * d^2)``) or ``"gaussian"``
             (logits ``-beta * beta_ker * d^2``); see :func:`~torchrl_attention.functional.attention_value`.
-        target_keys: calibrate the temperature instead (default ``None``: not): at every call, each
-            query's beta is the one at which its effective number of keys ``1 / sum_j w_j^2`` is
-            ``target_keys`` (:func:`~torchrl_attention.functional.calibrate_beta`, no gradient through
-            it; ``beta`` is then unused).  :attr:`beta` reads the mean calibrated beta over the query
-            rows of the calls with gradient (the loss's) on the memory as it stands or last stood.
         in_keys: one observation key (default: the memory's observation key,
             ``memory.tensor_keys.observation``, ``"observation"`` unless the memory was built with
             another).  The critic compares the batch's states under this key with the memory's stored
@@ -128,9 +129,9 @@ class AttentionValueOperator(TensorDictModuleBase):
             both estimated from the subset, and the encoder is run over the subset's states only,
             so a call costs about ``memory_sample / len(memory)`` of an exact one.  A call without
             gradients (an estimator's values, an evaluation) attends over the whole memory.
-            With ``target_keys``, a sampled call calibrates to ``target_keys * memory_sample /
+            A calibrated temperature calibrates a sampled call to ``effective_keys * memory_sample /
             len(memory)`` keys of its subset (at least 1), the same bandwidth the whole memory's
-            ``target_keys`` would give.
+            ``effective_keys`` would give.
         validate: run the attention's value checks (NaN / inf in the embeddings and the stored
             values, a device sync each; default ``True``); ``False`` skips them, shapes are still
             checked (:func:`~torchrl_attention.functional.attention_value`'s ``validate``).
@@ -138,8 +139,8 @@ class AttentionValueOperator(TensorDictModuleBase):
             ``torch.compile(critic_step, fullgraph=True)`` (default ``False``: eagerly), held as
             :attr:`step`: the encoder over the queries and the keys, the attention and, on
             ``backward``, its gradient, as compiled graphs.  The memory read and ``memory_sample``'s
-            draw stay eager; calls without gradient (an estimator's values) run eagerly.  Not with
-            ``target_keys`` (the calibration is no part of the step).  What it saves:
+            draw stay eager; calls without gradient (an estimator's values) run eagerly.  Not with a
+            calibrated temperature (the calibration is no part of the step).  What it saves:
             docs/benchmarks.md.
 
     Examples:
@@ -152,8 +153,9 @@ class AttentionValueOperator(TensorDictModuleBase):
         torch.Size([5, 1])
         >>> critic(td)["state_value"].abs().sum().item()  # empty memory: empty_value
         0.0
-        >>> learned = AttentionValueOperator(make_encoder(3), memory, beta=10.0, learn_beta=True)
-        >>> "log_beta" in dict(learned.named_parameters()), round(learned.beta, 4)
+        >>> from torchrl_attention.temperature import LearnedTemperature
+        >>> learned = AttentionValueOperator(make_encoder(3), memory, temperature=LearnedTemperature(10.0))
+        >>> "temperature.log_beta" in dict(learned.named_parameters()), round(learned.beta, 4)
         (True, 10.0)
     """
 
@@ -162,7 +164,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         encoder: nn.Module,
         memory: AttentionMemory,
         *,
-        beta: float = 10.0,
+        temperature: Temperature | float | None = None,
+        beta: float | None = None,
         beta_ker: float = 1.0,
         in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] = ("state_value",),
@@ -180,6 +183,10 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         if not isinstance(memory, AttentionMemory):
             raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
+        if temperature is not None and (beta is not None or learn_beta is not False or target_keys is not None):
+            raise ValueError("temperature and beta / learn_beta / target_keys set the same thing: give "
+                             "temperature alone (e.g. LearnedTemperature(beta), CalibratedTemperature(n))")
+        beta = 10.0 if beta is None else beta
         beta, beta_ker = _as_number("beta", beta), _as_number("beta_ker", beta_ker)
         for name, value in (("beta", beta), ("beta_ker", beta_ker)):
             if not (isinstance(value, (int, float)) and value > 0):
@@ -203,13 +210,15 @@ class AttentionValueOperator(TensorDictModuleBase):
         _check_target_keys(target_keys, optional=True)
         if target_keys is not None and learn_beta:
             raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
-        self.learn_beta, self.kernel = learn_beta, kernel
-        self.target_keys = None if target_keys is None else float(target_keys)
-        if learn_beta:  # on the encoder's device (the critic itself is not moved by make_agent)
-            device = next(iter(encoder.parameters()), torch.empty(0)).device
-            self.log_beta = nn.Parameter(torch.tensor(math.log(beta), device=device))
-        else:
-            self._beta = float(beta)
+        self.kernel = kernel
+        if temperature is None:  # the older arguments, as the temperature they name
+            temperature = (CalibratedTemperature(target_keys) if target_keys is not None
+                           else LearnedTemperature(beta) if learn_beta else FixedTemperature(beta))
+        temperature = as_temperature("temperature", temperature)
+        if temperature.learned:  # on the encoder's device (the critic itself is not moved by make_agent)
+            temperature.to(next(iter(encoder.parameters()), torch.empty(0)).device)
+        self.temperature = temperature
+        self._register_load_state_dict_pre_hook(_rename_log_beta, with_module=True)
         self.beta_ker = float(beta_ker)
         self.empty_value = float(empty_value)
         if empty_memory not in ("constant", "batch_returns"):
@@ -222,30 +231,36 @@ class AttentionValueOperator(TensorDictModuleBase):
         for name, value in (("validate", validate), ("compile", compile)):
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be a bool, got {value!r}")
-        if compile and target_keys is not None:
-            raise ValueError("compile and target_keys exclude each other: the calibration is no part of the "
-                             "compiled step")
+        if compile and temperature.per_query:
+            raise ValueError("compile and target_keys exclude each other (a calibrated temperature): the "
+                             "calibration is no part of the compiled step")
         self.validate = validate
         #: what the calls with gradient run: :func:`critic_step`, or its ``torch.compile`` (``compile=True``)
         self.step = torch.compile(critic_step, fullgraph=True) if compile else critic_step
 
     @property
     def beta(self) -> float | None:
-        """The softmax temperature now: the fixed ``beta``, ``exp(log_beta)`` when learned; calibrated
-        (``target_keys``): the mean beta over the query rows of the calls with gradient on the memory
-        as it stands or last stood (one iteration's optimise phase), ``None`` before any such call."""
-        if self.target_keys is not None:
-            trace = self.__dict__.get("_calibrated")
-            return None if trace is None else float(trace[1] / trace[2])
-        return float(self.log_beta.detach().exp()) if self.learn_beta else self._beta
+        """The softmax temperature now (:attr:`temperature`'s ``beta``): the fixed beta, ``exp(log_beta)``
+        when learned; calibrated: the mean beta over the query rows of the calls with gradient on the
+        memory as it stands or last stood (one iteration's optimise phase), ``None`` before any such call."""
+        return self.temperature.beta
 
-    def temperature(self, dtype: torch.dtype | None = None) -> float | torch.Tensor:
-        """What the attention is given as ``beta``: the fixed float, or ``exp(log_beta)`` (a 0-dim
-        tensor of ``dtype``, with its gradient while gradients are recorded)."""
-        if not self.learn_beta:
-            return self._beta
-        beta = self.log_beta.exp()
-        return beta if dtype is None else beta.to(dtype)
+    @property
+    def learn_beta(self) -> bool:
+        """Whether the temperature is learned (a :class:`~torchrl_attention.temperature.LearnedTemperature`)."""
+        return self.temperature.learned
+
+    @property
+    def target_keys(self) -> float | None:
+        """A calibrated temperature's effective number of keys; ``None`` for any other."""
+        return getattr(self.temperature, "effective_keys", None)
+
+    @property
+    def log_beta(self) -> nn.Parameter:
+        """A learned temperature's ``log_beta`` parameter (``AttributeError`` for any other)."""
+        if not self.temperature.learned:
+            raise AttributeError("log_beta: the critic's temperature is not learned")
+        return self.temperature.log_beta
 
     def _stored(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(observations [N, *obs], value targets [N])`` of the live (non-empty) memory.
@@ -276,23 +291,15 @@ class AttentionValueOperator(TensorDictModuleBase):
 
         ``memory_keys`` is what :meth:`memory_keys` returns (computed here when not given); with
         no keys (empty memory) V is ``empty_value``.  ``share``: the keys' share of the memory
-        (a sampled call's ``memory_sample / len(memory)``), which scales ``target_keys``.
+        (a sampled call's ``memory_sample / len(memory)``), which a calibrated temperature reads.
         """
         if memory_keys is None:
             memory_keys = self.memory_keys()
         if memory_keys is None:
             return self._empty_value(embedding)
         keys, values = memory_keys
-        if self.target_keys is None:
-            beta = self.temperature(embedding.dtype)
-        else:
-            beta = calibrate_beta(embedding, keys, target_keys=max(1.0, self.target_keys * share), beta_ker=self.beta_ker,
-                                  kernel=self.kernel, exclude=exclude, validate=self.validate)
-            if torch.is_grad_enabled():  # the loss's calls: their mean is what :attr:`beta` reports
-                trace = self.__dict__.get("_calibrated")
-                if trace is None or trace[0] != self.memory.version:
-                    trace = self.__dict__["_calibrated"] = [self.memory.version, 0.0, 0]
-                trace[1], trace[2] = trace[1] + beta.sum(), trace[2] + beta.numel()
+        beta = self.temperature(embedding, keys, exclude=exclude, share=share, beta_ker=self.beta_ker,
+                                kernel=self.kernel, validate=self.validate, token=self.memory.version)
         return attention_value(embedding, keys, values, beta=beta, beta_ker=self.beta_ker, exclude=exclude,
                                kernel=self.kernel, validate=self.validate)
 
@@ -370,7 +377,7 @@ class AttentionValueOperator(TensorDictModuleBase):
                 idx = torch.randperm(values.shape[0], device=values.device)[:sample]
                 share = sample / values.shape[0]
                 stored_obs, values = stored_obs[idx], values[idx]
-            if self.target_keys is None:  # the step with gradient runs compiled when asked (compile=True)
+            if not self.temperature.per_query:  # the step with gradient runs compiled when asked (compile=True)
                 step = self.step if torch.is_grad_enabled() and not _is_wrapped(obs) else critic_step
                 value = step(self.encoder, obs, stored_obs, values, self.temperature(), beta_ker=self.beta_ker,
                              kernel=self.kernel, validate=self.validate)
@@ -380,3 +387,11 @@ class AttentionValueOperator(TensorDictModuleBase):
                 value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)), share=share)
         tensordict.set(self.out_keys[0], value.reshape(*batch_shape, 1))
         return tensordict
+
+
+def _rename_log_beta(module, state_dict, prefix, *args) -> None:
+    """Load a state dict saved before the temperature was a submodule: its ``log_beta`` is the learned
+    temperature's ``temperature.log_beta``."""
+    old = prefix + "log_beta"
+    if old in state_dict and prefix + "temperature.log_beta" not in state_dict:
+        state_dict[prefix + "temperature.log_beta"] = state_dict.pop(old)

@@ -15,9 +15,10 @@ from torchrl.objectives.utils import register_value_estimator
 from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
-from torchrl_attention.functional import attention_gae, calibrate_beta_ret, segment_returns
+from torchrl_attention.functional import attention_gae, segment_returns
 from torchrl_attention.functional.checks import _as_number, _check_kernel, _check_target_keys
 from torchrl_attention.memory import AttentionMemory
+from torchrl_attention.temperature import CalibratedTemperature, FixedTemperature, Temperature, as_temperature
 
 __all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
 
@@ -94,19 +95,23 @@ class AttentionGAE(ValueEstimatorBase):
             attention critic; none for any other value network: the batch alone).
         encoder: the embedding phi for the soft transitions (default: the critic's encoder for
             an attention critic; ``nn.Identity()``, the observation itself, for any other).
-        beta_ret: softmax inverse temperature of the soft transitions (thesis default 100); unused
-            with ``target_keys`` (but for a call whose transitions are all terminated).
+        ret_temperature: how the soft transitions' inverse temperature ``beta_ret`` is set (default: a
+            :class:`~torchrl_attention.temperature.FixedTemperature` of 100, the thesis's): a fixed one
+            (a number is short for it) or ``CalibratedTemperature(effective_keys)``, chosen from the data at
+            every call: the geometric mean of the betas at which W''s rows have ``effective_keys``
+            effective successors ``1 / sum_j W'_ij^2`` (>= 1; the true successor counts), calibrated on at
+            most ``max_rows`` (512) evenly strided rows
+            (:func:`~torchrl_attention.functional.calibrate_beta_ret`, the estimator's kernel and
+            ``beta_ker``; docs/temperatures.md, design 4).  Not a learned one: the solve has no gradient.
+            ``last_beta_ret`` holds the ``beta_ret`` of the latest call (``None`` before any call, and
+            for a calibrated one after a call whose transitions are all terminated).
+        beta_ret, target_keys: the same, the older way: ``beta_ret=b`` is ``ret_temperature=b``,
+            ``target_keys=n`` is ``CalibratedTemperature(n)``.  Not with ``ret_temperature``.
         beta_ker: RBF kernel inverse width (default 1).
         recursion: ``"implicit"`` (default) or ``"trajectory"``.
         kernel: the soft transitions' kernel: ``"rbf"`` (default, ``softmax(beta_ret * k)``, the
             thesis's) or ``"gaussian"`` (``softmax(-beta_ret * beta_ker * d^2)``, no cap on its
             sharpness; docs/temperatures.md).
-        target_keys: choose ``beta_ret`` from the data at every call instead (default ``None``: the
-            fixed ``beta_ret``): the geometric mean of the betas at which W''s rows have ``target_keys``
-            effective successors ``1 / sum_j W'_ij^2`` (>= 1; the true successor counts), calibrated on at
-            most 512 evenly strided rows (:func:`~torchrl_attention.functional.calibrate_beta_ret`, the
-            estimator's kernel and ``beta_ker``; docs/temperatures.md, design 4).  ``last_beta_ret`` holds
-            the ``beta_ret`` of the latest call (fixed or calibrated; ``None`` before any call).
         average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
         observation_key: the batch's observation key (default: the critic's input key, for an
             attention critic or any value network with one input key; else the memory's; else
@@ -189,7 +194,8 @@ class AttentionGAE(ValueEstimatorBase):
         value_network: nn.Module,
         memory: AttentionMemory | None = None,
         encoder: nn.Module | None = None,
-        beta_ret: float | torch.Tensor = 100.0,
+        ret_temperature: Temperature | float | None = None,
+        beta_ret: float | torch.Tensor | None = None,
         beta_ker: float | torch.Tensor = 1.0,
         recursion: str = "implicit",
         kernel: str = "rbf",
@@ -229,6 +235,10 @@ class AttentionGAE(ValueEstimatorBase):
                          value_chunk_size=value_chunk_size, num_chunks=num_chunks, num_chunk=num_chunk,
                          value_chunk_dim=value_chunk_dim, shifted_budget=shifted_budget, **kwargs)
         self.vectorized = vectorized
+        if ret_temperature is not None and (beta_ret is not None or target_keys is not None):
+            raise ValueError("ret_temperature and beta_ret / target_keys set the same thing: give ret_temperature "
+                             "alone (e.g. CalibratedTemperature(n))")
+        beta_ret = 100.0 if beta_ret is None else beta_ret
         gamma, lmbda = _as_number("gamma", gamma), _as_number("lmbda", lmbda)
         beta_ret, beta_ker = _as_number("beta_ret", beta_ret), _as_number("beta_ker", beta_ker)
         for name, value in (("gamma", gamma), ("lmbda", lmbda)):
@@ -245,7 +255,13 @@ class AttentionGAE(ValueEstimatorBase):
         _check_kernel(kernel)
         _check_target_keys(target_keys, optional=True)
         self.kernel = kernel
-        self.target_keys = None if target_keys is None else float(target_keys)
+        if ret_temperature is None:  # the older arguments, as the temperature they name
+            ret_temperature = FixedTemperature(beta_ret) if target_keys is None else CalibratedTemperature(target_keys)
+        ret_temperature = as_temperature("ret_temperature", ret_temperature)
+        if ret_temperature.learned:
+            raise ValueError("ret_temperature cannot be learned: attention-GAE's solve runs without gradient, so "
+                             "nothing would train it; use a FixedTemperature or a CalibratedTemperature")
+        self.ret_temperature = ret_temperature
         attention_critic = isinstance(value_network, AttentionValueOperator)
         if memory is None and attention_critic:
             memory = value_network.memory
@@ -256,7 +272,7 @@ class AttentionGAE(ValueEstimatorBase):
         if not isinstance(encoder, nn.Module):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         self.gamma, self.lmbda = float(gamma), float(lmbda)
-        self.beta_ret, self.beta_ker = float(beta_ret), float(beta_ker)
+        self.beta_ker = float(beta_ker)
         self.recursion = recursion
         self.average_gae = bool(average_gae)
         self.observation_key = _observation_key(value_network, memory, observation_key)
@@ -267,7 +283,7 @@ class AttentionGAE(ValueEstimatorBase):
         self.__dict__["memory"] = memory  # by reference, like the critic's (None: the batch alone)
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
-        self.last_beta_ret = None  # the beta_ret of the latest call (fixed, or calibrated: target_keys)
+        self.last_beta_ret = None  # the beta_ret of the latest call (fixed, or calibrated)
         self.__dict__["_workspace"] = None  # W' is written here once it is dense (see _solve_kwargs)
 
     def _solve_kwargs(self) -> dict:
@@ -288,6 +304,17 @@ class AttentionGAE(ValueEstimatorBase):
         if ws is None or ws.numel() < need or ws.dtype != embedding.dtype or ws.device != embedding.device:
             # room for a few more dangling keys than this batch had: D varies from batch to batch
             self.__dict__["_workspace"] = embedding.new_empty(n * (n + n_dangling + 64))
+
+    @property
+    def beta_ret(self) -> float | None:
+        """The fixed ``beta_ret`` (:attr:`ret_temperature`'s beta); ``None`` for a calibrated one (its latest
+        value is :attr:`last_beta_ret`)."""
+        return None if self.ret_temperature.per_query else self.ret_temperature.beta
+
+    @property
+    def target_keys(self) -> float | None:
+        """A calibrated ``ret_temperature``'s effective number of successors; ``None`` for a fixed one."""
+        return getattr(self.ret_temperature, "effective_keys", None)
 
     @property
     def in_keys(self):
@@ -395,16 +422,14 @@ class AttentionGAE(ValueEstimatorBase):
             reward = reward.to(embedding.dtype)
             embedding = embedding.reshape(obs.shape[0], -1)
             next_embedding = next_embedding.reshape(obs.shape[0], -1)
-            beta_ret = self.beta_ret
-            if self.target_keys is not None:  # one scalar for the call, over attention_gae's own rows and keys
-                calibrated = calibrate_beta_ret(embedding, next_embedding, done, terminated,
-                                                target_keys=self.target_keys, beta_ker=self.beta_ker,
-                                                kernel=self.kernel, validate=self.validate)
-                beta_ret = beta_ret if calibrated is None else float(calibrated)
-            self.last_beta_ret = beta_ret
+            # one scalar for the call (a calibrated one: over attention_gae's own rows and keys)
+            beta_ret = self.last_beta_ret = self.ret_temperature.soft_transitions(
+                embedding, next_embedding, done, terminated, beta_ker=self.beta_ker, kernel=self.kernel,
+                validate=self.validate)
             advantage, value_target, self.last_solve = attention_gae(
                 embedding, next_embedding, reward, value, next_value, done, terminated,
-                gamma=self.gamma, lmbda=self.lmbda, beta_ret=beta_ret, beta_ker=self.beta_ker,
+                gamma=self.gamma, lmbda=self.lmbda, beta_ker=self.beta_ker,
+                beta_ret=1.0 if beta_ret is None else beta_ret,  # None: all terminated, W' is 0 whatever beta_ret
                 recursion=self.recursion, kernel=self.kernel, return_info=True, validate=self.validate,
                 **self._solve_kwargs(),
             )
