@@ -34,7 +34,7 @@ def test_make_agent_variant_wires_critic_and_estimator(variant, estimator):
 
 
 def test_make_agent_learn_beta_critic_puts_log_beta_in_the_critic_param_group():
-    agent = make_agent(compose_config("variant=att_critic", "learn_beta_critic=true", "beta_critic=3", *SMALL))
+    agent = make_agent(compose_config("variant=att_critic", "critic_temperature=learned", "critic_temperature.beta=3", *SMALL))
     try:
         critic_group = next(g for g in agent.optimizer.param_groups if g["name"] == "critic")
         assert any(p is agent.critic.log_beta for p in critic_group["params"])

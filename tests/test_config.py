@@ -45,8 +45,11 @@ def test_config_defaults_are_the_thesis_protocol():
     cfg = compose_config()
     assert (cfg.env.name, cfg.variant.name) == ("InvertedPendulum-v5", "att_ppo")
     assert (cfg.total_frames, cfg.frames_per_batch, cfg.memory_capacity) == (100_000, 2000, 6000)
-    assert (cfg.beta_ret, cfg.beta_critic, cfg.gamma, cfg.lmbda) == (100.0, 10.0, 0.99, 0.95)
-    assert cfg.variant.critic.beta == 10.0 and cfg.variant.estimator.beta_ret == 100.0
+    assert (cfg.gamma, cfg.lmbda) == (0.99, 0.95)
+    assert cfg.critic_temperature == {"_target_": "torchrl_attention.temperature.FixedTemperature", "beta": 10.0}
+    assert cfg.ret_temperature == {"_target_": "torchrl_attention.temperature.FixedTemperature", "beta": 100.0}
+    assert cfg.variant.critic.temperature == cfg.critic_temperature
+    assert cfg.variant.estimator.ret_temperature == cfg.ret_temperature
     assert (cfg.optim.lr, cfg.optim.epochs, cfg.optim.minibatch_size, cfg.loss.clip_epsilon) == (
         3e-4, 10, 64, 0.2)
     # the raw-reward fix (docs/results/raw_reward_ablation), the same for every variant
@@ -64,9 +67,11 @@ def test_config_defaults_are_the_thesis_protocol():
         (["frames_per_batch=2001"], "frames_per_batch=2001 must be a multiple of num_envs=8"),
         (["variant=att_ppo", "memory_capacity=1000"], "memory_capacity=1000 must be an int >= frames_per_batch=2000"),
         (["variant=att_critic", "memory_capacity=1000"], "memory_capacity=1000 must be an int >= frames_per_batch"),
-        (["beta_ret=0"], "beta_ret=0.0 must be positive"),
-        (["beta_critic=-1"], "beta_critic=-1.0 must be positive"),
-        (["variant.critic.beta=0"], "variant.critic.beta=0 must be positive"),
+        (["ret_temperature.beta=0"], "ret_temperature: beta must be a finite number > 0, got 0"),
+        (["critic_temperature.beta=-1"], "critic_temperature: beta must be a finite number > 0, got -1"),
+        (["critic_temperature=calibrated", "critic_temperature.effective_keys=0.5"],
+         "critic_temperature: effective_keys must be a number >= 1, got 0.5"),
+        (["critic_temperature=calibrated", "+critic_temperature.nope=1"], "critic_temperature: "),
         (["gamma=1.5"], r"gamma=1.5 must be in \[0, 1\]"),
         (["device=tpu9"], "device='tpu9' is not a torch device"),
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),

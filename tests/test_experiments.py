@@ -75,27 +75,36 @@ def test_experiment_thesis9_sweeps_the_225_runs_into_fixed_folders():
     assert all(f.startswith("multirun/thesis9/") and f.count("/") == 5 for f in folders)
 
 
+def _temperatures(cfg):
+    """``((critic temperature's class, its beta), (attention-GAE's, its beta or effective_keys))`` as built."""
+    from hydra.utils import instantiate
+
+    critic, ret = instantiate(cfg.variant.critic.temperature), instantiate(cfg.variant.estimator.ret_temperature)
+    return ((type(critic).__name__, round(critic.beta, 4)),  # a learned one's float32 exp(log(beta))
+            (type(ret).__name__, getattr(ret, "effective_keys", None) or ret.beta))
+
+
 def test_experiment_temperatures_sweeps_the_45_runs_into_fixed_folders():
     grid = _sweep(compose_config("experiment=temperatures", return_hydra_config=True))
     assert grid == {"env": ["inverted_double_pendulum"], "cell": ["att_ppo_rn"],
-                    "beta_ret": [10, 30, 100, 300, 1000], "beta_critic": [3, 10, 30], "seed": [0, 1, 2]}
+                    "ret_temperature.beta": [10, 30, 100, 300, 1000], "critic_temperature.beta": [3, 10, 30],
+                    "seed": [0, 1, 2]}
     runs, folders = set(), set()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        for beta_ret in grid["beta_ret"]:
-            for beta_critic in grid["beta_critic"]:  # each job as the basic sweeper composes it
+        for beta_ret in grid["ret_temperature.beta"]:
+            for beta_critic in grid["critic_temperature.beta"]:  # each job as the basic sweeper composes it
                 cfg = compose("config", overrides=["experiment=temperatures", "env=inverted_double_pendulum",
-                                                   "cell=att_ppo_rn", f"beta_ret={beta_ret}",
-                                                   f"beta_critic={beta_critic}"], return_hydra_config=True)
+                                                   "cell=att_ppo_rn", f"ret_temperature.beta={beta_ret}",
+                                                   f"critic_temperature.beta={beta_critic}"], return_hydra_config=True)
                 assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
                 assert (cfg.env.name, cfg.variant.name, cfg.reward_norm) == ("InvertedDoublePendulum-v5", "att_ppo",
                                                                              True)
-                # the top-level temperatures reach the estimator and the critic (the interpolations resolve)
-                assert cfg.beta_ret == cfg.variant.estimator.beta_ret == beta_ret
-                assert cfg.beta_critic == cfg.variant.critic.beta == beta_critic
+                # the temperature groups reach the estimator and the critic (the interpolations resolve)
+                assert _temperatures(cfg) == (("FixedTemperature", beta_critic), ("FixedTemperature", beta_ret))
                 OmegaConf.set_readonly(cfg, False)
                 for seed in grid["seed"]:
                     cfg.seed = seed
-                    runs.add((cfg.variant.estimator.beta_ret, cfg.variant.critic.beta, cfg.seed))
+                    runs.add((cfg.variant.estimator.ret_temperature.beta, cfg.variant.critic.temperature.beta, cfg.seed))
                     folders.add(f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}")
     assert runs == {(r, c, s) for r in (10, 30, 100, 300, 1000) for c in (3, 10, 30) for s in range(3)}
     assert len(runs) == 45
@@ -120,7 +129,7 @@ def test_experiment_temperatures_runs_seed_0_of_every_cell_first():
     for k in range(3):  # jobs 15k .. 15k+14: seed k in each of the 15 cells
         block = jobs[15 * k:15 * (k + 1)]
         assert {job["seed"] for job in block} == {str(k)}
-        assert len({(job["beta_ret"], job["beta_critic"]) for job in block}) == 15
+        assert len({(job["ret_temperature.beta"], job["critic_temperature.beta"]) for job in block}) == 15
 
 
 def test_experiment_memory_sample_sweeps_the_15_runs_into_fixed_folders():
@@ -136,7 +145,7 @@ def test_experiment_memory_sample_sweeps_the_15_runs_into_fixed_folders():
             assert (cfg.variant.name, cfg.reward_norm) == ("att_ppo", True)
             # the sample size reaches the critic; the temperatures are the defaults (thesis9's)
             assert cfg.memory_sample == cfg.variant.critic.memory_sample == 1500
-            assert (cfg.variant.critic.beta, cfg.variant.estimator.beta_ret) == (10.0, 100.0)
+            assert _temperatures(cfg) == (("FixedTemperature", 10.0), ("FixedTemperature", 100.0))
             OmegaConf.set_readonly(cfg, False)
             for seed in grid["seed"]:
                 cfg.seed = seed
@@ -159,24 +168,28 @@ def test_experiment_temperature_screen_sweeps_the_45_runs_and_its_corners_into_f
     cells = ["att_ppo_rn_learned", "att_ppo_rn_gaussian", "att_ppo_rn_learned_ret"]
     assert grid == {"seed": [0, 1, 2], "env": ["inverted_double_pendulum", "inverted_pendulum", "pusher", "hopper",
                                                "half_cheetah"], "cell": cells}
-    # each design sets its keys: (learn_beta, critic kernel, critic target_keys, estimator target_keys)
-    design = {"att_ppo_rn_learned": (True, "rbf", None, None), "att_ppo_rn_gaussian": (False, "gaussian", None, None),
-              "att_ppo_rn_learned_ret": (True, "rbf", None, 8)}
+    # each design sets its objects: (critic kernel, (critic temperature, its beta), (attention-GAE's, its number))
+    design = {"att_ppo_rn_learned": ("rbf", "LearnedTemperature", "FixedTemperature"),
+              "att_ppo_rn_gaussian": ("gaussian", "FixedTemperature", "FixedTemperature"),
+              "att_ppo_rn_learned_ret": ("rbf", "LearnedTemperature", "CalibratedTemperature")}
     folders = set()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        for corner in ([], ["beta_ret=10", "beta_critic=3"], ["beta_ret=30", "beta_critic=30"]):
+        for corner in ([], [10.0, 3.0], [30.0, 30.0]):  # (beta_ret, beta_critic): floats, as the folders read them
             for env in grid["env"] if not corner else ["inverted_double_pendulum"]:  # the corners: on IDP
                 for cell in cells:
+                    calibrated_ret = design[cell][2] == "CalibratedTemperature"  # no beta_ret to set
+                    given = [] if not corner else [f"critic_temperature.beta={corner[1]}"] + (
+                        [] if calibrated_ret else [f"ret_temperature.beta={corner[0]}"])
                     cfg = compose("config", overrides=["experiment=temperature_screen", f"env={env}", f"cell={cell}",
-                                                       *corner], return_hydra_config=True)
+                                                       *given], return_hydra_config=True)
                     assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
                     assert (cfg.variant.name, cfg.reward_norm, cfg.memory_sample) == ("att_ppo", True, 1500)
                     critic, estimator = cfg.variant.critic, cfg.variant.estimator
-                    assert (critic.learn_beta, critic.kernel, critic.target_keys, estimator.target_keys) == design[cell]
+                    (critic_kind, beta_critic), (ret_kind, ret_number) = _temperatures(cfg)
+                    assert (critic.kernel, critic_kind, ret_kind) == design[cell]
                     assert estimator.kernel == "rbf"
-                    want = {(): (100.0, 10.0), ("beta_ret=10", "beta_critic=3"): (10.0, 3.0),
-                            ("beta_ret=30", "beta_critic=30"): (30.0, 30.0)}[tuple(corner)]
-                    assert (estimator.beta_ret, critic.beta) == want
+                    beta_ret, want_critic = corner or (100.0, 10.0)
+                    assert beta_critic == want_critic and ret_number == (8 if calibrated_ret else beta_ret)
                     OmegaConf.set_readonly(cfg, False)
                     cfg.hydra.runtime.choices.cell = cell  # as the launched job has it
                     for seed in grid["seed"]:
@@ -186,7 +199,10 @@ def test_experiment_temperature_screen_sweeps_the_45_runs_and_its_corners_into_f
     assert ("multirun/temperature_screen/Hopper-v5/rnTrue/att_ppo/att_ppo_rn_learned_beta_ret100.0_beta_critic10.0"
             "/seed2" in folders)
     assert ("multirun/temperature_screen/InvertedDoublePendulum-v5/rnTrue/att_ppo/"
-            "att_ppo_rn_learned_ret_beta_ret10.0_beta_critic3.0/seed0" in folders)
+            "att_ppo_rn_gaussian_beta_ret10.0_beta_critic3.0/seed0" in folders)
+    # a calibrated beta_ret has no beta: its folder reads 100.0, as when beta_ret was a top-level key
+    assert ("multirun/temperature_screen/InvertedDoublePendulum-v5/rnTrue/att_ppo/"
+            "att_ppo_rn_learned_ret_beta_ret100.0_beta_critic3.0/seed0" in folders)
 
 
 def test_experiment_temperature_confirm_sweeps_the_90_runs_into_fixed_folders():
@@ -203,9 +219,8 @@ def test_experiment_temperature_confirm_sweeps_the_90_runs_into_fixed_folders():
                 assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete, cfg.memory_sample) == (
                     100_000, 2_000, True, 1500)
                 critic, estimator = cfg.variant.critic, cfg.variant.estimator
-                assert (cfg.variant.name, critic.learn_beta, critic.kernel, critic.target_keys) == (
-                    "att_ppo", True, "rbf", None)
-                assert (estimator.target_keys, estimator.kernel, critic.beta) == (8, "rbf", 10.0)
+                assert (cfg.variant.name, critic.kernel, estimator.kernel) == ("att_ppo", "rbf", "rbf")
+                assert _temperatures(cfg) == (("LearnedTemperature", 10.0), ("CalibratedTemperature", 8))
                 OmegaConf.set_readonly(cfg, False)
                 cfg.hydra.runtime.choices.cell = cell  # as the launched job has it
                 for seed in grid["seed"]:

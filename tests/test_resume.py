@@ -71,7 +71,7 @@ def _resume(saved_run, *overrides):
     (["seed=3"], "seed=0 there, 3 here"),
     (["reward_norm=false"], "reward_norm=True there, False here"),
     (["frames_per_batch=400"], "frames_per_batch=200 there, 400 here"),
-    (["variant.critic.beta=3"], "variant.critic.beta=10.0 there, 3 here"),  # ${beta_critic} there, resolved
+    (["critic_temperature.beta=3"], "critic_temperature.beta=10.0 there, 3 here"),
     (["optim.clip_grad=joint"], "optim.clip_grad='per_module' there, 'joint' here"),
     (["eval_episodes=5"], "eval_episodes=2 there, 5 here"),  # what the run measures
     (["device=cpu", "obs_norm=running"], "obs_norm='frozen' there, 'running' here"),  # the same device: no conflict
@@ -96,14 +96,14 @@ def test_resumed_config_applies_the_keys_that_may_change(saved_run):
                "threads=2", "skip_complete=true"]
     # keys given with the checkpoint's own values (as written or once resolved) are no conflict
     same = ["variant=att_ppo", "env=inverted_pendulum", "seed=0", "reward_norm=true", "memory_capacity=400",
-            "variant.critic.beta=10"]
+            "critic_temperature.beta=10"]
     out = _resume(saved_run, *allowed, *same)
     assert (out.total_frames, out.progress, out.logger.backend, out.checkpoint_every, out.eval_every, out.threads,
             out.skip_complete) == (1200, "none", None, 0, 1, 2, True)
     saved = compose_config(*_SAVED)
     for key in ("frames_per_batch", "num_envs", "obs_norm_warmup", "eval_episodes", "reward_norm", "memory_capacity"):
         assert out[key] == saved[key], key  # the rest is the checkpoint's, not this command's defaults
-    assert out.variant.critic.beta == 10.0 and out.resume == str(saved_run / "checkpoint-000000000002")
+    assert out.critic_temperature.beta == 10.0 and out.resume == str(saved_run / "checkpoint-000000000002")
 
 
 @pytest.mark.parametrize("override", ["experiment=quick", "cell=ppo_rn", "ratio=fpb500"])
@@ -126,30 +126,18 @@ def test_resumable_keys_are_listed_in_docs_training():
 
 def test_continued_config_takes_a_checkpoint_that_predates_added_keys_at_their_old_value(tmp_path):
     """ADDED_KEYS: a checkpoint written before a key existed continues where the key has the value that computes
-    what the run did then (here a temperature_screen-era att_ppo run, without memory_terminal_capacity), and is
-    refused where it has another."""
-    cfg = compose_config("variant=att_ppo", *SMALL, "learn_beta_critic=true", "ret_target_keys=8")
+    what the run did then (here an att_ppo run without memory_terminal_capacity), and is refused where it has
+    another."""
+    temperatures = ("critic_temperature=learned", "ret_temperature=calibrated")
+    cfg = compose_config("variant=att_ppo", *SMALL, *temperatures)
     config = OmegaConf.to_container(cfg, resolve=False)
     del config["memory_terminal_capacity"], config["variant"]["memory_terminal_capacity"]
     save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
     out = continued_config(cfg, tmp_path / "checkpoints")
     assert out.resume == str(tmp_path / "checkpoints" / "checkpoint-000000000002")
     with pytest.raises(ValueError, match=r"another run \(memory_terminal_capacity='<absent>' there, 2000 here\)"):
-        continued_config(compose_config("variant=att_ppo", *SMALL, "learn_beta_critic=true", "ret_target_keys=8",
-                                        "memory_terminal_capacity=2000"), tmp_path / "checkpoints")
-    # a thesis9-era run predates memory_sample too: it computed the exact critic, not today's default
-    thesis9 = {k: v for k, v in config.items() if k not in ("memory_sample", "learn_beta_critic", "critic_kernel",
-                                                             "critic_target_keys", "ret_kernel", "ret_target_keys")}
-    thesis9["variant"] = {**config["variant"], "critic": {k: v for k, v in config["variant"]["critic"].items()
-                                                          if k not in ("memory_sample", "learn_beta", "kernel",
-                                                                       "target_keys")},
-                          "estimator": {k: v for k, v in config["variant"]["estimator"].items()
-                                        if k not in ("kernel", "target_keys")}}
-    save_checkpoint(Checkpoint(config=thesis9), tmp_path / "old" / "checkpoints", 2)
-    with pytest.raises(ValueError, match=r"another run \(memory_sample='<absent>' there, 1500 here\)"):
-        continued_config(compose_config("variant=att_ppo", *SMALL), tmp_path / "old" / "checkpoints")
-    assert continued_config(compose_config("variant=att_ppo", *SMALL, "memory_sample=null"),
-                            tmp_path / "old" / "checkpoints").resume.endswith("checkpoint-000000000002")
+        continued_config(compose_config("variant=att_ppo", *SMALL, *temperatures, "memory_terminal_capacity=2000"),
+                         tmp_path / "checkpoints")
     # every added key is a key of the schema (of att_ppo's config), at a value it can take
     keys = OmegaConf.to_container(compose_config("variant=att_ppo", *SMALL), resolve=True)
     for key, value in ADDED_KEYS.items():
@@ -157,3 +145,24 @@ def test_continued_config_takes_a_checkpoint_that_predates_added_keys_at_their_o
         for part in key.split("."):
             node = node[part]
         assert node == value or key in ("memory_sample", "variant.critic.memory_sample"), key
+
+
+@pytest.mark.parametrize("removed, new", [("beta_critic", "critic_temperature.beta"),
+                                          ("learn_beta_critic", "critic_temperature=learned"),
+                                          ("ret_target_keys", "ret_temperature=calibrated")])
+def test_a_checkpoint_with_a_removed_key_is_refused_in_one_line_naming_the_new_key(tmp_path, removed, new):
+    """A run checkpointed when the temperatures were top-level keys (beta_critic, learn_beta_critic, ...)
+    continues only with the version that wrote it: resume= and skip_complete say which key replaced it."""
+    cfg = compose_config("variant=att_ppo", *SMALL)
+    config = OmegaConf.to_container(cfg, resolve=False)
+    config[removed] = {"beta_critic": 10.0, "learn_beta_critic": False, "ret_target_keys": None}[removed]
+    save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
+    want = rf"was written by an older version \({removed} was removed: set {new}"
+    with pytest.raises(ValueError, match=want):
+        continued_config(cfg, tmp_path / "checkpoints")
+    with pytest.raises(ValueError, match=want):
+        resumed_config(cfg, tmp_path / "checkpoints", tmp_path / "run", overrides=[])
+    # and the same config without it continues
+    del config[removed]
+    save_checkpoint(Checkpoint(config=config), tmp_path / "now" / "checkpoints", 2)
+    assert continued_config(cfg, tmp_path / "now" / "checkpoints").resume.endswith("checkpoint-000000000002")

@@ -32,7 +32,8 @@ BASELINES = {"att_ppo": ["variant=att_ppo"], "ppo": ["variant=ppo"],
              # a third iteration: the critic attends over a memory that has overflowed (or not)
              "att_ppo_3": ["variant=att_ppo", "total_frames=192"],
              # three iterations over a one-batch memory: the second store evicts the first batch's falls
-             "att_ppo_3_small": ["variant=att_ppo", "total_frames=192", "memory_capacity=64"]}
+             "att_ppo_3_small": ["variant=att_ppo", "total_frames=192", "memory_capacity=64"],
+             "att_ppo_calibrated": ["variant=att_ppo", "critic_temperature=calibrated", "ret_temperature=calibrated"]}
 #: Columns that report a setting rather than what was computed with it (a run that ignored
 #: ``reward_norm`` or ``memory_capacity`` would still report it)
 REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta", "estimate/beta_ret")
@@ -42,7 +43,7 @@ CASES = [("att_ppo", case) for case in [
     "env=hopper", "variant=ppo", "variant=att_critic", "seed=1",
     "total_frames=192", "frames_per_batch=32", "num_envs=2",
     "gamma=0.9", "lmbda=0.5", "reward_norm=true",
-    "beta_critic=3", "beta_ret=10", "beta_ker=0.3",
+    "critic_temperature.beta=3", "ret_temperature.beta=10", "beta_ker=0.3",
     "variant.critic.beta_ker=0.3", "variant.estimator.beta_ker=0.3",  # each consumer of beta_ker on its own
     "variant.critic.empty_memory=batch_returns", "variant.estimator.recursion=trajectory",
     "variant.encoder.embed_dim=8", "variant.encoder.num_cells=[32]", "variant.encoder.init=orthogonal",
@@ -52,9 +53,11 @@ CASES = [("att_ppo", case) for case in [
     "loss.clip_epsilon=0.01", "loss.entropy_coeff=0.01", "loss.critic_coeff=1.0", "loss.loss_critic_type=l1",
     "loss.normalize_advantage=false",
     "eval_every=1", "eval_episodes=2", "memory_sample=16",
-    # the critic's temperature (docs/temperatures.md)
-    "learn_beta_critic=true", "critic_kernel=gaussian", "critic_target_keys=8", "ret_kernel=gaussian",
-    "ret_target_keys=8",  # attention-GAE's beta_ret calibrated (docs/temperatures.md, design 4)
+    # the temperatures and kernels (docs/temperatures.md)
+    "critic_temperature=learned", "critic_temperature=calibrated", "critic_kernel=gaussian", "ret_kernel=gaussian",
+    "ret_temperature=calibrated",  # attention-GAE's beta_ret calibrated (docs/temperatures.md, design 4)
+]] + [("att_ppo_calibrated", case) for case in [  # the calibrated temperatures' own numbers
+    "critic_temperature.effective_keys=8", "ret_temperature.effective_keys=4", "ret_temperature.max_rows=16",
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64"), ("att_ppo_3_small", "memory_terminal_capacity=64")]
 
@@ -69,6 +72,8 @@ NO_CASE = {
     "variant.memory_capacity": "null for ppo (no memory); ${memory_capacity}, which has a case, for the others",
     "variant.memory_terminal_capacity": "null for ppo (no memory); ${memory_terminal_capacity}, which has a case",
     "variant.critic.memory_sample": "${memory_sample}, which has a case (att_critic's and att_ppo's critic)",
+    "variant.critic.temperature": "${critic_temperature}, whose choice and beta have cases",
+    "variant.estimator.ret_temperature": "${ret_temperature}, whose choice and beta have cases",
     "variant.encoder._target_": "the one encoder factory (variant= cases change the critic and the estimator)",
     "variant.critic._target_": "the variant=ppo case (MLP critic) changes it",
     "variant.estimator._target_": "the variant=att_critic case (TorchRL GAE) changes it",
@@ -81,7 +86,8 @@ NO_CASE = {
 
 def _key(case):
     key = case.partition("=")[0]
-    return {"env": "env.name", "variant": "variant.name"}.get(key, key)
+    return {"env": "env.name", "variant": "variant.name", "critic_temperature": "critic_temperature._target_",
+            "ret_temperature": "ret_temperature._target_"}.get(key, key)  # a group: the object it selects
 
 
 @pytest.fixture(scope="module")
@@ -187,11 +193,11 @@ def test_train_obs_norm_running_updates_the_statistics_every_iteration(train):
 
 
 @pytest.mark.slow
-def test_train_calibrated_temperatures_leave_beta_critic_and_beta_ret_unused(train):
-    """Both temperatures calibrated: the fixed ones are unused (a corner of the temperature map means
-    nothing to such a run); with one calibrated, the other's fixed value is still used."""
-    both = ["variant=att_ppo", "critic_kernel=gaussian", "critic_target_keys=8", "ret_target_keys=4"]
+def test_train_a_calibrated_temperature_ignores_no_number_of_its_own_and_leaves_the_other_in_use(train):
+    """Both temperatures calibrated: their effective numbers of keys reach the run (the cases above); with one
+    calibrated, the other's fixed beta is still used."""
+    both = ["variant=att_ppo", "critic_kernel=gaussian", "critic_temperature=calibrated",
+            "critic_temperature.effective_keys=8", "ret_temperature=calibrated", "ret_temperature.effective_keys=4"]
     assert train(*both)["computed"] != train(*BASELINES["att_ppo"])["computed"]
-    assert train(*both, "beta_critic=3", "beta_ret=10")["computed"] == train(*both)["computed"]
-    # each calibration on its own still leaves the other temperature in use
-    assert train(*both[:3], "beta_ret=10")["computed"] != train(*both[:3])["computed"]
+    critic_only = both[:4]
+    assert train(*critic_only, "ret_temperature.beta=10")["computed"] != train(*critic_only)["computed"]

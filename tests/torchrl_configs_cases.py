@@ -17,7 +17,8 @@ import torchrl.trainers.algorithms.configs  # noqa: F401  (TorchRL's groups)
 from pipeline import watch_trainer
 from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator
 from torchrl_attention.configs import (AttentionEncoderConfig, AttentionGAEConfig, AttentionMemoryConfig,
-                                       AttentionValueConfig, make_attention_ppo_trainer)
+                                       AttentionValueConfig, CalibratedTemperatureConfig, FixedTemperatureConfig,
+                                       LearnedTemperatureConfig, make_attention_ppo_trainer)
 from torchrl_attention.hooks import AttentionMemoryHook
 
 FRAMES_PER_BATCH, ITERATIONS = 200, 3
@@ -38,6 +39,8 @@ defaults:
   - trainer@trainer: attention_ppo
   - optimizer@optimizer: adam
   - loss@loss: ppo
+  - temperature@models.value_model.temperature: learned
+  - temperature@estimator.ret_temperature: fixed   # after the parts they go in
   - _self_
 
 networks:
@@ -52,9 +55,9 @@ models:
     network: ${networks.policy_network}
     low: -3.0
     high: 3.0
-  value_model: {encoder: "${networks.encoder}", beta: 10.0}
+  value_model: {encoder: "${networks.encoder}", temperature: {beta: 3.0}}
 memory: {capacity: 600}
-estimator: {beta_ret: 100.0}
+estimator: {ret_temperature: {beta: 50.0}}
 training_env: {env_name: InvertedPendulum-v5, double_to_float: true}
 storage: {max_size: 200, device: cpu, ndim: 1}
 replay_buffer: {storage: "${storage}", sampler: "${sampler}", writer: "${writer}", batch_size: 64}
@@ -85,20 +88,29 @@ def test_the_attention_configs_are_stored_beside_torchrls():
     repo = ConfigStore.instance().repo
     for group, name in (("network", "attention_encoder"), ("memory", "attention"), ("model", "attention_value"),
                         ("value", "attention_gae"), ("trainer", "attention_ppo"), ("trainer", "ppo"),
+                        ("temperature", "fixed"), ("temperature", "learned"), ("temperature", "calibrated"),
                         ("value", "gae")):
         assert f"{name}.yaml" in repo[group], (group, name)
 
 
 def test_the_parts_build_from_their_dataclasses_and_share_one_memory():
     memory = instantiate(AttentionMemoryConfig(capacity=100, terminal_capacity=20))
-    critic = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=3, embed_dim=8), beta=5.0),
-                         memory=memory)
-    estimator = instantiate(AttentionGAEConfig(gamma=0.9, lmbda=0.5, beta_ret=50.0), value_network=critic)
+    critic = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=3, embed_dim=8),
+                                              temperature=FixedTemperatureConfig(beta=5.0)), memory=memory)
+    estimator = instantiate(AttentionGAEConfig(gamma=0.9, lmbda=0.5, ret_temperature=FixedTemperatureConfig(beta=50.0)),
+                            value_network=critic)
     assert isinstance(memory, AttentionMemory) and (memory.capacity, memory.terminal_capacity) == (100, 20)
     assert isinstance(critic, AttentionValueOperator) and critic.memory is memory and critic.beta == 5.0
     assert critic.encoder(torch.zeros(1, 3)).shape == (1, 8)
     assert isinstance(estimator, AttentionGAE) and estimator.memory is memory
     assert (estimator.gamma, estimator.lmbda, estimator.beta_ret) == (0.9, 0.5, 50.0)
+    # the other temperatures, selected the same way
+    learned = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=3),
+                                               temperature=LearnedTemperatureConfig(beta=2.0)), memory=memory)
+    assert learned.learn_beta and learned.beta == pytest.approx(2.0)
+    calibrated = instantiate(AttentionGAEConfig(ret_temperature=CalibratedTemperatureConfig(effective_keys=8)),
+                             value_network=critic)
+    assert calibrated.target_keys == 8.0 and calibrated.ret_temperature.max_rows == 512
 
 
 def test_the_trainer_factory_names_a_missing_node_and_a_gae_of_its_own():
@@ -126,7 +138,8 @@ def test_a_ppo_trainer_from_torchrls_entrypoint_trains_att_ppo(tmp_path):
     memory, critic = hook.memory, trainer.loss_module.critic_network
     assert isinstance(critic, AttentionValueOperator) and critic.memory is memory and memory.capacity == 600
     estimator = trainer._modules["value_estimator"].value_estimator
-    assert isinstance(estimator, AttentionGAE) and estimator.memory is memory and estimator.beta_ret == 100.0
+    assert isinstance(estimator, AttentionGAE) and estimator.memory is memory and estimator.beta_ret == 50.0
+    assert critic.learn_beta and critic.beta == pytest.approx(3.0)  # the temperatures the YAML selected
 
     seen, sizes = watch_trainer(trainer, estimator, critic, memory)
     trainer.train()

@@ -40,7 +40,7 @@ from omegaconf import DictConfig
 from torchrl_attention.experiments.failures import record_failure
 from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.checkpointing import TrainingCheckpoint
-from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
+from torchrl_attention.training.config import EVAL_SEED_OFFSET, removed_key, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
 from torchrl_attention.training.loop import (adam_step_ratio, estimate, explained_variance_of, finished_episode_returns,
                                              finished_returns, optimise, spread_signal)
@@ -50,9 +50,19 @@ from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
 
 
+def main() -> None:
+    """The app, from the command line (see the module's docstring): a removed key is refused first, in one
+    line naming what replaced it (Hydra would only say that it cannot override it)."""
+    for arg in sys.argv[1:]:
+        refusal = removed_key(arg)
+        if refusal is not None:
+            sys.exit(f"train.py: bad configuration: {refusal}")
+    _main()
+
+
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    """The app: ``cfg`` composed by Hydra from the command line (see the module's docstring)."""
+def _main(cfg: DictConfig) -> None:
+    """The app: ``cfg`` composed by Hydra from the command line."""
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

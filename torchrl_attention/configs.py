@@ -10,6 +10,8 @@ stores the attention parts beside TorchRL's:
 group              name                       builds
 =================  =========================  ==============================================
 ``network``        ``attention_encoder``      :func:`~torchrl_attention.make_encoder`
+``temperature``    ``fixed``, ``learned``,    :mod:`~torchrl_attention.temperature`'s objects (the critic's
+                   ``calibrated``             ``temperature``, attention-GAE's ``ret_temperature``)
 ``memory``         ``attention``              :class:`~torchrl_attention.AttentionMemory`
 ``model``          ``attention_value``        :class:`~torchrl_attention.AttentionValueOperator`
 ``value``          ``attention_gae``          :class:`~torchrl_attention.AttentionGAE`
@@ -39,6 +41,10 @@ Examples:
     >>> estimator = instantiate(AttentionGAEConfig(), value_network=critic)
     >>> type(critic).__name__, estimator.memory is memory, estimator.beta_ret
     ('AttentionValueOperator', True, 100.0)
+    >>> learned = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=4),
+    ...                                            temperature=LearnedTemperatureConfig(beta=3.0)), memory=memory)
+    >>> learned.learn_beta, round(learned.beta, 4)
+    (True, 3.0)
 """
 
 from __future__ import annotations
@@ -66,6 +72,42 @@ class AttentionEncoderConfig(ConfigBase):
 
 
 @dataclass
+class FixedTemperatureConfig(ConfigBase):
+    """:class:`~torchrl_attention.temperature.FixedTemperature`: one beta."""
+
+    beta: float = 10.0
+    _target_: str = "torchrl_attention.temperature.FixedTemperature"
+
+    def __post_init__(self) -> None:
+        pass
+
+
+@dataclass
+class LearnedTemperatureConfig(ConfigBase):
+    """:class:`~torchrl_attention.temperature.LearnedTemperature`: ``exp(log_beta)``, trained by the critic
+    loss from ``beta`` (the critic's only)."""
+
+    beta: float = 10.0
+    _target_: str = "torchrl_attention.temperature.LearnedTemperature"
+
+    def __post_init__(self) -> None:
+        pass
+
+
+@dataclass
+class CalibratedTemperatureConfig(ConfigBase):
+    """:class:`~torchrl_attention.temperature.CalibratedTemperature`: beta from the data, ``effective_keys``
+    effective keys (per query for the critic, one scalar over ``max_rows`` rows for attention-GAE)."""
+
+    effective_keys: float = 64.0
+    max_rows: int = 512
+    _target_: str = "torchrl_attention.temperature.CalibratedTemperature"
+
+    def __post_init__(self) -> None:
+        pass
+
+
+@dataclass
 class AttentionMemoryConfig(ConfigBase):
     """:class:`~torchrl_attention.AttentionMemory`: the N most recent transitions."""
 
@@ -86,13 +128,12 @@ class AttentionValueConfig(ConfigBase):
 
     encoder: Any = None
     memory: Any = None
-    beta: float = 10.0
+    temperature: Any = None  # a temperature node (group ``temperature``); None: fixed at 10
     beta_ker: float = 1.0
     in_keys: Any = None
     empty_value: float = 0.0
     empty_memory: str = "constant"
     memory_sample: int | None = None
-    learn_beta: bool = False
     kernel: str = "rbf"
     _target_: str = "torchrl_attention.AttentionValueOperator"
 
@@ -108,7 +149,7 @@ class AttentionGAEConfig(ConfigBase):
     gamma: float = 0.99
     lmbda: float = 0.95
     value_network: Any = None
-    beta_ret: float = 100.0
+    ret_temperature: Any = None  # a temperature node (``fixed`` or ``calibrated``); None: fixed at 100
     beta_ker: float = 1.0
     recursion: str = "implicit"
     kernel: str = "rbf"
@@ -176,6 +217,9 @@ def register_configs() -> None:
     """Store the attention configs in Hydra's ConfigStore (done when this module is imported)."""
     cs = ConfigStore.instance()
     cs.store(group="network", name="attention_encoder", node=AttentionEncoderConfig)
+    cs.store(group="temperature", name="fixed", node=FixedTemperatureConfig)
+    cs.store(group="temperature", name="learned", node=LearnedTemperatureConfig)
+    cs.store(group="temperature", name="calibrated", node=CalibratedTemperatureConfig)
     cs.store(group="memory", name="attention", node=AttentionMemoryConfig)
     cs.store(group="model", name="attention_value", node=AttentionValueConfig)
     cs.store(group="value", name="attention_gae", node=AttentionGAEConfig)

@@ -7,6 +7,8 @@ defaults:
   - train_schema
   - env: inverted_pendulum
   - variant: att_ppo
+  - critic_temperature: fixed   # conf/critic_temperature/: fixed | learned | calibrated (attention critic)
+  - ret_temperature: fixed      # conf/ret_temperature/: fixed | calibrated (attention-GAE, att_ppo)
   - logger: csv
   - _self_
   - optional experiment: null

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs import ExplorationType, ObservationNorm, TransformedEnv
@@ -117,6 +117,13 @@ _MOVED_TARGETS = {
     "torchrl_attention.critic.make_encoder": "torchrl_attention.encoder.make_encoder",
     "torchrl_attention.agent.make_mlp_critic": "torchrl_attention.training.networks.make_mlp_critic",
 }
+
+
+def _shadow_beta(cfg: DictConfig) -> float:
+    """The shadow attention critic's fixed beta: the run's critic temperature's (its initial one where it is
+    learned), 10 (the thesis's) where that has none (calibrated)."""
+    beta = OmegaConf.select(cfg, "critic_temperature.beta")
+    return 10.0 if beta is None else float(beta)
 
 
 def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device,
@@ -227,7 +234,7 @@ def make_agent(cfg: DictConfig) -> Agent:
     shadow = None
     if cfg.get("shadow_critic", False):  # the other kind of critic, in its own random stream
         shadow = ShadowCritic("attention" if cfg.variant.name == "ppo" else "mlp", obs_dim, seed=cfg.seed,
-                              num_cells=num_cells, beta=cfg.beta_critic, memory_capacity=cfg.memory_capacity,
+                              num_cells=num_cells, beta=_shadow_beta(cfg), memory_capacity=cfg.memory_capacity,
                               lr=cfg.optim.lr, eps=cfg.optim.eps, max_grad_norm=cfg.optim.max_grad_norm,
                               loss_critic_type=cfg.loss.loss_critic_type, preprocess=normalizer, device=device)
     return Agent(

@@ -122,30 +122,28 @@ class TrainConfig:
     # room, besides, for transitions the memory evicts whose episode ended in termination (a fall): kept in a
     # second FIFO that the critic and attention-GAE read too (AttentionMemory(terminal_capacity=)); 0: none
     memory_terminal_capacity: int = 0
-    beta_critic: float = 10.0  # softmax temperature of the attention critic
-    beta_ret: float = 100.0  # softmax temperature of attention-GAE's soft transitions
+    # the softmax temperatures (docs/temperatures.md), each an object chosen by a config group:
+    # critic_temperature=fixed (beta 10, the thesis's beta_critic) | learned (beta = exp(log_beta), a
+    # critic parameter initialised at beta, trained by the critic loss) | calibrated (per query, each
+    # query's effective number of keys 1/sum(w^2) is effective_keys; no gradient); ret_temperature (the
+    # soft transitions of attention-GAE, att_ppo) = fixed (beta 100, the thesis's beta_ret) | calibrated
+    # (one scalar per estimate: W''s rows get effective_keys effective successors 1/sum(W'^2)).
+    # Set their numbers as critic_temperature.beta=3, ret_temperature.effective_keys=8.
+    critic_temperature: Any = None
+    ret_temperature: Any = None
     beta_ker: float = 1.0  # RBF kernel inverse width
     # memory entries the critic attends over in each minibatch step (a uniform random subset, drawn
     # anew each step: a sampled softmax; a quarter of the 6,000 cut att_ppo's cost with learning as with
     # the whole memory, docs/results/memory_sample/); null: the whole memory (the thesis's exact critic).
     # The estimate phase always uses all of it.
     memory_sample: Optional[int] = 1500
-    # the critic's temperature and kernel (docs/temperatures.md): learn beta_critic (beta = exp(log_beta),
-    # a critic parameter initialised at beta_critic, trained by the critic loss); the kernel: rbf (the
-    # thesis's, logits beta * exp(-beta_ker d^2) in [0, beta]) | gaussian (logits -beta * beta_ker * d^2)
-    learn_beta_critic: bool = False
+    # the kernels (docs/temperatures.md): rbf (the thesis's, logits beta * exp(-beta_ker d^2) in [0, beta]) |
+    # gaussian (logits -beta * beta_ker * d^2), the critic's and attention-GAE's soft transitions' (att_ppo)
     critic_kernel: str = "rbf"
-    # calibrate the critic's beta per query instead: each query's effective number of keys 1/sum(w^2)
-    # is this many (bisection, no gradient; beta_critic unused); null: beta fixed (or learned)
-    critic_target_keys: Optional[float] = None
-    ret_kernel: str = "rbf"  # attention-GAE's soft transitions (att_ppo): rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker d^2)
-    # choose attention-GAE's beta_ret from the data at every estimate instead (att_ppo): one scalar, the
-    # geometric mean of the betas giving W''s rows this many effective successors 1/sum(W'^2) (512 strided
-    # rows); null: beta_ret fixed
-    ret_target_keys: Optional[float] = None
+    ret_kernel: str = "rbf"
     # run the attention critic's minibatch step (encoder over queries and keys, attention, their backward)
     # through torch.compile(critic_step, fullgraph=True); false: eagerly (attention variants only; not with
-    # critic_target_keys). What it costs and saves: docs/benchmarks.md
+    # critic_temperature=calibrated). What it costs and saves: docs/benchmarks.md
     compile: bool = False
 
     # train the other kind of critic beside the run's (ppo: an attention critic over its own memory; the
@@ -211,9 +209,6 @@ _POSITIVE_NUMBER = (_is_positive, "must be a positive number")
 _POSITIVE = (_is_positive, "must be positive")
 _UNIT = (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0, "must be in [0, 1]")
 
-def _AT_LEAST_ONE(value: Any) -> bool:
-    return _is_positive(value) and value >= 1
-
 
 #: (key, check, what the value must be), each key once; a key that is absent or null is skipped
 #: but for the required ones (the relations below need them).  The types are the schema's.
@@ -225,26 +220,17 @@ _RULES = (
     ("num_envs", *_POSITIVE_INT),
     ("gamma", *_UNIT),
     ("lmbda", *_UNIT),
-    ("beta_critic", *_POSITIVE),
-    ("beta_ret", *_POSITIVE),
     ("beta_ker", *_POSITIVE),
     ("memory_sample", *_POSITIVE_INT),
     ("memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("variant.memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("critic_kernel", *_one_of(KERNELS)),
     ("variant.critic.kernel", *_one_of(KERNELS)),
-    ("variant.critic.learn_beta", lambda v: isinstance(v, bool), "must be true or false"),
     ("compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("variant.critic.compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("ret_kernel", *_one_of(KERNELS)),
     ("variant.estimator.kernel", *_one_of(KERNELS)),
-    ("critic_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
-    ("variant.critic.target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta fixed or learned)"),
-    ("ret_target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta_ret fixed)"),
-    ("variant.estimator.target_keys", _AT_LEAST_ONE, "must be a number >= 1 or null (beta_ret fixed)"),
-    ("variant.critic.beta", *_POSITIVE),
     ("variant.critic.beta_ker", *_POSITIVE),
-    ("variant.estimator.beta_ret", *_POSITIVE),
     ("variant.estimator.beta_ker", *_POSITIVE),
     ("eval_every", *_NON_NEGATIVE_INT),
     ("checkpoint_every", *_NON_NEGATIVE_INT),
@@ -269,6 +255,84 @@ _RULES = (
     ("progress", *_one_of(PROGRESS_MODES)),
 )
 _REQUIRED = ("variant.name", "total_frames", "frames_per_batch", "num_envs")
+
+#: The temperature groups: each key's node is a temperature object's config (``_target_`` and its
+#: arguments), and the object checks its own arguments.
+TEMPERATURE_KEYS = ("critic_temperature", "ret_temperature")
+
+#: Keys that were removed, each with what sets the same thing now: a command, a config file or a
+#: checkpoint that has one is refused with that line.
+REMOVED_KEYS = {
+    "beta_critic": "critic_temperature.beta",
+    "learn_beta_critic": "critic_temperature=learned",
+    "critic_target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
+    "beta_ret": "ret_temperature.beta",
+    "ret_target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
+    "variant.critic.beta": "critic_temperature.beta",
+    "variant.critic.learn_beta": "critic_temperature=learned",
+    "variant.critic.target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
+    "variant.estimator.beta_ret": "ret_temperature.beta",
+    "variant.estimator.target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
+}
+
+
+def removed_key(key: str) -> str | None:
+    """The one-line refusal of a removed key (:data:`REMOVED_KEYS`), or ``None`` for any other key.
+
+    Args:
+        key: a dotted config key, or a command-line override (``beta_critic=3``, ``+beta_ret=30``).
+
+    Returns:
+        ``"<key> was removed: set <new key> instead"``, or ``None``.
+
+    Examples:
+        >>> removed_key("beta_critic=3")
+        'beta_critic was removed: set critic_temperature.beta instead'
+        >>> removed_key("seed=3") is None
+        True
+    """
+    name = key.lstrip("~+").split("=", 1)[0]
+    new = REMOVED_KEYS.get(name)
+    return None if new is None else f"{name} was removed: set {new} instead"
+
+
+def removed_keys_in(cfg: Any) -> str | None:
+    """The refusal of the first removed key (:func:`removed_key`) that a config holds, or ``None``.
+
+    Args:
+        cfg: a config (a run's or a checkpoint's), a ``DictConfig`` or a plain mapping.
+
+    Returns:
+        The line, or ``None`` when it holds none.
+
+    Examples:
+        >>> removed_keys_in({"seed": 0, "variant": {"critic": {"learn_beta": True}}})
+        'variant.critic.learn_beta was removed: set critic_temperature=learned instead'
+    """
+    tree = OmegaConf.create(cfg) if not OmegaConf.is_config(cfg) else cfg
+    for key in REMOVED_KEYS:
+        if OmegaConf.select(tree, key, default=_MISSING_KEY, throw_on_missing=False) is not _MISSING_KEY:
+            return removed_key(key)
+    return None
+
+
+_MISSING_KEY = object()
+
+
+def _temperature(cfg: DictConfig, key: str):
+    """The temperature object ``cfg[key]`` configures (it checks its own arguments), ``None`` when unset."""
+    node = OmegaConf.select(cfg, key)
+    if node is None:
+        return None
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(node)
+    except Exception as err:  # the object's ValueError, or a misspelt argument: one line naming the group
+        cause = err
+        while cause.__cause__ is not None:
+            cause = cause.__cause__
+        raise ValueError(f"{key}: {str(cause).splitlines()[0]}") from None
 
 
 def validate_config(cfg: DictConfig) -> None:
@@ -314,15 +378,13 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must be a multiple of num_envs={cfg.num_envs}"
         )
-    learned, target = OmegaConf.select(cfg, "variant.critic.learn_beta"), OmegaConf.select(cfg, "variant.critic.target_keys")
-    if learned and target is not None:
-        raise ValueError(f"variant.critic.learn_beta=true (learn_beta_critic) and variant.critic.target_keys={target!r} "
-                         "(critic_target_keys) exclude each other: beta is learned or calibrated")
+    temperatures = {key: _temperature(cfg, key) for key in TEMPERATURE_KEYS}
     if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "compile"):
         raise ValueError("compile=true compiles the attention critic's step: variant 'ppo' has none")
-    if OmegaConf.select(cfg, "variant.critic.compile") and target is not None:
-        raise ValueError(f"variant.critic.compile=true (compile) and variant.critic.target_keys={target!r} "
-                         "(critic_target_keys) exclude each other: the calibration is no part of the compiled step")
+    critic_temperature = temperatures["critic_temperature"]
+    if OmegaConf.select(cfg, "variant.critic.compile") and critic_temperature is not None and critic_temperature.per_query:
+        raise ValueError("compile=true and critic_temperature=calibrated exclude each other: the calibration is no "
+                         "part of the compiled step")
     minibatch = OmegaConf.select(cfg, "optim.minibatch_size")
     if minibatch is not None and minibatch > cfg.frames_per_batch:
         raise ValueError(

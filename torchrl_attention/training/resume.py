@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import Checkpoint, resume_config
 
 from torchrl_attention.training.checkpointing import CHECKPOINT_PREFIX, resolve_verified_checkpoint
-from torchrl_attention.training.config import check_types
+from torchrl_attention.training.config import check_types, removed_keys_in
 from torchrl_attention.training.metrics import read_metrics_csv
 
 __all__ = ["ADDED_KEYS", "RESUMABLE_KEYS", "config_conflict", "continued_config", "previous_attempt",
@@ -43,11 +43,8 @@ _ABSENT = "<absent>"
 #: checkpoint whose config lacks one continues where the key has that value, and is refused otherwise.
 ADDED_KEYS = {
     "memory_sample": None, "variant.critic.memory_sample": None,  # absent: the exact critic
-    "learn_beta_critic": False, "variant.critic.learn_beta": False,
     "critic_kernel": "rbf", "variant.critic.kernel": "rbf",
-    "critic_target_keys": None, "variant.critic.target_keys": None,
     "ret_kernel": "rbf", "variant.estimator.kernel": "rbf",
-    "ret_target_keys": None, "variant.estimator.target_keys": None,
     "memory_terminal_capacity": 0, "variant.memory_terminal_capacity": 0,
     "shadow_critic": False,
     "compile": False, "variant.critic.compile": False,  # absent: the eager step
@@ -193,6 +190,7 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path, *,
             overrides = []
     keys = _given_keys(overrides)
     saved = Checkpoint.read_component(path, "config", default=None)
+    _refuse_removed_keys(saved, path)
     out = resume_config(cfg, path, overrides=[])  # the saved config (this one, with a warning, if none)
     if saved is not None:
         conflict = config_conflict(saved, cfg, keys)
@@ -215,6 +213,15 @@ def resumed_config(cfg: DictConfig, resume: str | Path, run_dir: str | Path, *,
     if hydra_dir.is_dir():
         OmegaConf.save(out, hydra_dir / "config.yaml")
     return out
+
+
+def _refuse_removed_keys(saved, path) -> None:
+    """A checkpoint whose config holds a removed key (the temperatures before they were config groups)
+    continues only with the version that wrote it: one line naming the key and what replaced it."""
+    removed = None if saved is None else removed_keys_in(saved)
+    if removed is not None:
+        raise ValueError(f"checkpoint {path} was written by an older version ({removed}); continue it with "
+                         "the version that wrote it")
 
 
 # --------------------------------------------------------------------------- skip_complete
@@ -273,6 +280,7 @@ def continued_config(cfg: DictConfig, checkpoints: str | Path) -> DictConfig:
     """
     path = resolve_verified_checkpoint(checkpoints)
     saved = Checkpoint.read_component(path, "config", default=None)
+    _refuse_removed_keys(saved, path)
     conflict = config_conflict(saved, cfg) if saved is not None else None
     if conflict is not None:
         raise ValueError(f"its checkpoint {path} is of another run ({conflict}); "

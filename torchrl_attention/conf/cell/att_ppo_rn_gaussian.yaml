@@ -1,6 +1,6 @@
 # @package _global_
 # A cell of experiment=temperature_screen: att_ppo with reward normalisation, the critic's
-# kernel gaussian (logits -beta_critic * beta_ker * d^2, sharpness not capped by beta: the encoder's scale
+# kernel gaussian (logits -beta * beta_ker * d^2, sharpness not capped by beta: the encoder's scale
 # sets the bandwidth; docs/temperatures.md, design 2). beta_ret and attention-GAE's kernel as the thesis's.
 defaults:
   - override /variant: att_ppo

@@ -11,13 +11,11 @@ encoder:
 critic:
   _target_: torchrl_attention.critic.AttentionValueOperator
   _partial_: true
-  beta: ${beta_critic}
+  temperature: ${critic_temperature}   # conf/critic_temperature/: fixed | learned | calibrated
   beta_ker: ${beta_ker}
   empty_memory: constant   # first batch: constant (0) | batch_returns (leave-one-out over its own returns)
   memory_sample: ${memory_sample}   # keys per minibatch step (a random subset of the memory) | null: all
-  learn_beta: ${learn_beta_critic}   # beta learned by the critic loss (initialised at beta) | false: fixed
   kernel: ${critic_kernel}   # rbf: logits beta*exp(-beta_ker d^2) | gaussian: logits -beta*beta_ker*d^2
-  target_keys: ${critic_target_keys}   # beta calibrated per query to this effective number of keys | null: not
   compile: ${compile}   # the minibatch step through torch.compile(fullgraph=True) | false: eager
 estimator:
   _target_: torchrl.objectives.value.GAE

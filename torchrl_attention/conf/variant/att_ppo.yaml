@@ -6,8 +6,7 @@ name: att_ppo
 estimator:
   _target_: torchrl_attention.estimator.AttentionGAE
   _partial_: true
-  beta_ret: ${beta_ret}
+  ret_temperature: ${ret_temperature}   # conf/ret_temperature/: fixed | calibrated
   beta_ker: ${beta_ker}
   recursion: implicit
   kernel: ${ret_kernel}   # the soft transitions: rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker * d^2)
-  target_keys: ${ret_target_keys}   # beta_ret calibrated at every estimate to this many effective successors | null: fixed
