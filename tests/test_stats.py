@@ -177,3 +177,19 @@ def test_align_curves_union_grid_interpolates_inside_only():
     grid, curves = stats.align_curves([[0.0, 2.0, 4.0], [1.0, 3.0]], [[0.0, 2.0, NAN], [10.0, 30.0]])
     assert grid.tolist() == [0.0, 1.0, 2.0, 3.0]  # frames 4 has no value in any run
     np.testing.assert_array_equal(curves, [[0.0, 1.0, 2.0, NAN], [NAN, 10.0, 20.0, 30.0]])
+
+
+def test_bootstrap_interval_of_the_mean_difference_is_bootstrap_diff_ci():
+    a, b = [1.0, 2.0, 4.0], [0.5, 0.0]
+    assert stats.bootstrap_interval((a, b), num_resamples=300, seed=2) == stats.bootstrap_diff_ci(
+        a, b, num_resamples=300, seed=2)
+    assert stats.mean_difference(np.array([1.0, 3.0]), np.array([1.0])) == 1.0
+
+
+def test_bootstrap_interval_other_aggregate_and_bad_input():
+    point, low, high = stats.bootstrap_interval(([1.0, 5.0, 3.0],), lambda x: x.max(axis=-1), num_resamples=200)
+    assert point == 5.0 and 1.0 <= low <= high == 5.0
+    with pytest.raises(ValueError, match="must not be empty"):
+        stats.bootstrap_interval(([1.0], []))
+    with pytest.raises(ValueError, match="must not contain NaN"):
+        stats.bootstrap_interval(([1.0, float("nan")],), lambda x: x.mean(axis=-1))

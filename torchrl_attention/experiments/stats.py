@@ -22,8 +22,11 @@ __all__ = [
     "align_curves",
     "auc",
     "bootstrap_diff_ci",
+    "bootstrap_interval",
+    "check_resampling",
     "final_return",
     "iqm",
+    "mean_difference",
     "mean_se",
     "normalise_min_max",
     "stratified_bootstrap_iqm_ci",
@@ -40,7 +43,23 @@ def _as_1d(x, name: str, *, allow_nan: bool = True) -> np.ndarray:
     return arr
 
 
-def _check_resampling(num_resamples: int, confidence: float) -> None:
+def check_resampling(num_resamples: int, confidence: float) -> None:
+    """Raise ``ValueError`` unless ``num_resamples`` is a positive integer and ``confidence`` lies in (0, 1).
+
+    Args:
+        num_resamples (int): number of bootstrap resamples.
+        confidence (float): coverage of an interval.
+
+    Returns:
+        None.
+
+    Examples:
+        >>> check_resampling(10_000, 0.95)
+        >>> check_resampling(10_000, 1.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: confidence must lie in (0, 1), got 1.0
+    """
     if int(num_resamples) != num_resamples or num_resamples < 1:
         raise ValueError(f"num_resamples must be a positive integer, got {num_resamples}")
     if not 0.0 < confidence < 1.0:
@@ -179,6 +198,73 @@ def auc(frames, values) -> float:
     return float(area / (f[-1] - f[0]))
 
 
+def mean_difference(a, b):
+    """``mean(a) - mean(b)`` over the last axis: the aggregate of two groups that
+    :func:`bootstrap_diff_ci` and :func:`bootstrap_interval` compare by default.
+
+    Args:
+        a (np.ndarray): scores of the first group, shape ``[..., n_a]``.
+        b (np.ndarray): scores of the second group, shape ``[..., n_b]``.
+
+    Returns:
+        np.ndarray or np.float64: the difference of the means, the last axis removed.
+
+    Examples:
+        >>> print(mean_difference(np.array([1.0, 3.0]), np.array([0.5])))
+        1.5
+        >>> mean_difference(np.array([[1.0, 3.0], [0.0, 0.0]]), np.array([[1.0], [2.0]])).tolist()
+        [1.0, -2.0]
+    """
+    return a.mean(axis=-1) - b.mean(axis=-1)
+
+
+def bootstrap_interval(
+    arrays,
+    func=mean_difference,
+    *,
+    num_resamples: int = 10_000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """An aggregate of one or more groups' scores with a percentile bootstrap interval.
+
+    Each resample draws, for each array in turn, as many values as it holds with replacement,
+    independently of the others (the arrays are the per-seed scores of different groups), and
+    applies ``func``; the interval is the ``(1 - confidence) / 2`` and ``(1 + confidence) / 2``
+    percentiles of those aggregates. Draws come from ``numpy.random.default_rng(seed)``, array by
+    array, so the result is reproducible.
+
+    Args:
+        arrays (sequence of array_like): 1-D non-empty score arrays, no ``NaN``.
+        func (callable): the aggregate, ``func(*arrays)``; it reduces the last axis (it is called on
+            the 1-D arrays for the point estimate and on ``[num_resamples, n]`` resamples).
+
+    Keyword Args:
+        num_resamples (int): number of bootstrap resamples.
+        confidence (float): coverage of the interval, in (0, 1).
+        seed (int): seed of the numpy Generator.
+
+    Returns:
+        (point, low, high): the aggregate of the arrays and the interval bounds, floats.
+
+    Examples:
+        >>> print(bootstrap_interval([[3.0, 3.0], [1.0, 1.0, 1.0]]))
+        (2.0, 2.0, 2.0)
+        >>> print(bootstrap_interval([[1.0, 5.0]], lambda a: a.max(axis=-1), num_resamples=100))
+        (5.0, 1.0, 5.0)
+    """
+    names = "ab" if len(arrays) == 2 else [f"arrays[{i}]" for i in range(len(arrays))]
+    arrays = [_as_1d(x, name, allow_nan=False) for x, name in zip(arrays, names)]
+    for x, name in zip(arrays, names):
+        if x.size == 0:
+            raise ValueError(f"{name} must not be empty")
+    check_resampling(num_resamples, confidence)
+    rng = np.random.default_rng(seed)
+    resampled = [x[rng.integers(0, x.size, size=(num_resamples, x.size))] for x in arrays]
+    low, high = _percentile_interval(func(*resampled), confidence)
+    return float(func(*arrays)), low, high
+
+
 def bootstrap_diff_ci(
     a,
     b,
@@ -189,12 +275,9 @@ def bootstrap_diff_ci(
 ) -> tuple[float, float, float]:
     """Difference of means ``mean(a) - mean(b)`` with a percentile bootstrap interval.
 
-    Each resample draws ``len(a)`` values of ``a`` and, independently,
-    ``len(b)`` values of ``b`` with replacement (a and b are the per-seed
-    scores of two groups), and takes the difference of their means; the
-    interval is the ``(1 - confidence) / 2`` and ``(1 + confidence) / 2``
-    percentiles of those differences. Draws come from
-    ``numpy.random.default_rng(seed)``, so the result is reproducible.
+    :func:`bootstrap_interval` of ``(a, b)`` with :func:`mean_difference`: each resample draws
+    ``len(a)`` values of ``a`` and, independently, ``len(b)`` values of ``b`` with replacement (a
+    and b are the per-seed scores of two groups), and takes the difference of their means.
 
     Args:
         a (array_like): 1-D scores of the first group, no ``NaN``.
@@ -216,18 +299,7 @@ def bootstrap_diff_ci(
         >>> print(diff, 1.0 <= low <= diff <= high <= 3.0)
         2.0 True
     """
-    a = _as_1d(a, "a", allow_nan=False)
-    b = _as_1d(b, "b", allow_nan=False)
-    if a.size == 0:
-        raise ValueError("a must not be empty")
-    if b.size == 0:
-        raise ValueError("b must not be empty")
-    _check_resampling(num_resamples, confidence)
-    rng = np.random.default_rng(seed)
-    mean_a = a[rng.integers(0, a.size, size=(num_resamples, a.size))].mean(axis=1)
-    mean_b = b[rng.integers(0, b.size, size=(num_resamples, b.size))].mean(axis=1)
-    low, high = _percentile_interval(mean_a - mean_b, confidence)
-    return float(a.mean() - b.mean()), low, high
+    return bootstrap_interval((a, b), mean_difference, num_resamples=num_resamples, confidence=confidence, seed=seed)
 
 
 def iqm(scores) -> float:
@@ -297,7 +369,7 @@ def stratified_bootstrap_iqm_ci(
     for i, s in enumerate(tasks):
         if s.size == 0:
             raise ValueError(f"scores_per_task[{i}] must not be empty")
-    _check_resampling(num_resamples, confidence)
+    check_resampling(num_resamples, confidence)
     rng = np.random.default_rng(seed)
     resampled = np.concatenate(
         [s[rng.integers(0, s.size, size=(num_resamples, s.size))] for s in tasks], axis=1
