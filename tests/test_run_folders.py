@@ -155,3 +155,11 @@ def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
         assert [r.path.name for r in used] == ["good"]
         assert notes == [f"excluded (failed: ValueError: boom; no final_eval.json; 4/20 rows): "
                          f"InvertedPendulum-v5 / ppo / seed=1 / reward_norm=False ({bad.resolve()})"]
+
+
+def test_expected_against_found_pairs_in_order_and_extra_sorted():
+    pairs, extra = run_folders.expected_against_found([("b", 1), ("a", 0), ("b", 1)],
+                                                      {("a", 0): "complete", ("z", 9): "partial", ("c", 2): 1})
+    assert pairs == [(("b", 1), None), (("a", 0), "complete")]
+    assert extra == [("c", 2), ("z", 9)]
+    assert run_folders.expected_against_found([], {}) == ([], [])

@@ -33,8 +33,8 @@ import numpy as np
 
 from torchrl_attention.training.metrics import read_metrics_csv
 
-__all__ = ["Run", "by_ratio", "find_run_dirs", "load_runs", "missing_combinations", "mixed_ratios", "read_run",
-           "run_overrides", "select_runs"]
+__all__ = ["Run", "by_ratio", "expected_against_found", "find_run_dirs", "load_runs", "missing_combinations",
+           "mixed_ratios", "read_run", "run_overrides", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -348,6 +348,32 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
     return sorted(used, key=lambda r: str(r.path)), notes
 
 
+def expected_against_found(expected, found: dict) -> tuple[list[tuple], list]:
+    """What was expected against what was found: each expected key with what ``found`` holds for it,
+    and the found keys that were not expected.
+
+    The one "expected against found" routine: a sweep's runs against its preset
+    (:func:`torchrl_attention.experiments.sweeps.expected_status`), the cross product of the values
+    seen (:func:`missing_combinations`) and a grid's cells and seeds
+    (:func:`torchrl_attention.experiments.grid_map.summarise_grid`).
+
+    Args:
+        expected (iterable of hashable): the expected keys, in the order to report them (a repeat is
+            reported once, at its first place).
+        found (dict): key -> what was found for it (a status, a score, ...; not ``None``).
+
+    Returns:
+        (pairs, extra): ``(key, found.get(key))`` per expected key in order (``None``: nothing
+        found); the keys of ``found`` not expected, sorted by their ``str``.
+
+    Examples:
+        >>> expected_against_found([("a", 0), ("a", 1), ("a", 0)], {("a", 0): "complete", ("b", 0): "partial"})
+        ([(('a', 0), 'complete'), (('a', 1), None)], [('b', 0)])
+    """
+    expected = list(dict.fromkeys(expected))
+    return [(key, found.get(key)) for key in expected], sorted(set(found) - set(expected), key=str)
+
+
 def missing_combinations(runs) -> list[tuple]:
     """Task x (variant, reward_norm) x seed combinations of the values seen, with no run directory.
 
@@ -361,11 +387,16 @@ def missing_combinations(runs) -> list[tuple]:
 
     Returns:
         list of ``(env_name, variant, reward_norm, seed)``, sorted.
+
+    Examples:
+        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, status=COMPLETE),
+        ...         Run(Path("b"), "Hopper-v5", "att_ppo", 1, True, status=PARTIAL)]
+        >>> missing_combinations(runs)
+        [('Hopper-v5', 'att_ppo', True, 0), ('Hopper-v5', 'ppo', True, 1)]
     """
     valid = [r for r in runs if r.status != INVALID]
-    present = {(r.env_name, r.variant, r.reward_norm, r.seed) for r in valid}
+    present = {(r.env_name, r.variant, r.reward_norm, r.seed): r.status for r in valid}
     envs, seeds = sorted({k[0] for k in present}), sorted({k[3] for k in present})
     cells = sorted({(k[1], k[2]) for k in present})
-    return sorted(
-        (e, v, n, s) for e in envs for v, n in cells for s in seeds if (e, v, n, s) not in present
-    )
+    pairs, _ = expected_against_found(((e, v, n, s) for e in envs for v, n in cells for s in seeds), present)
+    return sorted(key for key, status in pairs if status is None)
