@@ -26,9 +26,11 @@ from torchrl_attention.experiments.run_folders import (
     MISSING,
     NO_FINAL_EVAL,
     PARTIAL,
+    expected_against_found,
     find_run_dirs,
     read_run,
 )
+from torchrl_attention.experiments.render import costs_markdown
 
 __all__ = ["SMALL_FILES", "collect_runs", "costs_markdown", "expected_status", "preset_runs", "run_costs"]
 
@@ -193,11 +195,10 @@ def expected_status(runs, expected, *, preset: str) -> tuple[list[str], list[str
         key = (run.env_name, run.variant, run.reward_norm, run.seed)
         if key not in status or _RANK[run.status] < _RANK[status[key]]:
             status[key] = run.status  # the best of repeated runs
-    expected = sorted(set(expected))
+    pairs, extra = expected_against_found(sorted(set(expected)), status)
     counts = {"complete": 0, "failed": 0, "started": 0, "absent": 0}
     by_group: dict[tuple, list[str]] = {}
-    for key in expected:
-        found = status.get(key)
+    for key, found in pairs:
         kind = ("complete" if found == COMPLETE else "failed" if found == FAILED
                 else "absent" if found is None else "started")
         counts[kind] += 1
@@ -205,27 +206,11 @@ def expected_status(runs, expected, *, preset: str) -> tuple[list[str], list[str
             text = "not started" if found is None else _TEXT[found]
             by_group.setdefault(key[:3], []).append(f"seed {key[3]} {text}")
     header = [
-        f"**{counts['complete']} of {len(expected)} runs of `experiment={preset}` complete** "
+        f"**{counts['complete']} of {len(pairs)} runs of `experiment={preset}` complete** "
         f"({counts['started']} partial or unfinished, {counts['failed']} failed, {counts['absent']} not started): "
         "the tables use the complete runs only."
     ]
     notes = [f"not complete: {env} / {variant} / reward_norm={rn}: {', '.join(seeds)}"
              for (env, variant, rn), seeds in by_group.items()]
-    extra = sorted(set(status) - set(expected), key=str)
     notes += [f"found, not in `experiment={preset}`: {e} / {v} / reward_norm={n} / seed={s}" for e, v, n, s in extra]
     return header, notes
-
-
-def costs_markdown(costs) -> list[str]:
-    """:func:`run_costs`'s rows as Markdown lines (a table, minutes per run)."""
-    lines = ["## Cost per run", "",
-             "Wall time of the complete runs (last `time/wall_s`: training and its evaluations; on the machine that "
-             "ran them, which each run's sitting names).", "",
-             "| task | variant | reward_norm | runs | mean min | min–max min |", "| --- | --- | --- | --- | --- | --- |"]
-    for row in costs:
-        if row["env_name"] == "all":
-            lines.append(f"| all | | | {row['runs']} | | total {row['total_s'] / 3600:.1f} h |")
-        else:
-            lines.append(f"| {row['env_name']} | {row['variant']} | {'on' if row['reward_norm'] else 'off'} "
-                         f"| {row['runs']} | {row['mean_s'] / 60:.1f} | {row['min_s'] / 60:.1f}–{row['max_s'] / 60:.1f} |")
-    return lines + [""]

@@ -37,13 +37,26 @@ import math
 import numpy as np
 
 from torchrl_attention.experiments import stats
+from torchrl_attention.experiments.formats import on_off
+from torchrl_attention.experiments.render import results_markdown
 from torchrl_attention.experiments.run_folders import COMPLETE
-from torchrl_attention.experiments.sweeps import costs_markdown
+from torchrl_attention.experiments.scores import (
+    SCORES,
+    get_interval_estimates,
+    mean_of,
+    run_mean,
+    run_scores,
+    score_runs,
+    summarise,
+    verdict,
+)
 from torchrl_attention.training.variants import VARIANTS
 
 __all__ = [
+    "SCORES",
     "VARIANT_ORDER",
     "ablation_cells",
+    "column_differences",
     "summarise_cells",
     "aggregate_scores",
     "compare_tasks",
@@ -53,6 +66,7 @@ __all__ = [
     "group_runs",
     "verdict",
     "results_markdown",
+    "run_mean",
     "run_scores",
     "summarise_groups",
     "variant_sort_key",
@@ -64,7 +78,18 @@ VARIANT_ORDER = VARIANTS  # the training app's variants, in its order
 
 
 def variant_sort_key(variant: str) -> tuple:
-    """Sort key putting the variants in :data:`VARIANT_ORDER` first, then the others by name."""
+    """Sort key putting the variants in :data:`VARIANT_ORDER` first, then the others by name.
+
+    Args:
+        variant (str): a variant's name.
+
+    Returns:
+        tuple: its place in :data:`VARIANT_ORDER` (or after them), then its name.
+
+    Examples:
+        >>> sorted(["zeta", "att_ppo", "ppo", "alpha"], key=variant_sort_key)
+        ['ppo', 'att_ppo', 'alpha', 'zeta']
+    """
     return (VARIANT_ORDER.index(variant), "") if variant in VARIANT_ORDER else (len(VARIANT_ORDER), variant)
 
 
@@ -81,28 +106,21 @@ def group_runs(runs) -> dict:
 
     Returns:
         dict: group tuple -> list of Run.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, last, env="A-v5"):
+        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
+        >>> {g: [r.seed for r in rs] for g, rs in group_runs([run("att_ppo", 1, 2.0), run("ppo", 1, 2.0),
+        ...                                                   run("ppo", 0, 4.0)]).items()}
+        {(True, 'A-v5', 'ppo'): [0, 1], (True, 'A-v5', 'att_ppo'): [1]}
     """
     groups = {}
     for run in runs:
         groups.setdefault(run.group, []).append(run)
     return {g: sorted(groups[g], key=lambda r: r.seed) for g in sorted(groups, key=_group_key)}
-
-
-def run_scores(run, *, metric: str, fraction: float = 0.1) -> tuple[float, float]:
-    """``(final return, AUC)`` of one run's ``metric`` over its ``frames``.
-
-    Args:
-        run (Run): a run with a ``frames`` and a ``metric`` column.
-
-    Keyword Args:
-        metric (str): metrics.csv column.
-        fraction (float): share of the frames that forms the final window.
-
-    Returns:
-        (final, auc): floats.
-    """
-    frames, values = run.metrics["frames"], run.metrics[metric]
-    return stats.final_return(frames, values, fraction=fraction), stats.auc(frames, values)
 
 
 def summarise_groups(
@@ -134,71 +152,49 @@ def summarise_groups(
         absent; the intervals ``NaN`` where either group has a single seed). The final
         return's and the AUC's bootstraps use the same ``seed``. And ``verdict``
         (:func:`verdict`, from the AUC's interval; ``None`` for the baseline).
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, last, env="A-v5"):
+        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
+        >>> runs = [run("ppo", 0, 2.0), run("ppo", 1, 4.0), run("att_ppo", 0, 6.0), run("att_ppo", 1, 8.0)]
+        >>> ppo, att = summarise_groups(runs, metric="m", num_resamples=100)
+        >>> att["final_mean"], att["final_diff"], att["auc_diff"], att["verdict"], ppo["verdict"]
+        (7.0, 4.0, 2.0, 'helps', None)
     """
     groups = group_runs(runs)
-    scores_of = {}
-    rows = []
-    for group, members in groups.items():
-        scores = np.array([run_scores(r, metric=metric, fraction=fraction) for r in members])
-        scores_of[group] = scores
-        final_mean, final_se, _ = stats.mean_se(scores[:, 0])
-        auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
-        rows.append(
-            {
-                "reward_norm": group[0],
-                "env_name": group[1],
-                "variant": group[2],
-                "n_seeds": len(members),
-                "seeds": " ".join(str(r.seed) for r in members),
-                "final_mean": final_mean,
-                "final_se": final_se,
-                "auc_mean": auc_mean,
-                "auc_se": auc_se,
-            }
-        )
+    scores_of = score_runs(groups, metric=metric, fraction=fraction)
+    rows = [{"reward_norm": group[0], "env_name": group[1], "variant": group[2], "n_seeds": len(members),
+             "seeds": " ".join(str(r.seed) for r in members), **_means(scores_of[group])}
+            for group, members in groups.items()]
+    pairs = {}
     for row in rows:
-        base = (row["reward_norm"], row["env_name"], baseline)
-        diff = dict.fromkeys(["baseline", "n_baseline"] + [f"{m}_diff{x}" for m in ("final", "auc")
-                                                           for x in ("", "_ci_low", "_ci_high")])
+        group, base = (row["reward_norm"], row["env_name"], row["variant"]), (row["reward_norm"], row["env_name"], baseline)
         if row["variant"] != baseline and base in scores_of:
-            diff.update(baseline=baseline, n_baseline=len(scores_of[base]))
-            for column, measure in enumerate(("final", "auc")):
-                d, low, high = stats.bootstrap_diff_ci(
-                    scores_of[(row["reward_norm"], row["env_name"], row["variant"])][:, column],
-                    scores_of[base][:, column],
-                    num_resamples=num_resamples,
-                    confidence=confidence,
-                    seed=seed,
-                )
-                if min(len(scores_of[base]), row["n_seeds"]) < 2:  # one seed resamples to itself: no interval
-                    low = high = float("nan")
-                diff.update({f"{measure}_diff": d, f"{measure}_diff_ci_low": low, f"{measure}_diff_ci_high": high})
+            for column, measure in enumerate(SCORES):
+                pairs[group, measure] = (scores_of[group][:, column], scores_of[base][:, column])
+    points, intervals = get_interval_estimates(pairs, num_resamples=num_resamples, confidence=confidence, seed=seed)
+    for row in rows:
+        group = (row["reward_norm"], row["env_name"], row["variant"])
+        diff = dict.fromkeys(["baseline", "n_baseline"] + [f"{m}_diff{x}" for m in SCORES
+                                                           for x in ("", "_ci_low", "_ci_high")])
+        if (group, "final") in pairs:
+            diff.update(baseline=baseline, n_baseline=len(scores_of[(group[0], group[1], baseline)]))
+            for measure in SCORES:
+                low, high = intervals[group, measure]
+                diff.update({f"{measure}_diff": points[group, measure], f"{measure}_diff_ci_low": low,
+                             f"{measure}_diff_ci_high": high})
         row.update(diff)
         row["verdict"] = None if diff["auc_diff"] is None else verdict(diff["auc_diff_ci_low"], diff["auc_diff_ci_high"])
     return rows
 
 
-def verdict(ci_low: float, ci_high: float) -> str:
-    """What an interval of ``variant - baseline`` (of the AUC: data efficiency) says.
-
-    Args:
-        ci_low, ci_high: the bootstrap interval's bounds (``NaN``: no interval).
-
-    Returns:
-        ``"helps"`` (the interval lies above 0), ``"hurts"`` (below 0), ``"cannot be told apart"``
-        (it holds 0) or ``"no interval"``.
-
-    Examples:
-        >>> verdict(120.0, 480.0), verdict(-300.0, -10.0), verdict(-50.0, 90.0), verdict(float("nan"), float("nan"))
-        ('helps', 'hurts', 'cannot be told apart', 'no interval')
-    """
-    if math.isnan(ci_low) or math.isnan(ci_high):
-        return "no interval"
-    if ci_low > 0:
-        return "helps"
-    if ci_high < 0:
-        return "hurts"
-    return "cannot be told apart"
+def _means(scores) -> dict:
+    """:func:`~torchrl_attention.experiments.scores.summarise` of a score array, without its count."""
+    summary = summarise(scores)
+    return {k: summary[k] for k in ("final_mean", "final_se", "auc_mean", "auc_se")}
 
 
 def _complete_scores(runs, metric):
@@ -226,8 +222,20 @@ def compare_tasks(sweep, reference, *, metric: str, paired: bool = False) -> lis
         reference mean's 95% bootstrap interval ``ref_auc_low``/``ref_auc_high`` and whether the
         sweep's mean lies in it (``inside``), the difference of the means ``auc_diff`` with its
         interval and :func:`verdict`, and the same for the final return (``final_diff`` ...).
-        One shared seed gives the differences without intervals (NaN, ``"no interval"``). With
+        One shared seed gives the differences without intervals (NaN, ``"no interval"``: the
+        one-seed rule of :func:`~torchrl_attention.experiments.scores.get_interval_estimates`). With
         ``paired``, also ``auc_diff_share``: the AUC difference over the reference's mean AUC.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, last, env="A-v5"):
+        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
+        >>> (row,) = compare_tasks([run("ppo", 0, 6.0), run("ppo", 1, 8.0)], [run("ppo", 1, 4.0), run("ppo", 2, 0.0)],
+        ...                        metric="m")
+        >>> row["seeds"], row["auc_diff"], row["verdict"]
+        ('1', 2.0, 'no interval')
     """
     rows = []
     for task in sorted({r.env_name for r in sweep}):
@@ -238,18 +246,14 @@ def compare_tasks(sweep, reference, *, metric: str, paired: bool = False) -> lis
             continue
         a_auc, b_auc = (np.array([side[s][1] for s in seeds]) for side in (new, ref))
         a_fin, b_fin = (np.array([side[s][0] for s in seeds]) for side in (new, ref))
-        if len(seeds) > 1:
-            _, ref_low, ref_high = stats.bootstrap_diff_ci(b_auc, [0.0])  # the reference mean's own interval
-            if paired:  # the mean of the per-seed differences, its interval over resampled seeds
-                diff, low, high = stats.bootstrap_diff_ci(a_auc - b_auc, [0.0])
-                fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin - b_fin, [0.0])
-            else:
-                diff, low, high = stats.bootstrap_diff_ci(a_auc, b_auc)
-                fdiff, flow, fhigh = stats.bootstrap_diff_ci(a_fin, b_fin)
-        else:  # one seed: the differences, no interval
-            nan = float("nan")
-            (diff, low, high), (fdiff, flow, fhigh) = (a_auc[0] - b_auc[0], nan, nan), (a_fin[0] - b_fin[0], nan, nan)
-            ref_low = ref_high = nan
+        # the reference mean's own interval, and the differences (paired: the mean of the per-seed
+        # differences, its interval over resampled seeds)
+        (ref_low, ref_high), = get_interval_estimates({"ref": (b_auc,)}, mean_of)[1].values()
+        if paired:
+            points, intervals = get_interval_estimates({"auc": (a_auc - b_auc,), "final": (a_fin - b_fin,)}, mean_of)
+        else:
+            points, intervals = get_interval_estimates({"auc": (a_auc, b_auc), "final": (a_fin, b_fin)})
+        (diff, (low, high)), (fdiff, (flow, fhigh)) = ((points[k], intervals[k]) for k in ("auc", "final"))
         rows.append({
             "task": task, "seeds": " ".join(map(str, seeds)),
             "auc": a_auc.mean(), "auc_se": stats.mean_se(a_auc)[1],
@@ -314,24 +318,29 @@ def summarise_cells(cells: dict, *, metric: str, fraction: float = 0.1,
     Returns:
         list[dict]: keys ``cell, variant, n_seeds, seeds, final_mean, final_se, auc_mean,
         auc_se`` and one per ``extra`` column (``NaN`` where a run lacks it).
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, last, env="A-v5"):
+        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
+        >>> (row,) = summarise_cells({("-", "ppo"): [run("ppo", 1, 4.0), run("ppo", 0, 2.0)]}, metric="m", extra=("m",))
+        >>> row["seeds"], row["final_mean"], row["auc_mean"], row["m"]
+        ('0 1', 3.0, 1.5, 1.5)
     """
     rows = []
+    scores_of = score_runs(cells, metric=metric, fraction=fraction)
     for (cell, variant), members in cells.items():
-        scores = np.array([run_scores(r, metric=metric, fraction=fraction) for r in members])
-        final_mean, final_se, _ = stats.mean_se(scores[:, 0])
-        auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
         row = {"cell": cell, "variant": variant, "n_seeds": len(members),
                "seeds": " ".join(str(r.seed) for r in sorted(members, key=lambda r: r.seed)),
-               "final_mean": final_mean, "final_se": final_se, "auc_mean": auc_mean, "auc_se": auc_se}
+               **_means(scores_of[cell, variant])}
         for column in extra:
             per_run = [float(np.nanmean(r.metrics[column])) if column in r.metrics and
                        np.isfinite(r.metrics[column]).any() else float("nan") for r in members]
             row[column] = stats.mean_se(per_run)[0]
         rows.append(row)
     return rows
-
-
-SCORES = {"final": "final return", "auc": "AUC"}  # the scores aggregate_scores can pool, and their names
 
 
 def aggregate_scores(
@@ -398,7 +407,7 @@ def aggregate_scores(
         variants = sorted(per_variant, key=variant_sort_key)
         for env_name in sorted(set.union(*per_variant.values()) - common[reward_norm]):
             have = [v for v in variants if env_name in per_variant[v]]
-            notes.append(f"aggregate ({name}, reward_norm {_on_off(reward_norm)}): {env_name} left out, only "
+            notes.append(f"aggregate ({name}, reward_norm {on_off(reward_norm)}): {env_name} left out, only "
                          f"{', '.join(have)} of {', '.join(variants)} have runs there")
     rows = []
     for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
@@ -426,24 +435,6 @@ def aggregate_scores(
     return rows, notes
 
 
-def run_mean(run, column: str) -> float:
-    """The mean of one run's ``column`` over its iterations (those where it is logged), NaN if none.
-
-    Examples:
-        >>> from pathlib import Path
-        >>> from torchrl_attention.experiments.run_folders import Run
-        >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200,
-        ...           metrics={"train/entropy": np.array([1.0, np.nan, 2.0])})
-        >>> run_mean(run, "train/entropy")
-        1.5
-    """
-    values = run.metrics.get(column)
-    if values is None:
-        return math.nan
-    values = values[np.isfinite(values)]
-    return float(values.mean()) if values.size else math.nan
-
-
 def column_differences(runs, reference, *, columns, metric: str = "train/episode_return") -> list[dict]:
     """What else differs between two groups of runs, task by task: each column's run means.
 
@@ -462,7 +453,19 @@ def column_differences(runs, reference, *, columns, metric: str = "train/episode
 
     Returns:
         One dict per task: ``task``, ``n``, ``ref_n`` and, for ``"auc"`` and each column ``c``,
-        ``c``, ``ref_c``, ``c_diff``, ``c_low``, ``c_high``.
+        ``c``, ``ref_c``, ``c_diff``, ``c_low``, ``c_high`` (no interval where a side has one run:
+        the one-seed rule of :func:`~torchrl_attention.experiments.scores.get_interval_estimates`).
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, last, env="A-v5"):
+        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
+        >>> (row,) = column_differences([run("att_ppo", 0, 6.0), run("att_ppo", 1, 8.0)], [run("ppo", 0, 4.0)],
+        ...                             columns=["m"], metric="m")
+        >>> row["n"], row["ref_n"], row["auc_diff"], row["m_diff"], row["m_low"]
+        (2, 1, 1.5, 1.5, nan)
     """
     rows = []
     for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
@@ -473,13 +476,12 @@ def column_differences(runs, reference, *, columns, metric: str = "train/episode
         row = {"task": task, "n": len(a), "ref_n": len(b)}
         measures = {"auc": lambda r: run_scores(r, metric=metric)[1],
                     **{c: (lambda r, c=c: run_mean(r, c)) for c in columns}}
-        for name, measure in measures.items():
-            va, vb = np.array([measure(r) for r in a]), np.array([measure(r) for r in b])
+        sides = {name: (np.array([measure(r) for r in a]), np.array([measure(r) for r in b]))
+                 for name, measure in measures.items()}
+        points, intervals = get_interval_estimates(sides)  # a column a side never logged: no interval
+        for name, (va, vb) in sides.items():
             row[name], row[f"ref_{name}"] = float(va.mean()), float(vb.mean())
-            if len(va) > 1 and len(vb) > 1 and np.isfinite(va).all() and np.isfinite(vb).all():
-                row[f"{name}_diff"], row[f"{name}_low"], row[f"{name}_high"] = stats.bootstrap_diff_ci(va, vb)
-            else:
-                row[f"{name}_diff"], row[f"{name}_low"], row[f"{name}_high"] = float(va.mean() - vb.mean()), math.nan, math.nan
+            row[f"{name}_diff"], (row[f"{name}_low"], row[f"{name}_high"]) = points[name], intervals[name]
         rows.append(row)
     return rows
 
@@ -491,6 +493,16 @@ def critic_gap(run, *, first: int = 10, last: int = 29, suffix: str = "") -> np.
 
     A ``ppo`` run's own critic is the MLP and its shadow the attention critic; an attention run's the
     other way round.  Iterations where either is empty are left out.
+
+    Args:
+        run (Run): a run whose metrics.csv has both critics' explained variance.
+
+    Keyword Args:
+        first, last (int): the iterations kept (both included).
+        suffix (str): ``""`` (the GAE targets) or ``"_mc"`` (the Monte Carlo ones).
+
+    Returns:
+        np.ndarray: the gap per kept iteration.
 
     Examples:
         >>> from pathlib import Path
@@ -512,8 +524,24 @@ def critic_gaps(runs, *, first: int = 10, last: int = 29, suffix: str = "") -> l
     """:func:`critic_gap` per ``(reward_norm, env_name, variant)`` group, over its runs' iterations pooled:
     the median gap (attention minus MLP) and how many iterations the attention critic is ahead.
 
+    Args:
+        runs (sequence of Run): runs with a shadow critic.
+
+    Keyword Args:
+        first, last, suffix: as :func:`critic_gap`'s.
+
     Returns:
         rows with keys ``reward_norm, env_name, variant, seeds, iterations, median_gap, attention_ahead``.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200, metrics={
+        ...     "iteration": np.array([1.0, 2.0]), "critic/explained_variance": np.array([0.5, 0.6]),
+        ...     "shadow/explained_variance": np.array([0.7, 0.5])})
+        >>> row, = critic_gaps([run], first=1, last=2)
+        >>> row["iterations"], round(row["median_gap"], 2), row["attention_ahead"]
+        (2, 0.05, 1)
     """
     rows = []
     for (reward_norm, env_name, variant), group in group_runs(runs).items():
@@ -538,6 +566,16 @@ def group_curves(runs, *, metric: str) -> dict:
         dict: group -> ``(frames, mean, se, n)``, arrays of one length; ``n`` is
         the number of seeds with a value at each frame (``se`` is ``NaN`` where
         ``n < 2``).
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, last, env="A-v5"):
+        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
+        >>> ((frames, mean, se, n),) = group_curves([run("ppo", 0, 2.0), run("ppo", 1, 4.0)], metric="m").values()
+        >>> frames.tolist(), mean.tolist(), se.tolist(), n.tolist()
+        ([10.0, 20.0], [0.0, 3.0], [0.0, 1.0], [2, 2])
     """
     curves = {}
     for group, members in group_runs(runs).items():
@@ -547,24 +585,23 @@ def group_curves(runs, *, metric: str) -> dict:
     return curves
 
 
-def _fmt(x) -> str:
-    if x is None:
-        return ""
-    if isinstance(x, float):
-        return "nan" if np.isnan(x) else f"{x:.4g}"
-    return str(x)
-
-
-def _on_off(reward_norm: bool) -> str:
-    return "on" if reward_norm else "off"
-
-
 def write_csv(rows, path) -> None:
     """Write dict rows (one key set) as a csv file; ``None`` becomes an empty cell.
 
     Args:
         rows (sequence of dict): the rows; the first row's keys are the columns.
         path (path-like): the file to write.
+
+    Returns:
+        None (an empty file for no rows).
+
+    Examples:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> path = Path(tempfile.mkdtemp()) / "t.csv"
+        >>> write_csv([{"a": 1, "b": None}, {"a": 2.5, "b": "x"}], path)
+        >>> path.read_text().splitlines()
+        ['a,b', '1,', '2.5,x']
     """
     import csv
 
@@ -575,94 +612,3 @@ def write_csv(rows, path) -> None:
         writer.writeheader()
         for row in rows:
             writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-
-
-def results_markdown(
-    table_rows,
-    aggregate_rows,
-    notes,
-    *,
-    metric: str,
-    fraction: float,
-    confidence: float,
-    num_resamples: int,
-    baseline: str = "ppo",
-    header=(),
-    costs=(),
-) -> str:
-    """The results as Markdown: per reward_norm a per-task table and an aggregate table, then notes.
-
-    Args:
-        table_rows (list of dict): from :func:`summarise_groups`.
-        aggregate_rows (list of dict): from :func:`aggregate_scores`.
-        notes (list of str): one line per excluded or imperfect run, or left-out task.
-
-    Keyword Args:
-        metric, fraction, confidence, num_resamples, baseline: as used, for the text.
-        header (list of str): lines put under the title (how complete an expected sweep is).
-        costs (list of dict): rows of :func:`torchrl_attention.experiments.sweeps.run_costs`,
-            tabulated before the notes (none: no cost table).
-
-    Returns:
-        str: the Markdown document.
-    """
-    level = f"{100 * confidence:g}%"
-    lines = [f"# Results: `{metric}`", ""]
-    if header:
-        lines += [*header, ""]
-    for reward_norm in sorted({r["reward_norm"] for r in table_rows}):
-        lines += [
-            f"## reward_norm = {_on_off(reward_norm)}",
-            "",
-            f"| task | variant | seeds | final return (mean ± SE) | AUC (mean ± SE) | final − {baseline} [{level} CI] "
-            f"| AUC − {baseline} [{level} CI] | verdict (AUC) |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
-        ]
-        for r in (r for r in table_rows if r["reward_norm"] == reward_norm):
-            diffs = []
-            for measure in ("final", "auc"):
-                d = r.get(f"{measure}_diff")
-                diffs.append("" if d is None else
-                             f"{_fmt(d)} [{_fmt(r[f'{measure}_diff_ci_low'])}, {_fmt(r[f'{measure}_diff_ci_high'])}]")
-            lines.append(
-                f"| {r['env_name']} | {r['variant']} | {r['n_seeds']} | {_fmt(r['final_mean'])} ± {_fmt(r['final_se'])}"
-                f" | {_fmt(r['auc_mean'])} ± {_fmt(r['auc_se'])} | {diffs[0]} | {diffs[1]} | {r.get('verdict') or ''} |"
-            )
-        for score, name in SCORES.items():
-            agg = [a for a in aggregate_rows if a["reward_norm"] == reward_norm and a["score"] == score]
-            if not agg:
-                continue
-            lines += [
-                "",
-                f"Aggregate over the tasks every variant here has runs on ({', '.join(agg[0]['tasks'].split())}): "
-                f"IQM of min-max normalised {name} [{level} stratified bootstrap CI]",
-                "",
-                f"| variant | tasks | runs | IQM of {name} [CI] |",
-                "| --- | --- | --- | --- |",
-            ]
-            for a in agg:
-                lines.append(
-                    f"| {a['variant']} | {a['n_tasks']} | {a['n_runs']} "
-                    f"| {_fmt(a['iqm'])} [{_fmt(a['iqm_ci_low'])}, {_fmt(a['iqm_ci_high'])}] |"
-                )
-        lines.append("")
-    if costs:
-        lines += costs_markdown(costs)
-    lines += [
-        "## Notes",
-        "",
-        f"- metric `{metric}`; rows with an empty value are skipped.",
-        f"- final return: mean of the metric over the rows in the last {100 * fraction:g}% of a run's frames "
-        "(the last valued row if none there); AUC: trapezoid integral over frames / frame span.",
-        "- mean ± SE over seeds (SE = std with ddof=1 / sqrt(n)).",
-        f"- final − {baseline}, AUC − {baseline}: difference of the means, same task and reward_norm; percentile "
-        f"bootstrap, {num_resamples} resamples, seeds of the two groups resampled independently. verdict: the AUC's "
-        "interval above 0 helps, below 0 hurts, holding 0 cannot be told apart (at these seeds).",
-        "- aggregate: final returns (and, in their own table, AUCs) min-max normalised per task over all used runs "
-        "of the task (all variants, both "
-        "reward_norm values); within one reward_norm setting every variant over the same tasks, those where all its "
-        "variants have runs; IQM = mean of the middle 50% of the pooled scores; stratified bootstrap "
-        f"(runs resampled within each task), {num_resamples} resamples.",
-    ]
-    lines += [f"- {n}" for n in notes] if notes else ["- every run found was complete and used."]
-    return "\n".join(lines) + "\n"

@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import run_folders, stats, tables  # noqa: E402
+from torchrl_attention.experiments import render, run_folders, stats, tables  # noqa: E402
 
 EXTRA = ("train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic")
 
@@ -49,21 +49,8 @@ def main(argv=None) -> None:
     tables.write_csv(rows, args.out / "ablation.csv")
     tables.write_csv([{"path": os.path.relpath(r.path), "variant": r.variant, "seed": r.seed,
                         "status": r.status} for r in runs], args.out / "runs.csv")
-    fmt = lambda m, se: f"{m:.0f} ± {se:.0f}" if np.isfinite(se) else f"{m:.0f}"  # noqa: E731
-    lines = [f"Metric `{args.metric}`; final = mean over the last {args.fraction:.0%} of frames; "
-             "AUC = mean over training (trapezoid); ± one standard error over seeds.", "",
-             "| cell | variant | seeds | AUC | final | grad norm actor / critic | Adam step actor / critic |",
-             "|---|---|---|---:|---:|---:|---:|"]
-    for r in rows:
-        g = " / ".join(f"{r[c]:.3g}" for c in EXTRA[:2]) if np.isfinite(r[EXTRA[0]]) else ""
-        a = " / ".join(f"{r[c]:.3g}" for c in EXTRA[2:]) if np.isfinite(r[EXTRA[2]]) else ""
-        lines.append(f"| {r['cell']} | {r['variant']} | {r['n_seeds']} ({r['seeds']}) | "
-                     f"{fmt(r['auc_mean'], r['auc_se'])} | {fmt(r['final_mean'], r['final_se'])} | {g} | {a} |")
-    unfinished = [r for r in runs if r.status != run_folders.COMPLETE]
-    if unfinished:
-        lines += ["", "Not scored (not complete): " + ", ".join(
-            f"`{os.path.relpath(r.path)}` ({r.status})" for r in unfinished)]
-    (args.out / "ablation.md").write_text("\n".join(lines) + "\n")
+    (args.out / "ablation.md").write_text(render.ablation_markdown(rows, runs, metric=args.metric,
+                                                                  fraction=args.fraction, extra=EXTRA))
 
     variants = sorted({v for _, v in cells}, key=tables.variant_sort_key)
     fig, axes = plt.subplots(1, len(variants), figsize=(6 * len(variants), 4), squeeze=False)

@@ -29,7 +29,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_attention.experiments import run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import render, run_folders, tables  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -51,20 +51,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 compare = tables.compare_tasks
 
 
-def markdown(rows, label: str, reference_label: str = "reference") -> str:
-    g = lambda x: f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"  # noqa: E731
-    ref = reference_label
-    lines = [f"| task | seeds | {label} AUC | {ref} AUC [95% CI of its mean] | inside | AUC difference [95% CI] "
-             f"| verdict | {label} final | {ref} final | final difference [95% CI] |",
-             "|---|---|---:|---:|---|---:|---|---:|---:|---:|"]
-    for r in rows:
-        lines.append(
-            f"| {r['task']} | {r['seeds']} | {g(r['auc'])} ± {g(r['auc_se'])} | {g(r['ref_auc'])} ± {g(r['ref_auc_se'])} "
-            f"[{g(r['ref_auc_low'])}, {g(r['ref_auc_high'])}] | { {True: 'yes', False: 'no', None: '-'}[r['inside']] } | "
-            f"{g(r['auc_diff'])} [{g(r['auc_diff_low'])}, {g(r['auc_diff_high'])}] | {r['verdict']} | "
-            f"{g(r['final'])} | {g(r['ref_final'])} | {g(r['final_diff'])} [{g(r['final_diff_low'])}, "
-            f"{g(r['final_diff_high'])}] |")
-    return "\n".join(lines) + "\n"
+#: the rows as compare.md's table (render.compare_markdown)
+markdown = render.compare_markdown
 
 
 def plot(sweep, reference, rows, *, metric: str, label: str, reference_label: str, path) -> None:

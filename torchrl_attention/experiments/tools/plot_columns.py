@@ -14,6 +14,7 @@ frames (default 0: all rows).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import run_folders, tables  # noqa: E402
+from torchrl_attention.experiments.formats import number  # noqa: E402
 
 COLOURS = {"ppo": "tab:blue", "att_critic": "tab:green", "att_ppo": "tab:orange"}
 OTHER_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
@@ -116,7 +118,7 @@ def main(argv=None) -> None:
     print(f"| {args.by} | seed | {' | '.join(args.columns)} |")
     print("|---|---|" + "---:|" * len(args.columns))
     for row in column_means(runs, args.columns, after=args.after, by=args.by):
-        print(f"| {row['variant']} | {row['seed']} | " + " | ".join(f"{row[c]:.4g}" for c in args.columns) + " |")
+        print(f"| {row['variant']} | {row['seed']} | " + " | ".join(number(row[c], digits=4, whole_from=math.inf) for c in args.columns) + " |")
 
 
 if __name__ == "__main__":

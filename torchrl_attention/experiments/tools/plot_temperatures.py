@@ -1,13 +1,16 @@
-"""Draw the temperature map of ``experiment=temperatures``: AUC over beta_ret x beta_critic.
+"""Draw a temperature map (default: ``experiment=temperatures``'): AUC over beta_ret x beta_critic.
 
 Usage:
     python -m torchrl_attention.experiments plot_temperatures multirun/temperatures [more sweep dirs ...]
         --baseline-runs multirun/thesis9 [--out DIR] [--metric train/episode_return] [--fraction 0.1]
+        [--env-name InvertedDoublePendulum-v5] [--variant att_ppo] [--reward-norm true]
+        [--beta-ret 10 30 100 300 1000] [--beta-critic 3 10 30] [--seeds 0 1 2]
 
 Runs are found by walking the sweep dirs for ``.hydra/config.yaml`` and placed by their config
-(``att_ppo`` on ``InvertedDoublePendulum-v5`` with reward_norm on; the top-level ``beta_ret``
+(``--variant`` on ``--env-name`` with ``--reward-norm``, by default ``experiment=temperatures``'
+``att_ppo`` on ``InvertedDoublePendulum-v5`` with reward_norm on; the top-level ``beta_ret``
 and ``beta_critic``, ``seed``), never by directory names; only complete runs are used. The
-baseline is the complete ``ppo`` runs on the same task with reward_norm on found under
+baseline is the complete ``ppo`` runs on the same task and reward setting found under
 ``--baseline-runs``. Writes into ``--out`` (default: the first sweep dir):
 
 - ``temperatures.png``: a heat map of the mean AUC, rows beta_critic, columns beta_ret, each
@@ -16,19 +19,20 @@ baseline is the complete ``ppo`` runs on the same task with reward_norm on found
   the baseline lies within the map's range the colours diverge from it (white at the baseline,
   red below, blue above) and a black line marks it on the colour bar; otherwise one sequential
   scale (viridis) spans the cells;
-- ``temperatures.md``: a header "k of 45 runs complete", the AUC and final-return grids, the
+- ``temperatures.md``: a header "k of 45 runs complete" (the default grid's 45), the AUC and final-return grids, the
   baseline, each cell's AUC minus the baseline's with a 95% bootstrap interval and its verdict
   (helps, hurts, cannot be told apart), and notes listing every missing (cell, seed) pair and
   every run left out;
 - ``temperatures.csv``: one row per cell, with its difference to the baseline (and one row for
   the baseline).
 
-Definitions are in the docstring of ``torchrl_attention/experiments/temperatures.py``.
+Definitions are in the docstring of ``torchrl_attention/experiments/grid_map.py``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
@@ -42,17 +46,26 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from torchrl_attention.experiments import run_folders, tables, temperatures  # noqa: E402
+from torchrl_attention.experiments import grid_map, render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments.formats import number, on_off  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweep_dirs", nargs="+", type=Path, help="directories holding the temperatures runs")
     parser.add_argument("--baseline-runs", type=Path, required=True,
-                        help="a directory holding ppo runs on InvertedDoublePendulum-v5 with reward_norm on")
+                        help="a directory holding ppo runs on the task with the same reward setting")
     parser.add_argument("--out", type=Path, default=None, help="output directory (default: the first sweep dir)")
     parser.add_argument("--metric", default="train/episode_return", help="metrics.csv column to analyse")
     parser.add_argument("--fraction", type=float, default=0.1, help="share of the frames averaged as final return")
+    preset = grid_map.TEMPERATURES
+    parser.add_argument("--env-name", default=preset["env_name"], help="the task the map is of")
+    parser.add_argument("--variant", default=preset["variant"], help="the variant the map is of")
+    parser.add_argument("--reward-norm", choices=("true", "false"), default=str(preset["reward_norm"]).lower())
+    parser.add_argument("--beta-ret", nargs="+", type=float, default=list(grid_map.BETA_RET), help="the map's columns")
+    parser.add_argument("--beta-critic", nargs="+", type=float, default=list(grid_map.BETA_CRITIC),
+                        help="the map's rows")
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(grid_map.SEEDS), help="every cell's seeds")
     return parser.parse_args(argv)
 
 
@@ -84,16 +97,16 @@ def plot(grid, caption: str, *, baseline_auc, metric: str, path: Path) -> None:
                                        linewidth=0))
             shade = float(norm(mean[i, j])) if n[i, j] > 0 else 0.5
             light = abs(shade - 0.5) < 0.3 if diverging else shade > 0.6  # where black text reads better
-            ax.text(j, i, temperatures.cell_label(mean[i, j], se[i, j], int(n[i, j])), ha="center", va="center",
+            ax.text(j, i, render.cell_label(mean[i, j], se[i, j], int(n[i, j])), ha="center", va="center",
                     fontsize="small", color="black" if n[i, j] == 0 or light else "white")
-    ax.set_xticks(range(len(grid.beta_ret)), [f"{b:g}" for b in grid.beta_ret])
-    ax.set_yticks(range(len(grid.beta_critic)), [f"{b:g}" for b in grid.beta_critic])
+    ax.set_xticks(range(len(grid.beta_ret)), [number(b, digits=6, whole_from=math.inf) for b in grid.beta_ret])
+    ax.set_yticks(range(len(grid.beta_critic)), [number(b, digits=6, whole_from=math.inf) for b in grid.beta_critic])
     ax.set_xlabel("beta_ret (attention-GAE)")
     ax.set_ylabel("beta_critic (attention critic)")
     bar = fig.colorbar(image, ax=ax, label=f"AUC of {metric}")
     if diverging:
         bar.ax.axhline(baseline_auc, color="black", linewidth=2)
-    rn = "on" if grid.reward_norm else "off"
+    rn = on_off(grid.reward_norm)
     ax.set_title(f"{grid.variant}, {grid.env_name}, reward_norm {rn}: AUC (mean ± SE over seeds)\n"
                  f"{grid.complete} of {grid.expected} runs complete; {caption}"
                  + ("\nwhite (black line on the colour bar): the baseline's AUC; blue above it, red below"
@@ -110,25 +123,27 @@ def main(argv=None) -> None:
 
     # the grid's runs and the baseline's
     runs = run_folders.load_runs(args.sweep_dirs, progress=True)
-    grid = temperatures.temperature_grid(runs, metric=args.metric, fraction=args.fraction)
+    grid = grid_map.temperature_grid(runs, metric=args.metric, fraction=args.fraction, beta_ret=args.beta_ret,
+                                     beta_critic=args.beta_critic, seeds=args.seeds, env_name=args.env_name,
+                                     variant=args.variant, reward_norm=args.reward_norm == "true")
     baseline_runs = run_folders.load_runs([args.baseline_runs], progress=True)
-    baseline, baseline_notes = temperatures.baseline_scores(baseline_runs, metric=args.metric,
-                                                            fraction=args.fraction, env_name=grid.env_name,
-                                                            reward_norm=grid.reward_norm)
+    baseline, baseline_notes = grid_map.baseline_scores(baseline_runs, metric=args.metric,
+                                                         fraction=args.fraction, env_name=grid.env_name,
+                                                         reward_norm=grid.reward_norm)
     source = str(args.baseline_runs)  # as given on the command line
-    caption = temperatures.baseline_caption(baseline, source=source)
+    caption = render.baseline_caption(baseline, source=source)
     print(f"found {len(runs)} runs, {grid.complete} of {grid.expected} runs of the grid complete; {caption}")
 
     # figure and files
     plot(grid, caption, baseline_auc=baseline["auc_mean"] if baseline else None, metric=args.metric,
          path=out / "temperatures.png")
-    differences = temperatures.cell_differences(grid, baseline)
+    differences = grid_map.cell_differences(grid, baseline)
     rows = [{"variant": grid.variant, **row, **diff} for row, diff in zip(grid.rows, differences)]
     if baseline is not None:
         rows.append({**dict.fromkeys(rows[0]), **{k: v for k, v in baseline.items() if k in rows[0]},
                      "missing_seeds": None})
     tables.write_csv(rows, out / "temperatures.csv")
-    (out / "temperatures.md").write_text(temperatures.temperatures_markdown(
+    (out / "temperatures.md").write_text(render.grid_markdown(
         grid, baseline, baseline_notes, metric=args.metric, fraction=args.fraction, source=source,
         differences=differences))
     for note in grid.notes + baseline_notes:

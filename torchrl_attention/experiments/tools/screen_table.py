@@ -37,7 +37,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import render, run_folders, tables  # noqa: E402
 
 CORNER_KEYS = ("beta_ret", "beta_critic")
 
@@ -57,14 +57,6 @@ def parse_args(argv=None) -> argparse.Namespace:
                              "runs from two cells that compute the same runs); default: by cell and corner")
     parser.add_argument("--out", type=Path, required=True)
     return parser.parse_args(argv)
-
-
-def _g(x: float) -> str:
-    """A number for the table: 3 significant digits below 100, integers above, a minus sign for negatives."""
-    if x != x:
-        return "nan"
-    text = f"{abs(x):.3g}" if abs(x) < 100 else f"{abs(x):.0f}"
-    return ("−" if x < 0 else "") + text
 
 
 def corner_of(run) -> tuple:
@@ -151,35 +143,8 @@ def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metri
     return rows
 
 
-def tally(rows, side: str = "vs_baseline") -> dict:
-    """``{design: {verdict: count}}`` over the tasks of the rows."""
-    out = {}
-    for r in rows:
-        counts = out.setdefault(r["design"], {"helps": 0, "hurts": 0, "cannot be told apart": 0, "no interval": 0})
-        counts[r[f"{side}_verdict"]] += 1
-    return out
-
-
-def markdown(rows, *, baseline: str = "ppo") -> str:
-    def diff(r, side):
-        if r[f"{side}_diff"] is None:
-            return "-"
-        bold = "**" if r[f"{side}_verdict"] in ("helps", "hurts") else ""
-        return (f"{bold}{'+' if r[f'{side}_diff'] >= 0 else ''}{_g(r[f'{side}_diff'])}{bold} "
-                f"[{_g(r[f'{side}_low'])}, {_g(r[f'{side}_high'])}]")
-
-    lines = [f"| design | task | seeds | AUC | − {baseline} [95% CI] | − thesis pair [95% CI] | − fixed corner [95% CI] "
-             "| critic beta at the end |", "|---|---|---|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        lines.append(f"| {r['design']} | {r['task']} | {r['seeds']} | {_g(r['auc'])} ± {_g(r['auc_se'])} | "
-                     f"{diff(r, 'vs_baseline')} | {diff(r, 'vs_pair')} | {diff(r, 'vs_corner')} | {_g(r['final_beta'])} |")
-    lines += ["", f"| design | tasks | ahead of {baseline} | behind | cannot be told apart | "
-              "ahead of the thesis pair | behind it |", "|---|---:|---:|---:|---:|---:|---:|"]
-    pair = tally(rows, "vs_pair")
-    for design, counts in tally(rows).items():
-        lines.append(f"| {design} | {sum(counts.values())} | {counts['helps']} | {counts['hurts']} | "
-                     f"{counts['cannot be told apart']} | {pair[design]['helps']} | {pair[design]['hurts']} |")
-    return "\n".join(lines) + "\n"
+#: the verdict counts per design, and the rows as screen.md (render.tally, render.screen_markdown)
+tally, markdown = render.tally, render.screen_markdown
 
 
 def _short(design: str) -> str:

@@ -13,13 +13,12 @@ it excludes 0). Writes ``signals.md`` and ``signals.csv`` into ``--out``.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from torchrl_attention.experiments import run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import render, run_folders, tables  # noqa: E402
 
 #: the signals of a PPO update that the AUC does not show: the advantages' scale, the policy's entropy,
 #: how far each update moved it (approximate KL) and how often the clip bit
@@ -37,27 +36,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def _g(x: float) -> str:
-    if math.isnan(x):
-        return "–"
-    return f"{x:.3g}" if abs(x) < 100 else f"{x:.0f}"
-
-
-def _cell(row: dict, name: str, *, with_values: bool = True) -> str:
-    diff, low, high = row[f"{name}_diff"], row[f"{name}_low"], row[f"{name}_high"]
-    text = f"{_g(diff):s} [{_g(low)}, {_g(high)}]" if not math.isnan(low) else f"{_g(diff)} (no interval)"
-    if not math.isnan(low) and (low > 0 or high < 0):
-        text = f"**{text}**"
-    return f"{_g(row[name])} vs {_g(row[f'ref_{name}'])}: {text}" if with_values else text
-
-
-def markdown(rows, columns, variant: str, reference: str) -> str:
-    head = " | ".join(f"{c}: {variant} vs {reference}, difference [95% CI]" for c in columns)
-    lines = [f"| task | runs | AUC difference [95% CI] | {head} |", "|---|---|---:|" + "---:|" * len(columns)]
-    for r in rows:
-        cells = " | ".join(_cell(r, c) for c in columns)
-        lines.append(f"| {r['task']} | {r['n']} vs {r['ref_n']} | {_cell(r, 'auc', with_values=False)} | {cells} |")
-    return "\n".join(lines) + "\n"
+#: the rows as signals.md's table (render.signals_markdown)
+markdown = render.signals_markdown
 
 
 def main(argv=None) -> None:

@@ -1,12 +1,14 @@
-"""The temperature map (``experiment=temperatures``): AUC over a grid of ``beta_ret`` x ``beta_critic``.
+"""A map of runs over a grid of two temperatures: AUC per ``beta_ret`` x ``beta_critic`` cell, of one task.
 
 Runs (from :mod:`torchrl_attention.experiments.run_folders`) of one task, variant and reward_norm
-(by default ``att_ppo`` on ``InvertedDoublePendulum-v5`` with reward normalisation) are put in the
-cells of a grid by the two top-level config keys ``beta_ret`` and ``beta_critic`` of their
-``.hydra/config.yaml``; the runs of a cell are its seeds. The expected grid is the preset's,
-:data:`BETA_RET` x :data:`BETA_CRITIC` x :data:`SEEDS` (45 runs), or the values passed in.
+(arguments; :data:`TEMPERATURES` holds those of the ``experiment=temperatures`` preset, the
+defaults) are put in the cells of a grid by the two top-level config keys ``beta_ret`` and
+``beta_critic`` of their ``.hydra/config.yaml``; the runs of a cell are its seeds. The expected grid
+is the axes passed in (default: the preset's, :data:`BETA_RET` x :data:`BETA_CRITIC` x
+:data:`SEEDS`, 45 runs). The Markdown and the labels of the map are
+:mod:`torchrl_attention.experiments.render`'s (:func:`~torchrl_attention.experiments.render.grid_markdown`).
 
-Definitions (the numbers are :mod:`torchrl_attention.experiments.stats`', as in
+Definitions (the numbers are :mod:`torchrl_attention.experiments.scores`', as in
 :mod:`torchrl_attention.experiments.tables`):
 
 - a run is used only when it is ``complete`` (every row of ``metrics.csv`` and ``final_eval.json``)
@@ -19,28 +21,34 @@ Definitions (the numbers are :mod:`torchrl_attention.experiments.stats`', as in
   same reward_norm, one per seed;
 - per cell against the baseline (:func:`cell_differences`): the difference of the mean AUCs with a
   percentile bootstrap interval (the cell's seeds and the baseline's resampled independently; none
-  below two seeds) and the verdict it gives (helps, hurts, cannot be told apart).
+  where either has fewer than two seeds: the one-seed rule of
+  :func:`~torchrl_attention.experiments.scores.get_interval_estimates`) and the verdict it gives
+  (helps, hurts, cannot be told apart).
 """
 
 from __future__ import annotations
 
 import math
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from torchrl_attention.experiments import run_folders, stats, tables
+from torchrl_attention.experiments import run_folders
+from torchrl_attention.experiments.formats import number
+from torchrl_attention.experiments.scores import get_interval_estimates, run_scores, score_runs, summarise, verdict
 
-__all__ = ["BETA_CRITIC", "BETA_RET", "SEEDS", "TemperatureGrid", "baseline_caption", "baseline_scores",
-           "cell_differences", "cell_label", "difference_label", "read_temperatures", "summarise_grid",
-           "temperature_grid", "temperatures_markdown"]
+__all__ = ["BETA_CRITIC", "BETA_RET", "SEEDS", "TEMPERATURES", "TemperatureGrid", "baseline_scores",
+           "cell_differences", "read_temperatures", "summarise_grid", "temperature_grid"]
 
 #: ``experiment=temperatures``'s axes (``torchrl_attention/conf/experiment/temperatures.yaml``).
 BETA_RET = (10.0, 30.0, 100.0, 300.0, 1000.0)
 BETA_CRITIC = (3.0, 10.0, 30.0)
 SEEDS = (0, 1, 2)
+#: ``experiment=temperatures``'s runs: its task, the variant it maps and its reward setting (the defaults
+#: of :func:`temperature_grid`, of :func:`baseline_scores` but for the baseline's variant, and of
+#: ``plot_temperatures``' options).
+TEMPERATURES = {"env_name": "InvertedDoublePendulum-v5", "variant": "att_ppo", "reward_norm": True}
 
 
 def _check_axis(name: str, values, *, kind) -> tuple:
@@ -64,7 +72,8 @@ def _check_axis(name: str, values, *, kind) -> tuple:
 
 
 def _g(x: float) -> str:
-    return f"{x:g}"
+    """An axis value in a note, as ``f"{x:g}"``."""
+    return number(x, digits=6, whole_from=math.inf)
 
 
 def summarise_grid(scores: dict, *, beta_ret=BETA_RET, beta_critic=BETA_CRITIC, seeds=SEEDS) -> tuple[list, list]:
@@ -105,28 +114,25 @@ def summarise_grid(scores: dict, *, beta_ret=BETA_RET, beta_critic=BETA_CRITIC, 
     beta_ret = _check_axis("beta_ret", beta_ret, kind=float)
     beta_critic = _check_axis("beta_critic", beta_critic, kind=float)
     seeds = _check_axis("seeds", seeds, kind=int)
-    grid = {(r, c, s) for r in beta_ret for c in beta_critic for s in seeds}
-    cells: dict = {}
-    for key, (final, auc) in scores.items():
-        if len(key) != 3 or (float(key[0]), float(key[1]), int(key[2])) not in grid:
+    found = {}
+    for key in scores:
+        if len(key) != 3:
             raise ValueError(f"scores: {key!r} is not a (beta_ret, beta_critic, seed) of the grid")
-        cells.setdefault((float(key[0]), float(key[1])), {})[int(key[2])] = (final, auc)
-    rows, missing = [], []
-    for c in beta_critic:
-        for r in beta_ret:
-            by_seed = cells.get((r, c), {})
-            present = [s for s in seeds if s in by_seed]
-            absent = [s for s in seeds if s not in by_seed]
-            missing += [(r, c, s) for s in absent]
-            finals = [by_seed[s][0] for s in present]
-            aucs = [by_seed[s][1] for s in present]
-            final_mean, final_se, _ = stats.mean_se(finals) if finals else (math.nan, math.nan, 0)
-            auc_mean, auc_se, _ = stats.mean_se(aucs) if aucs else (math.nan, math.nan, 0)
-            rows.append({"beta_ret": r, "beta_critic": c, "n_seeds": len(present),
-                         "seeds": " ".join(map(str, present)), "auc_mean": auc_mean, "auc_se": auc_se,
-                         "final_mean": final_mean, "final_se": final_se,
-                         "missing_seeds": " ".join(map(str, absent))})
-    missing.sort(key=lambda k: (beta_critic.index(k[1]), beta_ret.index(k[0]), seeds.index(k[2])))
+        found[float(key[0]), float(key[1]), int(key[2])] = key
+    pairs, extra = run_folders.expected_against_found(
+        ((r, c, s) for c in beta_critic for r in beta_ret for s in seeds), found)
+    if extra:
+        raise ValueError(f"scores: {found[extra[0]]!r} is not a (beta_ret, beta_critic, seed) of the grid")
+    rows, missing = [], [key for key, original in pairs if original is None]
+    for i, (c, r) in enumerate((c, r) for c in beta_critic for r in beta_ret):
+        cell = pairs[i * len(seeds):(i + 1) * len(seeds)]
+        present = [key[2] for key, original in cell if original is not None]
+        absent = [key[2] for key, original in cell if original is None]
+        summary = summarise([scores[original] for _, original in cell if original is not None])
+        rows.append({"beta_ret": r, "beta_critic": c, "n_seeds": len(present),
+                     "seeds": " ".join(map(str, present)), "auc_mean": summary["auc_mean"],
+                     "auc_se": summary["auc_se"], "final_mean": summary["final_mean"],
+                     "final_se": summary["final_se"], "missing_seeds": " ".join(map(str, absent))})
     return rows, missing
 
 
@@ -179,6 +185,11 @@ class TemperatureGrid:
         expected: the number of runs of the whole grid.
         beta_ret, beta_critic, seeds: the grid's axes.
         env_name, variant, reward_norm: the runs the grid is of.
+
+    Examples:
+        >>> grid = temperature_grid([], beta_ret=(10, 30), beta_critic=(3,), seeds=(0,))
+        >>> grid.matrix("n_seeds").tolist(), grid.expected
+        ([[0.0, 0.0]], 2)
     """
 
     rows: list
@@ -195,7 +206,14 @@ class TemperatureGrid:
     reward_norm: bool
 
     def matrix(self, key: str = "auc_mean") -> np.ndarray:
-        """One column of :attr:`rows` as an array of shape ``(len(beta_critic), len(beta_ret))``."""
+        """One column of :attr:`rows` as an array of shape ``(len(beta_critic), len(beta_ret))``.
+
+        Args:
+            key (str): the column (``auc_mean``, ``auc_se``, ``n_seeds``, ...).
+
+        Returns:
+            np.ndarray: float64, rows beta_critic, columns beta_ret.
+        """
         return np.array([row[key] for row in self.rows], dtype=np.float64).reshape(
             len(self.beta_critic), len(self.beta_ret))
 
@@ -220,8 +238,8 @@ def _check_metric(metric, fraction) -> None:
 
 def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: float = 0.1,
                      beta_ret=BETA_RET, beta_critic=BETA_CRITIC, seeds=SEEDS,
-                     env_name: str = "InvertedDoublePendulum-v5", variant: str = "att_ppo",
-                     reward_norm: bool = True) -> TemperatureGrid:
+                     env_name: str = TEMPERATURES["env_name"], variant: str = TEMPERATURES["variant"],
+                     reward_norm: bool = TEMPERATURES["reward_norm"]) -> TemperatureGrid:
     """Place runs in the ``beta_ret`` x ``beta_critic`` grid and score each cell over its seeds.
 
     Runs of another task, variant or reward_norm, or with temperatures or a seed outside the
@@ -235,13 +253,18 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
         metric (str): the metrics.csv column scored.
         fraction (float): share of the frames that forms the final window, in (0, 1].
         beta_ret, beta_critic, seeds: the expected grid (default: ``experiment=temperatures``'s).
-        env_name, variant, reward_norm: the runs the grid is of.
+        env_name, variant, reward_norm: the runs the grid is of (default: :data:`TEMPERATURES`).
 
     Returns:
         TemperatureGrid: cells, missing pairs, notes and counts.
 
     Raises:
         ValueError: a bad ``metric``, ``fraction`` or axis, naming it.
+
+    Examples:
+        >>> grid = temperature_grid([], env_name="Hopper-v5", beta_ret=(10,), beta_critic=(3,), seeds=(0, 1))
+        >>> grid.env_name, grid.complete, grid.expected, grid.notes[0]
+        ('Hopper-v5', 0, 2, 'missing: beta_ret=10, beta_critic=3, seed=0: no run folder')
     """
     _check_metric(metric, fraction)
     beta_ret = _check_axis("beta_ret", beta_ret, kind=float)
@@ -271,7 +294,7 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
     for key, candidates in by_key.items():
         usable = [run for run in candidates if _usable(run, metric)]
         if usable:
-            scores[key] = tables.run_scores(usable[0], metric=metric, fraction=fraction)
+            scores[key] = run_scores(usable[0], metric=metric, fraction=fraction)
             notes += [f"excluded (duplicate of {usable[0].display_path}): {run.describe()}"
                       for run in usable[1:]]
             notes += [f"excluded ({_why_not(run, metric)}): {run.describe()}"
@@ -287,8 +310,8 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
 
 
 def baseline_scores(runs, *, metric: str = "train/episode_return", fraction: float = 0.1,
-                    env_name: str = "InvertedDoublePendulum-v5", variant: str = "ppo",
-                    reward_norm: bool = True) -> tuple:
+                    env_name: str = TEMPERATURES["env_name"], variant: str = "ppo",
+                    reward_norm: bool = TEMPERATURES["reward_norm"]) -> tuple:
     """AUC and final return (mean, SE over seeds) of the complete baseline runs, one per seed.
 
     Args:
@@ -307,6 +330,14 @@ def baseline_scores(runs, *, metric: str = "train/episode_return", fraction: flo
 
     Raises:
         ValueError: a bad ``metric`` or ``fraction``, naming it.
+
+    Examples:
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> run = Run(Path("p"), "Hopper-v5", "ppo", 0, True, 20, 10, status="complete", metrics={
+        ...     "frames": np.array([10.0, 20.0]), "train/episode_return": np.array([0.0, 4.0])})
+        >>> row, notes = baseline_scores([run], env_name="Hopper-v5")
+        >>> row["seeds"], row["auc_mean"], row["final_mean"], [float(a) for a in row["aucs"]], notes
+        ('0', 2.0, 4.0, [2.0], [])
     """
     _check_metric(metric, fraction)
     used, notes = {}, []
@@ -321,22 +352,22 @@ def baseline_scores(runs, *, metric: str = "train/episode_return", fraction: flo
     if not used:
         return None, notes
     seeds = sorted(used)
-    scores = np.array([tables.run_scores(used[s], metric=metric, fraction=fraction) for s in seeds])
-    final_mean, final_se, _ = stats.mean_se(scores[:, 0])
-    auc_mean, auc_se, _ = stats.mean_se(scores[:, 1])
-    return {"variant": variant, "n_seeds": len(seeds), "seeds": " ".join(map(str, seeds)), "auc_mean": auc_mean,
-            "auc_se": auc_se, "final_mean": final_mean, "final_se": final_se, "aucs": tuple(scores[:, 1])}, notes
+    scores = score_runs({"baseline": [used[s] for s in seeds]}, metric=metric, fraction=fraction)["baseline"]
+    summary = summarise(scores)
+    return {"variant": variant, "n_seeds": len(seeds), "seeds": " ".join(map(str, seeds)),
+            **{k: summary[k] for k in ("auc_mean", "auc_se", "final_mean", "final_se")},
+            "aucs": tuple(scores[:, 1])}, notes
 
 
 def cell_differences(grid: TemperatureGrid, baseline, *, num_resamples: int = 10_000, confidence: float = 0.95,
                      seed: int = 0) -> list:
     """Each cell's AUC minus the baseline's, with a percentile bootstrap interval and its verdict.
 
-    The interval is :func:`~torchrl_attention.experiments.stats.bootstrap_diff_ci` of the cell's
-    per-seed AUCs against the baseline's (the two resampled independently), as ``thesis9``'s
-    tables do; the verdict is :func:`~torchrl_attention.experiments.tables.verdict` of it. A cell
-    needs two seeds for an interval: with one, its difference is given and its interval is ``NaN``
-    ("no interval"), since resampling one value shows none of the cell's spread.
+    The interval is :func:`~torchrl_attention.experiments.scores.get_interval_estimates` of the
+    cell's per-seed AUCs against the baseline's (the two resampled independently), as ``thesis9``'s
+    tables do; the verdict is :func:`~torchrl_attention.experiments.scores.verdict` of it. The
+    one-seed rule holds: a cell (or a baseline) with one seed gives its difference and no interval
+    (``NaN``, "no interval"), since resampling one value shows none of its spread.
 
     Args:
         grid (TemperatureGrid): from :func:`temperature_grid`.
@@ -359,144 +390,19 @@ def cell_differences(grid: TemperatureGrid, baseline, *, num_resamples: int = 10
         >>> cell_differences(grid, None)[0]["verdict"] is None
         True
     """
-    out = []
+    cells = {}
     for c in grid.beta_critic:
         for r in grid.beta_ret:
-            aucs = [grid.scores[(r, c, s)][1] for s in grid.seeds if (r, c, s) in grid.scores]
-            if not aucs or baseline is None:
-                out.append(dict.fromkeys(("auc_diff", "auc_diff_ci_low", "auc_diff_ci_high", "verdict")))
-                continue
-            if len(aucs) < 2:
-                diff, low, high = aucs[0] - float(np.mean(baseline["aucs"])), math.nan, math.nan
-            else:
-                diff, low, high = stats.bootstrap_diff_ci(aucs, baseline["aucs"], num_resamples=num_resamples,
-                                                          confidence=confidence, seed=seed)
-            out.append({"auc_diff": diff, "auc_diff_ci_low": low, "auc_diff_ci_high": high,
-                        "verdict": tables.verdict(low, high)})
+            cells[r, c] = [grid.scores[(r, c, s)][1] for s in grid.seeds if (r, c, s) in grid.scores]
+    pairs = {key: (aucs, baseline["aucs"]) for key, aucs in cells.items() if aucs} if baseline is not None else {}
+    points, intervals = get_interval_estimates(pairs, num_resamples=num_resamples, confidence=confidence,
+                                               seed=seed) if pairs else ({}, {})
+    out = []
+    for key in cells:
+        if key not in pairs:
+            out.append(dict.fromkeys(("auc_diff", "auc_diff_ci_low", "auc_diff_ci_high", "verdict")))
+            continue
+        low, high = intervals[key]
+        out.append({"auc_diff": points[key], "auc_diff_ci_low": low, "auc_diff_ci_high": high,
+                    "verdict": verdict(low, high)})
     return out
-
-
-def _signed(x: float) -> str:
-    return ("+" if x >= 0 else "−") + _num(abs(x))
-
-
-def difference_label(difference: dict, n: int) -> str:
-    """A cell's ``variant - baseline`` text: ``"+1408 [+1100, +1700] helps"``, or ``"missing"``.
-
-    Examples:
-        >>> difference_label({"auc_diff": 1408.2, "auc_diff_ci_low": 1101.0, "auc_diff_ci_high": 1702.5,
-        ...                   "verdict": "helps"}, 3)
-        '+1408 [+1101, +1702] helps'
-        >>> difference_label({"auc_diff": -12.5, "auc_diff_ci_low": float("nan"),
-        ...                   "auc_diff_ci_high": float("nan"), "verdict": "no interval"}, 1)
-        '−12.5 (n=1, no interval)'
-        >>> difference_label(dict.fromkeys(("auc_diff", "verdict")), 0)
-        'missing'
-    """
-    if n == 0:
-        return "missing"
-    if difference["auc_diff"] is None:
-        return "no baseline"
-    if n < 2:
-        return f"{_signed(difference['auc_diff'])} (n=1, no interval)"
-    return (f"{_signed(difference['auc_diff'])} [{_signed(difference['auc_diff_ci_low'])}, "
-            f"{_signed(difference['auc_diff_ci_high'])}] {difference['verdict']}")
-
-
-def _num(x: float) -> str:
-    return f"{x:.0f}" if abs(x) >= 1000 else f"{x:.4g}"
-
-
-def cell_label(mean: float, se: float, n: int) -> str:
-    """A cell's text: ``"mean ± SE (n=k)"``, ``"missing"`` for an empty cell, no SE with one seed.
-
-    Examples:
-        >>> cell_label(8123.4, 56.78, 3), cell_label(12.5, float("nan"), 1), cell_label(float("nan"), 0, 0)
-        ('8123 ± 56.78 (n=3)', '12.5 (n=1)', 'missing')
-    """
-    if n == 0:
-        return "missing"
-    return f"{_num(mean)} ± {_num(se)} (n={n})" if n > 1 else f"{_num(mean)} (n=1)"
-
-
-def baseline_caption(baseline, *, source: str) -> str:
-    """One line on the baseline's AUC and where it came from, or that none was found.
-
-    Examples:
-        >>> baseline_caption(None, source="multirun/thesis9")
-        'no ppo baseline runs found (under multirun/thesis9)'
-        >>> baseline_caption({"variant": "ppo", "n_seeds": 2, "seeds": "0 1", "auc_mean": 120.0,
-        ...                   "auc_se": 1.5}, source="multirun/thesis9")
-        'ppo baseline AUC 120 ± 1.5 (n=2 seeds: 0 1; complete runs under multirun/thesis9)'
-    """
-    if baseline is None:
-        return f"no ppo baseline runs found (under {source})"
-    value = cell_label(baseline["auc_mean"], baseline["auc_se"], baseline["n_seeds"]).rsplit(" (", 1)[0]
-    return (f"{baseline['variant']} baseline AUC {value} (n={baseline['n_seeds']} seeds: {baseline['seeds']}; "
-            f"complete runs under {source})")
-
-
-def _grid_table(grid: TemperatureGrid, labels: list) -> list:
-    """A Markdown table, rows beta_critic, columns beta_ret, of one label per cell in ``grid.rows``' order."""
-    width = len(grid.beta_ret)
-    return ["| beta_critic \\ beta_ret | " + " | ".join(_g(r) for r in grid.beta_ret) + " |",
-            "| --- |" + " --- |" * width,
-            *(f"| {_g(c)} | " + " | ".join(labels[i * width:(i + 1) * width]) + " |"
-              for i, c in enumerate(grid.beta_critic))]
-
-
-def temperatures_markdown(grid: TemperatureGrid, baseline, baseline_notes, *, metric: str, fraction: float,
-                          source: str, differences=None, confidence: float = 0.95,
-                          num_resamples: int = 10_000) -> str:
-    """The temperature map as Markdown: a header counting the complete runs, the AUC grid, the
-    final-return grid, the baseline, each cell's AUC minus the baseline's with its interval and
-    verdict (and how many cells have each verdict), then notes listing every missing or left-out run.
-
-    Args:
-        grid (TemperatureGrid): from :func:`temperature_grid`.
-        baseline (dict or None): from :func:`baseline_scores`.
-        baseline_notes (list of str): its notes.
-
-    Keyword Args:
-        metric, fraction: as used, for the text.
-        source (str): where the baseline runs were read from.
-        differences (list of dict or None): from :func:`cell_differences` (computed here with
-            ``confidence`` and ``num_resamples`` if ``None``).
-        confidence, num_resamples: of the bootstrap, for the text (and the computation).
-
-    Returns:
-        str: the Markdown document.
-    """
-    if differences is None:
-        differences = cell_differences(grid, baseline, num_resamples=num_resamples, confidence=confidence)
-    rn = "on" if grid.reward_norm else "off"
-    whole = grid.complete == grid.expected
-    lines = [f"# Temperature map: {grid.variant} on {grid.env_name}, reward_norm {rn}", "",
-             f"**{grid.complete} of {grid.expected} runs complete**"
-             + ("." if whole else f": the grid is partial, {len(grid.missing)} (cell, seed) pairs are missing "
-                                  "(listed in the notes)."), ""]
-    for title, key in ((f"AUC of `{metric}`", "auc"), (f"Final return of `{metric}`", "final")):
-        lines += [f"## {title} (mean ± SE over seeds)", "", *_grid_table(grid, [
-            cell_label(row[f"{key}_mean"], row[f"{key}_se"], row["n_seeds"]) for row in grid.rows]), ""]
-    lines += ["## Baseline", "", f"{baseline_caption(baseline, source=source)}, {grid.env_name}, reward_norm {rn}"
-              + (f"; final return {cell_label(baseline['final_mean'], baseline['final_se'], baseline['n_seeds'])}."
-                 if baseline else "."), ""]
-    level = f"{100 * confidence:g}%"
-    name = baseline["variant"] if baseline else "baseline"
-    lines += [f"## AUC − {name} [{level} CI], verdict", "", *_grid_table(grid, [
-        difference_label(d, row["n_seeds"]) for d, row in zip(differences, grid.rows)])]
-    counts = Counter(d["verdict"] for d, row in zip(differences, grid.rows) if row["n_seeds"] and d["verdict"])
-    lines += ["", "Cells by verdict: " + (", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
-                                           if counts else "none (no cell with runs, or no baseline)") + ".", ""]
-    lines += ["## Notes", "",
-              f"- metric `{metric}`; AUC: trapezoid integral over frames / frame span (the mean over training); "
-              f"final return: mean over the last {100 * fraction:g}% of a run's frames.",
-              "- mean ± SE over seeds (SE = std with ddof=1 / sqrt(n); none with one seed); a cell is scored over "
-              f"the seeds it has of {', '.join(map(str, grid.seeds))}.",
-              "- only complete runs (every row of metrics.csv and final_eval.json) are used.",
-              f"- AUC − {name}: difference of the means; percentile bootstrap, {num_resamples} resamples, the cell's "
-              "seeds and the baseline's resampled independently; a cell with one seed has no interval. verdict: the "
-              "interval above 0 helps, below 0 hurts, holding 0 cannot be told apart (at these seeds)."]
-    notes = grid.notes + baseline_notes
-    lines += [f"- {n}" for n in notes] if notes else ["- every run found was complete and used."]
-    return "\n".join(lines) + "\n"

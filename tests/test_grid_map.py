@@ -11,7 +11,7 @@ import pytest
 from fake_sweep import write_config, write_metrics
 from torchrl_attention.conf import CONFIG_DIR
 from torchrl_attention.experiments import run_folders, stats
-from torchrl_attention.experiments.temperatures import (
+from torchrl_attention.experiments.grid_map import (
     BETA_CRITIC, BETA_RET, SEEDS, TemperatureGrid, baseline_scores, cell_differences, read_temperatures,
     summarise_grid, temperature_grid)
 from torchrl_attention.experiments.tools import plot_temperatures
@@ -325,3 +325,43 @@ def test_plot_temperatures_without_baseline_runs_says_so(tmp_path, capsys):
     assert "| 2 (n=1) |" in text  # eval/episode_return is the level c on every 5th row: AUC c
     assert len(_read_csv(tmp_path / "sweep" / "temperatures.csv")) == 15
     assert (tmp_path / "sweep" / "temperatures.png").stat().st_size > 0
+
+
+# ------------------------------------------------------------------ a map of another task
+
+
+def test_temperature_grid_task_is_an_argument(tmp_path):
+    _write_run(tmp_path / "h0", env_name="Hopper-v5", seed=0, beta_ret=10.0, beta_critic=3.0, level=2.0)
+    _write_run(tmp_path / "i0", seed=0, beta_ret=10.0, beta_critic=3.0, level=9.0)  # the preset's task
+    grid = temperature_grid(run_folders.load_runs([tmp_path]), env_name="Hopper-v5", beta_ret=(10.0,),
+                            beta_critic=(3.0,), seeds=(0,))
+    assert (grid.env_name, grid.complete, grid.expected) == ("Hopper-v5", 1, 1)
+    assert grid.rows[0]["auc_mean"] == pytest.approx(AUC * 2.0)
+    assert any(n.startswith("not part of the grid (not att_ppo on Hopper-v5") for n in grid.notes)
+
+
+def test_baseline_scores_task_is_an_argument(tmp_path):
+    baseline, _ = baseline_scores(run_folders.load_runs([_make_baseline(tmp_path)]), env_name="Hopper-v5")
+    assert baseline["n_seeds"] == 1 and baseline["aucs"] == pytest.approx([AUC * 9999])
+
+
+def test_cell_differences_one_seed_baseline_gives_no_interval():
+    scores = {(10.0, 3.0, 0): (0.0, 1.0), (10.0, 3.0, 1): (0.0, 9.0)}
+    grid = TemperatureGrid(rows=[], scores=scores, missing=[], notes=[], complete=2, expected=2, beta_ret=(10.0,),
+                           beta_critic=(3.0,), seeds=(0, 1), env_name=IDP, variant="att_ppo", reward_norm=True)
+    (cell,) = cell_differences(grid, {"aucs": (4.0,)})
+    assert cell["auc_diff"] == 1.0 and cell["verdict"] == "no interval" and math.isnan(cell["auc_diff_ci_low"])
+
+
+def test_plot_temperatures_map_of_another_task_from_its_options(tmp_path):
+    for s in range(2):
+        _write_run(tmp_path / "sweep" / f"h{s}", env_name="Hopper-v5", variant="att_critic", reward_norm=False,
+                   seed=s, beta_ret=5.0, beta_critic=2.0, level=10.0 + s)
+        _write_run(tmp_path / "base" / f"p{s}", env_name="Hopper-v5", variant="ppo", reward_norm=False, seed=s,
+                   level=1.0)
+    _main(tmp_path / "sweep", "--baseline-runs", tmp_path / "base", "--out", tmp_path / "out", "--env-name",
+          "Hopper-v5", "--variant", "att_critic", "--reward-norm", "false", "--beta-ret", "5", "--beta-critic", "2",
+          "--seeds", "0", "1")
+    text = (tmp_path / "out" / "temperatures.md").read_text()
+    assert text.startswith("# Temperature map: att_critic on Hopper-v5, reward_norm off\n\n**2 of 2 runs complete**.")
+    assert "ppo baseline AUC 0.525 ± 0 (n=2 seeds: 0 1;" in text and "helps" in text
