@@ -1,5 +1,11 @@
 """Results of a sweep: learning curves, per-task tables and aggregate scores over runs.
 
+Its rows are data (what goes to the csv files); their Markdown is
+:mod:`torchrl_attention.experiments.render`'s. Runs are scored and groups compared by
+:mod:`torchrl_attention.experiments.scores` (the one-seed rule included); two sets of runs compared
+task by task are :mod:`~torchrl_attention.experiments.comparisons`' and an ablation's cells
+:mod:`~torchrl_attention.experiments.ablations`' (their functions are importable from here too).
+
 Runs (from :mod:`torchrl_attention.experiments.run_folders`) are grouped by
 ``(reward_norm, env_name, variant)``; the runs of a group are its seeds.
 Runs with reward normalisation on and off are always separate groups, and
@@ -16,7 +22,7 @@ Definitions (the numbers come from :mod:`torchrl_attention.experiments.stats`):
 - per group: mean and standard error (ddof=1) over seeds of both;
 - variant minus baseline (``ppo``): the difference of the final-return means,
   with a percentile bootstrap interval resampling the two groups' seeds
-  independently;
+  independently (none where either group has a single seed);
 - aggregate: each run's final return is min-max normalised per task, over all
   used runs of that task (every variant, both reward_norm values), so 0 is the
   worst and 1 the best run of the task; per reward_norm and variant, the
@@ -37,13 +43,13 @@ import math
 import numpy as np
 
 from torchrl_attention.experiments import stats
+from torchrl_attention.experiments.ablations import ablation_cells, summarise_cells
+from torchrl_attention.experiments.comparisons import column_differences, compare_tasks
 from torchrl_attention.experiments.formats import on_off
 from torchrl_attention.experiments.render import results_markdown
-from torchrl_attention.experiments.run_folders import COMPLETE
 from torchrl_attention.experiments.scores import (
     SCORES,
     get_interval_estimates,
-    mean_of,
     run_mean,
     run_scores,
     score_runs,
@@ -197,152 +203,6 @@ def _means(scores) -> dict:
     return {k: summary[k] for k in ("final_mean", "final_se", "auc_mean", "auc_se")}
 
 
-def _complete_scores(runs, metric):
-    """{seed: (final, auc)} of complete runs."""
-    return {r.seed: run_scores(r, metric=metric) for r in runs if r.status == COMPLETE}
-
-
-def compare_tasks(sweep, reference, *, metric: str, paired: bool = False) -> list[dict]:
-    """One row per task of ``sweep``: both sides' scores on the seeds both have, and the difference.
-
-    ``paired``: the two sides ran the same seeds as a pair each (same seed, two settings): the
-    differences' interval resamples the per-seed differences (a paired bootstrap), not the two sides
-    independently, so what the seed fixes on both sides drops out of it.
-
-    Args:
-        sweep, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run` (one
-            variant and reward setting each: the caller selects them); only complete runs count.
-
-    Keyword Args:
-        metric (str): the metrics.csv column scored (AUC and final return, :func:`run_scores`).
-
-    Returns:
-        One dict per task with complete runs on both sides on at least one shared seed:
-        ``task``, ``seeds`` (space-separated), ``auc``/``auc_se``, ``ref_auc``/``ref_auc_se``, the
-        reference mean's 95% bootstrap interval ``ref_auc_low``/``ref_auc_high`` and whether the
-        sweep's mean lies in it (``inside``), the difference of the means ``auc_diff`` with its
-        interval and :func:`verdict`, and the same for the final return (``final_diff`` ...).
-        One shared seed gives the differences without intervals (NaN, ``"no interval"``: the
-        one-seed rule of :func:`~torchrl_attention.experiments.scores.get_interval_estimates`). With
-        ``paired``, also ``auc_diff_share``: the AUC difference over the reference's mean AUC.
-
-    Examples:
-        >>> from pathlib import Path
-        >>> from torchrl_attention.experiments.run_folders import Run
-        >>> def run(variant, seed, last, env="A-v5"):
-        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
-        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
-        >>> (row,) = compare_tasks([run("ppo", 0, 6.0), run("ppo", 1, 8.0)], [run("ppo", 1, 4.0), run("ppo", 2, 0.0)],
-        ...                        metric="m")
-        >>> row["seeds"], row["auc_diff"], row["verdict"]
-        ('1', 2.0, 'no interval')
-    """
-    rows = []
-    for task in sorted({r.env_name for r in sweep}):
-        new = _complete_scores([r for r in sweep if r.env_name == task], metric)
-        ref = _complete_scores([r for r in reference if r.env_name == task], metric)
-        seeds = sorted(set(new) & set(ref))
-        if not seeds:
-            continue
-        a_auc, b_auc = (np.array([side[s][1] for s in seeds]) for side in (new, ref))
-        a_fin, b_fin = (np.array([side[s][0] for s in seeds]) for side in (new, ref))
-        # the reference mean's own interval, and the differences (paired: the mean of the per-seed
-        # differences, its interval over resampled seeds)
-        (ref_low, ref_high), = get_interval_estimates({"ref": (b_auc,)}, mean_of)[1].values()
-        if paired:
-            points, intervals = get_interval_estimates({"auc": (a_auc - b_auc,), "final": (a_fin - b_fin,)}, mean_of)
-        else:
-            points, intervals = get_interval_estimates({"auc": (a_auc, b_auc), "final": (a_fin, b_fin)})
-        (diff, (low, high)), (fdiff, (flow, fhigh)) = ((points[k], intervals[k]) for k in ("auc", "final"))
-        rows.append({
-            "task": task, "seeds": " ".join(map(str, seeds)),
-            "auc": a_auc.mean(), "auc_se": stats.mean_se(a_auc)[1],
-            "ref_auc": b_auc.mean(), "ref_auc_se": stats.mean_se(b_auc)[1], "ref_auc_low": ref_low,
-            "ref_auc_high": ref_high, "inside": bool(ref_low <= a_auc.mean() <= ref_high) if len(seeds) > 1 else None,
-            "auc_diff": diff, "auc_diff_low": low, "auc_diff_high": high, "verdict": verdict(low, high),
-            "final": a_fin.mean(), "ref_final": b_fin.mean(), "final_diff": fdiff, "final_diff_low": flow,
-            "final_diff_high": fhigh,
-        })
-        if paired:  # the difference as a share of the reference's mean AUC
-            rows[-1]["auc_diff_share"] = diff / abs(b_auc.mean()) if b_auc.mean() else float("nan")
-    return rows
-
-
-def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict:
-    """Group runs into ablation cells: the overrides in which runs differ, seed and variant aside.
-
-    An override set on every run with the same value (the task, the budget) names no cell;
-    ``variant`` is kept apart so that each cell compares variants.
-
-    Args:
-        runs (sequence of Run): the runs.
-        overrides (sequence of dict): each run's overrides (:func:`~torchrl_attention.experiments.run_folders.run_overrides`).
-
-    Keyword Args:
-        ignore: override keys that never name a cell.
-
-    Returns:
-        dict: ``(cell, variant) -> [Run]``, ``cell`` a string such as ``"optim.clip_grad=joint"``
-        (``"-"`` where a run has none of the varying overrides), in the order first seen.
-
-    Examples:
-        >>> from types import SimpleNamespace as R
-        >>> runs = [R(variant="ppo"), R(variant="ppo"), R(variant="att_ppo")]
-        >>> ov = [{"env": "idp", "seed": "0", "obs_clip": "10"}, {"env": "idp", "seed": "1"},
-        ...       {"env": "idp", "seed": "0"}]
-        >>> {k: len(v) for k, v in ablation_cells(runs, ov).items()}
-        {('obs_clip=10', 'ppo'): 1, ('-', 'ppo'): 1, ('-', 'att_ppo'): 1}
-    """
-    skip = set(ignore) | {"variant"}
-    keys = {k for o in overrides for k in o} - skip
-    common = {k for k in keys if all(k in o for o in overrides) and len({o[k] for o in overrides}) == 1}
-    cells: dict = {}
-    for run, o in zip(runs, overrides):
-        parts = [f"{k}={o[k]}" for k in sorted(o) if k in keys - common]
-        cells.setdefault((" ".join(parts) or "-", run.variant), []).append(run)
-    return cells
-
-
-def summarise_cells(cells: dict, *, metric: str, fraction: float = 0.1,
-                    extra: tuple = ()) -> list[dict]:
-    """One row per ablation cell: final return and AUC (mean, SE over seeds), and means of ``extra``.
-
-    Args:
-        cells (dict): ``(cell, variant) -> [Run]`` (:func:`ablation_cells`).
-
-    Keyword Args:
-        metric (str): metrics.csv column scored.
-        fraction (float): share of the frames that forms the final window.
-        extra (tuple of str): other columns reported as their mean over rows and seeds.
-
-    Returns:
-        list[dict]: keys ``cell, variant, n_seeds, seeds, final_mean, final_se, auc_mean,
-        auc_se`` and one per ``extra`` column (``NaN`` where a run lacks it).
-
-    Examples:
-        >>> from pathlib import Path
-        >>> from torchrl_attention.experiments.run_folders import Run
-        >>> def run(variant, seed, last, env="A-v5"):
-        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
-        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
-        >>> (row,) = summarise_cells({("-", "ppo"): [run("ppo", 1, 4.0), run("ppo", 0, 2.0)]}, metric="m", extra=("m",))
-        >>> row["seeds"], row["final_mean"], row["auc_mean"], row["m"]
-        ('0 1', 3.0, 1.5, 1.5)
-    """
-    rows = []
-    scores_of = score_runs(cells, metric=metric, fraction=fraction)
-    for (cell, variant), members in cells.items():
-        row = {"cell": cell, "variant": variant, "n_seeds": len(members),
-               "seeds": " ".join(str(r.seed) for r in sorted(members, key=lambda r: r.seed)),
-               **_means(scores_of[cell, variant])}
-        for column in extra:
-            per_run = [float(np.nanmean(r.metrics[column])) if column in r.metrics and
-                       np.isfinite(r.metrics[column]).any() else float("nan") for r in members]
-            row[column] = stats.mean_se(per_run)[0]
-        rows.append(row)
-    return rows
-
-
 def aggregate_scores(
     runs,
     *,
@@ -433,57 +293,6 @@ def aggregate_scores(
             }
         )
     return rows, notes
-
-
-def column_differences(runs, reference, *, columns, metric: str = "train/episode_return") -> list[dict]:
-    """What else differs between two groups of runs, task by task: each column's run means.
-
-    For each task both sides have complete runs of, the AUC of ``metric`` and each of ``columns``
-    as each run's mean over training (:func:`run_mean`), per side the mean over runs, and the
-    difference of the means (``runs`` minus ``reference``) with its 95% bootstrap interval over
-    runs (the two sides resampled independently: different variants are not pairs).
-
-    Args:
-        runs, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run`, one
-            variant and reward setting each (the caller selects them).
-
-    Keyword Args:
-        columns: metrics.csv columns; a column a side never logged is NaN there (no interval).
-        metric: the column whose AUC heads each row.
-
-    Returns:
-        One dict per task: ``task``, ``n``, ``ref_n`` and, for ``"auc"`` and each column ``c``,
-        ``c``, ``ref_c``, ``c_diff``, ``c_low``, ``c_high`` (no interval where a side has one run:
-        the one-seed rule of :func:`~torchrl_attention.experiments.scores.get_interval_estimates`).
-
-    Examples:
-        >>> from pathlib import Path
-        >>> from torchrl_attention.experiments.run_folders import Run
-        >>> def run(variant, seed, last, env="A-v5"):
-        ...     return Run(Path(f"{variant}{seed}"), env, variant, seed, True, 20, 10, status="complete",
-        ...                metrics={"frames": np.array([10.0, 20.0]), "m": np.array([0.0, last])})
-        >>> (row,) = column_differences([run("att_ppo", 0, 6.0), run("att_ppo", 1, 8.0)], [run("ppo", 0, 4.0)],
-        ...                             columns=["m"], metric="m")
-        >>> row["n"], row["ref_n"], row["auc_diff"], row["m_diff"], row["m_low"]
-        (2, 1, 1.5, 1.5, nan)
-    """
-    rows = []
-    for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
-        a = [r for r in runs if r.env_name == task and r.status == COMPLETE]
-        b = [r for r in reference if r.env_name == task and r.status == COMPLETE]
-        if not a or not b:
-            continue
-        row = {"task": task, "n": len(a), "ref_n": len(b)}
-        measures = {"auc": lambda r: run_scores(r, metric=metric)[1],
-                    **{c: (lambda r, c=c: run_mean(r, c)) for c in columns}}
-        sides = {name: (np.array([measure(r) for r in a]), np.array([measure(r) for r in b]))
-                 for name, measure in measures.items()}
-        points, intervals = get_interval_estimates(sides)  # a column a side never logged: no interval
-        for name, (va, vb) in sides.items():
-            row[name], row[f"ref_{name}"] = float(va.mean()), float(vb.mean())
-            row[f"{name}_diff"], (row[f"{name}_low"], row[f"{name}_high"]) = points[name], intervals[name]
-        rows.append(row)
-    return rows
 
 
 def critic_gap(run, *, first: int = 10, last: int = 29, suffix: str = "") -> np.ndarray:

@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import render, run_folders, stats, tables  # noqa: E402
+from torchrl_attention.experiments import ablations, render, run_folders, stats, tables  # noqa: E402
 
 EXTRA = ("train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic")
 
@@ -43,8 +43,8 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     runs = run_folders.load_runs(args.dirs)
     done = [r for r in runs if r.status == run_folders.COMPLETE]
-    cells = tables.ablation_cells(done, [run_folders.run_overrides(r.path) for r in done])
-    rows = tables.summarise_cells(cells, metric=args.metric, fraction=args.fraction, extra=EXTRA)
+    cells = ablations.ablation_cells(done, [run_folders.run_overrides(r.path) for r in done])
+    rows = ablations.summarise_cells(cells, metric=args.metric, fraction=args.fraction, extra=EXTRA)
     args.out.mkdir(parents=True, exist_ok=True)
     tables.write_csv(rows, args.out / "ablation.csv")
     tables.write_csv([{"path": os.path.relpath(r.path), "variant": r.variant, "seed": r.seed,

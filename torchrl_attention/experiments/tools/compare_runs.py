@@ -29,7 +29,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_attention.experiments import render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import comparisons, render, run_folders, tables  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -47,8 +47,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-#: one row per task of the sweep against the reference on their shared seeds (tables.compare_tasks)
-compare = tables.compare_tasks
+#: one row per task of the sweep against the reference on their shared seeds (comparisons.compare_tasks)
+compare = comparisons.compare_tasks
 
 
 #: the rows as compare.md's table (render.compare_markdown)

@@ -11,7 +11,7 @@ corners). For every design and task, on the seeds both sides have:
 - its AUC (mean training return: data efficiency), mean ± SE;
 - its difference with the reference's ppo and with its att_ppo at the thesis's temperatures (same task,
   variant and reward setting as the sweep's), with 95% bootstrap intervals and verdicts
-  (:func:`~torchrl_attention.experiments.tables.compare_tasks`);
+  (:func:`~torchrl_attention.experiments.comparisons.compare_tasks`);
 - the critic's temperature at the end (``critic/beta`` of the last row, mean over seeds).
 
 ``--design NAME`` counts every run of the dirs as one design instead (runs of two cells that compute the
@@ -37,10 +37,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import render, run_folders, tables  # noqa: E402
-
-CORNER_KEYS = ("beta_ret", "beta_critic")
-
+from torchrl_attention.experiments import comparisons, render, run_folders, tables  # noqa: E402
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -59,88 +56,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def corner_of(run) -> tuple:
-    """``((key, value), ...)`` of the temperatures a run's command line set, as floats: ``()`` for none."""
-    overrides = run_folders.run_overrides(run.path)
-    return tuple((k, float(overrides[k])) for k in CORNER_KEYS if k in overrides)
-
-
-def design_of(run) -> str:
-    """A run's design: its ``cell`` override without the ``att_ppo_rn_`` prefix, and its corner."""
-    cell = run_folders.run_overrides(run.path).get("cell", run.variant)
-    name = cell.removeprefix(f"{run.variant}_rn_").removeprefix(f"{run.variant}_raw_")
-    corner = corner_of(run)
-    return name + (" at " + ", ".join(f"{k} {v:g}" for k, v in corner) if corner else "")
-
-
-def final_beta(runs, task: str, seeds: list[int]) -> float:
-    """Mean over ``seeds`` of the last logged ``critic/beta`` of ``task``'s runs (NaN when not logged)."""
-    values = []
-    for r in runs:
-        column = r.metrics.get("critic/beta")
-        if r.env_name == task and r.seed in seeds and column is not None and np.isfinite(column).any():
-            values.append(column[np.isfinite(column)][-1])
-    return float(np.mean(values)) if values else float("nan")
-
-
-def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metric: str,
-           design: str | None = None) -> list[dict]:
-    """One row per (design, task): the design against the baseline, the thesis's pair and its corner's run.
-
-    Args:
-        sweep: the screening's runs (one variant and reward setting).
-        reference: runs holding the baseline variant and the sweep's variant at the thesis's temperatures.
-
-    Keyword Args:
-        corners: fixed-temperature runs of the sweep's variant (the temperature map).
-        baseline_variant: the reference's variant the designs must beat.
-        metric: the metrics.csv column scored.
-        design: a name for every run of ``sweep`` (one design); default: :func:`design_of` each.
-
-    Returns:
-        dicts with ``design``, ``task``, ``seeds``, ``auc``, ``auc_se``, ``final_beta`` and, for each of
-        ``vs_baseline``, ``vs_pair`` and (corner designs) ``vs_corner``: ``<side>_auc``,
-        ``<side>_diff``, ``<side>_low``, ``<side>_high``, ``<side>_verdict``.
-    """
-    sweep = [r for r in sweep if r.status == run_folders.COMPLETE]
-    (variant,), (reward_norm,) = {r.variant for r in sweep}, {r.reward_norm for r in sweep}
-    same = lambda runs, v: [r for r in runs if r.variant == v and r.reward_norm == reward_norm]  # noqa: E731
-    sides = {"vs_baseline": same(reference, baseline_variant), "vs_pair": same(reference, variant)}
-    corner_runs = same(corners, variant)
-    rows = []
-    if design is not None and any(corner_of(r) for r in sweep):
-        raise ValueError(f"design={design!r} names every run one design, but some runs start from a corner")
-    name_of = design_of if design is None else (lambda run: design)
-    for name in sorted({name_of(r) for r in sweep}):
-        runs = [r for r in sweep if name_of(r) == name]
-        corner = corner_of(runs[0])
-        against = dict(sides)
-        if corner:
-            against["vs_corner"] = [r for r in corner_runs if corner_of(r) == corner]
-        by_task = {}
-        for side, ref in against.items():
-            for c in tables.compare_tasks(runs, ref, metric=metric):
-                by_task.setdefault(c["task"], {})[side] = c
-        for task, found in sorted(by_task.items()):
-            if "vs_baseline" not in found or "vs_pair" not in found:
-                continue
-            # every side on the same seeds: those the design shares with all its references
-            seeds = sorted(set.intersection(*(set(map(int, c["seeds"].split())) for c in found.values())))
-            if not seeds:
-                continue
-            keep = lambda runs_: [r for r in runs_ if r.seed in seeds]  # noqa: E731
-            row = {"design": name, "task": task, "seeds": " ".join(map(str, seeds)), "auc": None, "auc_se": None}
-            row.update({f"{side}_{k}": None for side in ("vs_baseline", "vs_pair", "vs_corner")
-                        for k in ("auc", "diff", "low", "high", "verdict")})
-            for side in found:
-                (c,) = [c for c in tables.compare_tasks(keep(runs), keep(against[side]), metric=metric)
-                        if c["task"] == task]
-                row.update({"auc": c["auc"], "auc_se": c["auc_se"], f"{side}_auc": c["ref_auc"],
-                            f"{side}_diff": c["auc_diff"], f"{side}_low": c["auc_diff_low"],
-                            f"{side}_high": c["auc_diff_high"], f"{side}_verdict": c["verdict"]})
-            row["final_beta"] = final_beta(runs, task, seeds)
-            rows.append(row)
-    return rows
+#: the screening's rows (comparisons.screen) and what it reads of a run
+screen, corner_of, design_of, final_beta = (comparisons.screen, comparisons.corner_of, comparisons.design_of,
+                                           comparisons.final_beta)
 
 
 #: the verdict counts per design, and the rows as screen.md (render.tally, render.screen_markdown)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from torchrl_attention.experiments import render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import comparisons, render, run_folders, tables  # noqa: E402
 
 #: the signals of a PPO update that the AUC does not show: the advantages' scale, the policy's entropy,
 #: how far each update moved it (approximate KL) and how often the clip bit
@@ -44,7 +44,7 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     reward_norm = args.reward_norm == "true"
     runs = [r for r in run_folders.load_runs(args.dirs) if r.reward_norm == reward_norm]
-    rows = tables.column_differences([r for r in runs if r.variant == args.variant],
+    rows = comparisons.column_differences([r for r in runs if r.variant == args.variant],
                                      [r for r in runs if r.variant == args.reference_variant], columns=args.columns)
     if not rows:
         raise SystemExit(f"training_signals: no task has complete runs of both {args.variant} and "
