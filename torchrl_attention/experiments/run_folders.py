@@ -183,6 +183,15 @@ def read_run(run_dir) -> Run:
 
     Returns:
         Run: with ``status`` and ``problems`` saying what is missing.
+
+    Examples:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
+        >>> _ = (d / ".hydra" / "config.yaml").write_text("env:\\n  name: Hopper-v5\\nvariant:\\n  name: ppo\\nseed: 2\\n"
+        ...                                               "reward_norm: true\\ntotal_frames: 100\\nframes_per_batch: 50\\n")
+        >>> run = read_run(d)
+        >>> run.group, run.seed, run.status, run.problems
+        ((True, 'Hopper-v5', 'ppo'), 2, 'missing', ('no metrics.csv', 'no final_eval.json'))
     """
     run_dir = Path(run_dir)
     fields, problems = _read_config(run_dir / ".hydra" / "config.yaml")
@@ -234,6 +243,12 @@ def run_overrides(run_dir) -> dict[str, str]:
     Hydra writes them next to the composed config; ``+``/``~`` prefixes are kept in the key.
     An unreadable or absent file gives ``{}``.
 
+    Args:
+        run_dir (path-like): the run directory.
+
+    Returns:
+        dict: override key -> its value, as text.
+
     Examples:
         >>> import tempfile
         >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
@@ -265,6 +280,14 @@ def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
 
     Returns:
         list[Run]: in path order, broken runs included (see ``Run.status``).
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     (Path(tmp) / "1" / ".hydra").mkdir(parents=True)
+        ...     _ = (Path(tmp) / "1" / ".hydra" / "config.yaml").write_text("seed: 1\\n")
+        ...     [(r.seed, r.status) for r in load_runs([tmp])]
+        [(1, 'invalid')]
     """
     dirs = find_run_dirs(sweep_dirs)
     runs = []
@@ -278,6 +301,12 @@ def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
 def mixed_ratios(runs) -> list[tuple]:
     """The groups (:attr:`Run.group`) whose runs differ in ``frames_per_batch``: their tables would
     pool two update-to-data ratios as if they were seeds of one setting.
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Returns:
+        list of tuple: the groups, in the order first seen.
 
     Examples:
         >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 2000), Run(Path("b"), "Hopper-v5", "ppo", 1, True, 100, 500)]
@@ -295,6 +324,12 @@ def mixed_ratios(runs) -> list[tuple]:
 def by_ratio(runs) -> list[Run]:
     """The runs with their ratio in the variant's name (``ppo@500``: 500 frames per iteration), so that
     each (variant, frames_per_batch) is a group of its own in every table and figure.
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Returns:
+        list[Run]: copies of the runs, ``variant`` renamed ``<variant>@<frames_per_batch>``.
 
     Examples:
         >>> [r.variant for r in by_ratio([Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 500)])]
@@ -322,6 +357,14 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
 
     Returns:
         (used, notes): the used runs (path order) and one line per problem.
+
+    Examples:
+        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, status=COMPLETE, metrics={"m": np.array([1.0])}),
+        ...         Run(Path("b"), "Hopper-v5", "ppo", 0, True, status=COMPLETE, metrics={"m": np.array([2.0])}),
+        ...         Run(Path("c"), "Hopper-v5", "ppo", 1, True, status=PARTIAL, problems=("1/2 rows",))]
+        >>> used, notes = select_runs(runs, metric="m")
+        >>> [str(r.path) for r in used], notes[0]
+        (['a'], 'excluded (duplicate of a): Hopper-v5 / ppo / seed=0 / reward_norm=True (b)')
     """
     usable_status = {COMPLETE, NO_FINAL_EVAL} | ({PARTIAL} if include_partial else set())
     order = [COMPLETE, NO_FINAL_EVAL, PARTIAL, FAILED, MISSING, INVALID]

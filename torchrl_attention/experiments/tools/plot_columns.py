@@ -47,7 +47,21 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def group_of(run, by: str = "variant") -> str:
-    """A run's group: its variant, or (``by="cell"``) its ``cell`` override, its variant if it has none."""
+    """A run's group: its variant, or (``by="cell"``) its ``cell`` override, its variant if it has none.
+
+    Args:
+        run (Run): the run.
+        by (str): ``"variant"`` or ``"cell"``.
+
+    Returns:
+        str: the group's name.
+
+    Examples:
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> run = Run(Path("/nowhere"), "A-v5", "att_ppo", 0, True)
+        >>> group_of(run), group_of(run, "cell")
+        ('att_ppo', 'att_ppo')
+    """
     if by == "cell":
         return run_folders.run_overrides(run.path).get("cell", run.variant)
     return run.variant
@@ -55,6 +69,13 @@ def group_of(run, by: str = "variant") -> str:
 
 def smooth(values: np.ndarray, k: int) -> np.ndarray:
     """Running mean over the last ``k`` finite values (NaN rows stay NaN).
+
+    Args:
+        values (np.ndarray): 1-D, a column over rows.
+        k (int): the window, >= 1.
+
+    Returns:
+        np.ndarray: the running means, float64, the shape of ``values``.
 
     Examples:
         >>> smooth(np.array([1.0, np.nan, 3.0, 5.0]), 2).tolist()
@@ -71,7 +92,26 @@ def smooth(values: np.ndarray, k: int) -> np.ndarray:
 
 def column_means(runs, columns, *, after: float, by: str = "variant") -> list[dict]:
     """Per run: ``variant`` (its group, :func:`group_of`), ``seed`` and each column's mean over its finite
-    rows after ``after`` frames."""
+    rows after ``after`` frames.
+
+    Args:
+        runs (sequence of Run): the runs.
+        columns (sequence of str): metrics.csv columns.
+
+    Keyword Args:
+        after (float): only rows with more frames count.
+        by (str): as :func:`group_of`'s.
+
+    Returns:
+        list of dict: one per run (``NaN`` for a column it lacks or never logged after ``after``).
+
+    Examples:
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> run = Run(Path("/nowhere"), "A-v5", "ppo", 0, True, metrics={
+        ...     "frames": np.array([10.0, 20.0, 30.0]), "m": np.array([1.0, np.nan, 3.0])})
+        >>> column_means([run], ["m", "x"], after=5.0)
+        [{'variant': 'ppo', 'seed': 0, 'm': 2.0, 'x': nan}]
+    """
     rows = []
     for run in runs:
         keep = run.metrics["frames"] > after

@@ -72,10 +72,21 @@ def parse_args(argv=None) -> argparse.Namespace:
 def colour_scale(mean: np.ndarray, baseline_auc) -> tuple:
     """The heat map's colour map and norm: diverging around the baseline where the cells' range holds it.
 
+    Args:
+        mean (np.ndarray): the cells' mean AUC (``NaN``: a cell without runs).
+        baseline_auc (float or None): the baseline's mean AUC.
+
     Returns:
         (cmap, norm, diverging): ``RdBu`` with a ``TwoSlopeNorm`` centred on ``baseline_auc`` (so it
         maps to 0.5, white) when ``min(mean) < baseline_auc < max(mean)``; else ``viridis`` with a
         linear norm over the finite cells. Missing cells (``NaN``) are drawn white either way.
+
+    Examples:
+        >>> cmap, norm, diverging = colour_scale(np.array([[1.0, 3.0, np.nan]]), 2.0)
+        >>> cmap.name, float(norm(2.0)), diverging
+        ('RdBu', 0.5, True)
+        >>> colour_scale(np.array([[1.0, 3.0]]), 5.0)[0].name
+        'viridis'
     """
     finite = np.isfinite(mean)
     low, high = (float(np.min(mean[finite])), float(np.max(mean[finite]))) if finite.any() else (0.0, 1.0)
