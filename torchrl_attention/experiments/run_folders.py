@@ -33,8 +33,8 @@ import numpy as np
 
 from torchrl_attention.training.metrics import read_metrics_csv
 
-__all__ = ["Run", "by_ratio", "find_run_dirs", "load_runs", "missing_combinations", "mixed_ratios", "read_run",
-           "run_overrides", "select_runs"]
+__all__ = ["Run", "by_ratio", "expected_against_found", "find_run_dirs", "load_runs", "missing_combinations",
+           "mixed_ratios", "read_run", "run_overrides", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -183,6 +183,15 @@ def read_run(run_dir) -> Run:
 
     Returns:
         Run: with ``status`` and ``problems`` saying what is missing.
+
+    Examples:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
+        >>> _ = (d / ".hydra" / "config.yaml").write_text("env:\\n  name: Hopper-v5\\nvariant:\\n  name: ppo\\nseed: 2\\n"
+        ...                                               "reward_norm: true\\ntotal_frames: 100\\nframes_per_batch: 50\\n")
+        >>> run = read_run(d)
+        >>> run.group, run.seed, run.status, run.problems
+        ((True, 'Hopper-v5', 'ppo'), 2, 'missing', ('no metrics.csv', 'no final_eval.json'))
     """
     run_dir = Path(run_dir)
     fields, problems = _read_config(run_dir / ".hydra" / "config.yaml")
@@ -234,6 +243,12 @@ def run_overrides(run_dir) -> dict[str, str]:
     Hydra writes them next to the composed config; ``+``/``~`` prefixes are kept in the key.
     An unreadable or absent file gives ``{}``.
 
+    Args:
+        run_dir (path-like): the run directory.
+
+    Returns:
+        dict: override key -> its value, as text.
+
     Examples:
         >>> import tempfile
         >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
@@ -265,6 +280,14 @@ def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
 
     Returns:
         list[Run]: in path order, broken runs included (see ``Run.status``).
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     (Path(tmp) / "1" / ".hydra").mkdir(parents=True)
+        ...     _ = (Path(tmp) / "1" / ".hydra" / "config.yaml").write_text("seed: 1\\n")
+        ...     [(r.seed, r.status) for r in load_runs([tmp])]
+        [(1, 'invalid')]
     """
     dirs = find_run_dirs(sweep_dirs)
     runs = []
@@ -278,6 +301,12 @@ def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
 def mixed_ratios(runs) -> list[tuple]:
     """The groups (:attr:`Run.group`) whose runs differ in ``frames_per_batch``: their tables would
     pool two update-to-data ratios as if they were seeds of one setting.
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Returns:
+        list of tuple: the groups, in the order first seen.
 
     Examples:
         >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 2000), Run(Path("b"), "Hopper-v5", "ppo", 1, True, 100, 500)]
@@ -295,6 +324,12 @@ def mixed_ratios(runs) -> list[tuple]:
 def by_ratio(runs) -> list[Run]:
     """The runs with their ratio in the variant's name (``ppo@500``: 500 frames per iteration), so that
     each (variant, frames_per_batch) is a group of its own in every table and figure.
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Returns:
+        list[Run]: copies of the runs, ``variant`` renamed ``<variant>@<frames_per_batch>``.
 
     Examples:
         >>> [r.variant for r in by_ratio([Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 500)])]
@@ -322,6 +357,14 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
 
     Returns:
         (used, notes): the used runs (path order) and one line per problem.
+
+    Examples:
+        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, status=COMPLETE, metrics={"m": np.array([1.0])}),
+        ...         Run(Path("b"), "Hopper-v5", "ppo", 0, True, status=COMPLETE, metrics={"m": np.array([2.0])}),
+        ...         Run(Path("c"), "Hopper-v5", "ppo", 1, True, status=PARTIAL, problems=("1/2 rows",))]
+        >>> used, notes = select_runs(runs, metric="m")
+        >>> [str(r.path) for r in used], notes[0]
+        (['a'], 'excluded (duplicate of a): Hopper-v5 / ppo / seed=0 / reward_norm=True (b)')
     """
     usable_status = {COMPLETE, NO_FINAL_EVAL} | ({PARTIAL} if include_partial else set())
     order = [COMPLETE, NO_FINAL_EVAL, PARTIAL, FAILED, MISSING, INVALID]
@@ -348,6 +391,32 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
     return sorted(used, key=lambda r: str(r.path)), notes
 
 
+def expected_against_found(expected, found: dict) -> tuple[list[tuple], list]:
+    """What was expected against what was found: each expected key with what ``found`` holds for it,
+    and the found keys that were not expected.
+
+    The one "expected against found" routine: a sweep's runs against its preset
+    (:func:`torchrl_attention.experiments.sweeps.expected_status`), the cross product of the values
+    seen (:func:`missing_combinations`) and a grid's cells and seeds
+    (:func:`torchrl_attention.experiments.grid_map.summarise_grid`).
+
+    Args:
+        expected (iterable of hashable): the expected keys, in the order to report them (a repeat is
+            reported once, at its first place).
+        found (dict): key -> what was found for it (a status, a score, ...; not ``None``).
+
+    Returns:
+        (pairs, extra): ``(key, found.get(key))`` per expected key in order (``None``: nothing
+        found); the keys of ``found`` not expected, sorted by their ``str``.
+
+    Examples:
+        >>> expected_against_found([("a", 0), ("a", 1), ("a", 0)], {("a", 0): "complete", ("b", 0): "partial"})
+        ([(('a', 0), 'complete'), (('a', 1), None)], [('b', 0)])
+    """
+    expected = list(dict.fromkeys(expected))
+    return [(key, found.get(key)) for key in expected], sorted(set(found) - set(expected), key=str)
+
+
 def missing_combinations(runs) -> list[tuple]:
     """Task x (variant, reward_norm) x seed combinations of the values seen, with no run directory.
 
@@ -361,11 +430,16 @@ def missing_combinations(runs) -> list[tuple]:
 
     Returns:
         list of ``(env_name, variant, reward_norm, seed)``, sorted.
+
+    Examples:
+        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, status=COMPLETE),
+        ...         Run(Path("b"), "Hopper-v5", "att_ppo", 1, True, status=PARTIAL)]
+        >>> missing_combinations(runs)
+        [('Hopper-v5', 'att_ppo', True, 0), ('Hopper-v5', 'ppo', True, 1)]
     """
     valid = [r for r in runs if r.status != INVALID]
-    present = {(r.env_name, r.variant, r.reward_norm, r.seed) for r in valid}
+    present = {(r.env_name, r.variant, r.reward_norm, r.seed): r.status for r in valid}
     envs, seeds = sorted({k[0] for k in present}), sorted({k[3] for k in present})
     cells = sorted({(k[1], k[2]) for k in present})
-    return sorted(
-        (e, v, n, s) for e in envs for v, n in cells for s in seeds if (e, v, n, s) not in present
-    )
+    pairs, _ = expected_against_found(((e, v, n, s) for e in envs for v, n in cells for s in seeds), present)
+    return sorted(key for key, status in pairs if status is None)
