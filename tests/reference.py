@@ -181,3 +181,15 @@ def segment_returns(reward, done, gamma):
         g = reward[i] + (0.0 if done[i] else gamma * g)
         out[i] = g
     return out
+
+
+def episode_ends_terminated(done_rows, terminated_rows):
+    """Per step of each row (time runs along a row): the ``terminated`` flag of the first ``done`` at or
+    after it in its row, ``False`` if none follows."""
+    out = []
+    for done, terminated in zip(done_rows, terminated_rows):
+        row = []
+        for t in range(len(done)):
+            row.append(next((terminated[u] for u in range(t, len(done)) if done[u]), False))
+        out.append(row)
+    return out

@@ -12,6 +12,7 @@ from torchrl_attention.functional import (
     attention_value,
     attention_weights,
     rbf_kernel,
+    episode_ends_terminated,
     segment_returns,
 )
 
@@ -592,6 +593,37 @@ def test_segment_returns_matches_reference(gamma):
 def test_segment_returns_bad_input_raises(reward, done, gamma, match):
     with pytest.raises(ValueError, match=match):
         segment_returns(reward, done, gamma=gamma)
+
+
+@pytest.mark.parametrize("shape", [(1,), (30,), (4, 25), (2, 3, 7)])
+def test_episode_ends_terminated_matches_reference(shape):
+    g = torch.Generator().manual_seed(len(shape))
+    done = torch.rand(shape, generator=g) < 0.25
+    terminated = done & (torch.rand(shape, generator=g) < 0.5)
+    rows = (done.reshape(-1, shape[-1]).tolist(), terminated.reshape(-1, shape[-1]).tolist())
+    expected = torch.tensor(ref.episode_ends_terminated(*rows)).reshape(shape)
+    done_before, terminated_before = done.clone(), terminated.clone()
+    got = episode_ends_terminated(done, terminated)
+    assert got.dtype == torch.bool and torch.equal(got, expected)
+    assert torch.equal(done, done_before) and torch.equal(terminated, terminated_before)
+
+
+def test_episode_ends_terminated_limit_cases():
+    no_done = torch.zeros(2, 5, dtype=torch.bool)
+    assert not episode_ends_terminated(no_done, no_done).any()  # no segment ends within its row
+    every = torch.ones(6, dtype=torch.bool)
+    assert torch.equal(episode_ends_terminated(every, every), every)  # each step ends in a fall
+    assert not episode_ends_terminated(every, ~every).any()  # each step ends in a time limit
+
+
+@pytest.mark.parametrize("done, terminated, match", [
+    (torch.zeros(3), torch.zeros(3, dtype=torch.bool), "done must be a bool tensor"),
+    (torch.zeros(3, dtype=torch.bool), torch.zeros((), dtype=torch.bool), "terminated must be a bool tensor"),
+    (torch.zeros(3, dtype=torch.bool), torch.zeros(4, dtype=torch.bool), "different shapes"),
+])
+def test_episode_ends_terminated_bad_input_raises(done, terminated, match):
+    with pytest.raises(ValueError, match=match):
+        episode_ends_terminated(done, terminated)
 
 
 def test_attention_gae_workspace_gives_the_same_answer_and_is_not_referenced():

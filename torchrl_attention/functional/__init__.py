@@ -11,18 +11,20 @@ input dtype and device, has no hidden state and never modifies its inputs.
   :func:`calibrate_beta_ret` (attention-GAE's beta_ret from its soft transitions), :func:`effective_keys`;
 - :mod:`.soft_transitions`: the soft-transition matrix W' of attention-GAE, chunk by chunk;
 - :mod:`.solvers`: GMRES, fixed-point iteration, the backward recurrence;
-- :mod:`.gae`: :func:`attention_gae` (and its :class:`SolveInfo`), :func:`segment_returns`;
+- :mod:`.gae`: :func:`attention_gae` (and its :class:`SolveInfo`), :func:`segment_returns`,
+  :func:`episode_ends_terminated`;
 - :mod:`.checks`: the input checks, each a ``ValueError`` naming the argument.
 """
 
 from torchrl_attention.functional.attention import attention_value, attention_weights, rbf_kernel
 from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.functional.distances import squared_distances
-from torchrl_attention.functional.gae import SolveInfo, attention_gae, segment_returns
+from torchrl_attention.functional.gae import SolveInfo, attention_gae, episode_ends_terminated, segment_returns
 from torchrl_attention.functional.solvers import _backward_recurrence
 from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_beta_ret, calibrate_beta_shared,
                                                        effective_keys, strided_rows)
 
 __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
+           "episode_ends_terminated",
            "SolveInfo", "calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret", "effective_keys",
            "strided_rows", "squared_distances"]

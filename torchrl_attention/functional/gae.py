@@ -2,7 +2,8 @@
 
 :func:`attention_gae` builds the soft-transition matrix W' (:mod:`.soft_transitions`), the
 attention TD errors, and solves ``(I - gamma*lmbda*W'_TT) A = delta`` (:func:`_solve`, with the
-solvers of :mod:`.solvers`).  :func:`segment_returns` is the Monte Carlo return within segments.
+solvers of :mod:`.solvers`).  :func:`segment_returns` is the Monte Carlo return within segments,
+:func:`episode_ends_terminated` whether each step's episode segment ends in a termination.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from torchrl_attention.functional.checks import _check_gae_inputs, _check_kernel
 from torchrl_attention.functional.soft_transitions import SoftTransitions, build_soft_transitions
 from torchrl_attention.functional.solvers import _backward_recurrence, _default_tol, _fixed_point, _gmres
 
-__all__ = ["SolveInfo", "attention_gae", "segment_returns"]
+__all__ = ["SolveInfo", "attention_gae", "episode_ends_terminated", "segment_returns"]
 
 
 @dataclass
@@ -71,6 +72,43 @@ def segment_returns(reward: Tensor, done: Tensor, *, gamma: float, validate: boo
     _check_vector("done", done, reward.shape[0], flag=True)
     _check_unit("gamma", gamma)
     return _backward_recurrence(reward, gamma * (~done.bool()).to(reward.dtype))
+
+
+def episode_ends_terminated(done: Tensor, terminated: Tensor) -> Tensor:
+    """Per step, whether its episode segment ends in a termination within its row of time.
+
+    The last dim is time (``[T]``, or ``[num_envs, T]`` as a TorchRL collector returns it).  A step's
+    segment runs up to the first ``done`` at or after it in its row; the result is that step's
+    ``terminated`` flag, or ``False`` when no ``done`` follows in the row (a segment cut by the end of
+    the row is not known to terminate).  A ``done`` without ``terminated`` (a time limit) gives
+    ``False``.  Vectorised: a reverse running minimum over time, no loop.
+
+    Args:
+        done (Tensor): ``[..., T]`` bool flags, the segment ends after this step.
+        terminated (Tensor): ``[..., T]`` bool flags, it ends in a termination (implies ``done``).
+
+    Returns:
+        ``[..., T]`` bool tensor, on ``done``'s device.
+
+    Examples:
+        >>> done = torch.tensor([False, True, False, True, False])
+        >>> terminated = torch.tensor([False, True, False, False, False])
+        >>> episode_ends_terminated(done, terminated)  # a fall, a time limit, a cut segment
+        tensor([ True,  True, False, False, False])
+    """
+    for name, x in (("done", done), ("terminated", terminated)):
+        if not isinstance(x, Tensor) or x.dtype != torch.bool or x.ndim == 0:
+            raise ValueError(f"{name} must be a bool tensor of shape [..., T], got "
+                             f"{getattr(x, 'dtype', type(x).__name__)} of shape {tuple(getattr(x, 'shape', ()))}")
+    if done.shape != terminated.shape:
+        raise ValueError(f"done and terminated have different shapes ({tuple(done.shape)} and "
+                         f"{tuple(terminated.shape)})")
+    steps = done.shape[-1]
+    time = torch.arange(steps, device=done.device)
+    # the first done at or after each step (steps: none follows in the row)
+    first_done = torch.where(done, time, steps).flip(-1).cummin(-1).values.flip(-1)
+    padded = torch.cat([terminated, terminated.new_zeros(*terminated.shape[:-1], 1)], -1)
+    return padded.gather(-1, first_done)
 
 
 
