@@ -503,3 +503,188 @@ def test_memory_loads_refuses_a_folder_without_a_dump_and_another_capacity(tmp_p
     with pytest.raises(ValueError, match="state_dict has capacity 5, but this memory has capacity 6"):
         other.loads(tmp_path / "m")
     assert len(other) == 0
+
+
+# --------------------------------------------------- the composition: writer, sampler, keys, format
+def _reference_placement(batches, capacity, reserve_capacity):
+    """A slow reference of the writer's placement: per batch of keep flags (oldest row first), evict the
+    oldest recent rows one by one, the flagged ones joining the reserve with their slot, then the flagged
+    head rows of an oversized batch; the reserve drops its oldest beyond its room; the rows that stay get
+    the lowest free slots, head rows first.  Returns, after each batch, (recent slots, reserve slots, the
+    slot of each row or -1)."""
+    recent, reserve, out = deque(), deque(), []  # recent: (slot, keep); reserve: slot or ("row", i)
+    for keep in batches:
+        n = len(keep)
+        written = min(n, capacity)
+        head = n - written
+        while len(recent) + written > capacity:
+            slot, kept = recent.popleft()
+            if kept:
+                reserve.append(slot)
+        for i in range(head):
+            if keep[i]:
+                reserve.append(("row", i))
+        while len(reserve) > reserve_capacity:
+            reserve.popleft()
+        used = {slot for slot, _ in recent} | {s for s in reserve if not isinstance(s, tuple)}
+        free = [s for s in range(capacity + reserve_capacity) if s not in used]
+        placed = [-1] * n
+        for s in reserve:
+            if isinstance(s, tuple):
+                placed[s[1]] = free.pop(0)
+        for i in range(head, n):
+            placed[i] = free.pop(0)
+            recent.append((placed[i], keep[i]))
+        reserve = deque(placed[s[1]] if isinstance(s, tuple) else s for s in reserve)
+        out.append(([s for s, _ in recent], list(reserve), placed))
+    return out
+
+
+@pytest.mark.parametrize("capacity, reserve_capacity", [(6, 0), (6, 4), (5, 12)])
+def test_writer_placement_matches_reference(capacity, reserve_capacity):
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_attention.memory import TerminalReserveWriter
+
+    gen = torch.Generator().manual_seed(capacity + reserve_capacity)
+    writer = TerminalReserveWriter(capacity, reserve_capacity)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(capacity + reserve_capacity), writer=writer)
+    batches, at_slot, start = [], {}, 0
+    for n in (3, 4, 1, 9, 2, 6, 14, 5, 1, 7):  # wraps, and oversized batches
+        keep = torch.rand(n, generator=gen) < 0.5
+        batches.append(keep.tolist())
+        rows = TensorDict({"x": torch.arange(start, start + n), "keep_on_eviction": keep}, batch_size=[n])
+        index = buffer.extend(rows)
+        recent, reserve, placed = _reference_placement(batches, capacity, reserve_capacity)[-1]
+        assert writer.main_index.tolist() == recent
+        assert writer.reserve_index.tolist() == reserve
+        assert index.tolist() == placed
+        at_slot.update((slot, start + i) for i, slot in enumerate(placed) if slot >= 0)
+        start += n
+        # a read gathers the reserve's rows, then the recent ones: each the row last written at its slot
+        assert buffer.storage[writer.read_index()]["x"].tolist() == [at_slot[s] for s in reserve + recent]
+        assert len(writer) == len(recent) + len(reserve)
+    assert buffer.write_count == sum(min(len(b), capacity) for b in batches)
+
+
+def test_writer_read_holds_the_reference_rows_in_read_order():
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_attention.memory import TerminalReserveWriter
+
+    capacity, reserve_capacity = 7, 5
+    gen = torch.Generator().manual_seed(3)
+    writer = TerminalReserveWriter(capacity, reserve_capacity)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(capacity + reserve_capacity), writer=writer)
+    recent, reserve, start = deque(), deque(maxlen=reserve_capacity), 0
+    for n in (4, 4, 10, 3, 1, 8, 2):
+        keep = torch.rand(n, generator=gen) < 0.4
+        buffer.extend(TensorDict({"x": torch.arange(start, start + n), "keep_on_eviction": keep}, batch_size=[n]))
+        for i, k in zip(range(start, start + n), keep.tolist()):  # one row at a time
+            recent.append((i, k))
+            if len(recent) > capacity:
+                i_old, k_old = recent.popleft()
+                if k_old:
+                    reserve.append(i_old)
+        start += n
+        assert buffer.storage[writer.read_index()]["x"].tolist() == list(reserve) + [i for i, _ in recent]
+
+
+def test_writer_without_flags_is_a_fifo_and_refuses_a_storage_of_another_size():
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_attention.memory import TerminalReserveWriter
+
+    writer = TerminalReserveWriter(3, 2)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(5), writer=writer)
+    buffer.extend(TensorDict({"x": torch.arange(5)}, batch_size=[5]))  # no keep flag: none is kept
+    assert buffer.storage[writer.read_index()]["x"].tolist() == [2, 3, 4] and writer.reserve_index.numel() == 0
+    assert "keep_on_eviction" not in buffer.storage[writer.read_index()].keys()
+    with pytest.raises(ValueError, match=r"the storage holds 4 rows, the writer needs capacity \+ reserve_capacity = 5"):
+        TensorDictReplayBuffer(storage=LazyTensorStorage(4), writer=TerminalReserveWriter(3, 2)).extend(
+            TensorDict({"x": torch.arange(2)}, batch_size=[2]))
+    with pytest.raises(ValueError, match="reserve_capacity must be an int >= 0"):
+        TerminalReserveWriter(3, -1)
+
+
+def test_writer_state_dict_round_trip_and_inconsistent_state_refused():
+    from torchrl_attention.memory import TerminalReserveWriter
+
+    memory = AttentionMemory(6, terminal_capacity=4)
+    ids = torch.arange(20)
+    memory.extend(_episodes(ids, ids % 4 == 3, ids % 8 == 7))
+    state = memory.state_dict()["buffer"]["_writer"]
+    writer = TerminalReserveWriter(6, 4)
+    writer.load_state_dict(state)
+    assert torch.equal(writer.read_index(), memory._buffer.writer.read_index())
+    bad = dict(state, main_index=torch.tensor([0, 0]), main_keep=torch.tensor([True, True]))
+    with pytest.raises(ValueError, match="the writer's state is inconsistent"):
+        writer.load_state_dict(bad)
+    with pytest.raises(ValueError, match="capacity and reserve_capacity"):
+        TerminalReserveWriter(6, 3).load_state_dict(state)
+
+
+def test_memory_sampler_draws_what_randperm_draws():
+    from torchrl_attention.memory import KeySampler
+
+    sampler = KeySampler()
+    for n, k in ((10, 3), (40, 16), (5, 5), (3, 8)):
+        torch.manual_seed(n)
+        drawn = sampler.positions(n, k)
+        torch.manual_seed(n)
+        assert torch.equal(drawn, torch.randperm(n)[:k])
+    memory = AttentionMemory(6, terminal_capacity=4)  # the reserve is read first: positions follow read order
+    ids = torch.arange(20)
+    memory.extend(_episodes(ids, ids % 4 == 3, ids % 8 == 7))
+    assert memory.terminal_len > 0
+    torch.manual_seed(4)
+    sampled = memory.sample(5)
+    torch.manual_seed(4)
+    assert (sampled == memory.read()[torch.randperm(len(memory))[:5]]).all()
+    assert isinstance(memory.sampler, KeySampler)
+    with pytest.raises(ValueError, match="the memory is empty"):
+        AttentionMemory(4).sample(2)
+
+
+def test_memory_set_keys_renames_as_the_key_arguments_do():
+    batch = _batch(torch.arange(0, 3))
+    batch.rename_key_("observation", "pixels")
+    batch.rename_key_(("next", "observation"), ("next", "pixels"))
+    batch.rename_key_(("next", "reward"), ("next", "r"))
+    batch.rename_key_("value_target", "vt")
+    by_arguments = AttentionMemory(4, observation_key="pixels", reward_key="r", value_target_key="vt")
+    by_set_keys = AttentionMemory(4)
+    by_set_keys.set_keys(observation="pixels", reward="r", value_target="vt")
+    assert by_set_keys.tensor_keys == by_arguments.tensor_keys
+    assert by_set_keys.stored_keys == by_arguments.stored_keys
+    by_arguments.extend(batch)
+    by_set_keys.extend(batch)
+    assert (by_set_keys.read() == by_arguments.read()).all()
+    by_set_keys.set_keys(observation="pixels")  # unchanged: fine after a write
+    with pytest.raises(ValueError, match="^set_keys: the memory has been written to"):
+        by_set_keys.set_keys(observation="obs")
+    with pytest.raises(ValueError, match="^set_keys: 'obs' is not a key of the memory"):
+        AttentionMemory(4).set_keys(obs="pixels")
+    with pytest.raises(ValueError, match="^observation must be a str or a tuple of str"):
+        AttentionMemory(4).set_keys(observation=3)
+    with pytest.raises(ValueError, match="^the memory keys must be distinct"):
+        AttentionMemory(4).set_keys(value_target="observation")
+
+
+@pytest.mark.parametrize("terminal_capacity", [0, 2])
+def test_memory_load_refuses_the_earlier_state_format_in_one_line(tmp_path, terminal_capacity):
+    memory = AttentionMemory(4, terminal_capacity=terminal_capacity)
+    memory.extend(_batch(torch.arange(3)))
+    # the format before the memory was a storage-writer-sampler composition: its own write_count beside a
+    # round-robin buffer's state, the terminal reserve a nested memory state with a flag per slot
+    earlier = {"capacity": 4, "write_count": 3, "stored_keys": memory.stored_keys,
+               "buffer": {"_storage": {}, "_writer": {"_cursor": 3, "_write_count": 3}, "_sampler": {}}}
+    if terminal_capacity:
+        earlier.update(terminal_capacity=2, terminal=dict(earlier, capacity=2),
+                       ends_terminated=torch.zeros(4, dtype=torch.bool))
+    for load in (memory.load_state_dict, lambda state: (torch.save(state, tmp_path / "attention_memory.pt"),
+                                                          memory.loads(tmp_path))):
+        with pytest.raises(ValueError, match="^state_dict is an AttentionMemory state of an earlier format") as info:
+            load(earlier)
+        assert "\n" not in str(info.value)
+    _assert_holds(memory, [0, 1, 2])  # nothing changed

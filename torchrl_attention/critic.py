@@ -367,7 +367,7 @@ class AttentionValueOperator(TensorDictModuleBase):
             stored_obs, values = self._stored()
             sample, share = self.memory_sample, 1.0
             if sample is not None and sample < values.shape[0] and torch.is_grad_enabled():
-                idx = torch.randperm(values.shape[0], device=values.device)[:sample]
+                idx = self.memory.sampler.positions(values.shape[0], sample, device=values.device)
                 share = sample / values.shape[0]
                 stored_obs, values = stored_obs[idx], values[idx]
             if self.target_keys is None:  # the step with gradient runs compiled when asked (compile=True)

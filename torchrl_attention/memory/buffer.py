@@ -1,35 +1,19 @@
 """AttentionMemory: the N most recent transitions, read back oldest-first.
 
-The memory B of the thesis (docs/method.md#objects): a FIFO store of past transitions
-with their value targets, over which the attention critic and attention-GAE
-attend. It is a thin wrapper around TorchRL's
-:class:`~torchrl.data.TensorDictReplayBuffer` with a
-:class:`~torchrl.data.LazyTensorStorage`; it stores and reads, and does no math.
-
-Three things it adds to the plain replay buffer:
-
-- **Chronological reads.** ``ReplayBuffer[:]`` returns storage-slot order (a
-  ring that wraps around) as a view; :meth:`AttentionMemory.read` returns the
-  stored transitions oldest-first, as a copy, with one gather per key.
-- **Checked writes.** The lazy storage allocates with ``torch.empty_like`` and
-  casts or zero-fills mismatching writes; :meth:`AttentionMemory.extend`
-  rejects a batch with a missing key or a shape / dtype that differs from what
-  is stored, with a ``ValueError`` naming the key.
-- **Identity under copy.** The memory is shared state held by reference by the
-  critic and the estimator (like a replay buffer); ``copy.deepcopy`` returns the
-  same object, so a deep-copied critic still reads the live memory.
-
-An option the thesis does not have: ``terminal_capacity`` keeps transitions of
-episodes that ended in termination (a fall) after the FIFO evicts them, in a
-second FIFO of that size read before the recent ones (docs/results/terminal_screen: a critic over
-the recent past forgets failures once the task is solved).
+The memory B of the thesis (docs/method.md#objects), a TorchRL
+:class:`~torchrl.data.TensorDictReplayBuffer` composed of a
+:class:`~torchrl.data.LazyTensorStorage` (holds the rows), a
+:class:`~torchrl_attention.memory.TerminalReserveWriter` (decides where each row goes) and a
+:class:`~torchrl_attention.memory.KeySampler` (draws a sampled softmax's keys); it stores and reads,
+and does no math. What it adds to the composition: checked writes, chronological reads, the
+episode flag the terminal reserve keeps by, and identity under copy (see :class:`AttentionMemory`).
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import numbers
 from collections import OrderedDict
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,15 +21,21 @@ import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase, unravel_key
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from torchrl_attention.functional import episode_ends_terminated
+from torchrl_attention.memory.sampler import KeySampler
+from torchrl_attention.memory.writer import TerminalReserveWriter
+
 __all__ = ["AttentionMemory"]
 
 #: The file :meth:`AttentionMemory.dumps` writes in its folder.
 DUMP_FILE = "attention_memory.pt"
+#: The per-row flag the memory hands its writer: the row's episode ended in a termination.
+KEEP_KEY = "keep_on_eviction"
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass
 class _AcceptedKeys:
-    """The keys an :class:`AttentionMemory` stores, TorchRL ``tensor_keys`` style.
+    """The key names an :class:`AttentionMemory` stores (its ``tensor_keys``, renamed by ``set_keys``).
 
     ``reward``, ``done`` and ``terminated`` are looked up under ``"next"``
     (as in :class:`torchrl.objectives.value.GAE`); ``observation`` is stored
@@ -100,6 +90,17 @@ class AttentionMemory:
     the oldest transitions are evicted first. :meth:`read` returns exactly this
     order.
 
+    Composition. The memory is a TorchRL ``TensorDictReplayBuffer``: one
+    ``LazyTensorStorage`` of ``capacity + terminal_capacity`` rows, a
+    :class:`~torchrl_attention.memory.TerminalReserveWriter` that keeps the
+    storage slots of the recent rows and of the reserve as two FIFOs (an
+    evicted row joins the reserve with its slot: nothing is copied) and a
+    :class:`~torchrl_attention.memory.KeySampler` (:attr:`sampler`), whose draw
+    the critic's sampled softmax uses. A read is one gather of the writer's
+    slots. What it adds to them: the checks of what is written (TorchRL's
+    storages cast or zero-fill a mismatching write), the episode flag of the
+    terminal reserve, and identity under copy.
+
     Sharing. The memory is shared state: the critic and the estimator hold it
     by reference, and the training loop extends it after each update.
     ``copy.deepcopy(memory)`` and ``copy.copy(memory)`` therefore return
@@ -114,7 +115,13 @@ class AttentionMemory:
     :meth:`read` returns before the recent ones. Episodes are told apart within
     each batch's trajectories (the batch's last dim is time: ``[T]`` or
     ``[num_envs, T]``); a segment cut by the end of its batch row counts as
-    ended only if it terminates in that row. ``len(memory)`` counts both parts.
+    ended only if it terminates in that row
+    (:func:`~torchrl_attention.functional.episode_ends_terminated`).
+    ``len(memory)`` counts both parts.
+
+    Keys. ``tensor_keys`` holds the key names and :meth:`set_keys` renames them,
+    as in TorchRL's value estimators; the ``*_key`` arguments do the same at
+    construction.
 
     Args:
         capacity (int): the number of most recent transitions kept (the thesis
@@ -167,6 +174,13 @@ class AttentionMemory:
         >>> kept.extend(batch(3, 2))  # evicts 1 (kept) and 2 (dropped)
         >>> len(kept), kept.read()["observation"].squeeze(-1)
         (4, tensor([0., 1., 3., 4.]))
+
+        Renamed keys, TorchRL-style:
+
+        >>> pixels = AttentionMemory(4)
+        >>> pixels.set_keys(observation="pixels")
+        >>> pixels.stored_keys[:2]
+        ('pixels', ('next', 'pixels'))
     """
 
     def __init__(
@@ -195,54 +209,68 @@ class AttentionMemory:
         ):
             raise ValueError(f"terminal_capacity must be an int >= 0, got {terminal_capacity!r}")
         self._terminal_capacity = int(terminal_capacity)
-        self.tensor_keys = _AcceptedKeys(
-            observation=_check_key("observation_key", observation_key),
-            reward=_check_key("reward_key", reward_key),
-            done=_check_key("done_key", done_key),
-            terminated=_check_key("terminated_key", terminated_key),
-            value_target=_check_key("value_target_key", value_target_key),
-        )
-        keys = self.tensor_keys
-        self._stored_keys: tuple[NestedKey, ...] = tuple(
-            unravel_key(k)
-            for k in (
-                keys.observation,
-                ("next", keys.observation),
-                ("next", keys.reward),
-                ("next", keys.done),
-                ("next", keys.terminated),
-                keys.value_target,
-            )
-        )
-        if len(set(self._stored_keys)) != len(self._stored_keys):
-            raise ValueError(f"the memory keys must be distinct, got {self._stored_keys}")
         self._device = torch.device(device)
+        self.tensor_keys = _AcceptedKeys()
+        self._stored_keys = self._keys_stored(self.tensor_keys)
         self._buffer = self._make_buffer()
-        # Transitions written into the storage so far (after truncation of
-        # oversized batches); its value modulo capacity is the write cursor.
-        self._write_count = 0
         self._version = 0  # bumped by every write: readers may cache what they read per version
-        # the terminal reserve: a plain memory of evicted transitions of terminated episodes, and
-        # per storage slot of this one, whether the slot's transition belongs to such an episode
-        self._terminal: AttentionMemory | None = None
-        self._ends_terminated: torch.Tensor | None = None
-        if self._terminal_capacity:
-            self._terminal = AttentionMemory(
-                self._terminal_capacity, observation_key=keys.observation,
-                reward_key=keys.reward, done_key=keys.done, terminated_key=keys.terminated,
-                value_target_key=keys.value_target, device=self._device,
-            )
-            self._ends_terminated = torch.zeros(self._capacity, dtype=torch.bool, device=self._device)
+        given = {"observation": observation_key, "reward": reward_key, "done": done_key,
+                 "terminated": terminated_key, "value_target": value_target_key}
+        self.set_keys(**{name: _check_key(f"{name}_key", key) for name, key in given.items()})
 
     def _make_buffer(self) -> TensorDictReplayBuffer:
+        writer = TerminalReserveWriter(self._capacity, self._terminal_capacity, keep_key=KEEP_KEY)
         return TensorDictReplayBuffer(
-            storage=LazyTensorStorage(self._capacity, device=self._device)
+            storage=LazyTensorStorage(self._capacity + self._terminal_capacity, device=self._device),
+            writer=writer, sampler=KeySampler(writer),
         )
+
+    # ------------------------------------------------------------------- keys
+    @staticmethod
+    def _keys_stored(keys: _AcceptedKeys) -> tuple[NestedKey, ...]:
+        stored = tuple(unravel_key(k) for k in (
+            keys.observation, ("next", keys.observation), ("next", keys.reward),
+            ("next", keys.done), ("next", keys.terminated), keys.value_target,
+        ))
+        if len(set(stored + (KEEP_KEY,))) != len(stored) + 1:
+            raise ValueError(f"the memory keys must be distinct (and not {KEEP_KEY!r}), got {stored}")
+        return stored
+
+    def set_keys(self, **kwargs: NestedKey) -> None:
+        """Rename the keys the memory stores, as TorchRL's value estimators' ``set_keys`` does.
+
+        Keyword Args:
+            observation, reward, done, terminated, value_target (NestedKey): the names of
+                :attr:`tensor_keys` (see :class:`AttentionMemory`'s ``*_key`` arguments).
+
+        Raises:
+            ValueError: an unknown name, a key that is not a NestedKey, keys that are not
+                distinct, or the memory has been written to (what it holds is stored under the
+                old keys): set the keys before the first :meth:`extend`.
+
+        Examples:
+            >>> memory = AttentionMemory(10)
+            >>> memory.set_keys(observation="pixels", value_target="vt")
+            >>> memory.tensor_keys.observation, memory.stored_keys[-1]
+            ('pixels', 'vt')
+        """
+        names = [f.name for f in dataclasses.fields(_AcceptedKeys)]
+        for name in kwargs:
+            if name not in names:
+                raise ValueError(f"set_keys: {name!r} is not a key of the memory (its keys: {names})")
+        keys = dataclasses.replace(self.tensor_keys, **{n: _check_key(n, k) for n, k in kwargs.items()})
+        if keys == self.tensor_keys:
+            return
+        if self._buffer.storage.initialized:
+            raise ValueError("set_keys: the memory has been written to under the keys "
+                             f"{list(self._stored_keys)}; set the keys before the first extend")
+        self._stored_keys = self._keys_stored(keys)
+        self.tensor_keys = keys
 
     # ------------------------------------------------------------------ sizes
     @property
     def capacity(self) -> int:
-        """The maximum number of transitions kept."""
+        """The maximum number of recent transitions kept."""
         return self._capacity
 
     @property
@@ -253,7 +281,7 @@ class AttentionMemory:
     @property
     def terminal_len(self) -> int:
         """Transitions held in the terminal reserve (included in ``len``)."""
-        return 0 if self._terminal is None else len(self._terminal)
+        return self._buffer.writer.reserve_index.numel()
 
     @property
     def device(self) -> torch.device:
@@ -262,12 +290,12 @@ class AttentionMemory:
 
     @property
     def write_count(self) -> int:
-        """Transitions written so far, evicted ones included.
+        """Transitions written so far, evicted ones included (the replay buffer's ``write_count``).
 
         A batch larger than the capacity counts for ``capacity`` transitions
-        (only those are written).
+        (only those are written as recent ones).
         """
-        return self._write_count
+        return self._buffer.write_count
 
     @property
     def version(self) -> int:
@@ -282,8 +310,13 @@ class AttentionMemory:
         observation, next observation, reward, done, terminated, value target."""
         return self._stored_keys
 
+    @property
+    def sampler(self) -> KeySampler:
+        """The replay buffer's sampler: its :meth:`~KeySampler.positions` draw a sampled softmax's keys."""
+        return self._buffer.sampler
+
     def __len__(self) -> int:
-        return min(self._write_count, self._capacity) + self.terminal_len
+        return len(self._buffer.writer)
 
     def __repr__(self) -> str:
         reserve = f", terminal_capacity={self._terminal_capacity}" if self._terminal_capacity else ""
@@ -308,7 +341,7 @@ class AttentionMemory:
 
     def __copy__(self) -> "AttentionMemory":
         """Return ``self``, for the same reason as :meth:`__deepcopy__` (a shallow
-        copy would share the storage but not the write cursor)."""
+        copy would share the storage but not the writer's FIFOs)."""
         return self
 
     # ----------------------------------------------------------------- writes
@@ -364,53 +397,14 @@ class AttentionMemory:
         self._check_schema(batch)
         if batch.shape[0] == 0:
             return
-        ends_terminated = None
-        if self._terminal is not None:
-            ends_terminated = self._episode_ends_terminated(selected).reshape(-1)
         batch = batch.detach().to(self._device)
-        if self._terminal is not None:
-            self._keep_terminal(batch, ends_terminated)
-        if batch.shape[0] > self._capacity:
-            batch = batch[-self._capacity :]
-            ends_terminated = None if ends_terminated is None else ends_terminated[-self._capacity :]
-        first_slot = self._write_count % self._capacity
+        if self._terminal_capacity:  # the writer keeps evicted rows of episodes that terminated
+            keys, shape = self.tensor_keys, selected.batch_size if selected.batch_dims else torch.Size([1])
+            done = selected.get(("next", keys.done)).reshape(shape).bool()
+            terminated = selected.get(("next", keys.terminated)).reshape(shape).bool()
+            batch.set(KEEP_KEY, episode_ends_terminated(done, terminated).reshape(-1).to(self._device))
         self._buffer.extend(batch)
-        if ends_terminated is not None:
-            slots = (torch.arange(batch.shape[0], device=self._device) + first_slot) % self._capacity
-            self._ends_terminated[slots] = ends_terminated.to(self._device)
-        self._write_count += batch.shape[0]
         self._version += 1
-
-    def _episode_ends_terminated(self, batch: TensorDictBase) -> torch.Tensor:
-        """Per transition of ``batch`` (its last dim is time), whether the episode segment it
-        belongs to ends with ``terminated`` within its row: a backward scan over time."""
-        keys = self.tensor_keys
-        done = batch.get(("next", keys.done)).squeeze(-1).bool()
-        terminated = batch.get(("next", keys.terminated)).squeeze(-1).bool()
-        if done.ndim == 0:
-            done, terminated = done[None], terminated[None]
-        out = torch.zeros_like(done)
-        ends = torch.zeros_like(done[..., 0])  # whether the segment after step t ends terminated
-        for t in range(done.shape[-1] - 1, -1, -1):
-            ends = torch.where(done[..., t], terminated[..., t], ends)
-            out[..., t] = ends
-        return out
-
-    def _keep_terminal(self, batch: TensorDictBase, ends_terminated: torch.Tensor) -> None:
-        """Move what writing ``batch`` evicts, if its episode terminated, to the terminal
-        reserve, oldest first: stored transitions, then the head of a batch larger than the
-        capacity (which is never written)."""
-        incoming = batch.shape[0]
-        stored = min(self._write_count, self._capacity)
-        evicted = min(stored, stored + incoming - self._capacity)
-        if evicted > 0:
-            slots = self.chronological_index()[:evicted]
-            slots = slots[self._ends_terminated[slots]]
-            if slots.numel():
-                self._terminal.extend(self._buffer.storage.get(slice(None)).select(*self._stored_keys)[slots])
-        dropped = incoming - self._capacity
-        if dropped > 0 and bool(ends_terminated[:dropped].any()):
-            self._terminal.extend(batch[:dropped][ends_terminated[:dropped].to(self._device)])
 
     def _check_schema(self, batch: TensorDictBase) -> None:
         keys = self._stored_keys
@@ -460,7 +454,7 @@ class AttentionMemory:
     # ------------------------------------------------------------------ reads
     def chronological_index(self) -> torch.Tensor:
         """Storage slots of the recent transitions, oldest first (a long tensor; the
-        terminal reserve, if any, is not in it).
+        terminal reserve, if any, is not in it): the writer's ``main_index``, copied.
 
         Examples:
             >>> import torch
@@ -469,12 +463,7 @@ class AttentionMemory:
             >>> memory.chronological_index()
             tensor([], dtype=torch.int64)
         """
-        length = min(self._write_count, self._capacity)
-        start = (self._write_count - length) % self._capacity
-        index = torch.arange(length, device=self._device)
-        if start:
-            index = (index + start) % self._capacity
-        return index
+        return self._buffer.writer.main_index.clone()
 
     def read(self, keys: list[NestedKey] | None = None) -> TensorDictBase:
         """The stored transitions, oldest first, as a copy.
@@ -518,25 +507,56 @@ class AttentionMemory:
         if not storage.initialized:
             return TensorDict({}, batch_size=[0])
         stored = storage.get(slice(None)).select(*keys)  # a view of the slots
-        recent = stored[self.chronological_index()]  # advanced indexing: a copy
-        if self.terminal_len:
-            return torch.cat([self._terminal.read(list(keys)), recent], 0)
-        return recent
+        return stored[self._buffer.writer.read_index()]  # advanced indexing: a copy
+
+    def sample(self, batch_size: int) -> TensorDictBase:
+        """``batch_size`` stored transitions drawn uniformly without replacement, through the
+        replay buffer's :attr:`sampler`: the rows ``read()[sampler.positions(len(memory), batch_size)]``,
+        one gather.
+
+        Args:
+            batch_size (int): how many to draw (all of them, shuffled, if it exceeds ``len(memory)``).
+
+        Returns:
+            TensorDict of batch size ``[min(batch_size, len(memory))]`` holding the :attr:`stored_keys`.
+
+        Raises:
+            ValueError: ``batch_size`` is not a positive int, or the memory is empty.
+
+        Examples:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> n = 6
+            >>> batch = TensorDict({
+            ...     "observation": torch.arange(n, dtype=torch.float32)[:, None], "value_target": torch.zeros(n, 1),
+            ...     "next": {"observation": torch.zeros(n, 1), "reward": torch.zeros(n, 1),
+            ...              "done": torch.zeros(n, 1, dtype=torch.bool),
+            ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)},
+            ... }, batch_size=[n])
+            >>> memory = AttentionMemory(4)
+            >>> memory.extend(batch)
+            >>> sorted(memory.sample(10)["observation"].reshape(-1).tolist())
+            [2.0, 3.0, 4.0, 5.0]
+        """
+        if isinstance(batch_size, bool) or not isinstance(batch_size, numbers.Integral) or batch_size <= 0:
+            raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
+        if len(self) == 0:
+            raise ValueError("the memory is empty: there is nothing to sample")
+        return self._buffer.sample(int(batch_size)).select(*self._stored_keys)
 
     # ------------------------------------------------------------- checkpoint
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to restore the memory exactly, write cursor included.
+        """Everything needed to restore the memory exactly: the replay buffer's own state dict.
 
-        The tensors are copies (unlike ``nn.Module.state_dict``), so later
-        :meth:`extend` calls do not alter a state dict already taken. It holds
-        only dicts, tensors, ints and tuples, so ``torch.load`` with
-        ``weights_only=True`` reads it back.
+        That is its storage's, its writer's (the two FIFOs of slots, their flags, the write
+        count) and its sampler's, with the stored keys. The tensors are copies (unlike
+        ``nn.Module.state_dict``), so later :meth:`extend` calls do not alter a state dict
+        already taken. It holds only dicts, tensors, ints, bools, None and tuples, so
+        ``torch.load`` with ``weights_only=True`` reads it back.
 
         Returns:
-            dict with ``"capacity"``, ``"write_count"``, ``"stored_keys"`` and
-            ``"buffer"`` (the TorchRL replay buffer's state dict); with a terminal
-            reserve also ``"terminal_capacity"``, ``"terminal"`` (the reserve's
-            state dict) and ``"ends_terminated"`` (a flag per storage slot).
+            dict with ``"stored_keys"`` and ``"buffer"`` (``TensorDictReplayBuffer.state_dict()``,
+            its writer's state holding the capacity and terminal capacity).
 
         Examples:
             >>> import torch
@@ -555,17 +575,7 @@ class AttentionMemory:
             >>> len(restored), torch.equal(restored.read()["observation"], batch["observation"][1:])
             (2, True)
         """
-        state = {
-            "capacity": self._capacity,
-            "write_count": self._write_count,
-            "stored_keys": tuple(self._stored_keys),
-            "buffer": _clone_tree(self._buffer.state_dict()),
-        }
-        if self._terminal is not None:
-            state["terminal_capacity"] = self._terminal_capacity
-            state["terminal"] = self._terminal.state_dict()
-            state["ends_terminated"] = self._ends_terminated.clone()
-        return state
+        return {"stored_keys": tuple(self._stored_keys), "buffer": _clone_tree(self._buffer.state_dict())}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Restore a state from :meth:`state_dict`, replacing the current content.
@@ -577,24 +587,32 @@ class AttentionMemory:
             state_dict (dict): as returned by :meth:`state_dict`.
 
         Raises:
-            ValueError: ``state_dict`` is not such a dict, or its capacity,
-                terminal capacity or keys differ from this memory's.
+            ValueError: ``state_dict`` is not such a dict (a state of the earlier format, with its
+                own ``write_count`` and a nested terminal reserve, is named as such), or its
+                capacity, terminal capacity or keys differ from this memory's.
         """
-        expected = {"capacity", "write_count", "stored_keys", "buffer"}
-        if not isinstance(state_dict, dict) or not expected <= set(state_dict):
+        if isinstance(state_dict, dict) and {"write_count", "buffer"} <= set(state_dict):
+            raise ValueError(
+                "state_dict is an AttentionMemory state of an earlier format (a round-robin buffer with "
+                "its own write_count, the terminal reserve nested), which this version does not read: "
+                "its state is the replay buffer's (storage, writer, sampler)"
+            )
+        expected = {"stored_keys", "buffer"}
+        writer = state_dict.get("buffer", {}).get("_writer") if isinstance(state_dict, dict) else None
+        if not (isinstance(state_dict, dict) and expected <= set(state_dict) and isinstance(writer, dict)
+                and {"capacity", "reserve_capacity"} <= set(writer)):
             raise ValueError(
                 f"state_dict must be a dict with the keys {sorted(expected)}, "
                 f"as returned by AttentionMemory.state_dict()"
             )
-        if state_dict["capacity"] != self._capacity:
+        if writer["capacity"] != self._capacity:
             raise ValueError(
-                f"state_dict has capacity {state_dict['capacity']}, "
+                f"state_dict has capacity {writer['capacity']}, "
                 f"but this memory has capacity {self._capacity}"
             )
-        terminal_capacity = state_dict.get("terminal_capacity", 0)
-        if terminal_capacity != self._terminal_capacity:
+        if writer["reserve_capacity"] != self._terminal_capacity:
             raise ValueError(
-                f"state_dict has terminal_capacity {terminal_capacity}, "
+                f"state_dict has terminal_capacity {writer['reserve_capacity']}, "
                 f"but this memory has terminal_capacity {self._terminal_capacity}"
             )
         saved_keys = tuple(unravel_key(k) for k in state_dict["stored_keys"])
@@ -603,34 +621,18 @@ class AttentionMemory:
                 f"state_dict stores the keys {list(saved_keys)}, "
                 f"but this memory stores {list(self._stored_keys)}"
             )
-        write_count = int(state_dict["write_count"])
         buffer = self._make_buffer()
         buffer_state = dict(state_dict["buffer"])
         buffer_state["_storage"] = _clone_tree(buffer_state["_storage"], self._device)
         buffer.load_state_dict(buffer_state)
-        if write_count < 0 or len(buffer) != min(write_count, self._capacity):
-            raise ValueError(
-                f"state_dict is inconsistent: write_count {write_count} with "
-                f"{len(buffer)} stored transitions and capacity {self._capacity}"
-            )
-        if self._terminal is not None:
-            ends_terminated = state_dict["ends_terminated"]
-            if tuple(ends_terminated.shape) != (self._capacity,):
-                raise ValueError(
-                    f"state_dict's ends_terminated has shape {tuple(ends_terminated.shape)}, "
-                    f"expected ({self._capacity},)"
-                )
-            self._terminal.load_state_dict(state_dict["terminal"])
-            self._ends_terminated = ends_terminated.to(self._device, torch.bool, copy=True)
         self._buffer = buffer
-        self._write_count = write_count
         self._version += 1
 
     def dumps(self, path: str | Path) -> None:
         """Save the memory into the folder ``path`` (made if missing), as TorchRL's replay buffers do.
 
         The folder holds one file, ``attention_memory.pt``: :meth:`state_dict` through ``torch.save``;
-        :meth:`loads` reads it back exactly (content, order, write cursor, terminal reserve).
+        :meth:`loads` reads it back exactly (content, order, the writer's FIFOs, write count).
 
         Args:
             path: a folder.

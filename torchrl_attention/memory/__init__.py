@@ -1,0 +1,14 @@
+"""The attention memory: past transitions in a TorchRL replay buffer of storage, writer and sampler.
+
+- :mod:`.buffer`: :class:`AttentionMemory`, the memory the critic and the estimator attend over
+  (checked writes, chronological reads, checkpoints);
+- :mod:`.writer`: :class:`TerminalReserveWriter`, where each row goes (the recent rows and the
+  terminal reserve, as two FIFOs of storage slots);
+- :mod:`.sampler`: :class:`KeySampler`, the subset of keys a sampled softmax attends over.
+"""
+
+from torchrl_attention.memory.buffer import AttentionMemory
+from torchrl_attention.memory.sampler import KeySampler
+from torchrl_attention.memory.writer import TerminalReserveWriter
+
+__all__ = ["AttentionMemory", "KeySampler", "TerminalReserveWriter"]
