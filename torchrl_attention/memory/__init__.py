@@ -1,7 +1,9 @@
 """The attention memory: past transitions in a TorchRL replay buffer of storage, writer and sampler.
 
 - :mod:`.buffer`: :class:`AttentionMemory`, the memory the critic and the estimator attend over
-  (checked writes, chronological reads, checkpoints);
+  (its writes, reads and keys);
+- :mod:`.checks`: what it accepts (its key names, the checks of a batch before it is written);
+- :mod:`.checkpoint`: its checkpoints, the replay buffer's own state dict;
 - :mod:`.writer`: :class:`TerminalReserveWriter`, where each row goes (the recent rows and the
   terminal reserve, as two FIFOs of storage slots);
 - :mod:`.sampler`: :class:`KeySampler`, the subset of keys a sampled softmax attends over.

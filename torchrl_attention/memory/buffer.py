@@ -10,69 +10,23 @@ episode flag the terminal reserve keeps by, and identity under copy (see :class:
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import numbers
-from collections import OrderedDict
-from pathlib import Path
-from typing import Any
 
 import torch
-from tensordict import NestedKey, TensorDict, TensorDictBase, unravel_key
+from tensordict import NestedKey, TensorDict, TensorDictBase
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from torchrl_attention.functional import episode_ends_terminated
+from torchrl_attention.memory.checkpoint import _Checkpointed
+from torchrl_attention.memory.checks import KEEP_KEY, _AcceptedKeys, _check_key, _checked_batch, _stored_keys
 from torchrl_attention.memory.sampler import KeySampler
 from torchrl_attention.memory.writer import TerminalReserveWriter
 
 __all__ = ["AttentionMemory"]
 
-#: The file :meth:`AttentionMemory.dumps` writes in its folder.
-DUMP_FILE = "attention_memory.pt"
-#: The per-row flag the memory hands its writer: the row's episode ended in a termination.
-KEEP_KEY = "keep_on_eviction"
 
-
-@dataclasses.dataclass
-class _AcceptedKeys:
-    """The key names an :class:`AttentionMemory` stores (its ``tensor_keys``, renamed by ``set_keys``).
-
-    ``reward``, ``done`` and ``terminated`` are looked up under ``"next"``
-    (as in :class:`torchrl.objectives.value.GAE`); ``observation`` is stored
-    both at the root and under ``"next"``; ``value_target`` at the root.
-    """
-
-    observation: NestedKey = "observation"
-    reward: NestedKey = "reward"
-    done: NestedKey = "done"
-    terminated: NestedKey = "terminated"
-    value_target: NestedKey = "value_target"
-
-
-def _check_key(name: str, key: Any) -> NestedKey:
-    try:
-        return unravel_key(key)
-    except Exception as err:  # tensordict raises TypeError / ValueError
-        raise ValueError(
-            f"{name} must be a str or a tuple of str (a NestedKey), got {key!r}"
-        ) from err
-
-
-def _clone_tree(obj: Any, device: torch.device | None = None) -> Any:
-    """Copy every tensor of a nested dict (a state dict) onto ``device``."""
-    if isinstance(obj, torch.Tensor):
-        return obj.detach().to(device, copy=True) if device is not None else obj.detach().clone()
-    if isinstance(obj, OrderedDict):
-        out = OrderedDict((k, _clone_tree(v, device)) for k, v in obj.items())
-        # TensorDict.state_dict keeps batch sizes in the ``_metadata`` attribute
-        out.__dict__.update(copy.deepcopy(obj.__dict__))
-        return out
-    if isinstance(obj, dict):
-        return {k: _clone_tree(v, device) for k, v in obj.items()}
-    return obj
-
-
-class AttentionMemory:
+class AttentionMemory(_Checkpointed):
     """The ``capacity`` most recent transitions (FIFO), read back oldest-first.
 
     Stores, for every transition, the observation, the next observation, the
@@ -211,7 +165,7 @@ class AttentionMemory:
         self._terminal_capacity = int(terminal_capacity)
         self._device = torch.device(device)
         self.tensor_keys = _AcceptedKeys()
-        self._stored_keys = self._keys_stored(self.tensor_keys)
+        self._stored_keys = _stored_keys(self.tensor_keys)
         self._buffer = self._make_buffer()
         self._version = 0  # bumped by every write: readers may cache what they read per version
         given = {"observation": observation_key, "reward": reward_key, "done": done_key,
@@ -226,16 +180,6 @@ class AttentionMemory:
         )
 
     # ------------------------------------------------------------------- keys
-    @staticmethod
-    def _keys_stored(keys: _AcceptedKeys) -> tuple[NestedKey, ...]:
-        stored = tuple(unravel_key(k) for k in (
-            keys.observation, ("next", keys.observation), ("next", keys.reward),
-            ("next", keys.done), ("next", keys.terminated), keys.value_target,
-        ))
-        if len(set(stored + (KEEP_KEY,))) != len(stored) + 1:
-            raise ValueError(f"the memory keys must be distinct (and not {KEEP_KEY!r}), got {stored}")
-        return stored
-
     def set_keys(self, **kwargs: NestedKey) -> None:
         """Rename the keys the memory stores, as TorchRL's value estimators' ``set_keys`` does.
 
@@ -246,7 +190,8 @@ class AttentionMemory:
         Raises:
             ValueError: an unknown name, a key that is not a NestedKey, keys that are not
                 distinct, or the memory has been written to (what it holds is stored under the
-                old keys): set the keys before the first :meth:`extend`.
+                old keys): set the keys before the first :meth:`extend`, and before a critic or
+                an estimator is built over the memory (they take its observation key).
 
         Examples:
             >>> memory = AttentionMemory(10)
@@ -264,7 +209,7 @@ class AttentionMemory:
         if self._buffer.storage.initialized:
             raise ValueError("set_keys: the memory has been written to under the keys "
                              f"{list(self._stored_keys)}; set the keys before the first extend")
-        self._stored_keys = self._keys_stored(keys)
+        self._stored_keys = _stored_keys(keys)
         self.tensor_keys = keys
 
     # ------------------------------------------------------------------ sizes
@@ -381,20 +326,7 @@ class AttentionMemory:
             ...
             ValueError: tensordict is missing the key 'value_target' ...
         """
-        if not isinstance(tensordict, TensorDictBase):
-            raise ValueError(
-                f"tensordict must be a TensorDictBase, got {type(tensordict).__name__}"
-            )
-        present = set(tensordict.keys(include_nested=True, leaves_only=True))
-        for key in self._stored_keys:
-            if key not in present:
-                raise ValueError(
-                    f"tensordict is missing the key {key!r} "
-                    f"(the memory stores {list(self._stored_keys)})"
-                )
-        selected = tensordict.select(*self._stored_keys)
-        batch = selected.reshape(-1)
-        self._check_schema(batch)
+        selected, batch = _checked_batch(tensordict, self._stored_keys, self._buffer.storage)
         if batch.shape[0] == 0:
             return
         batch = batch.detach().to(self._device)
@@ -405,51 +337,6 @@ class AttentionMemory:
             batch.set(KEEP_KEY, episode_ends_terminated(done, terminated).reshape(-1).to(self._device))
         self._buffer.extend(batch)
         self._version += 1
-
-    def _check_schema(self, batch: TensorDictBase) -> None:
-        keys = self._stored_keys
-        obs_key, next_obs_key = keys[0], keys[1]
-        for key in keys[2:]:
-            if tuple(batch.get(key).shape[1:]) != (1,):
-                raise ValueError(
-                    f"{key!r} must have a trailing [..., 1] dim (batch shape + (1,)), "
-                    f"got per-transition shape {tuple(batch.get(key).shape[1:])}"
-                )
-        for key in keys:
-            value = batch.get(key)
-            if value.is_floating_point() and not bool(torch.isfinite(value).all()):
-                raise ValueError(f"{key!r} contains NaN or inf: the memory does not store it")
-        obs, next_obs = batch.get(obs_key), batch.get(next_obs_key)
-        if obs.shape != next_obs.shape or obs.dtype != next_obs.dtype:
-            raise ValueError(
-                f"{next_obs_key!r} has per-transition shape {tuple(next_obs.shape[1:])} "
-                f"and dtype {next_obs.dtype}, but {obs_key!r} has "
-                f"{tuple(obs.shape[1:])} and {obs.dtype}"
-            )
-        stored = self._schema()
-        if stored is None:
-            return
-        for key in keys:
-            value = batch.get(key)
-            shape, dtype = stored[key]
-            if tuple(value.shape[1:]) != shape or value.dtype != dtype:
-                raise ValueError(
-                    f"{key!r} has per-transition shape {tuple(value.shape[1:])} and "
-                    f"dtype {value.dtype}, but the memory stores shape {shape} and "
-                    f"dtype {dtype}"
-                )
-
-    def _schema(self) -> dict[NestedKey, tuple[tuple[int, ...], torch.dtype]] | None:
-        """Per-transition shape and dtype of each stored key (None before the
-        first write)."""
-        storage = self._buffer.storage
-        if not storage.initialized:
-            return None
-        empty = storage.get(slice(0, 0))
-        return {
-            key: (tuple(empty.get(key).shape[1:]), empty.get(key).dtype)
-            for key in self._stored_keys
-        }
 
     # ------------------------------------------------------------------ reads
     def chronological_index(self) -> torch.Tensor:
@@ -543,137 +430,3 @@ class AttentionMemory:
         if len(self) == 0:
             raise ValueError("the memory is empty: there is nothing to sample")
         return self._buffer.sample(int(batch_size)).select(*self._stored_keys)
-
-    # ------------------------------------------------------------- checkpoint
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed to restore the memory exactly: the replay buffer's own state dict.
-
-        That is its storage's, its writer's (the two FIFOs of slots, their flags, the write
-        count) and its sampler's, with the stored keys. The tensors are copies (unlike
-        ``nn.Module.state_dict``), so later :meth:`extend` calls do not alter a state dict
-        already taken. It holds only dicts, tensors, ints, bools, None and tuples, so
-        ``torch.load`` with ``weights_only=True`` reads it back.
-
-        Returns:
-            dict with ``"stored_keys"`` and ``"buffer"`` (``TensorDictReplayBuffer.state_dict()``,
-            its writer's state holding the capacity and terminal capacity).
-
-        Examples:
-            >>> import torch
-            >>> from tensordict import TensorDict
-            >>> n = 3
-            >>> batch = TensorDict({
-            ...     "observation": torch.randn(n, 2), "value_target": torch.randn(n, 1),
-            ...     "next": {"observation": torch.randn(n, 2), "reward": torch.randn(n, 1),
-            ...              "done": torch.zeros(n, 1, dtype=torch.bool),
-            ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)},
-            ... }, batch_size=[n])
-            >>> memory = AttentionMemory(2)
-            >>> memory.extend(batch)
-            >>> restored = AttentionMemory(2)
-            >>> restored.load_state_dict(memory.state_dict())
-            >>> len(restored), torch.equal(restored.read()["observation"], batch["observation"][1:])
-            (2, True)
-        """
-        return {"stored_keys": tuple(self._stored_keys), "buffer": _clone_tree(self._buffer.state_dict())}
-
-    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        """Restore a state from :meth:`state_dict`, replacing the current content.
-
-        The memory keeps its identity (modules holding it see the restored
-        content) and its device. On error nothing is changed.
-
-        Args:
-            state_dict (dict): as returned by :meth:`state_dict`.
-
-        Raises:
-            ValueError: ``state_dict`` is not such a dict (a state of the earlier format, with its
-                own ``write_count`` and a nested terminal reserve, is named as such), or its
-                capacity, terminal capacity or keys differ from this memory's.
-        """
-        if isinstance(state_dict, dict) and {"write_count", "buffer"} <= set(state_dict):
-            raise ValueError(
-                "state_dict is an AttentionMemory state of an earlier format (a round-robin buffer with "
-                "its own write_count, the terminal reserve nested), which this version does not read: "
-                "its state is the replay buffer's (storage, writer, sampler)"
-            )
-        expected = {"stored_keys", "buffer"}
-        writer = state_dict.get("buffer", {}).get("_writer") if isinstance(state_dict, dict) else None
-        if not (isinstance(state_dict, dict) and expected <= set(state_dict) and isinstance(writer, dict)
-                and {"capacity", "reserve_capacity"} <= set(writer)):
-            raise ValueError(
-                f"state_dict must be a dict with the keys {sorted(expected)}, "
-                f"as returned by AttentionMemory.state_dict()"
-            )
-        if writer["capacity"] != self._capacity:
-            raise ValueError(
-                f"state_dict has capacity {writer['capacity']}, "
-                f"but this memory has capacity {self._capacity}"
-            )
-        if writer["reserve_capacity"] != self._terminal_capacity:
-            raise ValueError(
-                f"state_dict has terminal_capacity {writer['reserve_capacity']}, "
-                f"but this memory has terminal_capacity {self._terminal_capacity}"
-            )
-        saved_keys = tuple(unravel_key(k) for k in state_dict["stored_keys"])
-        if saved_keys != self._stored_keys:
-            raise ValueError(
-                f"state_dict stores the keys {list(saved_keys)}, "
-                f"but this memory stores {list(self._stored_keys)}"
-            )
-        buffer = self._make_buffer()
-        buffer_state = dict(state_dict["buffer"])
-        buffer_state["_storage"] = _clone_tree(buffer_state["_storage"], self._device)
-        buffer.load_state_dict(buffer_state)
-        self._buffer = buffer
-        self._version += 1
-
-    def dumps(self, path: str | Path) -> None:
-        """Save the memory into the folder ``path`` (made if missing), as TorchRL's replay buffers do.
-
-        The folder holds one file, ``attention_memory.pt``: :meth:`state_dict` through ``torch.save``;
-        :meth:`loads` reads it back exactly (content, order, the writer's FIFOs, write count).
-
-        Args:
-            path: a folder.
-
-        Examples:
-            >>> import tempfile, torch
-            >>> from tensordict import TensorDict
-            >>> n = 3
-            >>> batch = TensorDict({
-            ...     "observation": torch.randn(n, 2), "value_target": torch.randn(n, 1),
-            ...     "next": {"observation": torch.randn(n, 2), "reward": torch.randn(n, 1),
-            ...              "done": torch.zeros(n, 1, dtype=torch.bool),
-            ...              "terminated": torch.zeros(n, 1, dtype=torch.bool)},
-            ... }, batch_size=[n])
-            >>> memory = AttentionMemory(5)
-            >>> memory.extend(batch)
-            >>> folder = tempfile.mkdtemp()
-            >>> memory.dumps(folder)
-            >>> restored = AttentionMemory(5)
-            >>> restored.loads(folder)
-            >>> len(restored), torch.equal(restored.read()["observation"], batch["observation"])
-            (3, True)
-        """
-        folder = Path(path)
-        folder.mkdir(parents=True, exist_ok=True)
-        torch.save(self.state_dict(), folder / DUMP_FILE)
-
-    def loads(self, path: str | Path) -> None:
-        """Restore what :meth:`dumps` saved in the folder ``path``, replacing the current content.
-
-        The memory keeps its identity (modules holding it see the restored content); as
-        :meth:`load_state_dict`, nothing is changed on error.
-
-        Args:
-            path: a folder written by :meth:`dumps`.
-
-        Raises:
-            ValueError: the folder holds no ``attention_memory.pt``, or what it holds is not this
-                memory's kind (another capacity, terminal capacity or keys).
-        """
-        file = Path(path) / DUMP_FILE
-        if not file.is_file():
-            raise ValueError(f"path {str(path)!r} holds no {DUMP_FILE} (written by AttentionMemory.dumps)")
-        self.load_state_dict(torch.load(file, weights_only=True))
