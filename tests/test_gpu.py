@@ -65,3 +65,23 @@ def test_critic_and_estimator_run_on_cuda():
     value = critic(batch())["state_value"]
     value.sum().backward()
     assert all(p.grad is not None and p.grad.device.type == "cuda" for p in critic.encoder.parameters())
+
+
+def test_memory_with_terminal_reserve_on_cuda_reads_what_it_reads_on_cpu():
+    g = torch.Generator().manual_seed(2)
+    memories = {device: AttentionMemory(30, terminal_capacity=20, device=device) for device in ("cpu", "cuda")}
+    for size in ((2, 20), (2, 20), (50,), (3, 10)):  # evictions into the reserve, an oversized batch
+        done = torch.rand(size, generator=g) < 0.2
+        batch = TensorDict({
+            "observation": torch.randn(*size, 3, generator=g), "value_target": torch.randn(*size, 1, generator=g),
+            "next": {"observation": torch.randn(*size, 3, generator=g), "reward": torch.randn(*size, 1, generator=g),
+                     "done": done.unsqueeze(-1), "terminated": (done & (torch.rand(size, generator=g) < 0.5)).unsqueeze(-1)},
+        }, batch_size=size)
+        for device, memory in memories.items():
+            memory.extend(batch.to(device))
+    cpu, cuda = memories["cpu"], memories["cuda"]
+    assert cuda.terminal_len == cpu.terminal_len > 0
+    assert (cuda.read().cpu() == cpu.read()).all()
+    restored = AttentionMemory(30, terminal_capacity=20, device="cuda")
+    restored.load_state_dict(cpu.state_dict())  # a CPU checkpoint onto the GPU
+    assert restored.read().device.type == "cuda" and (restored.read().cpu() == cpu.read()).all()

@@ -133,6 +133,8 @@ class TerminalReserveWriter(Writer):
         """
         n = data.shape[0]
         device = self._main.device
+        if n == 0:  # nothing to place (TorchRL's storages cannot take an empty write)
+            return torch.zeros(0, dtype=torch.long, device=device)
         keep = data.get(self.keep_key, None)
         if keep is not None:
             data = data.exclude(self.keep_key)
