@@ -172,7 +172,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             "memory/size": len(agent.memory) if agent.memory is not None else None,
             "estimate/solver_iterations": solve.iterations if solve is not None else None,
             "estimate/solver_residual": solve.residual if solve is not None else None,
-            # attention-GAE's beta_ret this iteration (fixed, or calibrated with ret_target_keys)
+            # attention-GAE's beta_ret this iteration (fixed, or calibrated: ret_temperature=calibrated)
             "estimate/beta_ret": getattr(agent.estimator, "last_beta_ret", None),
             # the attention critic's temperature after this iteration's update (fixed, or learned)
             "critic/beta": agent.critic.beta if agent.memory is not None else None,

@@ -20,6 +20,9 @@ __all__ = ["CORNER_KEYS", "column_differences", "compare_tasks", "corner_of", "d
 
 #: the config keys whose command-line values name a corner of the temperature map
 CORNER_KEYS = ("beta_ret", "beta_critic")
+#: each corner key as a run's command line gives it today (the fixed temperatures' beta); runs made when the
+#: temperatures were top-level keys give it by its own name
+_CORNER_OVERRIDES = {"beta_ret": "ret_temperature.beta", "beta_critic": "critic_temperature.beta"}
 
 
 def _complete_scores(runs, metric):
@@ -161,9 +164,13 @@ def corner_of(run) -> tuple:
         >>> _ = (d / ".hydra" / "overrides.yaml").write_text("[seed=0, beta_critic=3, cell=att_ppo_rn_learned]")
         >>> corner_of(Run(d, "A-v5", "att_ppo", 0, True)), design_of(Run(d, "A-v5", "att_ppo", 0, True))
         ((('beta_critic', 3.0),), 'learned at beta_critic 3')
+        >>> _ = (d / ".hydra" / "overrides.yaml").write_text("[seed=0, ret_temperature.beta=10.0, cell=att_ppo_rn]")
+        >>> corner_of(Run(d, "A-v5", "att_ppo", 0, True))  # today's key, under the map's name
+        (('beta_ret', 10.0),)
     """
     overrides = run_folders.run_overrides(run.path)
-    return tuple((k, float(overrides[k])) for k in CORNER_KEYS if k in overrides)
+    given = {k: overrides.get(k, overrides.get(_CORNER_OVERRIDES[k])) for k in CORNER_KEYS}
+    return tuple((k, float(v)) for k, v in given.items() if v is not None)
 
 
 def design_of(run) -> str:

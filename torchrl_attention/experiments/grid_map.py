@@ -137,7 +137,9 @@ def summarise_grid(scores: dict, *, beta_ret=BETA_RET, beta_critic=BETA_CRITIC, 
 
 
 def read_temperatures(run_dir) -> tuple:
-    """A run's ``(beta_ret, beta_critic)``: the top-level keys of its ``.hydra/config.yaml``.
+    """A run's ``(beta_ret, beta_critic)`` from its ``.hydra/config.yaml``: the fixed temperatures' beta
+    (``ret_temperature.beta``, ``critic_temperature.beta``), or, in a run made when they were top-level keys,
+    ``beta_ret`` and ``beta_critic``.
 
     Args:
         run_dir (path-like): the run directory.
@@ -154,6 +156,10 @@ def read_temperatures(run_dir) -> tuple:
         >>> _ = (d / ".hydra" / "config.yaml").write_text("beta_ret: 300.0\\n")
         >>> read_temperatures(d)
         (300.0, None)
+        >>> _ = (d / ".hydra" / "config.yaml").write_text(
+        ...     "ret_temperature: {beta: 30.0}\\ncritic_temperature: {effective_keys: 64}\\n")
+        >>> read_temperatures(d)  # a calibrated critic temperature has no beta
+        (30.0, None)
     """
     from omegaconf import OmegaConf  # installed with hydra-core
 
@@ -162,9 +168,9 @@ def read_temperatures(run_dir) -> tuple:
     except Exception:  # any YAML or OmegaConf error: the run cannot be placed, not the analysis fails
         return None, None
     out = []
-    for key in ("beta_ret", "beta_critic"):
-        try:
-            value = OmegaConf.select(cfg, key, default=None)
+    for key, old in (("ret_temperature.beta", "beta_ret"), ("critic_temperature.beta", "beta_critic")):
+        try:  # today's key where the run has its group, else the top-level key of the runs made before
+            value = OmegaConf.select(cfg, key if key.split(".")[0] in cfg else old, default=None)
         except Exception:
             value = None
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
