@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import reference as ref
-from test_functional import _lists, _random_walk, _segments  # the attention-GAE data builders
+from builders import as_lists, random_walk, segments  # the attention-GAE data builders
 from torchrl_attention.functional import (attention_gae, attention_value, attention_weights, calibrate_beta,
                                           calibrate_beta_ret, calibrate_beta_shared, strided_rows,
                                           effective_keys)
@@ -275,10 +275,10 @@ def _relative_error(got, want):
 @pytest.mark.parametrize("beta_ret", [0.3, 3.0, 30.0])
 @pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
 def test_attention_gae_gaussian_matches_reference(gamma, lmbda, beta_ret, recursion):
-    data = _segments(12, seed=4)
+    data = segments(12, seed=4)
     adv, target = attention_gae(*data, gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=0.7, recursion=recursion,
                                 kernel="gaussian")
-    want_adv, want_target = ref.attention_gae(*_lists(*data), gamma, lmbda, beta_ret, 0.7, recursion, kernel="gaussian")
+    want_adv, want_target = ref.attention_gae(*as_lists(*data), gamma, lmbda, beta_ret, 0.7, recursion, kernel="gaussian")
     torch.testing.assert_close(adv, torch.tensor(want_adv, dtype=torch.float64), rtol=1e-8, atol=1e-10)
     torch.testing.assert_close(target, torch.tensor(want_target, dtype=torch.float64), rtol=1e-8, atol=1e-10)
     rbf, _ = attention_gae(*data, gamma=gamma, lmbda=lmbda, beta_ret=beta_ret, beta_ker=0.7, recursion=recursion)
@@ -288,21 +288,21 @@ def test_attention_gae_gaussian_matches_reference(gamma, lmbda, beta_ret, recurs
 @pytest.mark.parametrize("scale, sparse", [(0.3, False), (4.0, True)])
 @pytest.mark.parametrize("chunk_size", [16, None])
 def test_attention_gae_gaussian_dense_sparse_and_mixed_chunks_match_reference(scale, sparse, chunk_size):
-    data = _segments(80, seed=18, d=2, scale=scale)
+    data = segments(80, seed=18, d=2, scale=scale)
     adv, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=30.0, kernel="gaussian",
                                  chunk_size=chunk_size, return_info=True)
     assert info.sparse is sparse and info.dropped_mass.max() < 1e-12
-    assert _relative_error(adv, ref.attention_gae(*_lists(*data), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
-    near, far = _segments(60, seed=21, d=2, scale=0.3), _segments(60, seed=22, d=2, scale=4.0)
+    assert _relative_error(adv, ref.attention_gae(*as_lists(*data), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
+    near, far = segments(60, seed=21, d=2, scale=0.3), segments(60, seed=22, d=2, scale=4.0)
     for parts in ((near, far), (far, near)):  # dense chunks and sparse chunks in one call, either first
         mixed = [torch.cat([a, b]) for a, b in zip(*parts)]
         adv = attention_gae(*mixed, gamma=0.99, lmbda=0.95, beta_ret=30.0, kernel="gaussian",
                             chunk_size=chunk_size)[0]
-        assert _relative_error(adv, ref.attention_gae(*_lists(*mixed), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
+        assert _relative_error(adv, ref.attention_gae(*as_lists(*mixed), 0.99, 0.95, 30.0, kernel="gaussian")[0]) < 1e-6
 
 
 def test_attention_gae_gaussian_topk_reports_dropped_mass_and_matches_when_k_covers_all():
-    data = _segments(30, seed=6, d=2)
+    data = segments(30, seed=6, d=2)
     exact = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="gaussian")[0]
     full, _, info = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="gaussian", topk=40,
                                   return_info=True)
@@ -315,9 +315,9 @@ def test_attention_gae_gaussian_topk_reports_dropped_mass_and_matches_when_k_cov
 
 @pytest.mark.parametrize("recursion", ["implicit", "trajectory"])
 def test_attention_gae_gaussian_hard_limit_is_gae(recursion):
-    data = _segments(40, seed=12, d=2, scale=3.0)
+    data = segments(40, seed=12, d=2, scale=3.0)
     adv, _ = attention_gae(*data, gamma=0.99, lmbda=0.95, beta_ret=1e4, kernel="gaussian", recursion=recursion)
-    _, _, reward, value, next_value, done, terminated = _lists(*data)
+    _, _, reward, value, next_value, done, terminated = as_lists(*data)
     # the true next value of a non-dangling transition is the value of the next transition's state
     next_true = [value[i + 1] if (not done[i] and i + 1 < len(value)) else next_value[i] for i in range(len(value))]
     want = ref.gae(reward, value, next_true, done, terminated, 0.99, 0.95)
@@ -326,7 +326,7 @@ def test_attention_gae_gaussian_hard_limit_is_gae(recursion):
 
 def test_attention_gae_bad_kernel_raises():
     with pytest.raises(ValueError, match=r"^kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"):
-        attention_gae(*_segments(5, seed=0), gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="laplace")
+        attention_gae(*segments(5, seed=0), gamma=0.99, lmbda=0.95, beta_ret=3.0, kernel="laplace")
 
 
 # --------------------------------------------------------------------------- one shared beta (beta_ret)
@@ -369,20 +369,20 @@ def test_calibrate_beta_shared_reads_only_the_strided_rows():
 @pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
 @pytest.mark.parametrize("max_rows", [5, 512])
 def test_calibrate_beta_ret_matches_reference_over_the_soft_transitions(kernel, max_rows):
-    emb, next_emb, _, _, _, done, terminated = _segments(24, seed=7, scale=0.5)
+    emb, next_emb, _, _, _, done, terminated = segments(24, seed=7, scale=0.5)
     assert (done & ~terminated).sum() >= 2 and terminated.any()  # dangling keys and a terminated row
     got = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=3.0, beta_ker=0.7, kernel=kernel,
                              max_rows=max_rows)
-    want = ref.calibrate_beta_ret(*_lists(emb, next_emb, done, terminated), 3.0, 0.7, kernel, max_rows)
+    want = ref.calibrate_beta_ret(*as_lists(emb, next_emb, done, terminated), 3.0, 0.7, kernel, max_rows)
     torch.testing.assert_close(got, torch.tensor(want, dtype=torch.float64), rtol=1e-6, atol=0)
     # the keys are attention_gae's: without the dangling keys (or with the terminated row) it differs
-    no_dangling = ref.calibrate_beta_ret(*_lists(emb, next_emb, torch.zeros_like(done), terminated), 3.0, 0.7,
+    no_dangling = ref.calibrate_beta_ret(*as_lists(emb, next_emb, torch.zeros_like(done), terminated), 3.0, 0.7,
                                          kernel, max_rows)
     assert abs(no_dangling / want - 1) > 1e-3
 
 
 def test_calibrate_beta_ret_target_one_is_the_hard_limit_and_all_terminated_is_none():
-    emb, next_emb, done, terminated = _random_walk(200, 4, seed=2, dtype=torch.float64)
+    emb, next_emb, done, terminated = random_walk(200, 4, seed=2, dtype=torch.float64)
     keys = torch.cat([emb, next_emb[done & ~terminated]])
 
     def n_eff(beta):
