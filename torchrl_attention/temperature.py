@@ -53,7 +53,7 @@ class Temperature(nn.Module):
 
     def forward(self, query: Tensor | None = None, keys: Tensor | None = None, *, exclude: Tensor | None = None,
                 share: float = 1.0, beta_ker: float = 1.0, kernel: str = "rbf", validate: bool = True,
-                dtype: torch.dtype | None = None) -> float | Tensor:
+                dtype: torch.dtype | None = None, token=None) -> float | Tensor:
         """Beta for the critic's attention of ``query`` over ``keys``.
 
         Args:
@@ -66,6 +66,8 @@ class Temperature(nn.Module):
             beta_ker, kernel: the attention's kernel width and form.
             validate: run the checks that read tensor values.
             dtype: the dtype of a beta that is a tensor (default: ``query``'s, else as held).
+            token: what the memory is now (its version): a temperature that reports a mean over calls
+                restarts it when this changes.
 
         Returns:
             A float, a 0-dim tensor (learned: with its gradient), or ``[M]`` per-query betas.
