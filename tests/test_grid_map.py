@@ -119,8 +119,8 @@ def test_grid_constants_are_the_ones_the_preset_sweeps():
     from omegaconf import OmegaConf
 
     params = OmegaConf.load(CONFIG_DIR / "experiment" / "temperatures.yaml").hydra.sweeper.params
-    assert tuple(float(v) for v in params.beta_ret.split(",")) == BETA_RET
-    assert tuple(float(v) for v in params.beta_critic.split(",")) == BETA_CRITIC
+    assert tuple(float(v) for v in params["ret_temperature.beta"].split(",")) == BETA_RET
+    assert tuple(float(v) for v in params["critic_temperature.beta"].split(",")) == BETA_CRITIC
     assert params.seed == f"range({len(SEEDS)})" and SEEDS == tuple(range(len(SEEDS)))
 
 

@@ -39,13 +39,16 @@ def _rows(run_dir):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("option", ["learn_beta_critic=true", "critic_target_keys=16"])
+@pytest.mark.parametrize("option", [["critic_temperature=learned"],
+                                    ["critic_temperature=calibrated", "critic_temperature.effective_keys=16"]])
 def test_train_logs_the_critic_temperature_it_learns_or_calibrates(tmp_path, option):
-    """critic/beta (docs/temperatures.md): the learned beta starts at beta_critic and moves once the memory
+    """critic/beta (docs/temperatures.md): the learned beta starts at its beta and moves once the memory
     holds keys (the first iteration's critic loss is constant); the calibrated one is empty before any key."""
-    _train(tmp_path, "variant=att_ppo", "total_frames=600", "beta_critic=3", option, *TINY)
+    learned = len(option) == 1
+    _train(tmp_path, "variant=att_ppo", "total_frames=600", *option, *(["critic_temperature.beta=3"] if learned else []),
+           *TINY)
     betas = [r["critic/beta"] for r in _rows(tmp_path)]
-    if option.startswith("learn"):
+    if learned:
         assert float(betas[0]) == pytest.approx(3.0) and len(set(betas[1:])) == 2 and 3.0 not in map(float, betas[1:])
     else:
         assert betas[0] == "" and all(float(b) > 0 for b in betas[1:]) and betas[1] != betas[2]
@@ -53,10 +56,10 @@ def test_train_logs_the_critic_temperature_it_learns_or_calibrates(tmp_path, opt
 
 @pytest.mark.slow
 def test_train_logs_the_calibrated_beta_ret(tmp_path):
-    """estimate/beta_ret (docs/temperatures.md, design 4): with ret_target_keys, attention-GAE's beta_ret
+    """estimate/beta_ret (docs/temperatures.md, design 4): with ret_temperature=calibrated, attention-GAE's beta_ret
     is calibrated at every estimate (the first included: the batch's own keys), so it moves as the memory
     fills and the encoder learns; never the fixed beta_ret."""
-    _train(tmp_path, "variant=att_ppo", "total_frames=600", "ret_target_keys=8", *TINY)
+    _train(tmp_path, "variant=att_ppo", "total_frames=600", "ret_temperature=calibrated", *TINY)
     betas = [float(r["estimate/beta_ret"]) for r in _rows(tmp_path)]
     assert len(betas) == 3 and all(b > 0 for b in betas) and len(set(betas)) == 3 and 100.0 not in betas
 
