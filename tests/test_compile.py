@@ -239,7 +239,7 @@ def test_config_compile_is_a_bool_for_the_attention_critic():
         validate_config(compose_config("variant=ppo", "compile=true"))
     validate_config(compose_config("variant=ppo"))
     with pytest.raises(ValueError, match="exclude each other: the calibration is no part of the compiled step"):
-        validate_config(compose_config("compile=true", "critic_target_keys=8"))
+        validate_config(compose_config("compile=true", "critic_temperature=calibrated"))
     bad = compose_config()
     OmegaConf.set_struct(bad, False)
     bad.variant.critic.compile = "yes"
