@@ -19,13 +19,14 @@ def test_make_agent_variant_wires_critic_and_estimator(variant, estimator):
         if variant != "ppo":
             assert agent.critic.memory is agent.memory and agent.critic.beta == 10.0
             # the temperature's defaults are the thesis's fixed rbf pair (docs/temperatures.md)
-            assert (agent.critic.learn_beta, agent.critic.kernel, agent.critic.target_keys) == (False, "rbf", None)
+            assert (agent.critic.learn_beta, agent.critic.kernel.name, agent.critic.target_keys) == (False, "rbf", None)
+            assert agent.critic.beta_ker == 1.0
             assert not any("log_beta" in name for name, _ in agent.critic.named_parameters())
         if estimator == "GAE":
             assert isinstance(agent.estimator, GAE)
         else:
             assert agent.estimator.memory is agent.memory and agent.estimator.beta_ret == 100.0
-            assert agent.estimator.kernel == "rbf"
+            assert (agent.estimator.kernel.name, agent.estimator.beta_ker) == ("rbf", 1.0)
         # the collector acts with the actor alone: the critic is not in the acting path
         assert agent.collector.policy is agent.actor or agent.actor in agent.collector.policy.modules()
         assert not any(p is q for p in agent.critic.parameters() for q in agent.actor.parameters())

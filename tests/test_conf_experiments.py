@@ -75,6 +75,15 @@ def test_experiment_thesis9_sweeps_the_225_runs_into_fixed_folders():
     assert all(f.startswith("multirun/thesis9/") and f.count("/") == 5 for f in folders)
 
 
+def _kernels(cfg):
+    """``(the critic's kernel name, attention-GAE's)`` as built, each at the default beta_ker."""
+    from hydra.utils import instantiate
+
+    critic, ret = instantiate(cfg.variant.critic.kernel), instantiate(cfg.variant.estimator.kernel)
+    assert critic.beta_ker == ret.beta_ker == 1.0
+    return critic.name, ret.name
+
+
 def _temperatures(cfg):
     """``((critic temperature's class, its beta), (attention-GAE's, its beta or effective_keys))`` as built."""
     from hydra.utils import instantiate
@@ -184,10 +193,10 @@ def test_experiment_temperature_screen_sweeps_the_45_runs_and_its_corners_into_f
                                                        *given], return_hydra_config=True)
                     assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete) == (100_000, 2_000, True)
                     assert (cfg.variant.name, cfg.reward_norm, cfg.memory_sample) == ("att_ppo", True, 1500)
-                    critic, estimator = cfg.variant.critic, cfg.variant.estimator
                     (critic_kind, beta_critic), (ret_kind, ret_number) = _temperatures(cfg)
-                    assert (critic.kernel, critic_kind, ret_kind) == design[cell]
-                    assert estimator.kernel == "rbf"
+                    critic_kernel, ret_kernel = _kernels(cfg)
+                    assert (critic_kernel, critic_kind, ret_kind) == design[cell]
+                    assert ret_kernel == "rbf"
                     beta_ret, want_critic = corner or (100.0, 10.0)
                     assert beta_critic == want_critic and ret_number == (8 if calibrated_ret else beta_ret)
                     OmegaConf.set_readonly(cfg, False)
@@ -218,8 +227,7 @@ def test_experiment_temperature_confirm_sweeps_the_90_runs_into_fixed_folders():
                               return_hydra_config=True)
                 assert (cfg.total_frames, cfg.frames_per_batch, cfg.skip_complete, cfg.memory_sample) == (
                     100_000, 2_000, True, 1500)
-                critic, estimator = cfg.variant.critic, cfg.variant.estimator
-                assert (cfg.variant.name, critic.kernel, estimator.kernel) == ("att_ppo", "rbf", "rbf")
+                assert (cfg.variant.name, *_kernels(cfg)) == ("att_ppo", "rbf", "rbf")
                 assert _temperatures(cfg) == (("LearnedTemperature", 10.0), ("CalibratedTemperature", 8))
                 OmegaConf.set_readonly(cfg, False)
                 cfg.hydra.runtime.choices.cell = cell  # as the launched job has it

@@ -50,12 +50,31 @@ def test_config_defaults_are_the_thesis_protocol():
     assert cfg.ret_temperature == {"_target_": "torchrl_attention.temperature.FixedTemperature", "beta": 100.0}
     assert cfg.variant.critic.temperature == cfg.critic_temperature
     assert cfg.variant.estimator.ret_temperature == cfg.ret_temperature
+    assert cfg.critic_kernel == cfg.ret_kernel == {"_target_": "torchrl_attention.kernel.RBFKernel", "beta_ker": 1.0}
+    assert cfg.variant.critic.kernel == cfg.critic_kernel and cfg.variant.estimator.kernel == cfg.ret_kernel
     assert (cfg.optim.lr, cfg.optim.epochs, cfg.optim.minibatch_size, cfg.loss.clip_epsilon) == (
         3e-4, 10, 64, 0.2)
     # the raw-reward fix (docs/results/raw_reward_ablation), the same for every variant
     assert cfg.optim.clip_grad == "per_module" and cfg.optim.max_grad_norm == 0.5
     assert (cfg.obs_norm, cfg.obs_clip, cfg.num_envs) == ("frozen", None, 8)
     assert cfg.variant.encoder.init == "default" and cfg.variant.critic.empty_memory == "constant"
+
+
+def test_config_kernel_groups_build_the_kernels_beta_ker_one_number_or_each():
+    from hydra.utils import instantiate
+
+    from torchrl_attention.kernel import GaussianKernel, RBFKernel
+
+    def kernels(*overrides):
+        cfg = compose_config(*overrides)
+        return instantiate(cfg.variant.critic.kernel), instantiate(cfg.variant.estimator.kernel)
+
+    assert kernels() == (RBFKernel(1.0), RBFKernel(1.0))
+    assert kernels("beta_ker=0.3") == (RBFKernel(0.3), RBFKernel(0.3))  # one number sets both
+    assert kernels("critic_kernel=gaussian", "critic_kernel.beta_ker=0.5") == (GaussianKernel(0.5), RBFKernel(1.0))
+    assert kernels("ret_kernel=gaussian", "ret_kernel.beta_ker=0.5") == (RBFKernel(1.0), GaussianKernel(0.5))
+    assert kernels("cell=att_ppo_rn_gaussian") == (GaussianKernel(1.0), RBFKernel(1.0))
+    assert kernels("cell=att_ppo_rn_calibrated") == (GaussianKernel(1.0), RBFKernel(1.0))
 
 
 @pytest.mark.parametrize(
@@ -72,6 +91,9 @@ def test_config_defaults_are_the_thesis_protocol():
         (["critic_temperature=calibrated", "critic_temperature.effective_keys=0.5"],
          "critic_temperature: effective_keys must be a number >= 1, got 0.5"),
         (["critic_temperature=calibrated", "+critic_temperature.nope=1"], "critic_temperature: "),
+        (["critic_kernel.beta_ker=0"], "critic_kernel: beta_ker must be a finite number > 0, got 0"),
+        (["ret_kernel=gaussian", "ret_kernel.beta_ker=-1"], "ret_kernel: beta_ker must be a finite number > 0, got -1"),
+        (["+critic_kernel.nope=1"], "critic_kernel: "),
         (["gamma=1.5"], r"gamma=1.5 must be in \[0, 1\]"),
         (["device=tpu9"], "device='tpu9' is not a torch device"),
         (["eval_episodes=0"], "eval_episodes=0 must be a positive int"),

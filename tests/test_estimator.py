@@ -278,7 +278,7 @@ def _reference_over_memory(estimator, past, batch, *, leave_one_out=True, stored
     n_mem = len(past)
     keys, v_mem = emb[:n_mem], past["value_target"].reshape(-1).double().tolist()
     beta = critic.beta
-    kernel = critic.kernel
+    kernel = critic.kernel.name
     value = (ref.attention_value(keys, keys, v_mem, beta, exclude=list(range(n_mem)) if leave_one_out else None,
                                  kernel=kernel)
              + ref.attention_value(emb[n_mem:], keys, v_mem, beta, kernel=kernel))
@@ -286,7 +286,7 @@ def _reference_over_memory(estimator, past, batch, *, leave_one_out=True, stored
                   if done[i] and not terminated[i] else 0.0 for i in range(len(emb))]
     adv, target = ref.attention_gae(emb, next_emb, reward.double().tolist(), value, next_value, done.tolist(),
                                     terminated.tolist(), estimator.gamma, estimator.lmbda, estimator.beta_ret,
-                                    recursion=estimator.recursion, kernel=estimator.kernel)
+                                    recursion=estimator.recursion, kernel=estimator.kernel.name)
     as_batch = lambda x: torch.tensor(x[n_mem:], dtype=torch.float64).reshape(-1, 1)  # noqa: E731
     return as_batch(adv), as_batch(target), as_batch(value)
 

@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_attention"
 #: ("critic.py, then estimator.py") as two, since the estimator imports the critic.
 FLOORS = {
     "functional": 1, "conf": 1,  # conf: the app's Hydra configs (CONFIG_DIR), no imports
-    "memory": 2, "encoder": 2, "temperature": 2,  # temperature: the attention's beta as an object
+    "memory": 2, "encoder": 2, "temperature": 2, "kernel": 2,  # temperature, kernel: the attention's beta, its kernel, as objects
     "critic": 3,
     "estimator": 4,
     "training": 5, "analysis": 5, "hooks": 5,  # hooks: the memory's store as TorchRL trainer ops

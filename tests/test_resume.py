@@ -166,3 +166,18 @@ def test_a_checkpoint_with_a_removed_key_is_refused_in_one_line_naming_the_new_k
     del config[removed]
     save_checkpoint(Checkpoint(config=config), tmp_path / "now" / "checkpoints", 2)
     assert continued_config(cfg, tmp_path / "now" / "checkpoints").resume.endswith("checkpoint-000000000002")
+
+
+def test_a_checkpoint_from_before_the_kernel_objects_is_refused_naming_the_kernel_group(tmp_path):
+    """A run checkpointed when the kernel was a string and its beta_ker a key of the critic and of attention-GAE
+    holds ``variant.critic.beta_ker``: refused, in one line naming the group's key that replaced it."""
+    cfg = compose_config("variant=att_ppo", *SMALL)
+    config = OmegaConf.to_container(cfg, resolve=False)
+    for key in ("critic_kernel", "ret_kernel"):
+        config[key] = "rbf"
+    config["variant"]["critic"].update(kernel="${critic_kernel}", beta_ker="${beta_ker}")
+    config["variant"]["estimator"].update(kernel="${ret_kernel}", beta_ker="${beta_ker}")
+    save_checkpoint(Checkpoint(config=config), tmp_path / "checkpoints", 2)
+    want = r"was written by an older version \(variant.critic.beta_ker was removed: set critic_kernel.beta_ker"
+    with pytest.raises(ValueError, match=want):
+        continued_config(cfg, tmp_path / "checkpoints")

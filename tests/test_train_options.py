@@ -44,7 +44,7 @@ CASES = [("att_ppo", case) for case in [
     "total_frames=192", "frames_per_batch=32", "num_envs=2",
     "gamma=0.9", "lmbda=0.5", "reward_norm=true",
     "critic_temperature.beta=3", "ret_temperature.beta=10", "beta_ker=0.3",
-    "variant.critic.beta_ker=0.3", "variant.estimator.beta_ker=0.3",  # each consumer of beta_ker on its own
+    "critic_kernel.beta_ker=0.3", "ret_kernel.beta_ker=0.3",  # each kernel's beta_ker on its own
     "variant.critic.empty_memory=batch_returns", "variant.estimator.recursion=trajectory",
     "variant.encoder.embed_dim=8", "variant.encoder.num_cells=[32]", "variant.encoder.init=orthogonal",
     "obs_norm_warmup=64", "obs_norm=running", "obs_clip=0.5", "network.num_cells=[32]",
@@ -74,6 +74,8 @@ NO_CASE = {
     "variant.critic.memory_sample": "${memory_sample}, which has a case (att_critic's and att_ppo's critic)",
     "variant.critic.temperature": "${critic_temperature}, whose choice and beta have cases",
     "variant.estimator.ret_temperature": "${ret_temperature}, whose choice and beta have cases",
+    "variant.critic.kernel": "${critic_kernel}, whose choice and beta_ker have cases",
+    "variant.estimator.kernel": "${ret_kernel}, whose choice and beta_ker have cases",
     "variant.encoder._target_": "the one encoder factory (variant= cases change the critic and the estimator)",
     "variant.critic._target_": "the variant=ppo case (MLP critic) changes it",
     "variant.estimator._target_": "the variant=att_critic case (TorchRL GAE) changes it",
@@ -87,7 +89,8 @@ NO_CASE = {
 def _key(case):
     key = case.partition("=")[0]
     return {"env": "env.name", "variant": "variant.name", "critic_temperature": "critic_temperature._target_",
-            "ret_temperature": "ret_temperature._target_"}.get(key, key)  # a group: the object it selects
+            "ret_temperature": "ret_temperature._target_", "critic_kernel": "critic_kernel._target_",
+            "ret_kernel": "ret_kernel._target_"}.get(key, key)  # a group: the object it selects
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,9 @@ from pipeline import watch_trainer
 from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator
 from torchrl_attention.configs import (AttentionEncoderConfig, AttentionGAEConfig, AttentionMemoryConfig,
                                        AttentionValueConfig, CalibratedTemperatureConfig, FixedTemperatureConfig,
-                                       LearnedTemperatureConfig, make_attention_ppo_trainer)
+                                       GaussianKernelConfig, LearnedTemperatureConfig, RBFKernelConfig,
+                                       make_attention_ppo_trainer)
+from torchrl_attention.kernel import GaussianKernel, RBFKernel
 from torchrl_attention.hooks import AttentionMemoryHook
 
 FRAMES_PER_BATCH, ITERATIONS = 200, 3
@@ -41,6 +43,7 @@ defaults:
   - loss@loss: ppo
   - temperature@models.value_model.temperature: learned
   - temperature@estimator.ret_temperature: fixed   # after the parts they go in
+  - kernel@models.value_model.kernel: gaussian
   - _self_
 
 networks:
@@ -55,7 +58,7 @@ models:
     network: ${networks.policy_network}
     low: -3.0
     high: 3.0
-  value_model: {encoder: "${networks.encoder}", temperature: {beta: 3.0}}
+  value_model: {encoder: "${networks.encoder}", temperature: {beta: 3.0}, kernel: {beta_ker: 0.5}}
 memory: {capacity: 600}
 estimator: {ret_temperature: {beta: 50.0}}
 training_env: {env_name: InvertedPendulum-v5, double_to_float: true}
@@ -89,6 +92,7 @@ def test_the_attention_configs_are_stored_beside_torchrls():
     for group, name in (("network", "attention_encoder"), ("memory", "attention"), ("model", "attention_value"),
                         ("value", "attention_gae"), ("trainer", "attention_ppo"), ("trainer", "ppo"),
                         ("temperature", "fixed"), ("temperature", "learned"), ("temperature", "calibrated"),
+                        ("kernel", "rbf"), ("kernel", "gaussian"),
                         ("value", "gae")):
         assert f"{name}.yaml" in repo[group], (group, name)
 
@@ -111,6 +115,13 @@ def test_the_parts_build_from_their_dataclasses_and_share_one_memory():
     calibrated = instantiate(AttentionGAEConfig(ret_temperature=CalibratedTemperatureConfig(effective_keys=8)),
                              value_network=critic)
     assert calibrated.target_keys == 8.0 and calibrated.ret_temperature.max_rows == 512
+    # the kernels: None is rbf at beta_ker 1, the others selected as the temperatures are
+    assert critic.kernel == RBFKernel(1.0) and estimator.kernel == RBFKernel(1.0)
+    gaussian = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=3),
+                                                kernel=GaussianKernelConfig(beta_ker=0.5)), memory=memory)
+    wide = instantiate(AttentionGAEConfig(kernel=RBFKernelConfig(beta_ker=0.3)), value_network=gaussian)
+    assert gaussian.kernel == GaussianKernel(0.5) and gaussian.beta_ker == 0.5
+    assert wide.kernel == RBFKernel(0.3) and wide.beta_ker == 0.3
 
 
 def test_the_trainer_factory_names_a_missing_node_and_a_gae_of_its_own():
@@ -140,6 +151,7 @@ def test_a_ppo_trainer_from_torchrls_entrypoint_trains_att_ppo(tmp_path):
     estimator = trainer._modules["value_estimator"].value_estimator
     assert isinstance(estimator, AttentionGAE) and estimator.memory is memory and estimator.beta_ret == 50.0
     assert critic.learn_beta and critic.beta == pytest.approx(3.0)  # the temperatures the YAML selected
+    assert critic.kernel == GaussianKernel(0.5) and estimator.kernel == RBFKernel(1.0)  # and the kernel
 
     seen, sizes = watch_trainer(trainer, estimator, critic, memory)
     trainer.train()

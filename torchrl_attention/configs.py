@@ -12,6 +12,8 @@ group              name                       builds
 ``network``        ``attention_encoder``      :func:`~torchrl_attention.make_encoder`
 ``temperature``    ``fixed``, ``learned``,    :mod:`~torchrl_attention.temperature`'s objects (the critic's
                    ``calibrated``             ``temperature``, attention-GAE's ``ret_temperature``)
+``kernel``         ``rbf``, ``gaussian``      :mod:`~torchrl_attention.kernel`'s objects (the critic's and
+                                              attention-GAE's ``kernel``)
 ``memory``         ``attention``              :class:`~torchrl_attention.AttentionMemory`
 ``model``          ``attention_value``        :class:`~torchrl_attention.AttentionValueOperator`
 ``value``          ``attention_gae``          :class:`~torchrl_attention.AttentionGAE`
@@ -45,6 +47,10 @@ Examples:
     ...                                            temperature=LearnedTemperatureConfig(beta=3.0)), memory=memory)
     >>> learned.learn_beta, round(learned.beta, 4)
     (True, 3.0)
+    >>> gaussian = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=4),
+    ...                                             kernel=GaussianKernelConfig(beta_ker=0.5)), memory=memory)
+    >>> gaussian.kernel
+    GaussianKernel(beta_ker=0.5)
 """
 
 from __future__ import annotations
@@ -108,6 +114,28 @@ class CalibratedTemperatureConfig(ConfigBase):
 
 
 @dataclass
+class RBFKernelConfig(ConfigBase):
+    """:class:`~torchrl_attention.kernel.RBFKernel`: the thesis's kernel, logits ``beta * exp(-beta_ker d^2)``."""
+
+    beta_ker: float = 1.0
+    _target_: str = "torchrl_attention.kernel.RBFKernel"
+
+    def __post_init__(self) -> None:
+        pass
+
+
+@dataclass
+class GaussianKernelConfig(ConfigBase):
+    """:class:`~torchrl_attention.kernel.GaussianKernel`: logits ``-beta * beta_ker * d^2``."""
+
+    beta_ker: float = 1.0
+    _target_: str = "torchrl_attention.kernel.GaussianKernel"
+
+    def __post_init__(self) -> None:
+        pass
+
+
+@dataclass
 class AttentionMemoryConfig(ConfigBase):
     """:class:`~torchrl_attention.AttentionMemory`: the N most recent transitions."""
 
@@ -129,12 +157,11 @@ class AttentionValueConfig(ConfigBase):
     encoder: Any = None
     memory: Any = None
     temperature: Any = None  # a temperature node (group ``temperature``); None: fixed at 10
-    beta_ker: float = 1.0
+    kernel: Any = None  # a kernel node (group ``kernel``); None: rbf at beta_ker 1
     in_keys: Any = None
     empty_value: float = 0.0
     empty_memory: str = "constant"
     memory_sample: int | None = None
-    kernel: str = "rbf"
     _target_: str = "torchrl_attention.AttentionValueOperator"
 
     def __post_init__(self) -> None:
@@ -150,9 +177,8 @@ class AttentionGAEConfig(ConfigBase):
     lmbda: float = 0.95
     value_network: Any = None
     ret_temperature: Any = None  # a temperature node (``fixed`` or ``calibrated``); None: fixed at 100
-    beta_ker: float = 1.0
+    kernel: Any = None  # a kernel node (group ``kernel``); None: rbf at beta_ker 1
     recursion: str = "implicit"
-    kernel: str = "rbf"
     average_gae: bool = False
     _target_: str = "torchrl_attention.AttentionGAE"
 
@@ -220,6 +246,8 @@ def register_configs() -> None:
     cs.store(group="temperature", name="fixed", node=FixedTemperatureConfig)
     cs.store(group="temperature", name="learned", node=LearnedTemperatureConfig)
     cs.store(group="temperature", name="calibrated", node=CalibratedTemperatureConfig)
+    cs.store(group="kernel", name="rbf", node=RBFKernelConfig)
+    cs.store(group="kernel", name="gaussian", node=GaussianKernelConfig)
     cs.store(group="memory", name="attention", node=AttentionMemoryConfig)
     cs.store(group="model", name="attention_value", node=AttentionValueConfig)
     cs.store(group="value", name="attention_gae", node=AttentionGAEConfig)

@@ -5,9 +5,10 @@ network, only an encoder phi; ``V(s) = sum_j softmax_j(beta * k(phi(s), phi(s_j)
 over the transitions j of an :class:`~torchrl_attention.memory.AttentionMemory`.
 Its temperature (docs/temperatures.md) is an object passed in as ``temperature=``
 (:mod:`torchrl_attention.temperature`): fixed (the thesis's; a float is the short way to write it),
-learned, or calibrated per query to an effective number of keys; its
-kernel the thesis's (``kernel="rbf"``: logits ``beta * k`` in ``[0, beta]``) or the gaussian one
-(logits ``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
+learned, or calibrated per query to an effective number of keys; its kernel, likewise an object
+passed in as ``kernel=`` (:mod:`torchrl_attention.kernel`), the thesis's (``RBFKernel``: logits
+``beta * k`` in ``[0, beta]``) or the gaussian one (``GaussianKernel``: logits
+``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_attention.functional import attention_value
-from torchrl_attention.functional.checks import _as_number, _check_kernel, _check_target_keys, _is_wrapped
+from torchrl_attention.functional.checks import _as_number, _check_target_keys, _is_wrapped
+from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
 from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
                                            as_temperature)
@@ -111,9 +113,14 @@ class AttentionValueOperator(TensorDictModuleBase):
             ``learn_beta=True`` is ``LearnedTemperature(b)``, ``target_keys=n`` is
             ``CalibratedTemperature(n)`` (learned and calibrated exclude each other).  Not with
             ``temperature``.
-        beta_ker: RBF kernel inverse width (default 1).
-        kernel: ``"rbf"`` (the thesis's: logits ``beta * exp(-beta_ker * d^2)``) or ``"gaussian"``
-            (logits ``-beta * beta_ker * d^2``); see :func:`~torchrl_attention.functional.attention_value`.
+        kernel: the attention's kernel (default: ``RBFKernel(1.0)``): a
+            :class:`~torchrl_attention.kernel.Kernel` (``RBFKernel(beta_ker)``, the thesis's: logits
+            ``beta * exp(-beta_ker * d^2)``; ``GaussianKernel(beta_ker)``: logits ``-beta * beta_ker * d^2``),
+            or its name, ``"rbf"`` or ``"gaussian"``; see :func:`~torchrl_attention.functional.attention_value`.
+            Held as :attr:`kernel`.
+        beta_ker: with a kernel's name, its inverse width (default 1); not with a
+            :class:`~torchrl_attention.kernel.Kernel`, which holds its own.  :attr:`beta_ker` reads the
+            kernel's.
         in_keys: one observation key (default: the memory's observation key,
             ``memory.tensor_keys.observation``, ``"observation"`` unless the memory was built with
             another).  The critic compares the batch's states under this key with the memory's stored
@@ -166,14 +173,14 @@ class AttentionValueOperator(TensorDictModuleBase):
         *,
         temperature: Temperature | float | None = None,
         beta: float | None = None,
-        beta_ker: float = 1.0,
+        beta_ker: float | None = None,
         in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] = ("state_value",),
         empty_value: float = 0.0,
         empty_memory: str = "constant",
         memory_sample: int | None = None,
         learn_beta: bool = False,
-        kernel: str = "rbf",
+        kernel: Kernel | str = "rbf",
         target_keys: float | None = None,
         validate: bool = True,
         compile: bool = False,
@@ -187,10 +194,10 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError("temperature and beta / learn_beta / target_keys set the same thing: give "
                              "temperature alone (e.g. LearnedTemperature(beta), CalibratedTemperature(n))")
         beta = 10.0 if beta is None else beta
-        beta, beta_ker = _as_number("beta", beta), _as_number("beta_ker", beta_ker)
-        for name, value in (("beta", beta), ("beta_ker", beta_ker)):
-            if not (isinstance(value, (int, float)) and value > 0):
-                raise ValueError(f"{name} must be > 0, got {value!r}")
+        beta = _as_number("beta", beta)
+        if not (isinstance(beta, (int, float)) and beta > 0):
+            raise ValueError(f"beta must be > 0, got {beta!r}")
+        kernel = as_kernel("kernel", kernel, beta_ker)
         memory_key = memory.tensor_keys.observation
         in_keys = [memory_key] if in_keys is None else [unravel_key(k) for k in in_keys]
         out_keys = list(out_keys)
@@ -206,10 +213,10 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
         if not isinstance(learn_beta, bool):
             raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
-        _check_kernel(kernel)
         _check_target_keys(target_keys, optional=True)
         if target_keys is not None and learn_beta:
             raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
+        #: the attention's :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
         if temperature is None:  # the older arguments, as the temperature they name
             temperature = (CalibratedTemperature(target_keys) if target_keys is not None
@@ -219,7 +226,6 @@ class AttentionValueOperator(TensorDictModuleBase):
             temperature.to(next(iter(encoder.parameters()), torch.empty(0)).device)
         self.temperature = temperature
         self._register_load_state_dict_pre_hook(_rename_log_beta, with_module=True)
-        self.beta_ker = float(beta_ker)
         self.empty_value = float(empty_value)
         if empty_memory not in ("constant", "batch_returns"):
             raise ValueError(f"empty_memory must be 'constant' or 'batch_returns', got {empty_memory!r}")
@@ -244,6 +250,11 @@ class AttentionValueOperator(TensorDictModuleBase):
         when learned; calibrated: the mean beta over the query rows of the calls with gradient on the
         memory as it stands or last stood (one iteration's optimise phase), ``None`` before any such call."""
         return self.temperature.beta
+
+    @property
+    def beta_ker(self) -> float:
+        """The kernel's inverse width (:attr:`kernel`'s ``beta_ker``)."""
+        return self.kernel.beta_ker
 
     @property
     def learn_beta(self) -> bool:
@@ -298,10 +309,10 @@ class AttentionValueOperator(TensorDictModuleBase):
         if memory_keys is None:
             return self._empty_value(embedding)
         keys, values = memory_keys
-        beta = self.temperature(embedding, keys, exclude=exclude, share=share, beta_ker=self.beta_ker,
-                                kernel=self.kernel, validate=self.validate, token=self.memory.version)
-        return attention_value(embedding, keys, values, beta=beta, beta_ker=self.beta_ker, exclude=exclude,
-                               kernel=self.kernel, validate=self.validate)
+        beta = self.temperature(embedding, keys, exclude=exclude, share=share, beta_ker=self.kernel.beta_ker,
+                                kernel=self.kernel.name, validate=self.validate, token=self.memory.version)
+        return attention_value(embedding, keys, values, beta=beta, beta_ker=self.kernel.beta_ker, exclude=exclude,
+                               kernel=self.kernel.name, validate=self.validate)
 
     def _empty_value(self, embedding: torch.Tensor) -> torch.Tensor:
         """``empty_value`` for each row of ``embedding``, connected to the graph (zero gradient)."""
@@ -379,8 +390,8 @@ class AttentionValueOperator(TensorDictModuleBase):
                 stored_obs, values = stored_obs[idx], values[idx]
             if not self.temperature.per_query:  # the step with gradient runs compiled when asked (compile=True)
                 step = self.step if torch.is_grad_enabled() and not _is_wrapped(obs) else critic_step
-                value = step(self.encoder, obs, stored_obs, values, self.temperature(), beta_ker=self.beta_ker,
-                             kernel=self.kernel, validate=self.validate)
+                value = step(self.encoder, obs, stored_obs, values, self.temperature(), beta_ker=self.kernel.beta_ker,
+                             kernel=self.kernel.name, validate=self.validate)
             else:
                 embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
                 n = obs.shape[0]

@@ -16,7 +16,8 @@ from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.functional import attention_gae, segment_returns
-from torchrl_attention.functional.checks import _as_number, _check_kernel, _check_target_keys
+from torchrl_attention.functional.checks import _as_number, _check_target_keys
+from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
 from torchrl_attention.temperature import CalibratedTemperature, FixedTemperature, Temperature, as_temperature
 
@@ -107,11 +108,15 @@ class AttentionGAE(ValueEstimatorBase):
             for a calibrated one after a call whose transitions are all terminated).
         beta_ret, target_keys: the same, the older way: ``beta_ret=b`` is ``ret_temperature=b``,
             ``target_keys=n`` is ``CalibratedTemperature(n)``.  Not with ``ret_temperature``.
-        beta_ker: RBF kernel inverse width (default 1).
+        beta_ker: with a kernel's name, its inverse width (default 1); not with a
+            :class:`~torchrl_attention.kernel.Kernel`, which holds its own.  :attr:`beta_ker` reads the
+            kernel's.
         recursion: ``"implicit"`` (default) or ``"trajectory"``.
-        kernel: the soft transitions' kernel: ``"rbf"`` (default, ``softmax(beta_ret * k)``, the
-            thesis's) or ``"gaussian"`` (``softmax(-beta_ret * beta_ker * d^2)``, no cap on its
-            sharpness; docs/temperatures.md).
+        kernel: the soft transitions' kernel (default: ``RBFKernel(1.0)``): a
+            :class:`~torchrl_attention.kernel.Kernel` (``RBFKernel(beta_ker)``, ``softmax(beta_ret * k)``,
+            the thesis's; ``GaussianKernel(beta_ker)``, ``softmax(-beta_ret * beta_ker * d^2)``, no cap on
+            its sharpness; docs/temperatures.md), or its name, ``"rbf"`` or ``"gaussian"``.  Held as
+            :attr:`kernel`.
         average_gae: normalise the batch's advantages to zero mean, unit std (as GAE's).
         observation_key: the batch's observation key (default: the critic's input key, for an
             attention critic or any value network with one input key; else the memory's; else
@@ -196,9 +201,9 @@ class AttentionGAE(ValueEstimatorBase):
         encoder: nn.Module | None = None,
         ret_temperature: Temperature | float | None = None,
         beta_ret: float | torch.Tensor | None = None,
-        beta_ker: float | torch.Tensor = 1.0,
+        beta_ker: float | torch.Tensor | None = None,
         recursion: str = "implicit",
-        kernel: str = "rbf",
+        kernel: Kernel | str = "rbf",
         target_keys: float | None = None,
         average_gae: bool = False,
         observation_key: NestedKey | None = None,
@@ -240,20 +245,20 @@ class AttentionGAE(ValueEstimatorBase):
                              "alone (e.g. CalibratedTemperature(n))")
         beta_ret = 100.0 if beta_ret is None else beta_ret
         gamma, lmbda = _as_number("gamma", gamma), _as_number("lmbda", lmbda)
-        beta_ret, beta_ker = _as_number("beta_ret", beta_ret), _as_number("beta_ker", beta_ker)
+        beta_ret = _as_number("beta_ret", beta_ret)
         for name, value in (("gamma", gamma), ("lmbda", lmbda)):
             if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {value!r}")
-        for name, value in (("beta_ret", beta_ret), ("beta_ker", beta_ker)):
-            if not (isinstance(value, (int, float)) and value > 0):
-                raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not (isinstance(beta_ret, (int, float)) and beta_ret > 0):
+            raise ValueError(f"beta_ret must be > 0, got {beta_ret!r}")
+        kernel = as_kernel("kernel", kernel, beta_ker)
         if recursion not in ("implicit", "trajectory"):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
         if time_dim is not None and not (isinstance(time_dim, int) and time_dim == -1):
             raise ValueError(f"time_dim must be None or -1 (time is the last batch dim), got {time_dim!r}")
         self.time_dim = time_dim
-        _check_kernel(kernel)
         _check_target_keys(target_keys, optional=True)
+        #: the soft transitions' :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
         if ret_temperature is None:  # the older arguments, as the temperature they name
             ret_temperature = FixedTemperature(beta_ret) if target_keys is None else CalibratedTemperature(target_keys)
@@ -272,7 +277,6 @@ class AttentionGAE(ValueEstimatorBase):
         if not isinstance(encoder, nn.Module):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         self.gamma, self.lmbda = float(gamma), float(lmbda)
-        self.beta_ker = float(beta_ker)
         self.recursion = recursion
         self.average_gae = bool(average_gae)
         self.observation_key = _observation_key(value_network, memory, observation_key)
@@ -310,6 +314,11 @@ class AttentionGAE(ValueEstimatorBase):
         """The fixed ``beta_ret`` (:attr:`ret_temperature`'s beta); ``None`` for a calibrated one (its latest
         value is :attr:`last_beta_ret`)."""
         return None if self.ret_temperature.per_query else self.ret_temperature.beta
+
+    @property
+    def beta_ker(self) -> float:
+        """The soft transitions' kernel's inverse width (:attr:`kernel`'s ``beta_ker``)."""
+        return self.kernel.beta_ker
 
     @property
     def target_keys(self) -> float | None:
@@ -424,13 +433,13 @@ class AttentionGAE(ValueEstimatorBase):
             next_embedding = next_embedding.reshape(obs.shape[0], -1)
             # one scalar for the call (a calibrated one: over attention_gae's own rows and keys)
             beta_ret = self.last_beta_ret = self.ret_temperature.soft_transitions(
-                embedding, next_embedding, done, terminated, beta_ker=self.beta_ker, kernel=self.kernel,
+                embedding, next_embedding, done, terminated, beta_ker=self.kernel.beta_ker, kernel=self.kernel.name,
                 validate=self.validate)
             advantage, value_target, self.last_solve = attention_gae(
                 embedding, next_embedding, reward, value, next_value, done, terminated,
-                gamma=self.gamma, lmbda=self.lmbda, beta_ker=self.beta_ker,
+                gamma=self.gamma, lmbda=self.lmbda, beta_ker=self.kernel.beta_ker,
                 beta_ret=1.0 if beta_ret is None else beta_ret,  # None: all terminated, W' is 0 whatever beta_ret
-                recursion=self.recursion, kernel=self.kernel, return_info=True, validate=self.validate,
+                recursion=self.recursion, kernel=self.kernel.name, return_info=True, validate=self.validate,
                 **self._solve_kwargs(),
             )
             self._keep_workspace(embedding, int(dangling.sum()))

@@ -9,6 +9,8 @@ defaults:
   - variant: att_ppo
   - critic_temperature: fixed   # conf/critic_temperature/: fixed | learned | calibrated (attention critic)
   - ret_temperature: fixed      # conf/ret_temperature/: fixed | calibrated (attention-GAE, att_ppo)
+  - critic_kernel: rbf          # conf/critic_kernel/: rbf | gaussian (attention critic)
+  - ret_kernel: rbf             # conf/ret_kernel/: rbf | gaussian (attention-GAE's soft transitions, att_ppo)
   - logger: csv
   - _self_
   - optional experiment: null

@@ -19,7 +19,6 @@ import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from torchrl_attention.functional.checks import KERNELS
 from torchrl_attention.training.progress import MODES as PROGRESS_MODES
 from torchrl_attention.training.variants import VARIANTS
 
@@ -131,16 +130,18 @@ class TrainConfig:
     # Set their numbers as critic_temperature.beta=3, ret_temperature.effective_keys=8.
     critic_temperature: Any = None
     ret_temperature: Any = None
-    beta_ker: float = 1.0  # RBF kernel inverse width
+    beta_ker: float = 1.0  # the kernels' inverse width: critic_kernel's and ret_kernel's (their beta_ker: ${beta_ker})
     # memory entries the critic attends over in each minibatch step (a uniform random subset, drawn
     # anew each step: a sampled softmax; a quarter of the 6,000 cut att_ppo's cost with learning as with
     # the whole memory, docs/results/memory_sample/); null: the whole memory (the thesis's exact critic).
     # The estimate phase always uses all of it.
     memory_sample: Optional[int] = 1500
-    # the kernels (docs/temperatures.md): rbf (the thesis's, logits beta * exp(-beta_ker d^2) in [0, beta]) |
-    # gaussian (logits -beta * beta_ker * d^2), the critic's and attention-GAE's soft transitions' (att_ppo)
-    critic_kernel: str = "rbf"
-    ret_kernel: str = "rbf"
+    # the kernels (docs/temperatures.md), each an object chosen by a config group: critic_kernel (the critic's)
+    # and ret_kernel (attention-GAE's soft transitions', att_ppo) = rbf (the thesis's, logits
+    # beta * exp(-beta_ker d^2) in [0, beta]) | gaussian (logits -beta * beta_ker * d^2). Set one's width
+    # as critic_kernel.beta_ker=0.3 (both: beta_ker=0.3).
+    critic_kernel: Any = None
+    ret_kernel: Any = None
     # run the attention critic's minibatch step (encoder over queries and keys, attention, their backward)
     # through torch.compile(critic_step, fullgraph=True); false: eagerly (attention variants only; not with
     # critic_temperature=calibrated). What it costs and saves: docs/benchmarks.md
@@ -224,14 +225,8 @@ _RULES = (
     ("memory_sample", *_POSITIVE_INT),
     ("memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("variant.memory_terminal_capacity", *_NON_NEGATIVE_INT),
-    ("critic_kernel", *_one_of(KERNELS)),
-    ("variant.critic.kernel", *_one_of(KERNELS)),
     ("compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("variant.critic.compile", lambda v: isinstance(v, bool), "must be true or false"),
-    ("ret_kernel", *_one_of(KERNELS)),
-    ("variant.estimator.kernel", *_one_of(KERNELS)),
-    ("variant.critic.beta_ker", *_POSITIVE),
-    ("variant.estimator.beta_ker", *_POSITIVE),
     ("eval_every", *_NON_NEGATIVE_INT),
     ("checkpoint_every", *_NON_NEGATIVE_INT),
     ("obs_clip", _is_positive, "must be a positive number or null (no clipping)"),
@@ -260,6 +255,9 @@ _REQUIRED = ("variant.name", "total_frames", "frames_per_batch", "num_envs")
 #: arguments), and the object checks its own arguments.
 TEMPERATURE_KEYS = ("critic_temperature", "ret_temperature")
 
+#: The kernel groups, likewise: each key's node is a kernel object's config (``_target_``, ``beta_ker``).
+KERNEL_KEYS = ("critic_kernel", "ret_kernel")
+
 #: Keys that were removed, each with what sets the same thing now: a command, a config file or a
 #: checkpoint that has one is refused with that line.
 REMOVED_KEYS = {
@@ -273,6 +271,8 @@ REMOVED_KEYS = {
     "variant.critic.target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
     "variant.estimator.beta_ret": "ret_temperature.beta",
     "variant.estimator.target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
+    "variant.critic.beta_ker": "critic_kernel.beta_ker",
+    "variant.estimator.beta_ker": "ret_kernel.beta_ker",
 }
 
 
@@ -319,8 +319,9 @@ def removed_keys_in(cfg: Any) -> str | None:
 _MISSING_KEY = object()
 
 
-def _temperature(cfg: DictConfig, key: str):
-    """The temperature object ``cfg[key]`` configures (it checks its own arguments), ``None`` when unset."""
+def _instantiated(cfg: DictConfig, key: str):
+    """The object ``cfg[key]`` configures (a temperature, a kernel: it checks its own arguments), ``None``
+    when unset."""
     node = OmegaConf.select(cfg, key)
     if node is None:
         return None
@@ -378,7 +379,9 @@ def validate_config(cfg: DictConfig) -> None:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must be a multiple of num_envs={cfg.num_envs}"
         )
-    temperatures = {key: _temperature(cfg, key) for key in TEMPERATURE_KEYS}
+    temperatures = {key: _instantiated(cfg, key) for key in TEMPERATURE_KEYS}
+    for key in KERNEL_KEYS:  # each kernel checks its beta_ker
+        _instantiated(cfg, key)
     if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "compile"):
         raise ValueError("compile=true compiles the attention critic's step: variant 'ppo' has none")
     critic_temperature = temperatures["critic_temperature"]

@@ -43,8 +43,6 @@ _ABSENT = "<absent>"
 #: checkpoint whose config lacks one continues where the key has that value, and is refused otherwise.
 ADDED_KEYS = {
     "memory_sample": None, "variant.critic.memory_sample": None,  # absent: the exact critic
-    "critic_kernel": "rbf", "variant.critic.kernel": "rbf",
-    "ret_kernel": "rbf", "variant.estimator.kernel": "rbf",
     "memory_terminal_capacity": 0, "variant.memory_terminal_capacity": 0,
     "shadow_critic": False,
     "compile": False, "variant.critic.compile": False,  # absent: the eager step

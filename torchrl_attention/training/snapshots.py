@@ -56,7 +56,7 @@ def make_snapshot(run_dir: str | os.PathLike, out: str | os.PathLike) -> None:
         arrays[f"encoder/{name}"] = tensor.numpy()
     meta = {"config": OmegaConf.to_container(cfg.variant.encoder), "obs_dim": int(batch["observation"].shape[-1]),
             "beta_critic": float(agent.critic.beta), "beta_ret": float(agent.estimator.beta_ret),
-            "beta_ker": float(cfg.beta_ker), "gamma": float(cfg.gamma), "lmbda": float(cfg.lmbda),
+            "beta_ker": float(agent.critic.beta_ker), "gamma": float(cfg.gamma), "lmbda": float(cfg.lmbda),
             "capacity": int(cfg.memory_capacity), "checkpoint": os.path.relpath(cfg.resume)}
     np.savez_compressed(out, meta=np.array(json.dumps(meta)), **arrays)
     agent.close()

@@ -5,7 +5,7 @@
 defaults:
   - override /variant: att_ppo
   - override /critic_temperature: calibrated
+  - override /critic_kernel: gaussian
 reward_norm: true
-critic_kernel: gaussian
 critic_temperature:
   effective_keys: 64

@@ -4,5 +4,5 @@
 # sets the bandwidth; docs/temperatures.md, design 2). beta_ret and attention-GAE's kernel as the thesis's.
 defaults:
   - override /variant: att_ppo
+  - override /critic_kernel: gaussian
 reward_norm: true
-critic_kernel: gaussian

@@ -12,10 +12,9 @@ critic:
   _target_: torchrl_attention.critic.AttentionValueOperator
   _partial_: true
   temperature: ${critic_temperature}   # conf/critic_temperature/: fixed | learned | calibrated
-  beta_ker: ${beta_ker}
   empty_memory: constant   # first batch: constant (0) | batch_returns (leave-one-out over its own returns)
   memory_sample: ${memory_sample}   # keys per minibatch step (a random subset of the memory) | null: all
-  kernel: ${critic_kernel}   # rbf: logits beta*exp(-beta_ker d^2) | gaussian: logits -beta*beta_ker*d^2
+  kernel: ${critic_kernel}   # conf/critic_kernel/: rbf (logits beta*exp(-beta_ker d^2)) | gaussian (-beta*beta_ker*d^2)
   compile: ${compile}   # the minibatch step through torch.compile(fullgraph=True) | false: eager
 estimator:
   _target_: torchrl.objectives.value.GAE

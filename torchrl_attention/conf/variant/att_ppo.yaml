@@ -7,6 +7,5 @@ estimator:
   _target_: torchrl_attention.estimator.AttentionGAE
   _partial_: true
   ret_temperature: ${ret_temperature}   # conf/ret_temperature/: fixed | calibrated
-  beta_ker: ${beta_ker}
   recursion: implicit
-  kernel: ${ret_kernel}   # the soft transitions: rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker * d^2)
+  kernel: ${ret_kernel}   # conf/ret_kernel/: rbf (beta_ret * k) | gaussian (-beta_ret * beta_ker * d^2)
