@@ -1,0 +1,5 @@
+- seed=19
+- env=inverted_double_pendulum
+- memory_sample=null
+- cell=att_ppo_rn
+- experiment=paired_sample

@@ -1,0 +1,5 @@
+- seed=18
+- env=pusher
+- memory_sample=1500
+- cell=att_ppo_rn
+- experiment=paired_sample

@@ -1,0 +1,5 @@
+- seed=17
+- env=pusher
+- memory_sample=null
+- cell=att_ppo_rn
+- experiment=paired_sample
