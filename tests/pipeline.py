@@ -6,6 +6,8 @@ from torch import nn
 from torchrl.envs import Compose, DoubleToFloat, GymEnv, StepCounter, TransformedEnv
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
+from torchrl_attention import AttentionMemory, AttentionValueOperator, make_encoder
+
 
 def make_env(max_steps=7, seed=0):
     """InvertedPendulum-v5 with a short time limit, so batches hold truncations and terminations."""
@@ -42,6 +44,22 @@ def with_targets(batch, seed=0):
     g = torch.Generator().manual_seed(seed)
     out["value_target"] = torch.randn(*batch.batch_size, 1, generator=g)
     return out
+
+
+def memory_and_queries(steps=40):
+    """``(env, actor, memory, queries)``: a 64-transition memory holding ``steps`` collected transitions (with
+    value targets), and 12 more transitions to query it with."""
+    env = make_env()
+    actor = make_actor(env)
+    memory = AttentionMemory(64)
+    memory.extend(with_targets(collect(env, actor, steps)))
+    return env, actor, memory, collect(env, actor, 12)
+
+
+def seeded_critic(memory, seed=1, **kwargs):
+    """An attention critic over ``memory`` whose encoder (4 -> 8) is drawn at ``seed``; ``kwargs`` to the critic."""
+    torch.manual_seed(seed)
+    return AttentionValueOperator(make_encoder(4, embed_dim=8), memory, **kwargs)
 
 
 def watch_trainer(trainer, estimator, critic, memory):

@@ -4,24 +4,11 @@ string and float they replace, bit for bit, the refusals."""
 import pytest
 import torch
 
-from pipeline import collect, make_actor, make_env, with_targets
-from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
+from pipeline import collect, memory_and_queries, seeded_critic
+from torchrl_attention import AttentionGAE, AttentionMemory
 from torchrl_attention.functional import attention_value
 from torchrl_attention.kernel import GaussianKernel, Kernel, RBFKernel, as_kernel
 from torchrl_attention.temperature import CalibratedTemperature
-
-
-def _memory_and_queries(steps=40):
-    env = make_env()
-    actor = make_actor(env)
-    memory = AttentionMemory(64)
-    memory.extend(with_targets(collect(env, actor, steps)))
-    return env, actor, memory, collect(env, actor, 12)
-
-
-def _critic(memory, seed=1, **kwargs):
-    torch.manual_seed(seed)
-    return AttentionValueOperator(make_encoder(4, embed_dim=8), memory, **kwargs)
 
 
 def test_kernel_objects_hold_their_name_and_beta_ker():
@@ -42,7 +29,7 @@ def test_kernel_as_kernel_turns_the_string_and_float_into_the_object():
 
 
 def test_kernel_critic_from_objects_is_the_critic_from_the_string_bit_for_bit():
-    env, actor, memory, queries = _memory_and_queries()
+    env, actor, memory, queries = memory_and_queries()
     cases = [({}, {"kernel": RBFKernel()}),
              ({"beta_ker": 0.7}, {"kernel": RBFKernel(0.7)}),
              ({"kernel": "gaussian", "beta_ker": 0.7, "beta": 0.5}, {"kernel": GaussianKernel(0.7), "beta": 0.5}),
@@ -51,7 +38,7 @@ def test_kernel_critic_from_objects_is_the_critic_from_the_string_bit_for_bit():
              ({"kernel": "gaussian", "beta_ker": 0.7, "temperature": CalibratedTemperature(5.0)},
               {"kernel": GaussianKernel(0.7), "temperature": CalibratedTemperature(5.0)})]
     for old_kwargs, new_kwargs in cases:
-        old, new = _critic(memory, **old_kwargs), _critic(memory, **new_kwargs)
+        old, new = seeded_critic(memory, **old_kwargs), seeded_critic(memory, **new_kwargs)
         torch.manual_seed(5)
         a = old(queries.clone())["state_value"]
         torch.manual_seed(5)
@@ -62,22 +49,22 @@ def test_kernel_critic_from_objects_is_the_critic_from_the_string_bit_for_bit():
         assert all(torch.equal(x, y) for x, y in zip(ga, gb)), old_kwargs
         assert (old.kernel, old.beta_ker) == (new.kernel, new.beta_ker), old_kwargs
     # the default is the thesis's rbf at 1, and what is given is what is used
-    default = _critic(memory)
+    default = seeded_critic(memory)
     assert default.kernel == RBFKernel(1.0) and default.kernel.name == "rbf" and default.beta_ker == 1.0
     stored = memory.read()
     with torch.no_grad():
         phi = default.encoder
         want = attention_value(phi(queries["observation"]), phi(stored["observation"]),
                                stored["value_target"].reshape(-1), beta=10.0, beta_ker=0.3, kernel="gaussian")
-        got = _critic(memory, kernel=GaussianKernel(0.3))(queries.clone())["state_value"].reshape(-1)
+        got = seeded_critic(memory, kernel=GaussianKernel(0.3))(queries.clone())["state_value"].reshape(-1)
     torch.testing.assert_close(got, want, rtol=0, atol=0)
     assert not torch.equal(got, default(queries.clone())["state_value"].reshape(-1).detach())
 
 
 def test_kernel_estimator_from_objects_is_the_estimator_from_the_string_bit_for_bit():
-    env, actor, memory, _ = _memory_and_queries()
+    env, actor, memory, _ = memory_and_queries()
     batch = collect(env, actor, 30)
-    critic = _critic(memory, kernel=GaussianKernel(0.5), beta=0.5)
+    critic = seeded_critic(memory, kernel=GaussianKernel(0.5), beta=0.5)
     cases = [({}, {"kernel": RBFKernel()}),
              ({"beta_ker": 0.7}, {"kernel": RBFKernel(0.7)}),
              ({"kernel": "gaussian", "beta_ker": 0.7, "beta_ret": 3.0}, {"kernel": GaussianKernel(0.7), "beta_ret": 3.0}),
@@ -103,14 +90,14 @@ def test_kernel_refusals_name_the_argument():
             with pytest.raises(ValueError, match="^beta_ker must be a finite number > 0"):
                 cls(bad)
     with pytest.raises(ValueError, match="^beta_ker must be a finite number > 0, got 0"):
-        _critic(memory, beta_ker=0)
+        seeded_critic(memory, beta_ker=0)
     with pytest.raises(ValueError, match=r"^kernel must be one of \['rbf', 'gaussian'\], got 'laplace'"):
-        _critic(memory, kernel="laplace")
+        seeded_critic(memory, kernel="laplace")
     with pytest.raises(ValueError, match="^kernel must be one of"):
         as_kernel("kernel", 3)
     with pytest.raises(ValueError, match="give beta_ker in the kernel"):
-        _critic(memory, kernel=GaussianKernel(0.5), beta_ker=0.5)
-    critic = _critic(memory)
+        seeded_critic(memory, kernel=GaussianKernel(0.5), beta_ker=0.5)
+    critic = seeded_critic(memory)
     with pytest.raises(ValueError, match="give beta_ker in the kernel"):
         AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, kernel=RBFKernel(), beta_ker=1.0)
     with pytest.raises(ValueError, match="^beta_ker must be a finite number > 0"):

@@ -5,24 +5,11 @@ import pytest
 import torch
 from torch import nn
 
-from pipeline import collect, make_actor, make_env, with_targets
-from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOperator, make_encoder
+from pipeline import collect, memory_and_queries, seeded_critic
+from torchrl_attention import AttentionGAE, AttentionMemory
 from torchrl_attention.functional import attention_value, calibrate_beta, calibrate_beta_ret
 from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
                                            as_temperature)
-
-
-def _memory_and_queries(steps=40):
-    env = make_env()
-    actor = make_actor(env)
-    memory = AttentionMemory(64)
-    memory.extend(with_targets(collect(env, actor, steps)))
-    return env, actor, memory, collect(env, actor, 12)
-
-
-def _critic(memory, seed=1, **kwargs):
-    torch.manual_seed(seed)
-    return AttentionValueOperator(make_encoder(4, embed_dim=8), memory, **kwargs)
 
 
 def test_temperature_fixed_is_its_beta_whatever_it_is_given():
@@ -76,7 +63,7 @@ def test_temperature_calibrated_soft_transitions_is_calibrate_beta_ret():
 
 
 def test_temperature_critic_from_objects_is_the_critic_from_the_older_arguments_bit_for_bit():
-    env, actor, memory, queries = _memory_and_queries()
+    env, actor, memory, queries = memory_and_queries()
     cases = [({"beta": 3.0}, {"temperature": FixedTemperature(3.0)}),
              ({"beta": 3.0}, {"temperature": 3.0}),
              ({"beta": 3.0, "learn_beta": True}, {"temperature": LearnedTemperature(3.0)}),
@@ -84,7 +71,7 @@ def test_temperature_critic_from_objects_is_the_critic_from_the_older_arguments_
              ({"target_keys": 5.0, "memory_sample": 20}, {"temperature": CalibratedTemperature(5.0),
                                                           "memory_sample": 20})]
     for old_kwargs, new_kwargs in cases:
-        old, new = _critic(memory, **old_kwargs), _critic(memory, **new_kwargs)
+        old, new = seeded_critic(memory, **old_kwargs), seeded_critic(memory, **new_kwargs)
         torch.manual_seed(5)
         a = old(queries.clone())["state_value"]
         torch.manual_seed(5)
@@ -95,22 +82,22 @@ def test_temperature_critic_from_objects_is_the_critic_from_the_older_arguments_
         assert all(torch.equal(x, y) for x, y in zip(ga, gb)), old_kwargs
         assert (old.beta, old.learn_beta, old.target_keys) == (new.beta, new.learn_beta, new.target_keys)
     # the default is the thesis's fixed 10, and what is given is what is used
-    default = _critic(memory)
+    default = seeded_critic(memory)
     assert isinstance(default.temperature, FixedTemperature) and default.beta == 10.0
     stored = memory.read()
     with torch.no_grad():
         phi = default.encoder
         want = attention_value(phi(queries["observation"]), phi(stored["observation"]),
                                stored["value_target"].reshape(-1), beta=2.0)
-        got = _critic(memory, temperature=FixedTemperature(2.0))(queries.clone())["state_value"].reshape(-1)
+        got = seeded_critic(memory, temperature=FixedTemperature(2.0))(queries.clone())["state_value"].reshape(-1)
     torch.testing.assert_close(got, want, rtol=0, atol=0)
     assert not torch.equal(got, default(queries.clone())["state_value"].reshape(-1).detach())
 
 
 def test_temperature_learned_is_a_critic_parameter_trained_by_the_loss_and_an_old_state_dict_loads():
-    _, _, memory, queries = _memory_and_queries()
+    _, _, memory, queries = memory_and_queries()
     temperature = LearnedTemperature(10.0)
-    critic = _critic(memory, temperature=temperature)
+    critic = seeded_critic(memory, temperature=temperature)
     assert critic.log_beta is temperature.log_beta
     assert [n for n, _ in critic.named_parameters()][-1] == "temperature.log_beta"  # after the encoder's
     critic(queries.clone())["state_value"].square().sum().backward()
@@ -118,18 +105,18 @@ def test_temperature_learned_is_a_critic_parameter_trained_by_the_loss_and_an_ol
     # a state dict written when log_beta was the critic's own parameter loads into the temperature
     old = {k.replace("temperature.", ""): v.clone() for k, v in critic.state_dict().items()}
     old["log_beta"] = torch.tensor(1.5)
-    fresh = _critic(memory, seed=2, temperature=LearnedTemperature(10.0))
+    fresh = seeded_critic(memory, seed=2, temperature=LearnedTemperature(10.0))
     fresh.load_state_dict(old)
     assert fresh.beta == pytest.approx(torch.tensor(1.5).exp().item())
-    fixed = _critic(memory)
+    fixed = seeded_critic(memory)
     with pytest.raises(AttributeError, match="log_beta"):  # only a learned temperature has one
         fixed.log_beta
 
 
 def test_temperature_estimator_from_objects_is_the_estimator_from_the_older_arguments_bit_for_bit():
-    env, actor, memory, _ = _memory_and_queries()
+    env, actor, memory, _ = memory_and_queries()
     batch = collect(env, actor, 30)
-    critic = _critic(memory)
+    critic = seeded_critic(memory)
     cases = [({"beta_ret": 30.0}, {"ret_temperature": FixedTemperature(30.0)}),
              ({"beta_ret": 30.0}, {"ret_temperature": 30.0}),
              ({"target_keys": 4.0}, {"ret_temperature": CalibratedTemperature(4.0)})]
@@ -153,12 +140,12 @@ def test_temperature_refusals_name_the_argument():
     memory = AttentionMemory(10)
     for kwargs in ({"beta": 3.0}, {"learn_beta": True}, {"target_keys": 4.0}):
         with pytest.raises(ValueError, match="^temperature and beta / learn_beta / target_keys set the same thing"):
-            _critic(memory, temperature=FixedTemperature(3.0), **kwargs)
+            seeded_critic(memory, temperature=FixedTemperature(3.0), **kwargs)
     with pytest.raises(ValueError, match="^temperature must be a Temperature"):
-        _critic(memory, temperature="hot")
+        seeded_critic(memory, temperature="hot")
     with pytest.raises(ValueError, match="^compile and target_keys exclude each other"):
-        _critic(memory, temperature=CalibratedTemperature(4.0), compile=True)
-    critic = _critic(memory)
+        seeded_critic(memory, temperature=CalibratedTemperature(4.0), compile=True)
+    critic = seeded_critic(memory)
     for kwargs in ({"beta_ret": 3.0}, {"target_keys": 4.0}):
         with pytest.raises(ValueError, match="^ret_temperature and beta_ret / target_keys set the same thing"):
             AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, ret_temperature=3.0, **kwargs)

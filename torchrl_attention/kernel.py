@@ -15,18 +15,9 @@ its :attr:`Kernel.beta_ker` their ``beta_ker=``.
 
 from __future__ import annotations
 
-import math
-
-from torchrl_attention.functional.checks import KERNELS, _as_number
+from torchrl_attention.functional.checks import KERNELS, _positive_number
 
 __all__ = ["GaussianKernel", "Kernel", "RBFKernel", "as_kernel"]
-
-
-def _beta_ker(value) -> float:
-    value = _as_number("beta_ker", value)
-    if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"beta_ker must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 class Kernel:
@@ -44,7 +35,7 @@ class Kernel:
     name: str = ""
 
     def __init__(self, beta_ker: float = 1.0):
-        self._beta_ker = _beta_ker(beta_ker)
+        self._beta_ker = _positive_number("beta_ker", beta_ker)
 
     @property
     def beta_ker(self) -> float:

@@ -26,16 +26,9 @@ import torch
 from torch import Tensor, nn
 
 from torchrl_attention.functional import calibrate_beta, calibrate_beta_ret
-from torchrl_attention.functional.checks import _as_number, _check_positive_int, _check_target_keys
+from torchrl_attention.functional.checks import _as_number, _check_positive_int, _check_target_keys, _positive_number
 
 __all__ = ["CalibratedTemperature", "FixedTemperature", "LearnedTemperature", "Temperature", "as_temperature"]
-
-
-def _positive(name: str, value) -> float:
-    value = _as_number(name, value)
-    if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 class Temperature(nn.Module):
@@ -103,7 +96,7 @@ class FixedTemperature(Temperature):
 
     def __init__(self, beta: float = 10.0):
         super().__init__()
-        self._beta = _positive("beta", beta)
+        self._beta = _positive_number("beta", beta)
 
     def forward(self, query=None, keys=None, **kwargs) -> float:
         return self._beta
@@ -144,7 +137,7 @@ class LearnedTemperature(Temperature):
 
     def __init__(self, beta: float = 10.0, *, device: torch.device | str | None = None):
         super().__init__()
-        self.log_beta = nn.Parameter(torch.tensor(math.log(_positive("beta", beta)), device=device))
+        self.log_beta = nn.Parameter(torch.tensor(math.log(_positive_number("beta", beta)), device=device))
 
     def forward(self, query=None, keys=None, *, dtype=None, **kwargs) -> Tensor:
         beta = self.log_beta.exp()

@@ -82,6 +82,16 @@ def _check_positive(name: str, value: float) -> None:
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
+def _positive_number(name: str, value) -> float:
+    """A hyperparameter that must be a finite number > 0 (a 0-dim tensor read as its number, a bool refused),
+    as a float; else a ``ValueError`` naming it."""
+    value = _as_number(name, value)
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    _check_positive(name, value)
+    return float(value)
+
+
 def _check_unit(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
         raise ValueError(f"{name} must be in [0, 1], got {value!r}")
