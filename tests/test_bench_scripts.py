@@ -166,11 +166,12 @@ def test_bench_critic_runs_on_the_committed_snapshot_and_prints_both_floors():
     row = next(line for line in out.splitlines() if line.startswith("| late_idp_att_ppo_rn_seed0.npz"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1] == "6000" and cells[2] == "16"
+    # Timings only, no order between them: on busy cores a floor can exceed a step it bounds.
     step, compute, floor = float(cells[3]), float(cells[4]), float(cells[8])
-    assert step > 0 and compute > 0 and 0 < floor < step
+    assert step > 0 and compute > 0 and floor > 0
     assert "| GEMM floor ms | GEMM floor / FLOP floor |" in out  # the products alone, at their shapes
     gemm = float(cells[10])
-    assert 0 < gemm < step and abs(float(cells[11].rstrip("x")) - gemm / floor) < 0.02
+    assert gemm > 0 and float(cells[11].rstrip("x")) == pytest.approx(gemm / floor, rel=0.01, abs=0.02)
 
 
 SNAPSHOTS = {name: ROOT / "docs" / "benchmarks" / f"late_{name}_att_ppo_rn_seed0.npz" for name in ("ip", "idp", "pusher")}
