@@ -193,3 +193,20 @@ def episode_ends_terminated(done_rows, terminated_rows):
             row.append(next((terminated[u] for u in range(t, len(done)) if done[u]), False))
         out.append(row)
     return out
+
+
+def geppo_gain(log_prob, behaviour_log_prob, proximal_log_prob, advantage, clip_epsilon):
+    """GePPO's clipped gain of each sample, as its paper writes it: min(r A, clip(r, r_k - eps, r_k + eps) A)."""
+    out = []
+    for lp, lpb, lpk, a in zip(log_prob, behaviour_log_prob, proximal_log_prob, advantage):
+        r, rk = math.exp(lp - lpb), math.exp(lpk - lpb)
+        clipped = min(max(r, rk - clip_epsilon), rk + clip_epsilon)
+        out.append(min(r * a, clipped * a))
+    return out
+
+
+def total_variation(log_prob, proximal_log_prob, behaviour_log_prob):
+    """0.5 * mean over samples of |pi / pi_b - pi_k / pi_b|."""
+    terms = [abs(math.exp(lp - lpb) - math.exp(lpk - lpb))
+             for lp, lpk, lpb in zip(log_prob, proximal_log_prob, behaviour_log_prob)]
+    return 0.5 * sum(terms) / len(terms)

@@ -33,10 +33,14 @@ BASELINES = {"att_ppo": ["variant=att_ppo"], "ppo": ["variant=ppo"],
              "att_ppo_3": ["variant=att_ppo", "total_frames=192"],
              # three iterations over a one-batch memory: the second store evicts the first batch's falls
              "att_ppo_3_small": ["variant=att_ppo", "total_frames=192", "memory_capacity=64"],
-             "att_ppo_calibrated": ["variant=att_ppo", "critic_temperature=calibrated", "ret_temperature=calibrated"]}
+             "att_ppo_calibrated": ["variant=att_ppo", "critic_temperature=calibrated", "ret_temperature=calibrated"],
+             # three iterations reusing the last batch, a band narrow enough that the learning-rate rule acts
+             "att_ppo_reuse": ["variant=att_ppo", "total_frames=192", "reuse.batches=1", "reuse.clip_epsilon=0.002"],
+             "ppo_reuse": ["variant=ppo", "total_frames=192", "reuse.batches=1", "reuse.clip_epsilon=0.002"]}
 #: Columns that report a setting rather than what was computed with it (a run that ignored
 #: ``reward_norm`` or ``memory_capacity`` would still report it)
-REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta", "estimate/beta_ret")
+REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta", "estimate/beta_ret",
+           "reuse/samples", "reuse/actor_lr")
 
 #: (baseline, one option changed); the attention keys on att_ppo, the MLP critic's and TorchRL GAE's on ppo
 CASES = [("att_ppo", case) for case in [
@@ -59,7 +63,10 @@ CASES = [("att_ppo", case) for case in [
 ]] + [("att_ppo_calibrated", case) for case in [  # the calibrated temperatures' own numbers
     "critic_temperature.effective_keys=8", "ret_temperature.effective_keys=4", "ret_temperature.max_rows=16",
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
-      ] + [("att_ppo_3", "memory_capacity=64"), ("att_ppo_3_small", "memory_terminal_capacity=64")]
+      ] + [("att_ppo_3", "memory_capacity=64"), ("att_ppo_3_small", "memory_terminal_capacity=64"),
+           ("att_ppo_3", "reuse.batches=1"), ("ppo", "reuse.batches=1")  # the last batches in the policy update
+      ] + [(name, case) for name in ("att_ppo_reuse", "ppo_reuse") for case in [
+          "reuse.batches=2", "reuse.clip_epsilon=0.05", "reuse.adapt_lr=false", "reuse.adapt_factor=0.5"]]
 
 #: Keys with no must-differ case, and why.
 NO_CASE = {

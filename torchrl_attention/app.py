@@ -48,6 +48,7 @@ from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
+from torchrl_attention.training.reuse import mark_new_samples, reused_samples, shrink_actor_lr, update_distance
 
 
 def main() -> None:
@@ -125,6 +126,10 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         # each env's segment ends at the batch end (docs/method.md#objects: done = termination, truncation or batch end)
         estimate(agent, batch)
         solve = getattr(agent.estimator, "last_solve", None)  # AttentionGAE's linear solve
+        # reuse: the stored batches' samples, their advantages under the current critic (docs/reuse.md)
+        reused = reused_samples(agent) if agent.recent is not None else None
+        if agent.recent is not None:
+            mark_new_samples(agent, batch)
         t2 = time.perf_counter()
 
         # held out: the critic's values before the update and the store, against the value targets and against
@@ -142,7 +147,16 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         t_optimise = time.perf_counter()
         losses = optimise(agent.loss, agent.optimizer, batch, epochs=cfg.optim.epochs,
                           minibatch_size=cfg.optim.minibatch_size, max_grad_norm=cfg.optim.max_grad_norm,
-                          per_module=per_module, after_step=agent.shadow.step if agent.shadow else None)
+                          per_module=per_module, after_step=agent.shadow.step if agent.shadow else None,
+                          reused=reused)
+        reuse_metrics = {}
+        if agent.recent is not None:  # how far the update moved the policy; GePPO's learning-rate rule
+            distance = update_distance(agent, batch, reused)
+            actor_lr = (shrink_actor_lr(agent, distance, clip_epsilon=float(agent.loss.clip_epsilon),
+                                        factor=cfg.reuse.adapt_factor) if cfg.reuse.adapt_lr
+                        else agent.optimizer.param_groups[0]["lr"])
+            reuse_metrics = {"reuse/total_variation": distance, "reuse/actor_lr": actor_lr,
+                             "reuse/samples": 0 if reused is None else reused.shape[0]}
         t3 = time.perf_counter()
 
         # normalise: the batch joins the running observation statistics (obs_norm=running)
@@ -154,6 +168,8 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             agent.memory.extend(batch)
         if agent.shadow is not None:
             agent.shadow.store(batch)
+        if agent.recent is not None:  # and the batches the next updates reuse
+            agent.recent.extend(batch)
 
         # log
         frames = iteration * cfg.frames_per_batch
@@ -179,6 +195,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             # how well the critic predicted this batch's value targets, before the update on it
             **held_out,
             "shadow/loss": agent.shadow.mean_loss() if agent.shadow is not None else None,
+            **reuse_metrics,
         }
         if cfg.eval_every and iteration % cfg.eval_every == 0:
             last_eval = (iteration, evaluate(agent.eval_env, agent.actor, max_steps=eval_steps,

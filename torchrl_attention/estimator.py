@@ -78,7 +78,11 @@ class AttentionGAE(ValueEstimatorBase):
     ``forward`` writes ``"advantage"``, ``"value_target"`` and ``"state_value"`` for the batch
     (shape ``[*B, T, 1]``, time last, like :class:`torchrl.objectives.value.GAE`); the last step
     of every row is the end of its segment and bootstraps from its next state.  The batch is
-    not added to the memory: do that after the update (no self-leakage).
+    not added to the memory: do that after the update (no self-leakage). The same solve gives the
+    memory's rows theirs: ``last_memory_estimate`` holds them after each call (a TensorDict of
+    ``[len(memory)]`` in :meth:`AttentionMemory.read` order, with ``"advantage"``, ``"value_target"``
+    and ``"state_value"``; ``None`` while the memory is empty), the advantages of past transitions
+    under the current critic that a policy update reusing them reads.
 
     Three ways to use it: call it on the batch before the loss; ``loss.make_value_estimator(
     estimator)`` (ClipPPOLoss, A2CLoss, ReinforceLoss), after which the loss calls it when the
@@ -288,6 +292,7 @@ class AttentionGAE(ValueEstimatorBase):
         self.__dict__["encoder"] = encoder  # the critic's own module: not registered twice
         self.last_solve = None  # the functional SolveInfo of the latest call
         self.last_beta_ret = None  # the beta_ret of the latest call (fixed, or calibrated)
+        self.last_memory_estimate = None  # the memory rows' advantage, value target and value of the latest call
         self.__dict__["_workspace"] = None  # W' is written here once it is dense (see _solve_kwargs)
 
     def _solve_kwargs(self) -> dict:
@@ -443,6 +448,10 @@ class AttentionGAE(ValueEstimatorBase):
                 **self._solve_kwargs(),
             )
             self._keep_workspace(embedding, int(dangling.sum()))
+        # the memory's rows of the same solve (oldest first, as read): a policy update that reuses them reads these
+        self.last_memory_estimate = None if n_memory == 0 else TensorDict(
+            {k.advantage: advantage[:n_memory, None], k.value_target: value_target[:n_memory, None],
+             k.value: value[:n_memory, None]}, batch_size=[n_memory])
         advantage, value_target, value = (x[n_memory:].reshape(*batch_shape, 1) for x in (advantage, value_target, value))
         if self.average_gae:
             advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(1e-6)

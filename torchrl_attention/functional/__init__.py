@@ -13,6 +13,8 @@ input dtype and device, has no hidden state and never modifies its inputs.
 - :mod:`.solvers`: GMRES, fixed-point iteration, the backward recurrence;
 - :mod:`.gae`: :func:`attention_gae` (and its :class:`SolveInfo`), :func:`segment_returns`,
   :func:`episode_ends_terminated`;
+- :mod:`.reuse`: :func:`reuse_clip_bounds`, :func:`reuse_clip_epsilon`, :func:`reuse_total_variation` (GePPO's
+  clip and distance for recent batches in the policy update);
 - :mod:`.checks`: the input checks, each a ``ValueError`` naming the argument.
 """
 
@@ -20,6 +22,7 @@ from torchrl_attention.functional.attention import attention_value, attention_we
 from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.functional.distances import squared_distances
 from torchrl_attention.functional.gae import SolveInfo, attention_gae, episode_ends_terminated, segment_returns
+from torchrl_attention.functional.reuse import reuse_clip_bounds, reuse_clip_epsilon, reuse_total_variation
 from torchrl_attention.functional.solvers import _backward_recurrence
 from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_beta_ret, calibrate_beta_shared,
                                                        effective_keys, strided_rows)
@@ -27,4 +30,4 @@ from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_
 __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
            "episode_ends_terminated",
            "SolveInfo", "calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret", "effective_keys",
-           "strided_rows", "squared_distances"]
+           "strided_rows", "squared_distances", "reuse_clip_bounds", "reuse_clip_epsilon", "reuse_total_variation"]

@@ -6,11 +6,13 @@
 - :mod:`.checkpoint`: its checkpoints, the replay buffer's own state dict;
 - :mod:`.writer`: :class:`TerminalReserveWriter`, where each row goes (the recent rows and the
   terminal reserve, as two FIFOs of storage slots);
-- :mod:`.sampler`: :class:`KeySampler`, the subset of keys a sampled softmax attends over.
+- :mod:`.sampler`: :class:`KeySampler`, the subset of keys a sampled softmax attends over;
+- :mod:`.recent`: :class:`RecentBatches`, the last collected batches, whole, for the policy update to reuse.
 """
 
 from torchrl_attention.memory.buffer import AttentionMemory
+from torchrl_attention.memory.recent import RecentBatches
 from torchrl_attention.memory.sampler import KeySampler
 from torchrl_attention.memory.writer import TerminalReserveWriter
 
-__all__ = ["AttentionMemory", "KeySampler", "TerminalReserveWriter"]
+__all__ = ["AttentionMemory", "KeySampler", "RecentBatches", "TerminalReserveWriter"]

@@ -35,6 +35,9 @@ from torchrl.envs import ExplorationType, ObservationNorm, TransformedEnv
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss
 
+from torchrl_attention.functional.reuse import reuse_clip_epsilon
+from torchrl_attention.loss import ReuseClipPPOLoss
+from torchrl_attention.memory import RecentBatches
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import make_env, observation_stats
 from torchrl_attention.training.networks import make_actor
@@ -42,7 +45,7 @@ from torchrl_attention.training.obs_norm import RunningObservationNorm
 from torchrl_attention.training.reward_norm import RewardScaler
 from torchrl_attention.training.shadow import ShadowCritic
 
-__all__ = ["Agent", "make_agent", "seed_everything"]
+__all__ = ["Agent", "make_agent", "reuse_band", "seed_everything"]
 
 
 @dataclass
@@ -68,6 +71,8 @@ class Agent:
         encoder: the attention encoder (``None`` for ``ppo``).
         reward_scaler: a :class:`RewardScaler` when ``reward_norm`` is on.
         shadow: a :class:`~torchrl_attention.training.shadow.ShadowCritic` when ``shadow_critic`` is on.
+        recent: the last collected batches (a :class:`~torchrl_attention.memory.RecentBatches`) when
+            ``reuse.batches`` > 0; ``loss`` is then a :class:`~torchrl_attention.loss.ReuseClipPPOLoss`.
     """
 
     env: TransformedEnv
@@ -84,6 +89,7 @@ class Agent:
     encoder: nn.Module | None = None
     reward_scaler: RewardScaler | None = None
     shadow: Any = None
+    recent: Any = None
 
     def close(self) -> None:
         """Shut the collector and both environments down."""
@@ -156,6 +162,13 @@ def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device,
     return critic, estimator, memory, encoder
 
 
+def reuse_band(cfg: DictConfig) -> float:
+    """The clip of a run that reuses batches: ``reuse.clip_epsilon``, else GePPO's ``loss.clip_epsilon * 2 / (K + 2)``
+    for its ``K + 1`` policies (:func:`~torchrl_attention.functional.reuse.reuse_clip_epsilon`)."""
+    band = OmegaConf.select(cfg, "reuse.clip_epsilon")
+    return float(band) if band is not None else reuse_clip_epsilon(cfg.loss.clip_epsilon, policies=cfg.reuse.batches + 1)
+
+
 def _observation_norm(env: TransformedEnv) -> ObservationNorm:
     """The ``ObservationNorm`` among ``env``'s transforms."""
     return next(t for t in env.transform if isinstance(t, ObservationNorm))
@@ -198,9 +211,10 @@ def make_agent(cfg: DictConfig) -> Agent:
 
     actor = make_actor(obs_dim, env.action_spec, num_cells=num_cells, preprocess=normalizer).to(device)
     critic, estimator, memory, encoder = _critic_and_estimator(cfg, obs_dim, device, normalizer)
-    loss = ClipPPOLoss(
+    reuse = OmegaConf.select(cfg, "reuse.batches") or 0  # a config saved before the key existed: none
+    loss = (ReuseClipPPOLoss if reuse else ClipPPOLoss)(
         actor, critic,
-        clip_epsilon=cfg.loss.clip_epsilon,
+        clip_epsilon=reuse_band(cfg) if reuse else cfg.loss.clip_epsilon,
         entropy_bonus=True,
         entropy_coeff=cfg.loss.entropy_coeff,
         critic_coeff=cfg.loss.critic_coeff,
@@ -231,6 +245,8 @@ def make_agent(cfg: DictConfig) -> Agent:
         track_traj_ids=False,
         auto_register_policy_transforms=False,
     )
+    recent = RecentBatches(reuse, keys=[*RecentBatches.DEFAULT_KEYS[:2], loss.tensor_keys.sample_log_prob,
+                                        *RecentBatches.DEFAULT_KEYS[3:]]) if reuse else None
     shadow = None
     if cfg.get("shadow_critic", False):  # the other kind of critic, in its own random stream
         shadow = ShadowCritic("attention" if cfg.variant.name == "ppo" else "mlp", obs_dim, seed=cfg.seed,
@@ -243,6 +259,6 @@ def make_agent(cfg: DictConfig) -> Agent:
         obs_norm=normalizer if normalizer is not None else _observation_norm(env),
         eval_obs_norm=normalizer if normalizer is not None else _observation_norm(eval_env),
         memory=memory, encoder=encoder,
-        reward_scaler=reward_scaler, shadow=shadow,
+        reward_scaler=reward_scaler, shadow=shadow, recent=recent,
     )
 

@@ -12,6 +12,7 @@ unpickles: ``StateDictCheckpointAdapter`` reads tensors and a JSON schema, the
 ``memory``           the attention memory (attention variants)
 ``obs_norm``         frozen observation-normalisation statistics (train and eval env)
 ``reward_scaler``    running return statistics (when ``reward_norm``)
+``recent_batches``   the last collected batches (when ``reuse.batches`` > 0)
 ``environments``     the simulator state of every environment copy (see
                      :class:`EnvironmentState`) and the collector's carried step
 ``rng``              Python, NumPy and torch global generators
@@ -370,6 +371,8 @@ class TrainingCheckpoint:
             components["reward_scaler"] = agent.reward_scaler
         if getattr(agent, "shadow", None) is not None:
             components["shadow_critic"] = agent.shadow
+        if getattr(agent, "recent", None) is not None:
+            components["recent_batches"] = agent.recent
         self.checkpoint = Checkpoint(**components)
         self.every = int(cfg.checkpoint_every)
         self.frames_per_batch = int(cfg.frames_per_batch)

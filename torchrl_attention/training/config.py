@@ -95,6 +95,21 @@ class LossConfig:
 
 
 @dataclass
+class ReuseConfig:
+    """The last collected batches in the policy update (GePPO's sample reuse, docs/reuse.md)."""
+
+    # the last `batches` collected batches join each iteration's clipped objective beside the new one, their
+    # advantages recomputed under the current critic; 0: none (PPO as it is)
+    batches: int = 0
+    # the band around the starting policy's ratio, clip(r, r_k - clip_epsilon, r_k + clip_epsilon), for every
+    # sample; null: GePPO's loss.clip_epsilon * 2 / (batches + 2) (the worst-case distance of PPO's update)
+    clip_epsilon: Optional[float] = None
+    # after an update whose total-variation distance exceeds clip_epsilon / 2, the actor's lr / (1 + adapt_factor)
+    adapt_lr: bool = True
+    adapt_factor: float = 0.03
+
+
+@dataclass
 class TrainConfig:
     """``torchrl_attention/conf/config.yaml``: every key of a training run, its type and its default."""
 
@@ -159,6 +174,7 @@ class TrainConfig:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+    reuse: ReuseConfig = field(default_factory=ReuseConfig)
 
     # evaluation: deterministic (mean action) episodes on a separate env copy
     eval_every: int = 10  # iterations between evaluations; 0 = only the final one
@@ -243,6 +259,10 @@ _RULES = (
     ("loss.clip_epsilon", *_POSITIVE_NUMBER),
     ("loss.critic_coeff", lambda v: _is_positive(v) or v == 0, "must be a number >= 0"),
     ("loss.loss_critic_type", *_one_of(CRITIC_LOSSES)),
+    ("reuse.batches", *_NON_NEGATIVE_INT),
+    ("reuse.clip_epsilon", *_POSITIVE_NUMBER),
+    ("reuse.adapt_lr", lambda v: isinstance(v, bool), "must be true or false"),
+    ("reuse.adapt_factor", *_POSITIVE_NUMBER),
     ("network.num_cells", lambda v: len(v) > 0 and all(_is_int(c) and c > 0 for c in v),
      "must be a non-empty list of positive ints"),
     ("variant.encoder.embed_dim", *_POSITIVE_INT),
@@ -401,6 +421,13 @@ def validate_config(cfg: DictConfig) -> None:
                 f"memory_capacity={capacity!r} must be an int >= "
                 f"frames_per_batch={cfg.frames_per_batch} for variant {variant!r}"
             )
+    reuse = OmegaConf.select(cfg, "reuse.batches") or 0
+    if reuse and variant == "att_critic":
+        raise ValueError("reuse.batches is for ppo and att_ppo: att_critic's GAE would value the reused batches with "
+                         "an attention critic whose memory holds them (each would attend to itself)")
+    if reuse and variant == "att_ppo" and reuse * cfg.frames_per_batch > cfg.variant.memory_capacity:
+        raise ValueError(f"reuse.batches={reuse} batches of frames_per_batch={cfg.frames_per_batch} must fit in "
+                         f"memory_capacity={cfg.variant.memory_capacity}: their advantages are the memory rows'")
     device = OmegaConf.select(cfg, "device")
     if device is not None:
         try:

@@ -13,6 +13,7 @@ from tensordict import TensorDictBase
 from torchrl.objectives import LossModule
 
 from torchrl_attention.functional import segment_returns
+from torchrl_attention.loss import ReuseClipPPOLoss
 
 if TYPE_CHECKING:
     from torchrl_attention.training.agent import Agent
@@ -69,6 +70,7 @@ def optimise(
     max_grad_norm: float,
     per_module: bool = True,
     after_step: Callable[[TensorDictBase], None] | None = None,
+    reused: TensorDictBase | None = None,
 ) -> dict[str, float]:
     """The optimise phase: ``epochs`` passes of shuffled minibatches of the flat batch.
 
@@ -93,6 +95,12 @@ def optimise(
         per_module: clip each parameter group to ``max_grad_norm`` on its own (else all together).
         after_step: called with each minibatch after its step (a shadow critic's regression on the
             same minibatches); it must not change the minibatch.
+        reused: samples of reused batches (:func:`~torchrl_attention.training.reuse.reused_samples`), for
+            a :class:`~torchrl_attention.loss.ReuseClipPPOLoss` whose batch is marked
+            (:func:`~torchrl_attention.training.reuse.mark_new_samples`): each epoch shuffles them too and
+            splits them into as many chunks as the batch's minibatches, each step's minibatch is the batch's
+            with one chunk beside it (the same steps, the critic's loss on the batch's rows as without them;
+            ``after_step`` sees the batch's rows).  None: the batch alone.
 
     Returns:
         Means over the steps, by ``metrics.csv`` column: ``loss/objective``, ``loss/critic``,
@@ -100,15 +108,21 @@ def optimise(
         ``train/clip_fraction``, ``train/grad_norm`` (all groups together) and
         ``train/grad_norm_<group>`` for each parameter group.
     """
-    data = batch.select("observation", "action", loss.tensor_keys.sample_log_prob, "advantage",
-                        "value_target").reshape(-1)
+    keys = ["observation", "action", loss.tensor_keys.sample_log_prob, "advantage", "value_target"]
+    if isinstance(loss, ReuseClipPPOLoss):  # the batch's marks (and the reused samples', when any)
+        keys += [loss.tensor_keys.proximal_log_prob, loss.tensor_keys.reused]
+    if reused is not None:
+        reused = reused.select(*keys)
+    data = batch.select(*keys).reshape(-1)
     groups = [group["params"] for group in optimizer.param_groups]
     names = [group.get("name", str(i)) for i, group in enumerate(optimizer.param_groups)]
     sums: dict[str, torch.Tensor] = {}
     steps = 0
     for _ in range(epochs):
-        for idx in torch.randperm(data.shape[0]).split(minibatch_size):
-            out = loss(data[idx])
+        minibatches = torch.randperm(data.shape[0]).split(minibatch_size)
+        chunks = None if reused is None else torch.randperm(reused.shape[0]).tensor_split(len(minibatches))
+        for i, idx in enumerate(minibatches):
+            out = loss(data[idx] if chunks is None else torch.cat([data[idx], reused[chunks[i]]]))
             total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
             optimizer.zero_grad(set_to_none=True)
             total.backward()

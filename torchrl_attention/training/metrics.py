@@ -35,6 +35,7 @@ COLUMNS = (
     "memory/size", "estimate/solver_iterations", "estimate/solver_residual", "estimate/beta_ret",
     "critic/beta", "critic/explained_variance", "critic/explained_variance_mc",
     "shadow/explained_variance", "shadow/explained_variance_mc", "shadow/loss",
+    "reuse/samples", "reuse/total_variation", "reuse/actor_lr",
     "time/collect_s", "time/estimate_s", "time/optimise_s", "time/fps", "time/wall_s",
 )
 
