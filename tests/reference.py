@@ -210,3 +210,11 @@ def total_variation(log_prob, proximal_log_prob, behaviour_log_prob):
     terms = [abs(math.exp(lp - lpb) - math.exp(lpk - lpb))
              for lp, lpk, lpb in zip(log_prob, proximal_log_prob, behaviour_log_prob)]
     return 0.5 * sum(terms) / len(terms)
+
+
+def residual_attention_value(query, keys, values, base_query, base_keys, beta, beta_ker=1.0, exclude=None,
+                             kernel="rbf"):
+    """b(q) + sum_j w_j (v_j - b(key_j)), the weights those of :func:`attention_value`."""
+    residuals = [v - b for v, b in zip(values, base_keys)]
+    correction = attention_value(query, keys, residuals, beta, beta_ker, exclude, kernel)
+    return [b + c for b, c in zip(base_query, correction)]

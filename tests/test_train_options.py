@@ -64,7 +64,8 @@ CASES = [("att_ppo", case) for case in [
     "critic_temperature.effective_keys=8", "ret_temperature.effective_keys=4", "ret_temperature.max_rows=16",
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64"), ("att_ppo_3_small", "memory_terminal_capacity=64"),
-           ("att_ppo_3", "reuse.batches=1"), ("ppo", "reuse.batches=1")  # the last batches in the policy update
+           ("att_ppo_3", "reuse.batches=1"), ("ppo", "reuse.batches=1"),  # the last batches in the policy update
+           ("att_ppo_3", "residual_critic=true")  # an MLP corrected by attention over its residuals
       ] + [(name, case) for name in ("att_ppo_reuse", "ppo_reuse") for case in [
           "reuse.batches=2", "reuse.clip_epsilon=0.05", "reuse.adapt_lr=false", "reuse.adapt_factor=0.5"]]
 

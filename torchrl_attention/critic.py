@@ -21,6 +21,7 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from torchrl_attention.functional import attention_value
+from torchrl_attention.functional.attention import residual_attention_value
 from torchrl_attention.functional.checks import _as_number, _check_target_keys, _is_wrapped
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
@@ -40,6 +41,7 @@ def critic_step(
     beta_ker: float = 1.0,
     kernel: str = "rbf",
     validate: bool = True,
+    base: nn.Module | None = None,
 ) -> torch.Tensor:
     """The attention critic's values of ``obs`` over stored observations: a pure function of tensors.
 
@@ -62,6 +64,10 @@ def critic_step(
         beta_ker: kernel inverse width, > 0.
         kernel: ``"rbf"`` or ``"gaussian"`` (see :func:`~torchrl_attention.functional.attention_value`).
         validate: run the attention's value checks (see ``attention_value``).
+        base: a value network (``[*, *obs_shape]`` to ``[*, 1]``): the values are then its own,
+            corrected by attention over its residuals at the keys,
+            ``b(obs) + sum_j w_j (values_j - b(stored_obs_j))``
+            (:func:`~torchrl_attention.functional.attention.residual_attention_value`).
 
     Returns:
         ``[M]`` values, the encoder's dtype.
@@ -72,10 +78,15 @@ def critic_step(
         >>> critic_step(encoder, torch.randn(5, 3), torch.randn(20, 3), torch.randn(20), 10.0).shape
         torch.Size([5])
     """
-    embedding = encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
+    both = torch.cat([obs, stored_obs.to(obs.dtype)])
+    embedding = encoder(both)
     n = obs.shape[0]
     if isinstance(beta, torch.Tensor):
         beta = beta.to(embedding.dtype)
+    if base is not None:
+        b = base(both).reshape(-1).to(embedding.dtype)
+        return residual_attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), b[:n], b[n:],
+                                        beta=beta, beta_ker=beta_ker, kernel=kernel, validate=validate)
     return attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), beta=beta, beta_ker=beta_ker,
                            kernel=kernel, validate=validate)
 
@@ -149,6 +160,13 @@ class AttentionValueOperator(TensorDictModuleBase):
             draw stay eager; calls without gradient (an estimator's values) run eagerly.  Not with a
             calibrated temperature (the calibration is no part of the step).  What it saves:
             docs/benchmarks.md.
+        base: a value network ``b`` (an ``nn.Module`` mapping observations ``[*B, *obs_shape]`` to
+            ``[*B, 1]``, e.g. an MLP critic's network; default ``None``: none, the thesis's critic).  With
+            it the critic is **residual**: ``V(s) = b(s) + sum_j w_j(s) (v_j - b(s_j))``, the network
+            corrected by attention over its residuals at the memory's states (leave-one-out as the
+            values are), trained together by the critic loss (gradient through ``b`` at the query and
+            at the keys, and through the encoder); with an empty memory ``V = b(s)``
+            (docs/method.md#the-residual-critic).  A submodule: its parameters are the critic's.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -184,8 +202,11 @@ class AttentionValueOperator(TensorDictModuleBase):
         target_keys: float | None = None,
         validate: bool = True,
         compile: bool = False,
+        base: nn.Module | None = None,
     ):
         super().__init__()
+        if base is not None and not isinstance(base, nn.Module):
+            raise ValueError(f"base must be an nn.Module or None, got {type(base).__name__}")
         if not isinstance(encoder, nn.Module):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         if not isinstance(memory, AttentionMemory):
@@ -241,6 +262,8 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError("compile and target_keys exclude each other (a calibrated temperature): the "
                              "calibration is no part of the compiled step")
         self.validate = validate
+        #: the value network the attention corrects (``None``: the thesis's critic)
+        self.base = base
         #: what the calls with gradient run: :func:`critic_step`, or its ``torch.compile`` (``compile=True``)
         self.step = torch.compile(critic_step, fullgraph=True) if compile else critic_step
 
@@ -289,25 +312,33 @@ class AttentionValueOperator(TensorDictModuleBase):
         return obs, values
 
     def memory_keys(self) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """``(phi(memory observations) [N, d], value targets [N])`` of the live memory, or None if empty."""
+        """``(phi(memory observations) [N, d], values [N])`` of the live memory, or None if empty: the values
+        the attention averages, the value targets, or with a :attr:`base` their residuals ``v_j - b(s_j)``."""
         if len(self.memory) == 0:
             return None
         obs, values = self._stored()
         keys = self.encoder(obs)
-        return keys, values.to(keys.dtype)
+        values = values.to(keys.dtype)
+        return keys, values if self.base is None else values - self._base_value(obs, keys.dtype)
+
+    def _base_value(self, obs: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+        """The :attr:`base` network's values ``[N]`` of ``obs`` ``[N, *obs_shape]``."""
+        return self.base(obs).reshape(obs.shape[0]).to(dtype)
 
     def value(self, embedding: torch.Tensor, memory_keys=None, exclude: torch.Tensor | None = None,
               share: float = 1.0) -> torch.Tensor:
         """V for query embeddings ``[M, d]`` (``exclude``: leave-one-out indices into the memory).
 
         ``memory_keys`` is what :meth:`memory_keys` returns (computed here when not given); with
-        no keys (empty memory) V is ``empty_value``.  ``share``: the keys' share of the memory
+        no keys (empty memory) V is ``empty_value``.  With a :attr:`base` this is the attention's
+        correction alone (over the residuals :meth:`memory_keys` returns, 0 with no keys): the critic
+        adds ``b(s)``.  ``share``: the keys' share of the memory
         (a sampled call's ``memory_sample / len(memory)``), which a calibrated temperature reads.
         """
         if memory_keys is None:
             memory_keys = self.memory_keys()
         if memory_keys is None:
-            return self._empty_value(embedding)
+            return self._empty_value(embedding) if self.base is None else embedding.sum(-1) * 0.0
         keys, values = memory_keys
         beta = self.temperature(embedding, keys, exclude=exclude, share=share, beta_ker=self.kernel.beta_ker,
                                 kernel=self.kernel.name, validate=self.validate, token=self.memory.version)
@@ -358,19 +389,26 @@ class AttentionValueOperator(TensorDictModuleBase):
         embedding = self.encoder(obs) if embedding is None else embedding
         next_embedding = self.encoder(next_obs) if next_embedding is None else next_embedding
         n, k = embedding.shape[0], next_embedding.shape[0]
+        # with a base network: its values, which the attention corrects by the residuals at the keys
+        base = (self._base_value(obs, embedding.dtype) if self.base is not None
+                else embedding.new_zeros(n))
+        next_base = (self._base_value(next_obs, embedding.dtype) if self.base is not None and k
+                     else embedding.new_zeros(k))
         if n_memory == 0:
             if self.empty_memory == "constant" or n < 2:
+                if self.base is not None:
+                    return base, next_base
                 return self._empty_value(embedding), self._empty_value(next_embedding)
             if returns is None:
                 raise ValueError("returns is needed: the memory is empty and empty_memory='batch_returns'")
-            keys = (embedding, returns.to(embedding.dtype))
+            keys = (embedding, returns.to(embedding.dtype) - base)
             exclude = torch.arange(n, device=embedding.device)
         else:
-            keys = (embedding[:n_memory], memory_values.reshape(-1).to(embedding.dtype))
+            keys = (embedding[:n_memory], memory_values.reshape(-1).to(embedding.dtype) - base[:n_memory])
             exclude = torch.full((n,), -1, dtype=torch.long, device=embedding.device)
             exclude[:n_memory] = torch.arange(n_memory, device=embedding.device)  # leave-one-out
-        value = self.value(embedding, keys, exclude=exclude)
-        next_value = self.value(next_embedding, keys) if k else embedding.new_zeros(0)
+        value = self.value(embedding, keys, exclude=exclude) + base
+        next_value = self.value(next_embedding, keys) + next_base if k else embedding.new_zeros(0)
         return value, next_value
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -380,7 +418,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         batch_shape = tensordict.batch_size
         obs = obs.reshape(-1, *obs.shape[len(batch_shape):])
         if len(self.memory) == 0:
-            value = self._empty_value(self.encoder(obs))
+            embedding = self.encoder(obs)
+            value = self._empty_value(embedding) if self.base is None else self._base_value(obs, embedding.dtype)
         else:  # queries and memory keys through the encoder in one call (one pass per layer)
             stored_obs, values = self._stored()
             sample, share = self.memory_sample, 1.0
@@ -391,11 +430,18 @@ class AttentionValueOperator(TensorDictModuleBase):
             if not self.temperature.per_query:  # the step with gradient runs compiled when asked (compile=True)
                 step = self.step if torch.is_grad_enabled() and not _is_wrapped(obs) else critic_step
                 value = step(self.encoder, obs, stored_obs, values, self.temperature(), beta_ker=self.kernel.beta_ker,
-                             kernel=self.kernel.name, validate=self.validate)
+                             kernel=self.kernel.name, validate=self.validate, base=self.base)
             else:
-                embedding = self.encoder(torch.cat([obs, stored_obs.to(obs.dtype)]))
+                both = torch.cat([obs, stored_obs.to(obs.dtype)])
+                embedding = self.encoder(both)
                 n = obs.shape[0]
-                value = self.value(embedding[:n], (embedding[n:], values.to(embedding.dtype)), share=share)
+                values = values.to(embedding.dtype)
+                base = self._base_value(both, embedding.dtype) if self.base is not None else None
+                if base is not None:
+                    values = values - base[n:]
+                value = self.value(embedding[:n], (embedding[n:], values), share=share)
+                if base is not None:
+                    value = value + base[:n]
         tensordict.set(self.out_keys[0], value.reshape(*batch_shape, 1))
         return tensordict
 

@@ -375,3 +375,40 @@ def _attention_value_no_grad(query, keys, values, exclude, beta, beta_ker, rows,
         if exclude is not None:  # a row left with no key (one key, excluded): value 0
             out[start:stop].masked_fill_(total == 0, 0.0)
     return out
+
+
+def residual_attention_value(
+    query: Tensor,
+    keys: Tensor,
+    values: Tensor,
+    base_query: Tensor,
+    base_keys: Tensor,
+    **kwargs,
+) -> Tensor:
+    """A value network corrected by attention over its residuals: ``V(q) = b(q) + sum_j w_j (v_j - b(key_j))``.
+
+    ``b`` is a parametric value estimate (an MLP critic's) given at the queries and the keys, ``w`` the
+    attention weights of :func:`attention_value` (every keyword argument is its): where the weights spread
+    over keys whose residuals cancel, ``V`` is ``b``; where they single out keys whose values ``b`` misses,
+    ``V`` follows those values. Differentiable in all five tensors.
+
+    Args:
+        query: ``[M, d]`` query embeddings.
+        keys: ``[N, d]`` key embeddings, N >= 1.
+        values: ``[N]`` value of each key.
+        base_query: ``[M]`` the value network's values of the queries.
+        base_keys: ``[N]`` its values of the keys' states.
+
+    Returns:
+        ``[M]`` values.
+
+    Examples:
+        >>> keys = torch.tensor([[0.0], [10.0]])
+        >>> values = torch.tensor([1.0, 5.0])
+        >>> # a base that is right at the keys: the attention adds nothing
+        >>> residual_attention_value(torch.tensor([[0.0]]), keys, values, torch.tensor([2.0]), values, beta=10.0)
+        tensor([2.])
+    """
+    _check_vector("base_query", base_query, query.shape[0], validate=kwargs.get("validate", True))
+    _check_vector("base_keys", base_keys, keys.shape[0], validate=kwargs.get("validate", True))
+    return base_query + attention_value(query, keys, values - base_keys, **kwargs)

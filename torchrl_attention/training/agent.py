@@ -40,7 +40,7 @@ from torchrl_attention.loss import ReuseClipPPOLoss
 from torchrl_attention.memory import RecentBatches
 from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import make_env, observation_stats
-from torchrl_attention.training.networks import make_actor
+from torchrl_attention.training.networks import make_actor, make_mlp_critic
 from torchrl_attention.training.obs_norm import RunningObservationNorm
 from torchrl_attention.training.reward_norm import RewardScaler
 from torchrl_attention.training.shadow import ShadowCritic
@@ -156,7 +156,10 @@ def _critic_and_estimator(cfg: DictConfig, obs_dim: int, device: torch.device,
     if preprocess is not None:
         encoder = nn.Sequential(preprocess, encoder)
     encoder = encoder.to(device)
-    critic = instantiate(variant.critic)(encoder, memory)
+    base = None
+    if cfg.get("residual_critic", False):  # the MLP critic's network, corrected by attention over its residuals
+        base = make_mlp_critic(obs_dim, num_cells=tuple(cfg.network.num_cells), preprocess=preprocess).module.to(device)
+    critic = instantiate(variant.critic)(encoder, memory, **({"base": base} if base is not None else {}))
     # an estimator over an attention critic (AttentionGAE) takes the critic's memory and encoder
     estimator = instantiate(variant.estimator)(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic)
     return critic, estimator, memory, encoder

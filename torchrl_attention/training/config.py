@@ -162,6 +162,10 @@ class TrainConfig:
     # critic_temperature=calibrated). What it costs and saves: docs/benchmarks.md
     compile: bool = False
 
+    # the attention variants' critic corrects an MLP critic (ppo's network) by attention over the memory's residuals,
+    # V(s) = V_theta(s) + sum_j w_j(s) (v_j - V_theta(s_j)), both trained by the critic loss (docs/method.md)
+    residual_critic: bool = False
+
     # train the other kind of critic beside the run's (ppo: an attention critic over its own memory; the
     # attention variants: ppo's MLP critic) on the same minibatches and value targets, and log its held-out
     # explained variance (training/shadow.py); it changes nothing the run computes
@@ -242,6 +246,7 @@ _RULES = (
     ("memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("variant.memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("compile", lambda v: isinstance(v, bool), "must be true or false"),
+    ("residual_critic", lambda v: isinstance(v, bool), "must be true or false"),
     ("variant.critic.compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("eval_every", *_NON_NEGATIVE_INT),
     ("checkpoint_every", *_NON_NEGATIVE_INT),
@@ -402,6 +407,9 @@ def validate_config(cfg: DictConfig) -> None:
     temperatures = {key: _instantiated(cfg, key) for key in TEMPERATURE_KEYS}
     for key in KERNEL_KEYS:  # each kernel checks its beta_ker
         _instantiated(cfg, key)
+    if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "residual_critic"):
+        raise ValueError("residual_critic=true corrects the attention critic's MLP: variant 'ppo' has an MLP critic "
+                         "alone (att_critic and att_ppo take it)")
     if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "compile"):
         raise ValueError("compile=true compiles the attention critic's step: variant 'ppo' has none")
     critic_temperature = temperatures["critic_temperature"]
