@@ -350,3 +350,23 @@ def test_experiment_critic_shadow_runs_both_variants_with_a_shadow_at_either_rat
         cfg.seed = 1
         assert f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}" == \
             f"multirun/critic_shadow/Hopper-v5/rnTrue/ppo/fpb{frames}/seed1"
+
+
+def test_experiment_reuse_screen_sweeps_90_runs_at_the_ratio_given_into_fixed_folders():
+    grid = _sweep(compose_config("experiment=reuse_screen", return_hydra_config=True))
+    assert grid["seed"] == [0, 1, 2] and len(grid["env"]) == 6
+    assert grid["cell"] == ["ppo_rn", "ppo_rn_reuse", "att_ppo_rn", "att_ppo_rn_reuse", "att_ppo_rn_residual"]
+    folders, designs = set(), set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            for cell in grid["cell"]:
+                cfg = compose("config", overrides=["experiment=reuse_screen", f"env={env}", f"cell={cell}",
+                                                   "ratio=fpb500"], return_hydra_config=True)
+                assert (cfg.total_frames, cfg.skip_complete, cfg.reward_norm, cfg.frames_per_batch) == (
+                    100_000, True, True, 500)
+                designs.add((cfg.variant.name, cfg.reuse.batches, cfg.residual_critic))
+                folders |= _seed_folders(cfg, grid["seed"])
+    assert designs == {("ppo", 0, False), ("ppo", 2, False), ("att_ppo", 0, False), ("att_ppo", 2, False),
+                       ("att_ppo", 0, True)}
+    assert len(folders) == 90
+    assert "multirun/reuse_screen/Hopper-v5/rnTrue/ppo/reuse2_residualFalse/fpb500/seed2" in folders
