@@ -5,6 +5,7 @@
     python scripts/bench_training.py --whole-run                      # IDP, reward_norm, 100k: ppo vs att_ppo
     python scripts/bench_training.py --device cuda --no-sb3           # on a GPU: networks, memory, estimator there
     python scripts/bench_training.py --variants att_ppo --compile     # att_ppo eager and with compile=true
+    python scripts/bench_training.py --whole-run --no-exact --also 'ppo reuse.batches=2' --also 'att_ppo residual_critic=true'
 
 ``--whole-run`` times what a user pays, under two protocols (``--protocols``): one
 run alone on the machine (``alone``), and one run per core with the other core
@@ -153,6 +154,7 @@ def whole_run(args: argparse.Namespace) -> None:
     if not args.no_exact:
         runs["att_ppo memory_sample=null"] = ("att_ppo", "memory_sample=null")
     runs.update({f"att_ppo memory_sample={k}": ("att_ppo", f"memory_sample={k}") for k in args.memory_sample})
+    runs.update({spec: tuple(spec.split()) for spec in args.also})  # a design: its variant and its overrides
     if args.compile:
         runs = with_compiled(runs)
     start = time.perf_counter()
@@ -163,7 +165,7 @@ def whole_run(args: argparse.Namespace) -> None:
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
         for round_ in range(args.repeats):
             for name, (variant, *extra) in runs.items():
-                rows = run_rows(variant, args, "reward_norm=true", *extra, busy=protocol == "busy")
+                rows = run_rows(variant, args, "reward_norm=true", *args.override, *extra, busy=protocol == "busy")
                 totals[name].append({p: sum(float(r[f"time/{p}_s"]) for r in rows) for p in PHASES})
                 seconds[name].append(sum(totals[name][-1].values()))
                 stages[name].append(stage_phases(rows))
@@ -239,6 +241,12 @@ def main() -> None:
                              "other core running one of the same kind)")
     parser.add_argument("--compile", action="store_true",
                         help="also each attention run with compile=true (the critic's step compiled)")
+    parser.add_argument("--also", action="append", default=[], metavar="'VARIANT KEY=VALUE ...'",
+                        help="--whole-run: also this run, a variant and its overrides, e.g. 'ppo reuse.batches=2' "
+                             "(repeatable; its row is named by the string)")
+    parser.add_argument("--override", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="--whole-run: overrides for every run, e.g. optim.epochs=40 with --frames-per-batch 500 "
+                             "--num-envs 4 (a ratio of conf/ratio/)")
     args = parser.parse_args()
     if args.whole_run:
         if args.variants != parser.get_default("variants"):

@@ -346,3 +346,23 @@ def test_bench_training_whole_run_reports_each_rounds_ratio_to_its_own_ppo(monke
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1] == "30 [20, 90]" and cells[2] == "1.50x"  # the medians' ratio
     assert cells[3] == "2.00x [1.50, 3.00]"  # rounds' ratios 2.0, 1.5, 3.0
+
+
+def test_bench_training_whole_run_times_a_design_given_with_also_and_overrides_for_all(monkeypatch, capsys):
+    bench = _load("bench_training.py")
+    ran = []
+
+    def fake_rows(variant, args, *extra, busy=False):
+        ran.append((variant, extra))
+        return [{"iteration": str(i), "time/collect_s": "1", "time/estimate_s": "1", "time/optimise_s": "1",
+                 "memory/size": ""} for i in range(1, 3)]
+
+    monkeypatch.setattr(bench, "run_rows", fake_rows)
+    monkeypatch.setattr(sys, "argv", ["bench_training.py", "--whole-run", "--no-exact", "--protocols", "alone",
+                                      "--also", "ppo reuse.batches=2", "--also", "att_ppo residual_critic=true",
+                                      "--override", "optim.epochs=40"])
+    bench.main()
+    out = capsys.readouterr().out
+    assert "| ppo reuse.batches=2 |" in out and "| att_ppo residual_critic=true |" in out
+    assert ("ppo", ("reward_norm=true", "optim.epochs=40", "reuse.batches=2")) in ran
+    assert ("ppo", ("reward_norm=true", "optim.epochs=40")) in ran  # the override reaches the baseline too
