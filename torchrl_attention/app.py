@@ -48,7 +48,8 @@ from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
-from torchrl_attention.training.reuse import mark_new_samples, reused_samples, shrink_actor_lr, update_distance
+from torchrl_attention.training.reuse import (actor_lr, mark_new_samples, reused_samples, shrink_actor_lr,
+                                              update_distance)
 
 
 def main() -> None:
@@ -152,10 +153,10 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         reuse_metrics = {}
         if agent.recent is not None:  # how far the update moved the policy; GePPO's learning-rate rule
             distance = update_distance(agent, batch, reused)
-            actor_lr = (shrink_actor_lr(agent, distance, clip_epsilon=float(agent.loss.clip_epsilon),
-                                        factor=cfg.reuse.adapt_factor) if cfg.reuse.adapt_lr
-                        else agent.optimizer.param_groups[0]["lr"])
-            reuse_metrics = {"reuse/total_variation": distance, "reuse/actor_lr": actor_lr,
+            if cfg.reuse.adapt_lr:
+                shrink_actor_lr(agent, distance, clip_epsilon=float(agent.loss.clip_epsilon),
+                                factor=cfg.reuse.adapt_factor)
+            reuse_metrics = {"reuse/total_variation": distance, "reuse/actor_lr": actor_lr(agent),
                              "reuse/samples": 0 if reused is None else reused.shape[0]}
         t3 = time.perf_counter()
 

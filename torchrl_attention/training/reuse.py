@@ -20,7 +20,7 @@ from torchrl_attention.functional.reuse import reuse_total_variation
 if TYPE_CHECKING:
     from torchrl_attention.training.agent import Agent
 
-__all__ = ["mark_new_samples", "reused_samples", "shrink_actor_lr", "update_distance"]
+__all__ = ["actor_lr", "mark_new_samples", "reused_samples", "shrink_actor_lr", "update_distance"]
 
 
 def _log_prob(agent: Agent, samples: TensorDictBase) -> torch.Tensor:
@@ -130,7 +130,16 @@ def shrink_actor_lr(agent: Agent, distance: float, *, clip_epsilon: float, facto
     Returns:
         The actor's learning rate now.
     """
-    group = next(g for g in agent.optimizer.param_groups if g.get("name") == "actor")
+    group = _actor_group(agent)
     if distance > clip_epsilon / 2:
         group["lr"] = group["lr"] / (1.0 + factor)
     return group["lr"]
+
+
+def actor_lr(agent: Agent) -> float:
+    """The actor's learning rate now (the optimiser's parameter group named ``"actor"``)."""
+    return _actor_group(agent)["lr"]
+
+
+def _actor_group(agent: Agent) -> dict:
+    return next(g for g in agent.optimizer.param_groups if g.get("name") == "actor")
