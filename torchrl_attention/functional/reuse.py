@@ -13,8 +13,8 @@ loss clamps (``log(pi / pi_k)``), the band is ``[log(1 - eps / r_k), log(1 + eps
 lower end ``-inf`` where ``r_k <= eps``. The total-variation distance of an update, estimated
 from the same samples, is ``0.5 * mean |r - r_k|``; GePPO keeps it at PPO's (``eps / 2``) by
 shrinking the learning rate after an update that exceeds it, and with uniform weights over M
-policies it uses ``eps * 2 / (M + 1)`` for PPO's ``eps``, so that the worst-case distance from
-the oldest behaviour policy stays PPO's.
+policies it uses ``eps * 2 / (M + 1)`` for PPO's ``eps``: a sample i updates old is i + 1 updates away,
+(M + 1) / 2 on average, so the distance its bound charges stays PPO's one update.
 """
 from __future__ import annotations
 

@@ -102,7 +102,7 @@ class ReuseConfig:
     # advantages recomputed under the current critic; 0: none (PPO as it is)
     batches: int = 0
     # the band around the starting policy's ratio, clip(r, r_k - clip_epsilon, r_k + clip_epsilon), for every
-    # sample; null: GePPO's loss.clip_epsilon * 2 / (batches + 2) (the worst-case distance of PPO's update)
+    # sample; null: GePPO's loss.clip_epsilon * 2 / (batches + 2) (the bound's average distance PPO's)
     clip_epsilon: Optional[float] = None
     # after an update whose total-variation distance exceeds clip_epsilon / 2, the actor's lr / (1 + adapt_factor)
     adapt_lr: bool = True
