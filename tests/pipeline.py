@@ -62,6 +62,22 @@ def seeded_critic(memory, seed=1, **kwargs):
     return AttentionValueOperator(make_encoder(4, embed_dim=8), memory, **kwargs)
 
 
+def same_critics(memory, queries, old_kwargs, new_kwargs):
+    """Two critics over ``memory`` built from ``old_kwargs`` and ``new_kwargs`` (same encoder draw): assert their
+    values of ``queries`` and their gradients are bit-identical (one sampled-key draw each, at the same seed);
+    return them."""
+    old, new = seeded_critic(memory, **old_kwargs), seeded_critic(memory, **new_kwargs)
+    torch.manual_seed(5)
+    a = old(queries.clone())["state_value"]
+    torch.manual_seed(5)
+    b = new(queries.clone())["state_value"]
+    assert torch.equal(a, b), old_kwargs
+    ga = torch.autograd.grad(a.sum(), list(old.parameters()))
+    gb = torch.autograd.grad(b.sum(), list(new.parameters()))
+    assert all(torch.equal(x, y) for x, y in zip(ga, gb)), old_kwargs
+    return old, new
+
+
 def watch_trainer(trainer, estimator, critic, memory):
     """Register two ops on a TorchRL trainer that record, for the trainer-with-memory tests: each epoch
     (``pre_epoch``, after the trainer's own ops) the memory's size, whether the batch's advantages are

@@ -4,7 +4,7 @@ string and float they replace, bit for bit, the refusals."""
 import pytest
 import torch
 
-from pipeline import collect, memory_and_queries, seeded_critic
+from pipeline import collect, memory_and_queries, same_critics, seeded_critic
 from torchrl_attention import AttentionGAE, AttentionMemory
 from torchrl_attention.functional import attention_value
 from torchrl_attention.kernel import GaussianKernel, Kernel, RBFKernel, as_kernel
@@ -38,15 +38,7 @@ def test_kernel_critic_from_objects_is_the_critic_from_the_string_bit_for_bit():
              ({"kernel": "gaussian", "beta_ker": 0.7, "temperature": CalibratedTemperature(5.0)},
               {"kernel": GaussianKernel(0.7), "temperature": CalibratedTemperature(5.0)})]
     for old_kwargs, new_kwargs in cases:
-        old, new = seeded_critic(memory, **old_kwargs), seeded_critic(memory, **new_kwargs)
-        torch.manual_seed(5)
-        a = old(queries.clone())["state_value"]
-        torch.manual_seed(5)
-        b = new(queries.clone())["state_value"]
-        assert torch.equal(a, b), old_kwargs
-        ga = torch.autograd.grad(a.sum(), list(old.parameters()))
-        gb = torch.autograd.grad(b.sum(), list(new.parameters()))
-        assert all(torch.equal(x, y) for x, y in zip(ga, gb)), old_kwargs
+        old, new = same_critics(memory, queries, old_kwargs, new_kwargs)
         assert (old.kernel, old.beta_ker) == (new.kernel, new.beta_ker), old_kwargs
     # the default is the thesis's rbf at 1, and what is given is what is used
     default = seeded_critic(memory)

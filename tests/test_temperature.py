@@ -5,7 +5,7 @@ import pytest
 import torch
 from torch import nn
 
-from pipeline import collect, memory_and_queries, seeded_critic
+from pipeline import collect, memory_and_queries, same_critics, seeded_critic
 from torchrl_attention import AttentionGAE, AttentionMemory
 from torchrl_attention.functional import attention_value, calibrate_beta, calibrate_beta_ret
 from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
@@ -71,15 +71,7 @@ def test_temperature_critic_from_objects_is_the_critic_from_the_older_arguments_
              ({"target_keys": 5.0, "memory_sample": 20}, {"temperature": CalibratedTemperature(5.0),
                                                           "memory_sample": 20})]
     for old_kwargs, new_kwargs in cases:
-        old, new = seeded_critic(memory, **old_kwargs), seeded_critic(memory, **new_kwargs)
-        torch.manual_seed(5)
-        a = old(queries.clone())["state_value"]
-        torch.manual_seed(5)
-        b = new(queries.clone())["state_value"]
-        assert torch.equal(a, b), old_kwargs
-        ga = torch.autograd.grad(a.sum(), list(old.parameters()))
-        gb = torch.autograd.grad(b.sum(), list(new.parameters()))
-        assert all(torch.equal(x, y) for x, y in zip(ga, gb)), old_kwargs
+        old, new = same_critics(memory, queries, old_kwargs, new_kwargs)
         assert (old.beta, old.learn_beta, old.target_keys) == (new.beta, new.learn_beta, new.target_keys)
     # the default is the thesis's fixed 10, and what is given is what is used
     default = seeded_critic(memory)
