@@ -4,6 +4,16 @@
     python scripts/bench_estimator.py --quick    # smaller sizes, for a smoke run
     python scripts/bench_estimator.py --late SNAPSHOT.npz    # the estimator on a trained run's memory
     python scripts/bench_estimator.py --snapshot RUN_DIR SNAPSHOT.npz  # make one from a run's last checkpoint
+    python scripts/bench_estimator.py --coarse SNAPSHOT.npz [...]  # GMRES with a coarse correction added
+
+Coarse correction (``--coarse``, a candidate preconditioner, not the library's): on a snapshot's own
+system ``(I - M) x = delta`` (M = gamma * lmbda * W'_TT), GMRES with the library's preconditioner
+P1 (the backward recurrence of each row's weight on its successor) against P1 combined with a
+correction on k aggregates of the states (k-means of their embeddings, indicator columns Z):
+``P(y) = P1(y - (I - M) Z c) + Z c`` with ``c = E^-1 Z^T y``, ``E = Z^T (I - M) Z``, so that
+``I - (I - M) P = (I - (I - M) P1)(I - (I - M) Z E^-1 Z^T)``.  Its setup, ``M Z``, is one product
+of W' with k columns; each application then costs O(N k) beside P1.  Reported: GMRES products,
+the solve's seconds (setup included, best of ``--repeats``), and the answer's distance from P1's.
 
 Late training: a snapshot holds a trained att_ppo run's memory (as its last checkpoint stored
 it), its encoder, and the next batch its restored agent collects (rewards scaled, segment ends
@@ -28,6 +38,7 @@ import resource
 import subprocess
 import sys
 import time
+from unittest import mock
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -130,6 +141,83 @@ def run_late(path, repeats):
             "d": emb.shape[1], "error_advantage": errors["advantage"], "error_value_target": errors["value_target"]}
 
 
+def kmeans_labels(x, k, iters=10):
+    """Labels of ``k`` clusters of the rows of ``x`` (Lloyd's iterations from k rows drawn with seed 0)."""
+    g = torch.Generator().manual_seed(0)
+    centres = x[torch.randperm(x.shape[0], generator=g)[:k]].clone()
+    for _ in range(iters):
+        labels = torch.cdist(x, centres).argmin(1)
+        counts = torch.bincount(labels, minlength=k).clamp_min(1).unsqueeze(1).to(x.dtype)
+        centres = torch.zeros_like(centres).index_add_(0, labels, x) / counts
+    return torch.cdist(x, centres).argmin(1)
+
+
+def snapshot_system(path):
+    """The system attention-GAE solves on a snapshot: W', delta, the discount, the states' embeddings."""
+    import torchrl_attention.functional.gae as gae
+
+    seen = {}
+    solve, build = gae._solve, gae.build_soft_transitions
+
+    def record_solve(W, delta, done, **kw):
+        seen.update(W=W, delta=delta.clone(), discount=kw["discount"])
+        return solve(W, delta, done, **kw)
+
+    def record_build(next_embedding, keys, n, *args, **kw):
+        seen.update(embedding=keys[:n].clone())
+        return build(next_embedding, keys, n, *args, **kw)
+
+    estimator, batch = load_snapshot(path)
+    with torch.no_grad(), mock.patch.object(gae, "_solve", record_solve), \
+            mock.patch.object(gae, "build_soft_transitions", record_build):
+        estimator(batch.clone())
+    return seen
+
+
+def run_coarse(path, ks, repeats):
+    """GMRES products and solve seconds with P1 alone and with a k-aggregate coarse correction."""
+    from torchrl_attention.functional.solvers import _backward_recurrence, _gmres
+
+    seen = snapshot_system(path)
+    W, delta, discount = seen["W"], seen["delta"], seen["discount"]
+    if W.successor_weight is None:
+        raise SystemExit(f"bench_estimator: {path}: no successor weights (a top-k W'); --coarse needs them")
+    along = discount * W.successor_weight
+
+    def matvec(x):
+        return discount * W.apply_transitions(x)
+
+    def fine(y):
+        return _backward_recurrence(y, along)
+
+    def solve_fine():
+        return _gmres(matvec, delta, tol=1e-6, max_iter=5000, precondition=fine)
+
+    seconds, (x_fine, products, residual) = timed(solve_fine, repeats)
+    rows = [dict(k=None, products=products, seconds=seconds, residual=residual, distance=0.0)]
+    for k in ks:
+        z = torch.nn.functional.one_hot(kmeans_labels(seen["embedding"], k), k).to(delta.dtype)
+        z = z[:, z.sum(0) > 0]
+
+        def solve_coarse():
+            if W.sparse:  # the dangling keys' columns meet zero rows, as in apply_transitions
+                az = z - discount * (W.matrix @ torch.cat([z, z.new_zeros(W.n_keys - W.n, z.shape[1])]))
+            else:
+                az = z - discount * (W.matrix[:, : W.n] @ z)
+            inverse = torch.linalg.inv((z.T @ az).double()).to(delta.dtype)
+
+            def precondition(y):
+                c = inverse @ (z.T @ y)
+                return fine(y - az @ c) + z @ c
+
+            return _gmres(matvec, delta, tol=1e-6, max_iter=5000, precondition=precondition)
+
+        seconds, (x, products, residual) = timed(solve_coarse, repeats)
+        rows.append(dict(k=z.shape[1], products=products, seconds=seconds, residual=residual,
+                         distance=float((x - x_fine).abs().max() / x_fine.abs().max())))
+    return rows
+
+
 def in_subprocess(case):
     out = subprocess.run(
         [sys.executable, __file__, "--case", json.dumps(case)], check=True, capture_output=True, text=True
@@ -143,6 +231,8 @@ def main():
     parser.add_argument("--topk", type=int, default=64)
     parser.add_argument("--late", metavar="SNAPSHOT", help="benchmark the estimator on a late-training snapshot")
     parser.add_argument("--snapshot", nargs=2, metavar=("RUN_DIR", "OUT"), help="write a snapshot of a run")
+    parser.add_argument("--coarse", nargs="+", metavar="SNAPSHOT", help="GMRES with a coarse correction, on snapshots")
+    parser.add_argument("--k", type=int, nargs="+", default=[8, 16, 32, 64], help="--coarse's aggregate counts")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--case", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -155,6 +245,18 @@ def main():
         except ValueError as err:
             raise SystemExit(f"bench_estimator: {err}")
         print(f"wrote {args.snapshot[1]}")
+        return
+    if args.coarse:
+        print(f"attention-GAE's solve with a coarse correction, best of {args.repeats} (setup included)")
+        print("| snapshot | preconditioner | GMRES products | solve s | / P1 alone | residual | distance from P1's answer |\n"
+              "|---|---|---:|---:|---:|---:|---:|")
+        for path in args.coarse:
+            rows = run_coarse(path, args.k, args.repeats)
+            for r in rows:
+                label = "P1 (the library's)" if r["k"] is None else f"P1 + coarse, k = {r['k']}"
+                print(f"| {os.path.basename(path)} | {label} | {r['products']} | {r['seconds']:.3f} | "
+                      f"{r['seconds'] / rows[0]['seconds']:.2f}x | {r['residual']:.1e} | {r['distance']:.1e} |")
+        print("(distance: max |x - x_P1| / max |x_P1|; both solves stop at relative residual 1e-6)")
         return
     if args.late:
         r = run_late(args.late, args.repeats)

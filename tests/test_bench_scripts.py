@@ -231,6 +231,24 @@ def test_bench_estimator_late_reports_the_ratio_and_the_float64_error():
     assert 0 < advantage_error < 1e-3 and 0 < target_error < 1e-3  # float32 against float64
 
 
+def test_bench_estimator_coarse_correction_solves_the_same_system_in_fewer_products():
+    """--coarse: P1 with a correction on k-means aggregates reaches P1's answer (same residual) in
+    fewer GMRES products on the clustered late InvertedPendulum memory (34 with P1 alone)."""
+    snapshot = ROOT / "docs" / "benchmarks" / "late_ip_att_ppo_rn_seed0.npz"
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_estimator.py"), "--coarse", str(snapshot), "--k", "16",
+         "--repeats", "1"],
+        check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
+    ).stdout
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in out.splitlines()
+            if line.startswith("| late_ip")]
+    assert [r[1] for r in rows] == ["P1 (the library's)", "P1 + coarse, k = 16"]
+    (fine, coarse) = rows
+    assert int(coarse[2]) < int(fine[2])
+    assert float(coarse[5]) <= 1e-6 and float(fine[5]) <= 1e-6
+    assert 0 < float(coarse[6]) < 1e-4  # another rounding of the same answer
+
+
 def test_bench_estimator_snapshot_of_a_tiny_run_reads_back_for_late(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     run_dir = tmp_path / "run"
