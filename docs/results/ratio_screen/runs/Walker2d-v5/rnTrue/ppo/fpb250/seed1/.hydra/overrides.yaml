@@ -1,0 +1,5 @@
+- seed=1
+- ratio=fpb250
+- env=walker2d
+- cell=ppo_rn
+- experiment=ratio_screen
