@@ -160,7 +160,7 @@ def snapshot_system(path):
     solve, build = gae._solve, gae.build_soft_transitions
 
     def record_solve(W, delta, done, **kw):
-        seen.update(W=W, delta=delta.clone(), discount=kw["discount"])
+        seen.update(W=W, delta=delta.clone(), discount=kw["discount"], tol=kw["tol"], max_iter=kw["max_iter"])
         return solve(W, delta, done, **kw)
 
     def record_build(next_embedding, keys, n, *args, **kw):
@@ -179,7 +179,7 @@ def run_coarse(path, ks, repeats):
     from torchrl_attention.functional.solvers import _backward_recurrence, _gmres
 
     seen = snapshot_system(path)
-    W, delta, discount = seen["W"], seen["delta"], seen["discount"]
+    W, delta, discount, tol, max_iter = (seen[key] for key in ("W", "delta", "discount", "tol", "max_iter"))
     if W.successor_weight is None:
         raise SystemExit(f"bench_estimator: {path}: no successor weights (a top-k W'); --coarse needs them")
     along = discount * W.successor_weight
@@ -191,7 +191,7 @@ def run_coarse(path, ks, repeats):
         return _backward_recurrence(y, along)
 
     def solve_fine():
-        return _gmres(matvec, delta, tol=1e-6, max_iter=5000, precondition=fine)
+        return _gmres(matvec, delta, tol=tol, max_iter=max_iter, precondition=fine)
 
     seconds, (x_fine, products, residual) = timed(solve_fine, repeats)
     rows = [dict(k=None, products=products, seconds=seconds, residual=residual, distance=0.0)]
@@ -210,7 +210,7 @@ def run_coarse(path, ks, repeats):
                 c = inverse @ (z.T @ y)
                 return fine(y - az @ c) + z @ c
 
-            return _gmres(matvec, delta, tol=1e-6, max_iter=5000, precondition=precondition)
+            return _gmres(matvec, delta, tol=tol, max_iter=max_iter, precondition=precondition)
 
         seconds, (x, products, residual) = timed(solve_coarse, repeats)
         rows.append(dict(k=z.shape[1], products=products, seconds=seconds, residual=residual,
@@ -256,7 +256,7 @@ def main():
                 label = "P1 (the library's)" if r["k"] is None else f"P1 + coarse, k = {r['k']}"
                 print(f"| {os.path.basename(path)} | {label} | {r['products']} | {r['seconds']:.3f} | "
                       f"{r['seconds'] / rows[0]['seconds']:.2f}x | {r['residual']:.1e} | {r['distance']:.1e} |")
-        print("(distance: max |x - x_P1| / max |x_P1|; both solves stop at relative residual 1e-6)")
+        print("(distance: max |x - x_P1| / max |x_P1|; both solves stop at the estimator's own tolerance, 1e-6 in float32)")
         return
     if args.late:
         r = run_late(args.late, args.repeats)
