@@ -1,0 +1,5 @@
+- seed=2
+- ratio=fpb250
+- env=humanoid
+- cell=ppo_rn
+- experiment=ratio_screen
