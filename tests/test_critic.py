@@ -179,7 +179,8 @@ def test_critic_bad_arguments_raise():
 
 
 def test_critic_configurable_keys():
-    memory = AttentionMemory(10, observation_key="obs")
+    memory = AttentionMemory(10)
+    memory.set_keys(observation="obs")
     critic = AttentionValueOperator(nn.Identity(), memory, in_keys=["obs"], out_keys=["v"])
     td = critic(TensorDict({"obs": torch.zeros(3, 2)}, batch_size=[3]))
     assert td["v"].shape == (3, 1)
@@ -194,7 +195,9 @@ def test_critic_refuses_an_input_key_other_than_the_memorys():
 
 def test_critic_missing_input_key_is_named_also_through_clip_ppo_loss():
     env = make_env()
-    critic = AttentionValueOperator(make_encoder(4), AttentionMemory(10, observation_key="obs_n"))
+    memory = AttentionMemory(10)
+    memory.set_keys(observation="obs_n")
+    critic = AttentionValueOperator(make_encoder(4), memory)
     with pytest.raises(ValueError, match="tensordict is missing the critic's input key 'obs_n'"):
         critic(TensorDict({"observation": torch.zeros(3, 4)}, batch_size=[3]))
     actor = make_actor(env)  # reads "observation"; the batch has no "obs_n"

@@ -442,7 +442,8 @@ def test_estimator_observation_key_follows_a_critic_on_a_renamed_key_and_matches
     "obs_n" too, so its state values are the critic's and, in the hard limit, its advantages GAE's."""
     env, actor, batch = _batch_with_ends()
     batch = _renamed(batch)
-    memory = AttentionMemory(200, observation_key="obs_n")
+    memory = AttentionMemory(200)
+    memory.set_keys(observation="obs_n")
     memory.extend(_renamed(with_targets(collect(env, actor, 60))))
     torch.manual_seed(0)
     if critic_kind == "attention":
@@ -461,7 +462,8 @@ def test_estimator_observation_key_follows_a_critic_on_a_renamed_key_and_matches
 
 
 def test_estimator_refuses_an_observation_key_other_than_the_critics_or_the_memorys():
-    memory = AttentionMemory(10, observation_key="obs_n")
+    memory = AttentionMemory(10)
+    memory.set_keys(observation="obs_n")
     critic = AttentionValueOperator(make_encoder(4), memory)
     with pytest.raises(ValueError, match=r"^observation_key 'observation' differs from the value_network's "
                                          r"input key 'obs_n'"):

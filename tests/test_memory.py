@@ -4,6 +4,7 @@ The transitions carry their id (tests/builders.py's ``transitions``), so the con
 are checked exactly.
 """
 import copy
+import warnings
 from collections import deque
 
 import pytest
@@ -136,7 +137,8 @@ def test_memory_custom_keys_are_stored_and_read():
     batch.rename_key_(("next", "observation"), ("next", "pixels"))
     batch.rename_key_(("next", "reward"), ("next", "r"))
     batch.rename_key_("value_target", "vt")
-    memory = AttentionMemory(4, observation_key="pixels", reward_key="r", value_target_key="vt")
+    memory = AttentionMemory(4)
+    memory.set_keys(observation="pixels", reward="r", value_target="vt")
     memory.extend(batch)
     assert memory.stored_keys == (
         "pixels", ("next", "pixels"), ("next", "r"), ("next", "done"), ("next", "terminated"), "vt"
@@ -151,7 +153,8 @@ def test_memory_set_keys_renames_as_the_key_arguments_do():
     batch.rename_key_(("next", "observation"), ("next", "pixels"))
     batch.rename_key_(("next", "reward"), ("next", "r"))
     batch.rename_key_("value_target", "vt")
-    by_arguments = AttentionMemory(4, observation_key="pixels", reward_key="r", value_target_key="vt")
+    with pytest.warns(DeprecationWarning, match="set_keys"):  # the deprecated arguments: the same memory
+        by_arguments = AttentionMemory(4, observation_key="pixels", reward_key="r", value_target_key="vt")
     by_set_keys = AttentionMemory(4)
     by_set_keys.set_keys(observation="pixels", reward="r", value_target="vt")
     assert by_set_keys.tensor_keys == by_arguments.tensor_keys
@@ -169,6 +172,32 @@ def test_memory_set_keys_renames_as_the_key_arguments_do():
     with pytest.raises(ValueError, match="^the memory keys must be distinct"):
         AttentionMemory(4).set_keys(value_target="observation")
 
+
+
+def test_memory_key_arguments_warn_naming_the_set_keys_call():
+    with pytest.warns(DeprecationWarning) as caught:
+        memory = AttentionMemory(4, observation_key="pixels", done_key=("flags", "done"))
+    assert len(caught) == 1
+    assert str(caught[0].message) == (
+        "AttentionMemory(observation_key='pixels', done_key=('flags', 'done')): the *_key arguments are "
+        "deprecated; build the memory, then call memory.set_keys(observation='pixels', done=('flags', 'done'))")
+    assert caught[0].filename == __file__  # it points at the caller
+    assert memory.stored_keys[:4] == ("pixels", ("next", "pixels"), ("next", "reward"), ("next", "flags", "done"))
+
+
+def test_memory_key_arguments_at_their_defaults_do_not_warn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        memory = AttentionMemory(4, observation_key="observation", reward_key=("reward",), done_key="done",
+                                 terminated_key="terminated", value_target_key="value_target")
+    assert memory.stored_keys == AttentionMemory(4).stored_keys
+
+
+def test_memory_bad_key_argument_is_refused_by_name_before_any_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="^reward_key must be a str or a tuple of str"):
+            AttentionMemory(4, reward_key=3)
 
 @pytest.mark.parametrize("capacity", [0, -3, 2.5, True, "10", None])
 def test_init_rejects_bad_capacity(capacity):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import warnings
 
 import torch
 from tensordict import NestedKey, TensorDict, TensorDictBase
@@ -74,8 +75,11 @@ class AttentionMemory(_Checkpointed):
     ``len(memory)`` counts both parts.
 
     Keys. ``tensor_keys`` holds the key names and :meth:`set_keys` renames them,
-    as in TorchRL's value estimators; the ``*_key`` arguments do the same at
-    construction.
+    as in TorchRL's value estimators (``memory.set_keys(observation="pixels")``,
+    before the first :meth:`extend`). The ``*_key`` constructor arguments do the
+    same but are deprecated, as TorchRL's ``GAE`` deprecates its own: one given
+    with a value other than its default warns (``DeprecationWarning``) and names
+    the :meth:`set_keys` call that replaces it.
 
     Args:
         capacity (int): the number of most recent transitions kept (the thesis
@@ -85,14 +89,10 @@ class AttentionMemory(_Checkpointed):
         terminal_capacity (int): room for evicted transitions of terminated
             episodes, read before the recent ones. Defaults to ``0`` (none: the
             thesis's FIFO).
-        observation_key (NestedKey): observation key; the next observation is
-            read from ``("next", *observation_key)``. Defaults to ``"observation"``.
-        reward_key (NestedKey): reward key, under ``"next"``. Defaults to ``"reward"``.
-        done_key (NestedKey): done key, under ``"next"``. Defaults to ``"done"``.
-        terminated_key (NestedKey): terminated key, under ``"next"``.
-            Defaults to ``"terminated"``.
-        value_target_key (NestedKey): value-target key, at the root.
-            Defaults to ``"value_target"``.
+        observation_key, reward_key, done_key, terminated_key, value_target_key
+            (NestedKey): deprecated, use :meth:`set_keys` (``observation=``,
+            ``reward=``, ``done=``, ``terminated=``, ``value_target=``), which
+            they call. Default to the names of :attr:`tensor_keys`.
         device (torch.device or str): where the storage lives; batches are moved
             there and reads come back there. Defaults to ``"cpu"``.
 
@@ -170,7 +170,15 @@ class AttentionMemory(_Checkpointed):
         self._version = 0  # bumped by every write: readers may cache what they read per version
         given = {"observation": observation_key, "reward": reward_key, "done": done_key,
                  "terminated": terminated_key, "value_target": value_target_key}
-        self.set_keys(**{name: _check_key(f"{name}_key", key) for name, key in given.items()})
+        keys = {name: _check_key(f"{name}_key", key) for name, key in given.items()}
+        renamed = {name: key for name, key in keys.items() if key != getattr(self.tensor_keys, name)}
+        if renamed:
+            warnings.warn(
+                f"AttentionMemory({', '.join(f'{name}_key={key!r}' for name, key in renamed.items())}): the "
+                f"*_key arguments are deprecated; build the memory, then call memory.set_keys("
+                f"{', '.join(f'{name}={key!r}' for name, key in renamed.items())})",
+                DeprecationWarning, stacklevel=2)
+        self.set_keys(**keys)
 
     def _make_buffer(self) -> TensorDictReplayBuffer:
         writer = TerminalReserveWriter(self._capacity, self._terminal_capacity, keep_key=KEEP_KEY)
@@ -184,8 +192,13 @@ class AttentionMemory(_Checkpointed):
         """Rename the keys the memory stores, as TorchRL's value estimators' ``set_keys`` does.
 
         Keyword Args:
-            observation, reward, done, terminated, value_target (NestedKey): the names of
-                :attr:`tensor_keys` (see :class:`AttentionMemory`'s ``*_key`` arguments).
+            observation (NestedKey): the observation key; the next observation is read from
+                ``("next", *observation)``. Initially ``"observation"``.
+            reward, done, terminated (NestedKey): the reward, done and terminated keys, under
+                ``"next"``. Initially ``"reward"``, ``"done"`` and ``"terminated"``.
+            value_target (NestedKey): the value-target key, at the root. Initially ``"value_target"``.
+
+            A name left out keeps its key.
 
         Raises:
             ValueError: an unknown name, a key that is not a NestedKey, keys that are not
