@@ -227,8 +227,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         if in_keys[0] != memory_key:
             raise ValueError(
                 f"in_keys {in_keys} is not the memory's observation key {memory_key!r}: the critic would "
-                f"compare the batch's {in_keys[0]!r} with stored {memory_key!r} states; build the memory "
-                f"with observation_key={in_keys[0]!r} (or leave in_keys out: it follows the memory)")
+                f"compare the batch's {in_keys[0]!r} with stored {memory_key!r} states; rename the memory's "
+                f"key first, memory.set_keys(observation={in_keys[0]!r}) (or leave in_keys out: it follows the memory)")
         self.in_keys, self.out_keys = in_keys, out_keys
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
