@@ -25,28 +25,6 @@ def test_extend_fifo_order_after_wraparound():
     assert memory.write_count == 12
 
 
-def test_read_chronological_before_full():
-    memory = AttentionMemory(10)
-    memory.extend(transitions(torch.arange(0, 3)))
-    memory.extend(transitions(torch.arange(3, 7)))
-    assert_holds(memory, list(range(7)))
-
-
-def test_read_matches_deque_reference_over_many_wraps():
-    generator = torch.Generator().manual_seed(0)
-    capacity = 7
-    memory = AttentionMemory(capacity)
-    reference = deque(maxlen=capacity)
-    start = 0
-    for _ in range(40):
-        n = int(torch.randint(1, 2 * capacity, (1,), generator=generator))
-        ids = torch.arange(start, start + n)
-        start += n
-        memory.extend(transitions(ids))
-        reference.extend(ids.tolist())
-        assert_holds(memory, list(reference))
-
-
 def test_extend_flattens_num_envs_by_time_env_major():
     # A TorchRL collector over a batched env returns [num_envs, T]; row-major
     # flattening keeps each env's trajectory contiguous and time-ordered.
@@ -94,41 +72,6 @@ def test_extend_stores_detached_copies():
     stored = memory.read()
     assert not stored["value_target"].requires_grad
     assert torch.equal(stored["observation"][:, 0], torch.arange(0.0, 3.0))
-
-
-def test_read_returns_a_copy():
-    memory = AttentionMemory(4)
-    memory.extend(transitions(torch.arange(0, 6)))  # wrapped
-    memory.read()["observation"].fill_(-1.0)
-    memory.read()["next", "reward"].fill_(-1.0)
-    assert_holds(memory, [2, 3, 4, 5])
-
-
-def test_read_empty_memory_has_batch_size_zero():
-    memory = AttentionMemory(4)
-    empty = memory.read()
-    assert empty.batch_size == torch.Size([0])
-    assert len(memory) == 0
-    assert memory.chronological_index().shape == (0,)
-    assert memory.read(keys=["observation"]).batch_size == torch.Size([0])
-
-
-def test_read_subset_of_keys_matches_full_read():
-    memory = AttentionMemory(5)
-    memory.extend(transitions(torch.arange(0, 8)))
-    full = memory.read()
-    part = memory.read(keys=["observation", "value_target"])
-    assert set(part.keys(True, True)) == {"observation", "value_target"}
-    assert torch.equal(part["observation"], full["observation"])
-    assert torch.equal(part["value_target"], full["value_target"])
-
-
-def test_read_rejects_unknown_keys():
-    memory = AttentionMemory(5)
-    with pytest.raises(ValueError, match="keys.*'action'"):
-        memory.read(keys=["action"])
-    with pytest.raises(ValueError, match="keys must be a list"):
-        memory.read(keys="observation")
 
 
 def test_memory_custom_keys_are_stored_and_read():

@@ -1,7 +1,8 @@
 """The attention memory: past transitions in a TorchRL replay buffer of storage, writer and sampler.
 
 - :mod:`.buffer`: :class:`AttentionMemory`, the memory the critic and the estimator attend over
-  (its writes, reads and keys);
+  (its writes and keys);
+- :mod:`.reads`: its reads (oldest first, as a copy, or a uniform draw through the sampler);
 - :mod:`.checks`: what it accepts (its key names, the checks of a batch before it is written);
 - :mod:`.checkpoint`: its checkpoints, the replay buffer's own state dict;
 - :mod:`.writer`: :class:`TerminalReserveWriter`, where each row goes (the recent rows and the
