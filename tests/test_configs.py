@@ -15,4 +15,4 @@ def test_torchrl_configs_cases_and_doctest_pass_in_their_own_process():
          str(ROOT / "torchrl_attention" / "configs.py")],
         cwd=ROOT, capture_output=True, text=True, timeout=900, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
-    assert re.search(r"\b5 passed\b", out.stdout), out.stdout[-2000:]  # 4 cases and the module's doctest
+    assert re.search(r"\b7 passed\b", out.stdout), out.stdout[-2000:]  # 5 cases, the module's doctest and make_memory's

@@ -19,7 +19,7 @@ from torchrl_attention import AttentionGAE, AttentionMemory, AttentionValueOpera
 from torchrl_attention.configs import (AttentionEncoderConfig, AttentionGAEConfig, AttentionMemoryConfig,
                                        AttentionValueConfig, CalibratedTemperatureConfig, FixedTemperatureConfig,
                                        GaussianKernelConfig, LearnedTemperatureConfig, RBFKernelConfig,
-                                       make_attention_ppo_trainer)
+                                       make_attention_ppo_trainer, make_memory)
 from torchrl_attention.kernel import GaussianKernel, RBFKernel
 from torchrl_attention.hooks import AttentionMemoryHook
 
@@ -95,6 +95,15 @@ def test_the_attention_configs_are_stored_beside_torchrls():
                         ("kernel", "rbf"), ("kernel", "gaussian"),
                         ("value", "gae")):
         assert f"{name}.yaml" in repo[group], (group, name)
+
+
+def test_the_memory_config_sets_its_keys_by_set_keys():
+    memory = instantiate(AttentionMemoryConfig(capacity=10, keys={"observation": "obs_n", "reward": "r"}))
+    assert isinstance(memory, AttentionMemory) and memory.capacity == 10
+    assert (memory.tensor_keys.observation, memory.tensor_keys.reward) == ("obs_n", "r")
+    assert instantiate(AttentionMemoryConfig(capacity=10)).tensor_keys == AttentionMemory(10).tensor_keys
+    with pytest.raises(ValueError, match="'pixel' is not a key of the memory"):
+        make_memory(capacity=10, keys={"pixel": "x"})
 
 
 def test_the_parts_build_from_their_dataclasses_and_share_one_memory():

@@ -141,9 +141,9 @@ class AttentionMemoryConfig(ConfigBase):
 
     capacity: int = 6000
     terminal_capacity: int = 0
-    observation_key: Any = "observation"
+    keys: Any = None  # the memory's key names, as its set_keys takes them ({observation: pixels}); None: the defaults
     device: Any = "cpu"
-    _target_: str = "torchrl_attention.AttentionMemory"
+    _target_: str = "torchrl_attention.configs.make_memory"
 
     def __post_init__(self) -> None:
         pass
@@ -200,6 +200,28 @@ class AttentionPPOTrainerConfig(PPOTrainerConfig):
     estimator: Any = None
     _recursive_: bool = False  # the factory builds the shared parts in order, then the rest
     _target_: str = "torchrl_attention.configs.make_attention_ppo_trainer"
+
+
+def make_memory(*, capacity: int, terminal_capacity: int = 0, keys=None, device="cpu"):
+    """The factory of :class:`AttentionMemoryConfig`: the memory, then its key names by ``set_keys``.
+
+    Args:
+        capacity, terminal_capacity, device: :class:`~torchrl_attention.AttentionMemory`'s.
+        keys: a mapping of ``set_keys``'s names to keys (``{"observation": "pixels"}``), or ``None``.
+
+    Returns:
+        The memory, empty.
+
+    Examples:
+        >>> make_memory(capacity=10, keys={"observation": "pixels"}).tensor_keys.observation
+        'pixels'
+    """
+    from torchrl_attention import AttentionMemory
+
+    memory = AttentionMemory(capacity, terminal_capacity=terminal_capacity, device=device)
+    if keys:
+        memory.set_keys(**dict(keys))
+    return memory
 
 
 def make_attention_ppo_trainer(*, memory, critic, estimator, loss_module, **kwargs):
