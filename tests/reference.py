@@ -67,9 +67,9 @@ def effective_keys(weights):
     return sum(weights) ** 2 / sum(w * w for w in weights)
 
 
-def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude=None, low=1e-4, high=1e8,
+def calibrate_beta(query, keys, n_eff, beta_ker=1.0, kernel="rbf", exclude=None, low=1e-4, high=1e8,
                    steps=100):
-    """Per query row, bisection in log beta until the weights' effective number of keys is ``target_keys``."""
+    """Per query row, bisection in log beta until the weights' effective number of keys is ``n_eff``."""
     out = []
     for m, q in enumerate(query):
         lo, hi = math.log(low), math.log(high)
@@ -78,7 +78,7 @@ def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude
             logits = attention_logits(q, keys, math.exp(mid), beta_ker, kind=kernel)
             if exclude is not None and exclude[m] >= 0:
                 logits[exclude[m]] = -math.inf
-            if effective_keys(softmax_row(logits)) > target_keys:
+            if effective_keys(softmax_row(logits)) > n_eff:
                 lo = mid
             else:
                 hi = mid
@@ -86,16 +86,16 @@ def calibrate_beta(query, keys, target_keys, beta_ker=1.0, kernel="rbf", exclude
     return out
 
 
-def calibrate_beta_shared(query, keys, target_keys, beta_ker=1.0, kernel="rbf", max_rows=512, steps=100):
+def calibrate_beta_shared(query, keys, n_eff, beta_ker=1.0, kernel="rbf", max_rows=512, steps=100):
     """One beta: the geometric mean of :func:`calibrate_beta` over the rows ``i * M // max_rows``
     (``i < max_rows``; every row when ``M <= max_rows``)."""
     m = len(query)
     rows = list(range(m)) if m <= max_rows else [i * m // max_rows for i in range(max_rows)]
-    betas = calibrate_beta([query[r] for r in rows], keys, target_keys, beta_ker, kernel, steps=steps)
+    betas = calibrate_beta([query[r] for r in rows], keys, n_eff, beta_ker, kernel, steps=steps)
     return math.exp(sum(math.log(b) for b in betas) / len(betas))
 
 
-def calibrate_beta_ret(embedding, next_embedding, done, terminated, target_keys, beta_ker=1.0, kernel="rbf",
+def calibrate_beta_ret(embedding, next_embedding, done, terminated, n_eff, beta_ker=1.0, kernel="rbf",
                        max_rows=512, steps=100):
     """:func:`calibrate_beta_shared` over attention-GAE's soft transitions: the next states of the
     non-terminated transitions as queries, the keys of :func:`soft_transitions` (None: all terminated)."""
@@ -104,7 +104,7 @@ def calibrate_beta_ret(embedding, next_embedding, done, terminated, target_keys,
     query = [next_embedding[i] for i in range(n) if not terminated[i]]
     if not query:
         return None
-    return calibrate_beta_shared(query, keys, target_keys, beta_ker, kernel, max_rows, steps)
+    return calibrate_beta_shared(query, keys, n_eff, beta_ker, kernel, max_rows, steps)
 
 
 def soft_transitions(embedding, next_embedding, done, terminated, value, next_value, beta_ret, beta_ker=1.0,

@@ -353,7 +353,7 @@ def test_critic_target_keys_calibrates_each_query_and_reports_the_mean_of_the_lo
     for query in queries:
         outs.append(critic(query.clone())["state_value"].reshape(-1))
         emb = critic.encoder(query["observation"])
-        betas.append(calibrate_beta(emb, keys, target_keys=5.0, kernel="gaussian"))
+        betas.append(calibrate_beta(emb, keys, effective_keys=5.0, kernel="gaussian"))
         torch.testing.assert_close(outs[-1], attention_value(emb, keys, values, beta=betas[-1], kernel="gaussian"))
     assert critic.beta == pytest.approx(float(torch.cat(betas).mean()), rel=1e-6)
     outs[0].sum().backward()
@@ -366,7 +366,7 @@ def test_critic_target_keys_calibrates_each_query_and_reports_the_mean_of_the_lo
     critic(queries[1].clone())
     stored = memory.read()
     want = calibrate_beta(critic.encoder(queries[1]["observation"]), critic.encoder(stored["observation"]),
-                          target_keys=5.0, kernel="gaussian")
+                          effective_keys=5.0, kernel="gaussian")
     assert critic.beta == pytest.approx(float(want.mean()), rel=1e-6)
 
 
@@ -383,9 +383,9 @@ def test_critic_target_keys_under_memory_sample_calibrates_to_the_sampled_share(
     idx = torch.randperm(40)[:10]
     both = critic.encoder(torch.cat([query["observation"], stored["observation"][idx]]))  # as forward runs it
     emb, keys = both[:10], both[10:]  # (under grad: the path forward took; calibrated betas reach ~1e4 here)
-    beta = calibrate_beta(emb, keys, target_keys=2.0, kernel="gaussian")
+    beta = calibrate_beta(emb, keys, effective_keys=2.0, kernel="gaussian")
     want = attention_value(emb, keys, stored["value_target"].reshape(-1)[idx], beta=beta, kernel="gaussian")
-    unscaled = calibrate_beta(emb, keys, target_keys=8.0, kernel="gaussian")
+    unscaled = calibrate_beta(emb, keys, effective_keys=8.0, kernel="gaussian")
     torch.testing.assert_close(out.detach(), want.detach())
     assert critic.beta == pytest.approx(float(beta.mean()), rel=1e-6)
     assert float(unscaled.mean()) < 0.5 * float(beta.mean())  # 8 of 10 keys would be a far blunter softmax

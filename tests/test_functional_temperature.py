@@ -208,7 +208,7 @@ def test_attention_value_bad_kernel_or_tensor_beta_raises(call, message):
 def test_calibrate_beta_matches_reference_and_hits_the_target(kernel, target, dtype):
     q, k, _ = _data(6, 12, 2, seed=3, scale=0.4 if kernel == "rbf" else 1.0, dtype=dtype)
     exclude = torch.tensor([0, -1, 3, 11, -1, 2])
-    beta = calibrate_beta(q, k, target_keys=target, beta_ker=1.3, kernel=kernel, exclude=exclude, chunk_size=4)
+    beta = calibrate_beta(q, k, effective_keys=target, beta_ker=1.3, kernel=kernel, exclude=exclude, chunk_size=4)
     want = ref.calibrate_beta(q.double().tolist(), k.double().tolist(), target, 1.3, kernel, exclude.tolist())
     assert beta.dtype == dtype and not beta.requires_grad
     torch.testing.assert_close(beta.double(), torch.tensor(want, dtype=torch.float64),
@@ -221,16 +221,16 @@ def test_calibrate_beta_matches_reference_and_hits_the_target(kernel, target, dt
 def test_calibrate_beta_out_of_reach_ends_at_the_bracket_and_is_subnormal_free():
     q, k = torch.zeros(3, 2), torch.tensor([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     # row 0: 4 keys cannot give 9 (lower end); row 1: two tied nearest keys cannot give 1.2 (upper end)
-    beta = calibrate_beta(q, k, target_keys=9.0, beta_range=(0.01, 1e3))
+    beta = calibrate_beta(q, k, effective_keys=9.0, beta_range=(0.01, 1e3))
     torch.testing.assert_close(beta, torch.full((3,), 0.01), rtol=1e-6, atol=0)
-    beta = calibrate_beta(q, k, target_keys=1.2, beta_range=(0.01, 1e3), kernel="gaussian")
+    beta = calibrate_beta(q, k, effective_keys=1.2, beta_range=(0.01, 1e3), kernel="gaussian")
     torch.testing.assert_close(beta, torch.full((3,), 1e3), rtol=1e-6, atol=0)
     g = torch.Generator().manual_seed(0)
     keys = torch.randn(300, 4, generator=g) * 6.0
     query = keys[:64] + 0.1 * torch.randn(64, 4, generator=g)
     for kernel in ("rbf", "gaussian"):
         with SubnormalCounter() as counter:
-            beta = calibrate_beta(query, keys, target_keys=20.0, kernel=kernel)
+            beta = calibrate_beta(query, keys, effective_keys=20.0, kernel=kernel)
             attention_value(query.requires_grad_(), keys, torch.randn(300, generator=g), beta=beta,
                             kernel=kernel).sum().backward()
         assert counter.total == 0, (kernel, counter.counts)
@@ -252,11 +252,11 @@ def test_attention_value_per_row_beta_gradcheck():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"target_keys": 0.5}, "target_keys must be a number >= 1, got 0.5"),
-        ({"target_keys": True}, "target_keys must be a number >= 1, got True"),
-        ({"target_keys": 3.0, "beta_range": (1.0, 0.5)}, r"beta_range must be \(low, high\) with 0 < low < high < inf"),
-        ({"target_keys": 3.0, "steps": 0}, "steps must be a positive int, got 0"),
-        ({"target_keys": 3.0, "kernel": "laplace"}, "kernel must be one of"),
+        ({"effective_keys": 0.5}, "effective_keys must be a number >= 1, got 0.5"),
+        ({"effective_keys": True}, "effective_keys must be a number >= 1, got True"),
+        ({"effective_keys": 3.0, "beta_range": (1.0, 0.5)}, r"beta_range must be \(low, high\) with 0 < low < high < inf"),
+        ({"effective_keys": 3.0, "steps": 0}, "steps must be a positive int, got 0"),
+        ({"effective_keys": 3.0, "kernel": "laplace"}, "kernel must be one of"),
     ],
 )
 def test_calibrate_beta_bad_input_raises(kwargs, message):
@@ -337,13 +337,13 @@ def test_attention_gae_bad_kernel_raises():
 @pytest.mark.parametrize("max_rows", [4, 512])  # a strided subset of the 10 rows, and all of them
 def test_calibrate_beta_shared_matches_reference(kernel, target, dtype, max_rows):
     q, k, _ = _data(10, 14, 2, seed=5, scale=0.4 if kernel == "rbf" else 1.0, dtype=dtype)
-    got = calibrate_beta_shared(q, k, target_keys=target, beta_ker=1.3, kernel=kernel, max_rows=max_rows)
+    got = calibrate_beta_shared(q, k, effective_keys=target, beta_ker=1.3, kernel=kernel, max_rows=max_rows)
     want = ref.calibrate_beta_shared(q.double().tolist(), k.double().tolist(), target, 1.3, kernel, max_rows)
     assert got.shape == () and got.dtype == dtype and not got.requires_grad
     torch.testing.assert_close(got.double(), torch.tensor(want, dtype=torch.float64),
                                rtol=1e-3 if dtype == torch.float32 else 1e-6, atol=0)
     # the geometric mean, not the arithmetic one: the per-row betas differ enough to tell them apart
-    per_row = calibrate_beta(q, k, target_keys=target, beta_ker=1.3, kernel=kernel)[strided_rows(10, max_rows)]
+    per_row = calibrate_beta(q, k, effective_keys=target, beta_ker=1.3, kernel=kernel)[strided_rows(10, max_rows)]
     assert not torch.isclose(got, per_row.mean(), rtol=1e-2)
 
 
@@ -358,12 +358,12 @@ def test_strided_rows_is_evenly_strided_and_all_rows_when_few():
 
 def test_calibrate_beta_shared_reads_only_the_strided_rows():
     q, k, _ = _data(10, 14, 2, seed=5, scale=0.4)
-    base = calibrate_beta_shared(q, k, target_keys=3.0, max_rows=4)
+    base = calibrate_beta_shared(q, k, effective_keys=3.0, max_rows=4)
     unread, read = q.clone(), q.clone()
     unread[[1, 3, 4, 6, 8, 9]] += 5.0  # rows outside [0, 2, 5, 7]: not read
     read[5] += 5.0
-    assert torch.equal(calibrate_beta_shared(unread, k, target_keys=3.0, max_rows=4), base)
-    assert not torch.isclose(calibrate_beta_shared(read, k, target_keys=3.0, max_rows=4), base)
+    assert torch.equal(calibrate_beta_shared(unread, k, effective_keys=3.0, max_rows=4), base)
+    assert not torch.isclose(calibrate_beta_shared(read, k, effective_keys=3.0, max_rows=4), base)
 
 
 @pytest.mark.parametrize("kernel", ["rbf", "gaussian"])
@@ -371,7 +371,7 @@ def test_calibrate_beta_shared_reads_only_the_strided_rows():
 def test_calibrate_beta_ret_matches_reference_over_the_soft_transitions(kernel, max_rows):
     emb, next_emb, _, _, _, done, terminated = segments(24, seed=7, scale=0.5)
     assert (done & ~terminated).sum() >= 2 and terminated.any()  # dangling keys and a terminated row
-    got = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=3.0, beta_ker=0.7, kernel=kernel,
+    got = calibrate_beta_ret(emb, next_emb, done, terminated, effective_keys=3.0, beta_ker=0.7, kernel=kernel,
                              max_rows=max_rows)
     want = ref.calibrate_beta_ret(*as_lists(emb, next_emb, done, terminated), 3.0, 0.7, kernel, max_rows)
     torch.testing.assert_close(got, torch.tensor(want, dtype=torch.float64), rtol=1e-6, atol=0)
@@ -389,27 +389,60 @@ def test_calibrate_beta_ret_target_one_is_the_hard_limit_and_all_terminated_is_n
         return effective_keys(attention_weights(next_emb[~terminated], keys, beta=float(beta), kernel="gaussian"))
 
     # n_eff -> 1: the typical row of W' is one-hot on its successor (distance 0), the hard-transition limit
-    sharp = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=1.0 + 1e-9, kernel="gaussian")
+    sharp = calibrate_beta_ret(emb, next_emb, done, terminated, effective_keys=1.0 + 1e-9, kernel="gaussian")
     assert float(n_eff(sharp).median()) < 1.0 + 1e-8
-    soft = calibrate_beta_ret(emb, next_emb, done, terminated, target_keys=8.0, kernel="gaussian")
+    soft = calibrate_beta_ret(emb, next_emb, done, terminated, effective_keys=8.0, kernel="gaussian")
     assert soft < sharp / 10 and 6.0 < float(n_eff(soft).log().mean().exp()) < 10.0  # about the target
     everything = torch.ones(200, dtype=torch.bool)
-    assert calibrate_beta_ret(emb, next_emb, everything, everything, target_keys=8.0) is None
+    assert calibrate_beta_ret(emb, next_emb, everything, everything, effective_keys=8.0) is None
 
 
 @pytest.mark.parametrize(
     "call, message",
     [
-        (lambda: calibrate_beta_shared(_Q[:0], _K, target_keys=3.0), "query is empty"),
-        (lambda: calibrate_beta_shared(_Q, _K, target_keys=3.0, max_rows=0), "max_rows must be a positive int, got 0"),
-        (lambda: calibrate_beta_shared(_Q, _K, target_keys=0.5), "target_keys must be a number >= 1, got 0.5"),
+        (lambda: calibrate_beta_shared(_Q[:0], _K, effective_keys=3.0), "query is empty"),
+        (lambda: calibrate_beta_shared(_Q, _K, effective_keys=3.0, max_rows=0), "max_rows must be a positive int, got 0"),
+        (lambda: calibrate_beta_shared(_Q, _K, effective_keys=0.5), "effective_keys must be a number >= 1, got 0.5"),
         (lambda: calibrate_beta_ret(_K, _K[:3], torch.zeros(4, dtype=torch.bool), torch.zeros(4, dtype=torch.bool),
-                                    target_keys=3.0), "next_embedding has length 3, expected 4"),
+                                    effective_keys=3.0), "next_embedding has length 3, expected 4"),
         (lambda: calibrate_beta_ret(_K, _K, torch.zeros(3, dtype=torch.bool), torch.zeros(4, dtype=torch.bool),
-                                    target_keys=3.0), "done has length 3, expected 4"),
+                                    effective_keys=3.0), "done has length 3, expected 4"),
         (lambda: strided_rows(10, 0), "max_rows must be a positive int, got 0"),
     ],
 )
 def test_calibrate_beta_shared_bad_input_raises(call, message):
     with pytest.raises(ValueError, match=f"^{message}"):
+        call()
+
+
+def _calibrations():
+    """Each calibration on one data set, as a call that takes the keyword arguments."""
+    q, k, _ = _data()
+    done = torch.tensor([False] * 8 + [True])
+    return {"calibrate_beta": lambda **kw: calibrate_beta(q, k, **kw),
+            "calibrate_beta_shared": lambda **kw: calibrate_beta_shared(q, k, max_rows=4, **kw),
+            "calibrate_beta_ret": lambda **kw: calibrate_beta_ret(k, k + 0.25, done, torch.zeros_like(done), **kw)}
+
+
+@pytest.mark.parametrize("name", ["calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret"])
+def test_calibrate_beta_target_keys_is_a_deprecated_alias_of_effective_keys_bit_for_bit(name):
+    call = _calibrations()[name]
+    want = call(effective_keys=3.0)
+    with pytest.warns(DeprecationWarning) as record:
+        got = call(target_keys=3.0)
+    assert [str(w.message) for w in record] == [
+        f"{name}(target_keys=...) is deprecated: the keyword is effective_keys (the same number)"]
+    assert record[0].filename == __file__  # the caller's line, not the package's
+    assert torch.equal(got, want)
+    with pytest.warns(DeprecationWarning), pytest.raises(ValueError, match="^effective_keys must be a number >= 1"):
+        call(target_keys=0.5)
+
+
+@pytest.mark.parametrize("name", ["calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret"])
+def test_calibrate_beta_effective_keys_and_target_keys_together_or_neither_raise(name):
+    call = _calibrations()[name]
+    with pytest.raises(ValueError, match=r"^effective_keys and target_keys are one argument \(target_keys is its "
+                                         r"older name\): give effective_keys alone$"):
+        call(effective_keys=3.0, target_keys=3.0)
+    with pytest.raises(TypeError, match=rf"^{name}\(\) missing the keyword argument 'effective_keys'$"):
         call()

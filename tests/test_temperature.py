@@ -36,19 +36,19 @@ def test_temperature_calibrated_is_calibrate_beta_scaled_by_the_share_and_traces
     t = CalibratedTemperature(8.0)
     assert t.beta is None and t.per_query
     got = t(query, keys, exclude=exclude, share=0.5, beta_ker=0.7, kernel="gaussian", token=1)
-    want = calibrate_beta(query, keys, target_keys=4.0, beta_ker=0.7, kernel="gaussian", exclude=exclude)
+    want = calibrate_beta(query, keys, effective_keys=4.0, beta_ker=0.7, kernel="gaussian", exclude=exclude)
     assert torch.equal(got, want)
     assert t.beta == pytest.approx(want.mean().item())
     t(query[:2], keys, token=1)  # same token: averaged with the first call's rows
-    both = torch.cat([want, calibrate_beta(query[:2], keys, target_keys=8.0)])
+    both = torch.cat([want, calibrate_beta(query[:2], keys, effective_keys=8.0)])
     assert t.beta == pytest.approx(both.mean().item())
     with torch.no_grad():  # a call without gradient (an estimator's) is not traced
         t(query, keys, token=1)
     assert t.beta == pytest.approx(both.mean().item())
     t(query[:1], keys, token=2)  # a new token (the memory changed): the trace restarts
-    assert t.beta == pytest.approx(calibrate_beta(query[:1], keys, target_keys=8.0).item())
+    assert t.beta == pytest.approx(calibrate_beta(query[:1], keys, effective_keys=8.0).item())
     # a share so small that effective_keys * share < 1 asks for one key
-    assert torch.equal(t(query, keys, share=1e-3), calibrate_beta(query, keys, target_keys=1.0))
+    assert torch.equal(t(query, keys, share=1e-3), calibrate_beta(query, keys, effective_keys=1.0))
 
 
 def test_temperature_calibrated_soft_transitions_is_calibrate_beta_ret():
@@ -56,7 +56,7 @@ def test_temperature_calibrated_soft_transitions_is_calibrate_beta_ret():
     e, ne = torch.randn(30, 2), torch.randn(30, 2)
     done, terminated = torch.rand(30) < 0.2, torch.rand(30) < 0.1
     t = CalibratedTemperature(3.0, max_rows=7)
-    want = calibrate_beta_ret(e, ne, done, terminated, target_keys=3.0, beta_ker=0.5, kernel="gaussian", max_rows=7)
+    want = calibrate_beta_ret(e, ne, done, terminated, effective_keys=3.0, beta_ker=0.5, kernel="gaussian", max_rows=7)
     assert t.soft_transitions(e, ne, done, terminated, beta_ker=0.5, kernel="gaussian") == float(want)
     everything_ends = torch.ones(30, dtype=torch.bool)
     assert t.soft_transitions(e, ne, everything_ends, everything_ends) is None

@@ -22,7 +22,7 @@ from torch import nn
 
 from torchrl_attention.functional import attention_value
 from torchrl_attention.functional.attention import residual_attention_value
-from torchrl_attention.functional.checks import _as_number, _check_target_keys, _is_wrapped
+from torchrl_attention.functional.checks import _as_number, _check_effective_keys, _is_wrapped
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
 from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
@@ -234,7 +234,7 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
         if not isinstance(learn_beta, bool):
             raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
-        _check_target_keys(target_keys, optional=True)
+        _check_effective_keys(target_keys, name="target_keys", optional=True)
         if target_keys is not None and learn_beta:
             raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
         #: the attention's :class:`~torchrl_attention.kernel.Kernel`

@@ -16,7 +16,7 @@ from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.functional import attention_gae, segment_returns
-from torchrl_attention.functional.checks import _as_number, _check_target_keys
+from torchrl_attention.functional.checks import _as_number, _check_effective_keys
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
 from torchrl_attention.temperature import CalibratedTemperature, FixedTemperature, Temperature, as_temperature
@@ -261,7 +261,7 @@ class AttentionGAE(ValueEstimatorBase):
         if time_dim is not None and not (isinstance(time_dim, int) and time_dim == -1):
             raise ValueError(f"time_dim must be None or -1 (time is the last batch dim), got {time_dim!r}")
         self.time_dim = time_dim
-        _check_target_keys(target_keys, optional=True)
+        _check_effective_keys(target_keys, name="target_keys", optional=True)
         #: the soft transitions' :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
         if ret_temperature is None:  # the older arguments, as the temperature they name

@@ -26,7 +26,7 @@ import torch
 from torch import Tensor, nn
 
 from torchrl_attention.functional import calibrate_beta, calibrate_beta_ret
-from torchrl_attention.functional.checks import _as_number, _check_positive_int, _check_target_keys, _positive_number
+from torchrl_attention.functional.checks import _as_number, _check_effective_keys, _check_positive_int, _positive_number
 
 __all__ = ["CalibratedTemperature", "FixedTemperature", "LearnedTemperature", "Temperature", "as_temperature"]
 
@@ -193,17 +193,14 @@ class CalibratedTemperature(Temperature):
     def __init__(self, effective_keys: float, *, max_rows: int = 512):
         super().__init__()
         effective_keys = _as_number("effective_keys", effective_keys)
-        try:
-            _check_target_keys(effective_keys)
-        except ValueError:
-            raise ValueError(f"effective_keys must be a number >= 1, got {effective_keys!r}") from None
+        _check_effective_keys(effective_keys)
         _check_positive_int("max_rows", max_rows)
         self.effective_keys, self.max_rows = float(effective_keys), max_rows
         self._trace = None  # [token, sum of betas, rows] of the calls with gradient since token changed
 
     def forward(self, query, keys, *, exclude=None, share=1.0, beta_ker=1.0, kernel="rbf", validate=True,
                 dtype=None, token=None) -> Tensor:
-        beta = calibrate_beta(query, keys, target_keys=max(1.0, self.effective_keys * share), beta_ker=beta_ker,
+        beta = calibrate_beta(query, keys, effective_keys=max(1.0, self.effective_keys * share), beta_ker=beta_ker,
                               kernel=kernel, exclude=exclude, validate=validate)
         if torch.is_grad_enabled():  # the loss's calls: their mean is what :attr:`beta` reports
             self.record(beta, token)
@@ -219,7 +216,7 @@ class CalibratedTemperature(Temperature):
 
     def soft_transitions(self, embedding, next_embedding, done, terminated, *, beta_ker=1.0, kernel="rbf",
                          validate=True) -> float | None:
-        beta = calibrate_beta_ret(embedding, next_embedding, done, terminated, target_keys=self.effective_keys,
+        beta = calibrate_beta_ret(embedding, next_embedding, done, terminated, effective_keys=self.effective_keys,
                                   beta_ker=beta_ker, kernel=kernel, max_rows=self.max_rows, validate=validate)
         return None if beta is None else float(beta)
 

@@ -116,13 +116,14 @@ def _check_kernel(kernel) -> None:
         raise ValueError(f"kernel must be one of {list(KERNELS)}, got {kernel!r}")
 
 
-def _check_target_keys(target_keys, *, optional: bool = False) -> None:
-    """A calibration target: a finite number >= 1 (or ``None`` where ``optional``: not calibrated)."""
-    if optional and target_keys is None:
+def _check_effective_keys(effective_keys, *, name: str = "effective_keys", optional: bool = False) -> None:
+    """An effective number of keys to calibrate to: a finite number >= 1 (or ``None`` where ``optional``:
+    not calibrated); ``name`` is the argument's, for the error."""
+    if optional and effective_keys is None:
         return
-    if not (isinstance(target_keys, (int, float)) and not isinstance(target_keys, bool)
-            and math.isfinite(target_keys) and target_keys >= 1):
-        raise ValueError(f"target_keys must be a number >= 1{' or None' if optional else ''}, got {target_keys!r}")
+    if not (isinstance(effective_keys, (int, float)) and not isinstance(effective_keys, bool)
+            and math.isfinite(effective_keys) and effective_keys >= 1):
+        raise ValueError(f"{name} must be a number >= 1{' or None' if optional else ''}, got {effective_keys!r}")
 
 
 def _check_beta(beta, query: Tensor, *, validate: bool = True) -> None:

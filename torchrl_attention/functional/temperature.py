@@ -21,13 +21,14 @@ of the per-row betas of an evenly strided subset of the query rows (:func:`strid
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 from torch import Tensor
 
 from torchrl_attention.functional.attention import _EXP_FLOOR, _WEIGHT_FLOOR, _chunk_rows
-from torchrl_attention.functional.checks import (_check_attention_inputs, _check_matrix, _check_positive_int,
-                                                 _check_target_keys, _check_vector)
+from torchrl_attention.functional.checks import (_check_attention_inputs, _check_matrix, _check_effective_keys,
+                                                 _check_positive_int, _check_vector)
 from torchrl_attention.functional.distances import _augment, _distance_rows
 
 __all__ = ["calibrate_beta", "calibrate_beta_ret", "calibrate_beta_shared", "effective_keys", "strided_rows"]
@@ -51,11 +52,26 @@ def effective_keys(weights: Tensor) -> Tensor:
     return weights.sum(-1).square() / weights.square().sum(-1)
 
 
+def _effective_keys_given(function: str, effective_keys, target_keys):
+    """A calibration's ``effective_keys``, or the value given under its older name ``target_keys`` (with a
+    ``DeprecationWarning`` at the caller's line); both given is a ``ValueError``, neither a ``TypeError``."""
+    if target_keys is None:
+        if effective_keys is None:
+            raise TypeError(f"{function}() missing the keyword argument 'effective_keys'")
+        return effective_keys
+    if effective_keys is not None:
+        raise ValueError("effective_keys and target_keys are one argument (target_keys is its older name): "
+                         "give effective_keys alone")
+    warnings.warn(f"{function}(target_keys=...) is deprecated: the keyword is effective_keys (the same number)",
+                  DeprecationWarning, stacklevel=3)
+    return target_keys
+
+
 def calibrate_beta(
     query: Tensor,
     keys: Tensor,
     *,
-    target_keys: float,
+    effective_keys: float | None = None,
     beta_ker: float = 1.0,
     kernel: str = "rbf",
     exclude: Tensor | None = None,
@@ -63,13 +79,14 @@ def calibrate_beta(
     steps: int = 30,
     chunk_size: int | None = None,
     validate: bool = True,
+    target_keys: float | None = None,
 ) -> Tensor:
-    """Per query row, the ``beta`` at which the attention's effective number of keys is ``target_keys``.
+    """Per query row, the ``beta`` at which the attention's effective number of keys is ``effective_keys``.
 
     Bisection in ``log beta`` over ``beta_range``, ``steps`` halvings (the default's bracket, a factor
     ``1e12``, ends ``2.6e-8`` wide in ``log beta``), vectorised over rows; no gradient flows through the
     result (its inputs are detached).  A row whose target is out of reach ends at the bracket's end:
-    fewer keys than ``target_keys`` (or all equally near) at the lower end, a row whose nearest keys tie
+    fewer keys than ``effective_keys`` (or all equally near) at the lower end, a row whose nearest keys tie
     at the upper.  A row left with no key (``exclude``) ends at the lower end.
 
     Args:
@@ -77,7 +94,7 @@ def calibrate_beta(
         keys: ``[N, d]`` key embeddings, N >= 1.
 
     Keyword Args:
-        target_keys: the effective number of keys ``1 / sum_j w_j^2`` wanted, >= 1.
+        effective_keys: the effective number of keys ``1 / sum_j w_j^2`` wanted, >= 1 (required).
         beta_ker: kernel inverse width, > 0.
         kernel: ``"rbf"`` or ``"gaussian"`` (see :func:`~torchrl_attention.functional.attention_value`).
         exclude: optional ``[M]`` key index each query leaves out (``-1``: none), as in ``attention_value``.
@@ -86,6 +103,8 @@ def calibrate_beta(
         chunk_size: query rows per chunk (default: about 1M weights per chunk).
         validate: run the checks that read tensor values (default ``True``: no NaN or inf in
             ``query`` and ``keys``, ``exclude`` within ``[-1, N - 1]``); ``False`` skips them.
+        target_keys: ``effective_keys``'s older name, deprecated (a ``DeprecationWarning``; not with
+            ``effective_keys``).
 
     Returns:
         ``[M]`` betas of query's dtype, to pass to ``attention_value(..., beta=...)``.
@@ -93,12 +112,13 @@ def calibrate_beta(
     Examples:
         >>> from torchrl_attention.functional import attention_weights
         >>> query, keys = torch.zeros(1, 1), torch.arange(10.0).reshape(-1, 1) / 3
-        >>> beta = calibrate_beta(query, keys, target_keys=3.0)
+        >>> beta = calibrate_beta(query, keys, effective_keys=3.0)
         >>> effective_keys(attention_weights(query, keys, beta=beta)).round(decimals=4)
         tensor([3.])
     """
+    effective_keys = _effective_keys_given("calibrate_beta", effective_keys, target_keys)
     _check_attention_inputs(query, keys, 1.0, beta_ker, exclude, kernel, validate=validate)
-    _check_target_keys(target_keys)
+    _check_effective_keys(effective_keys)
     low, high = beta_range if isinstance(beta_range, (tuple, list)) and len(beta_range) == 2 else (None, None)
     if not (isinstance(low, (int, float)) and isinstance(high, (int, float)) and 0 < low < high < math.inf):
         raise ValueError(f"beta_range must be (low, high) with 0 < low < high < inf, got {beta_range!r}")
@@ -126,7 +146,7 @@ def calibrate_beta(
             for _ in range(steps):
                 mid = (lo + hi) / 2
                 u = torch.nn.functional.threshold(s * mid.exp(), _CALIBRATION_FLOOR, float("-inf")).exp()
-                flat = u.sum(-1, keepdim=True).square() > target_keys * u.square().sum(-1, keepdim=True)
+                flat = u.sum(-1, keepdim=True).square() > effective_keys * u.square().sum(-1, keepdim=True)
                 lo = torch.where(flat, mid, lo)  # too many keys: a larger beta
                 hi = torch.where(flat, hi, mid)
             out.append(((lo + hi) / 2).exp().squeeze(-1))
@@ -163,11 +183,12 @@ def calibrate_beta_shared(
     query: Tensor,
     keys: Tensor,
     *,
-    target_keys: float,
+    effective_keys: float | None = None,
     beta_ker: float = 1.0,
     kernel: str = "rbf",
     max_rows: int = 512,
     validate: bool = True,
+    target_keys: float | None = None,
     **calibrate_kwargs,
 ) -> Tensor:
     """One ``beta`` for all query rows: the geometric mean of :func:`calibrate_beta`'s per-row betas over
@@ -175,7 +196,7 @@ def calibrate_beta_shared(
 
     ``exp(mean_m log beta_m)``: the betas of a memory spread over orders of magnitude (dense regions need
     a larger beta than sparse ones), and the mean of ``log beta`` is the bisection's own scale.  The shared
-    beta gives each row about ``target_keys`` effective keys where the rows are alike; a row's own ``n_eff``
+    beta gives each row about ``effective_keys`` effective keys where the rows are alike; a row's own ``n_eff``
     at the shared beta is above the target where its region is sparser than the typical one, below where
     denser.  No key is left out.
 
@@ -184,11 +205,12 @@ def calibrate_beta_shared(
         keys: ``[N, d]`` key embeddings, N >= 1.
 
     Keyword Args:
-        target_keys: the effective number of keys ``1 / sum_j w_j^2`` wanted per row, >= 1.
+        effective_keys: the effective number of keys ``1 / sum_j w_j^2`` wanted per row, >= 1 (required).
         beta_ker: kernel inverse width, > 0.
         kernel: ``"rbf"`` or ``"gaussian"``.
         max_rows: most query rows calibrated, >= 1 (the cost is ``min(M, max_rows) * N`` per bisection step).
         validate: check that ``query`` and ``keys`` hold no NaN or inf (default ``True``; ``False``: not).
+        target_keys: ``effective_keys``'s older name, deprecated (a ``DeprecationWarning``).
         **calibrate_kwargs: ``beta_range``, ``steps``, ``chunk_size`` of :func:`calibrate_beta`.
 
     Returns:
@@ -196,16 +218,17 @@ def calibrate_beta_shared(
 
     Examples:
         >>> keys = torch.arange(10.0).reshape(-1, 1) / 3
-        >>> beta = calibrate_beta_shared(torch.zeros(1, 1), keys, target_keys=3.0)
-        >>> beta.shape, bool(torch.isclose(beta, calibrate_beta(torch.zeros(1, 1), keys, target_keys=3.0)[0]))
+        >>> beta = calibrate_beta_shared(torch.zeros(1, 1), keys, effective_keys=3.0)
+        >>> beta.shape, bool(torch.isclose(beta, calibrate_beta(torch.zeros(1, 1), keys, effective_keys=3.0)[0]))
         (torch.Size([]), True)
     """
+    effective_keys = _effective_keys_given("calibrate_beta_shared", effective_keys, target_keys)
     _check_matrix("query", query, validate=validate)
     if query.shape[0] == 0:
         raise ValueError("query is empty: a shared calibration needs at least one query row")
     _check_positive_int("max_rows", max_rows)
     rows = strided_rows(query.shape[0], max_rows).to(query.device)
-    beta = calibrate_beta(query[rows], keys, target_keys=target_keys, beta_ker=beta_ker, kernel=kernel,
+    beta = calibrate_beta(query[rows], keys, effective_keys=effective_keys, beta_ker=beta_ker, kernel=kernel,
                           validate=validate, **calibrate_kwargs)
     return beta.log().mean().exp()
 
@@ -216,11 +239,12 @@ def calibrate_beta_ret(
     done: Tensor,
     terminated: Tensor,
     *,
-    target_keys: float,
+    effective_keys: float | None = None,
     beta_ker: float = 1.0,
     kernel: str = "rbf",
     max_rows: int = 512,
     validate: bool = True,
+    target_keys: float | None = None,
     **calibrate_kwargs,
 ) -> Tensor | None:
     """attention-GAE's ``beta_ret`` from the data: :func:`calibrate_beta_shared` over its soft transitions.
@@ -230,7 +254,7 @@ def calibrate_beta_ret(
     over with the same arguments: every state ``e_j``, then the next state of every dangling transition
     (``done`` or ``terminated``, and not ``terminated``).  No key is left out: a row of W' holds its true
     successor (``e_{i+1}`` or its own dangling key, at distance 0), so ``n_eff = 1`` is the hard-transition
-    limit, and ``target_keys`` counts the successor among the keys.
+    limit, and ``effective_keys`` counts the successor among the keys.
 
     Args:
         embedding: ``[N, d]`` embeddings of the states, N >= 1.
@@ -239,11 +263,12 @@ def calibrate_beta_ret(
         terminated: ``[N]`` bool, as passed to ``attention_gae``.
 
     Keyword Args:
-        target_keys: effective number of successors ``1 / sum_j W'_ij^2`` wanted, >= 1.
+        effective_keys: effective number of successors ``1 / sum_j W'_ij^2`` wanted, >= 1 (required).
         beta_ker: kernel inverse width, > 0.
         kernel: ``"rbf"`` or ``"gaussian"``, the soft transitions' kernel.
         max_rows: most query rows calibrated (:func:`strided_rows`), >= 1.
         validate: check that the embeddings hold no NaN or inf (default ``True``; ``False``: not).
+        target_keys: ``effective_keys``'s older name, deprecated (a ``DeprecationWarning``).
         **calibrate_kwargs: ``beta_range``, ``steps``, ``chunk_size`` of :func:`calibrate_beta`.
 
     Returns:
@@ -253,10 +278,11 @@ def calibrate_beta_ret(
     Examples:
         >>> e = torch.arange(6.0).reshape(-1, 1) / 4
         >>> done = torch.tensor([False] * 5 + [True])
-        >>> beta = calibrate_beta_ret(e, e + 0.25, done, torch.zeros(6, dtype=torch.bool), target_keys=2.0)
+        >>> beta = calibrate_beta_ret(e, e + 0.25, done, torch.zeros(6, dtype=torch.bool), effective_keys=2.0)
         >>> beta.shape, bool(beta > 0)
         (torch.Size([]), True)
     """
+    effective_keys = _effective_keys_given("calibrate_beta_ret", effective_keys, target_keys)
     _check_matrix("embedding", embedding, validate=validate)
     _check_matrix("next_embedding", next_embedding, validate=validate)
     n = embedding.shape[0]
@@ -270,5 +296,5 @@ def calibrate_beta_ret(
     query = next_embedding[~terminated]
     if query.shape[0] == 0:
         return None
-    return calibrate_beta_shared(query, keys, target_keys=target_keys, beta_ker=beta_ker, kernel=kernel,
+    return calibrate_beta_shared(query, keys, effective_keys=effective_keys, beta_ker=beta_ker, kernel=kernel,
                                  max_rows=max_rows, validate=validate, **calibrate_kwargs)
