@@ -19,7 +19,7 @@ def test_make_agent_variant_wires_critic_and_estimator(variant, estimator):
         if variant != "ppo":
             assert agent.critic.memory is agent.memory and agent.critic.beta == 10.0
             # the temperature's defaults are the thesis's fixed rbf pair (docs/temperatures.md)
-            assert (agent.critic.learn_beta, agent.critic.kernel.name, agent.critic.target_keys) == (False, "rbf", None)
+            assert (agent.critic.learn_beta, agent.critic.kernel.name, agent.critic.effective_keys) == (False, "rbf", None)
             assert agent.critic.beta_ker == 1.0
             assert not any("log_beta" in name for name, _ in agent.critic.named_parameters())
         if estimator == "GAE":

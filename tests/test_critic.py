@@ -414,3 +414,19 @@ def test_critic_target_keys_under_stock_gae_vmap(kernel):
 def test_critic_bad_target_keys_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AttentionValueOperator(make_encoder(4), AttentionMemory(10), **kwargs)
+
+
+def test_critic_effective_keys_reads_the_calibrated_temperature_and_target_keys_is_its_deprecated_alias():
+    from torchrl_attention.temperature import CalibratedTemperature
+
+    memory = AttentionMemory(10)
+    calibrated = AttentionValueOperator(make_encoder(4), memory, temperature=CalibratedTemperature(5.0))
+    older = AttentionValueOperator(make_encoder(4), memory, target_keys=5.0)  # the older argument: no warning
+    fixed = AttentionValueOperator(make_encoder(4), memory)
+    assert (calibrated.effective_keys, older.effective_keys, fixed.effective_keys) == (5.0, 5.0, None)
+    for critic in (calibrated, fixed):
+        with pytest.warns(DeprecationWarning) as record:
+            assert critic.target_keys == critic.effective_keys
+        assert [str(w.message) for w in record] == [
+            "AttentionValueOperator.target_keys is deprecated: read effective_keys (the same number)"]
+        assert record[0].filename == __file__  # the reader's line

@@ -419,13 +419,29 @@ def test_estimator_target_keys_none_is_the_fixed_beta_ret_and_never_calibrates(m
 
     monkeypatch.setattr(module, "calibrate_beta_ret", refuse)
     estimator = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic)
-    assert estimator.target_keys is None and estimator.last_beta_ret is None
+    assert estimator.effective_keys is None and estimator.last_beta_ret is None
     out = estimator(batch.clone())
     assert estimator.last_beta_ret == 100.0
     for key in ("advantage", "value_target", "state_value"):
         assert torch.equal(out[key], before[key]), key
     with pytest.raises(AssertionError, match="calibrate_beta_ret called"):
         AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, target_keys=8)(batch.clone())
+
+
+def test_estimator_effective_keys_reads_the_calibrated_ret_temperature_and_target_keys_is_its_deprecated_alias():
+    from torchrl_attention.temperature import CalibratedTemperature
+
+    critic = AttentionValueOperator(make_encoder(4), AttentionMemory(10))
+    calibrated = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, ret_temperature=CalibratedTemperature(8.0))
+    older = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic, target_keys=8.0)  # the older argument: no warning
+    fixed = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic)
+    assert (calibrated.effective_keys, older.effective_keys, fixed.effective_keys) == (8.0, 8.0, None)
+    for estimator in (calibrated, fixed):
+        with pytest.warns(DeprecationWarning) as record:
+            assert estimator.target_keys == estimator.effective_keys
+        assert [str(w.message) for w in record] == [
+            "AttentionGAE.target_keys is deprecated: read effective_keys (the same number)"]
+        assert record[0].filename == __file__  # the reader's line
 
 
 def _renamed(batch):

@@ -72,7 +72,7 @@ def test_temperature_critic_from_objects_is_the_critic_from_the_older_arguments_
                                                           "memory_sample": 20})]
     for old_kwargs, new_kwargs in cases:
         old, new = same_critics(memory, queries, old_kwargs, new_kwargs)
-        assert (old.beta, old.learn_beta, old.target_keys) == (new.beta, new.learn_beta, new.target_keys)
+        assert (old.beta, old.learn_beta, old.effective_keys) == (new.beta, new.learn_beta, new.effective_keys)
     # the default is the thesis's fixed 10, and what is given is what is used
     default = seeded_critic(memory)
     assert isinstance(default.temperature, FixedTemperature) and default.beta == 10.0
@@ -118,8 +118,8 @@ def test_temperature_estimator_from_objects_is_the_estimator_from_the_older_argu
         a, b = old(batch.clone()), new(batch.clone())
         for key in ("advantage", "value_target", "state_value"):
             assert torch.equal(a[key], b[key]), (old_kwargs, key)
-        assert (old.last_beta_ret, old.beta_ret, old.target_keys) == (new.last_beta_ret, new.beta_ret,
-                                                                       new.target_keys)
+        assert (old.last_beta_ret, old.beta_ret, old.effective_keys) == (new.last_beta_ret, new.beta_ret,
+                                                                          new.effective_keys)
     default = AttentionGAE(gamma=0.9, lmbda=0.8, value_network=critic)
     assert isinstance(default.ret_temperature, FixedTemperature) and default.beta_ret == 100.0
     # the temperature given is the one used

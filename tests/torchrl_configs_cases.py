@@ -114,7 +114,7 @@ def test_the_parts_build_from_their_dataclasses_and_share_one_memory():
     assert learned.learn_beta and learned.beta == pytest.approx(2.0)
     calibrated = instantiate(AttentionGAEConfig(ret_temperature=CalibratedTemperatureConfig(effective_keys=8)),
                              value_network=critic)
-    assert calibrated.target_keys == 8.0 and calibrated.ret_temperature.max_rows == 512
+    assert calibrated.effective_keys == 8.0 and calibrated.ret_temperature.max_rows == 512
     # the kernels: None is rbf at beta_ker 1, the others selected as the temperatures are
     assert critic.kernel == RBFKernel(1.0) and estimator.kernel == RBFKernel(1.0)
     gaussian = instantiate(AttentionValueConfig(encoder=AttentionEncoderConfig(obs_dim=3),

@@ -13,6 +13,7 @@ passed in as ``kernel=`` (:mod:`torchrl_attention.kernel`), the thesis's (``RBFK
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import torch
@@ -285,9 +286,16 @@ class AttentionValueOperator(TensorDictModuleBase):
         return self.temperature.learned
 
     @property
-    def target_keys(self) -> float | None:
+    def effective_keys(self) -> float | None:
         """A calibrated temperature's effective number of keys; ``None`` for any other."""
         return getattr(self.temperature, "effective_keys", None)
+
+    @property
+    def target_keys(self) -> float | None:
+        """:attr:`effective_keys`' older name, deprecated (a ``DeprecationWarning``)."""
+        warnings.warn("AttentionValueOperator.target_keys is deprecated: read effective_keys (the same number)",
+                      DeprecationWarning, stacklevel=2)
+        return self.effective_keys
 
     @property
     def log_beta(self) -> nn.Parameter:

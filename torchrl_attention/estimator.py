@@ -5,6 +5,7 @@ Keys and wiring only; the math is :func:`torchrl_attention.functional.attention_
 
 from __future__ import annotations
 
+import warnings
 from contextlib import nullcontext
 from dataclasses import dataclass
 
@@ -326,9 +327,16 @@ class AttentionGAE(ValueEstimatorBase):
         return self.kernel.beta_ker
 
     @property
-    def target_keys(self) -> float | None:
+    def effective_keys(self) -> float | None:
         """A calibrated ``ret_temperature``'s effective number of successors; ``None`` for a fixed one."""
         return getattr(self.ret_temperature, "effective_keys", None)
+
+    @property
+    def target_keys(self) -> float | None:
+        """:attr:`effective_keys`' older name, deprecated (a ``DeprecationWarning``)."""
+        warnings.warn("AttentionGAE.target_keys is deprecated: read effective_keys (the same number)",
+                      DeprecationWarning, stacklevel=2)
+        return self.effective_keys
 
     @property
     def in_keys(self):
