@@ -9,7 +9,7 @@ from pipeline import collect, memory_and_queries, same_critics, seeded_critic
 from torchrl_attention import AttentionGAE, AttentionMemory
 from torchrl_attention.functional import attention_value, calibrate_beta, calibrate_beta_ret
 from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
-                                           as_temperature)
+                                           as_temperature, temperature_from_older_arguments)
 
 
 def test_temperature_fixed_is_its_beta_whatever_it_is_given():
@@ -159,3 +159,50 @@ def test_temperature_refusals_name_the_argument():
     with pytest.raises(NotImplementedError):
         Temperature()()
     assert isinstance(FixedTemperature(1.0), nn.Module)
+
+
+def _critic_older(temperature=None, **kwargs):
+    """The critic's older arguments (beta, learn_beta, target_keys) as temperature_from_older_arguments takes them."""
+    return temperature_from_older_arguments("temperature", temperature, beta_name="beta", default_beta=10.0,
+                                            **{"beta": None, **kwargs})
+
+
+def _estimator_older(temperature=None, **kwargs):
+    """The estimator's (beta_ret, target_keys): no learn_beta."""
+    return temperature_from_older_arguments("ret_temperature", temperature, beta_name="beta_ret", default_beta=100.0,
+                                            takes_learn_beta=False, **{"beta": None, **kwargs})
+
+
+def test_temperature_from_older_arguments_builds_the_temperature_they_name():
+    assert repr(_critic_older()) == "FixedTemperature(beta=10.0)"  # the default beta
+    assert repr(_estimator_older()) == "FixedTemperature(beta=100.0)"
+    assert repr(_critic_older(beta=3.0)) == repr(_critic_older(beta=torch.tensor(3.0))) == "FixedTemperature(beta=3.0)"
+    learned = _critic_older(beta=3.0, learn_beta=True)
+    assert isinstance(learned, LearnedTemperature) and learned.beta == pytest.approx(3.0)
+    assert repr(_critic_older(target_keys=5)) == repr(_estimator_older(target_keys=5.0)) == \
+        "CalibratedTemperature(effective_keys=5.0)"
+    given = LearnedTemperature(2.0)
+    assert _critic_older(given) is given  # a temperature as given, a number as the fixed one it is short for
+    assert repr(_estimator_older(7)) == "FixedTemperature(beta=7.0)"
+
+
+def test_temperature_from_older_arguments_refusals_name_the_arguments():
+    cases = [
+        (lambda: _critic_older(3.0, beta=3.0), "temperature and beta / learn_beta / target_keys set the same thing: "
+         "give temperature alone (e.g. LearnedTemperature(beta), CalibratedTemperature(n))"),
+        (lambda: _critic_older(3.0, learn_beta=True), "temperature and beta / learn_beta / target_keys set the same"),
+        (lambda: _critic_older(3.0, learn_beta=None), "temperature and beta / learn_beta / target_keys set the same"),
+        (lambda: _estimator_older(3.0, target_keys=4.0), "ret_temperature and beta_ret / target_keys set the same "
+         "thing: give ret_temperature alone (e.g. CalibratedTemperature(n))"),
+        (lambda: _estimator_older(beta=0.0), "beta_ret must be > 0, got 0.0"),
+        (lambda: _critic_older(beta=-1.0), "beta must be > 0, got -1.0"),
+        (lambda: _critic_older(learn_beta=None), "learn_beta must be a bool, got None"),
+        (lambda: _critic_older(target_keys=0.5), "target_keys must be a number >= 1 or None, got 0.5"),
+        (lambda: _critic_older(learn_beta=True, target_keys=4.0),
+         "learn_beta and target_keys exclude each other: beta is learned or calibrated"),
+        (lambda: _estimator_older("hot"), "ret_temperature must be a Temperature"),
+    ]
+    for call, message in cases:
+        with pytest.raises(ValueError) as info:
+            call()
+        assert str(info.value).startswith(message), (message, str(info.value))

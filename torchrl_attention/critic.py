@@ -23,11 +23,10 @@ from torch import nn
 
 from torchrl_attention.functional import attention_value
 from torchrl_attention.functional.attention import residual_attention_value
-from torchrl_attention.functional.checks import _as_number, _check_effective_keys, _is_wrapped
+from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
-from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
-                                           as_temperature)
+from torchrl_attention.temperature import Temperature, temperature_from_older_arguments
 
 __all__ = ["AttentionValueOperator", "critic_step"]
 
@@ -212,13 +211,9 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         if not isinstance(memory, AttentionMemory):
             raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
-        if temperature is not None and (beta is not None or learn_beta is not False or target_keys is not None):
-            raise ValueError("temperature and beta / learn_beta / target_keys set the same thing: give "
-                             "temperature alone (e.g. LearnedTemperature(beta), CalibratedTemperature(n))")
-        beta = 10.0 if beta is None else beta
-        beta = _as_number("beta", beta)
-        if not (isinstance(beta, (int, float)) and beta > 0):
-            raise ValueError(f"beta must be > 0, got {beta!r}")
+        temperature = temperature_from_older_arguments("temperature", temperature, beta_name="beta", beta=beta,
+                                                       default_beta=10.0, learn_beta=learn_beta,
+                                                       target_keys=target_keys)
         kernel = as_kernel("kernel", kernel, beta_ker)
         memory_key = memory.tensor_keys.observation
         in_keys = [memory_key] if in_keys is None else [unravel_key(k) for k in in_keys]
@@ -233,17 +228,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.in_keys, self.out_keys = in_keys, out_keys
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
-        if not isinstance(learn_beta, bool):
-            raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
-        _check_effective_keys(target_keys, name="target_keys", optional=True)
-        if target_keys is not None and learn_beta:
-            raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
         #: the attention's :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
-        if temperature is None:  # the older arguments, as the temperature they name
-            temperature = (CalibratedTemperature(target_keys) if target_keys is not None
-                           else LearnedTemperature(beta) if learn_beta else FixedTemperature(beta))
-        temperature = as_temperature("temperature", temperature)
         if temperature.learned:  # on the encoder's device (the critic itself is not moved by make_agent)
             temperature.to(next(iter(encoder.parameters()), torch.empty(0)).device)
         self.temperature = temperature

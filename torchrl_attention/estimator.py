@@ -17,10 +17,10 @@ from torchrl.objectives.value import ValueEstimatorBase
 
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.functional import attention_gae, segment_returns
-from torchrl_attention.functional.checks import _as_number, _check_effective_keys
+from torchrl_attention.functional.checks import _as_number
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
-from torchrl_attention.temperature import CalibratedTemperature, FixedTemperature, Temperature, as_temperature
+from torchrl_attention.temperature import Temperature, temperature_from_older_arguments
 
 __all__ = ["AttentionGAE", "VALUE_ESTIMATOR_NAME"]
 
@@ -245,29 +245,21 @@ class AttentionGAE(ValueEstimatorBase):
                          value_chunk_size=value_chunk_size, num_chunks=num_chunks, num_chunk=num_chunk,
                          value_chunk_dim=value_chunk_dim, shifted_budget=shifted_budget, **kwargs)
         self.vectorized = vectorized
-        if ret_temperature is not None and (beta_ret is not None or target_keys is not None):
-            raise ValueError("ret_temperature and beta_ret / target_keys set the same thing: give ret_temperature "
-                             "alone (e.g. CalibratedTemperature(n))")
-        beta_ret = 100.0 if beta_ret is None else beta_ret
+        ret_temperature = temperature_from_older_arguments("ret_temperature", ret_temperature, beta_name="beta_ret",
+                                                           beta=beta_ret, default_beta=100.0, target_keys=target_keys,
+                                                           takes_learn_beta=False)
         gamma, lmbda = _as_number("gamma", gamma), _as_number("lmbda", lmbda)
-        beta_ret = _as_number("beta_ret", beta_ret)
         for name, value in (("gamma", gamma), ("lmbda", lmbda)):
             if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {value!r}")
-        if not (isinstance(beta_ret, (int, float)) and beta_ret > 0):
-            raise ValueError(f"beta_ret must be > 0, got {beta_ret!r}")
         kernel = as_kernel("kernel", kernel, beta_ker)
         if recursion not in ("implicit", "trajectory"):
             raise ValueError(f"recursion must be 'implicit' or 'trajectory', got {recursion!r}")
         if time_dim is not None and not (isinstance(time_dim, int) and time_dim == -1):
             raise ValueError(f"time_dim must be None or -1 (time is the last batch dim), got {time_dim!r}")
         self.time_dim = time_dim
-        _check_effective_keys(target_keys, name="target_keys", optional=True)
         #: the soft transitions' :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
-        if ret_temperature is None:  # the older arguments, as the temperature they name
-            ret_temperature = FixedTemperature(beta_ret) if target_keys is None else CalibratedTemperature(target_keys)
-        ret_temperature = as_temperature("ret_temperature", ret_temperature)
         if ret_temperature.learned:
             raise ValueError("ret_temperature cannot be learned: attention-GAE's solve runs without gradient, so "
                              "nothing would train it; use a FixedTemperature or a CalibratedTemperature")

@@ -28,7 +28,8 @@ from torch import Tensor, nn
 from torchrl_attention.functional import calibrate_beta, calibrate_beta_ret
 from torchrl_attention.functional.checks import _as_number, _check_effective_keys, _check_positive_int, _positive_number
 
-__all__ = ["CalibratedTemperature", "FixedTemperature", "LearnedTemperature", "Temperature", "as_temperature"]
+__all__ = ["CalibratedTemperature", "FixedTemperature", "LearnedTemperature", "Temperature", "as_temperature",
+           "temperature_from_older_arguments"]
 
 
 class Temperature(nn.Module):
@@ -257,3 +258,62 @@ def as_temperature(name: str, temperature) -> Temperature:
         return FixedTemperature(value)
     except ValueError:
         raise ValueError(f"{name} must be a Temperature or a number > 0, got {temperature!r}") from None
+
+
+def temperature_from_older_arguments(name: str, temperature, *, beta_name: str, beta, default_beta: float,
+                                     learn_beta: bool = False, target_keys: float | None = None,
+                                     takes_learn_beta: bool = True) -> Temperature:
+    """A module's temperature from its arguments: ``temperature`` as given (:func:`as_temperature`), or the
+    one its older arguments name (docs/temperatures.md, "The older arguments").
+
+    ``beta`` alone is a :class:`FixedTemperature` (``default_beta`` when not given), with ``learn_beta``
+    a :class:`LearnedTemperature` from it, ``target_keys`` a :class:`CalibratedTemperature` of that
+    effective number of keys.  The older arguments are checked (each ``ValueError`` names its argument)
+    and refused beside ``temperature``.
+
+    Args:
+        name: the temperature's argument (``"temperature"``, ``"ret_temperature"``), for the errors.
+        temperature: a :class:`Temperature`, a number, or ``None`` (built from the older arguments).
+
+    Keyword Args:
+        beta_name: the older fixed beta's argument (``"beta"``, ``"beta_ret"``), for the errors.
+        beta: its value (``None``: not given), a number > 0 or a 0-dim tensor holding one.
+        default_beta: the fixed beta when neither ``temperature`` nor ``beta`` is given.
+        learn_beta: the older flag of a learned temperature, a bool (where ``takes_learn_beta``).
+        target_keys: the older effective number of keys of a calibrated temperature, a number >= 1 or
+            ``None``; not with ``learn_beta``.
+        takes_learn_beta: whether the module has the ``learn_beta`` argument (the critic; attention-GAE's
+            solve has no gradient to learn a temperature by): the errors name it only where it does.
+
+    Returns:
+        The temperature.
+
+    Examples:
+        >>> temperature_from_older_arguments("temperature", None, beta_name="beta", beta=3.0, default_beta=10.0)
+        FixedTemperature(beta=3.0)
+        >>> temperature_from_older_arguments("ret_temperature", None, beta_name="beta_ret", beta=None,
+        ...                                  default_beta=100.0, target_keys=8)
+        CalibratedTemperature(effective_keys=8.0)
+        >>> temperature_from_older_arguments("ret_temperature", 3.0, beta_name="beta_ret", beta=3.0,
+        ...                                  default_beta=100.0, takes_learn_beta=False)
+        Traceback (most recent call last):
+        ...
+        ValueError: ret_temperature and beta_ret / target_keys set the same thing: give ret_temperature alone (e.g. CalibratedTemperature(n))
+    """
+    if temperature is not None and (beta is not None or learn_beta is not False or target_keys is not None):
+        older = " / ".join([beta_name] + (["learn_beta"] if takes_learn_beta else []) + ["target_keys"])
+        learned = "LearnedTemperature(beta), " if takes_learn_beta else ""
+        raise ValueError(f"{name} and {older} set the same thing: give {name} alone "
+                         f"(e.g. {learned}CalibratedTemperature(n))")
+    beta = _as_number(beta_name, default_beta if beta is None else beta)
+    if not (isinstance(beta, (int, float)) and beta > 0):
+        raise ValueError(f"{beta_name} must be > 0, got {beta!r}")
+    if not isinstance(learn_beta, bool):
+        raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
+    _check_effective_keys(target_keys, name="target_keys", optional=True)
+    if target_keys is not None and learn_beta:
+        raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
+    if temperature is None:  # the older arguments, as the temperature they name
+        temperature = (CalibratedTemperature(target_keys) if target_keys is not None
+                       else LearnedTemperature(beta) if learn_beta else FixedTemperature(beta))
+    return as_temperature(name, temperature)
