@@ -135,7 +135,7 @@ def test_temperature_refusals_name_the_argument():
             seeded_critic(memory, temperature=FixedTemperature(3.0), **kwargs)
     with pytest.raises(ValueError, match="^temperature must be a Temperature"):
         seeded_critic(memory, temperature="hot")
-    with pytest.raises(ValueError, match="^compile and target_keys exclude each other"):
+    with pytest.raises(ValueError, match=r"^compile and a calibrated temperature \(effective_keys\) exclude each other"):
         seeded_critic(memory, temperature=CalibratedTemperature(4.0), compile=True)
     critic = seeded_critic(memory)
     for kwargs in ({"beta_ret": 3.0}, {"target_keys": 4.0}):

@@ -8,7 +8,8 @@ Its temperature (docs/temperatures.md) is an object passed in as ``temperature=`
 learned, or calibrated per query to an effective number of keys; its kernel, likewise an object
 passed in as ``kernel=`` (:mod:`torchrl_attention.kernel`), the thesis's (``RBFKernel``: logits
 ``beta * k`` in ``[0, beta]``) or the gaussian one (``GaussianKernel``: logits
-``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
+``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).  What it computes on a
+non-empty memory, and ``compile=True`` compiles, is :func:`~torchrl_attention.critic_step.critic_step`.
 """
 
 from __future__ import annotations
@@ -21,74 +22,14 @@ from tensordict import NestedKey, TensorDictBase, unravel_key
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
+from torchrl_attention.critic_step import check_compilable, critic_step
 from torchrl_attention.functional import attention_value
-from torchrl_attention.functional.attention import residual_attention_value
 from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
 from torchrl_attention.temperature import Temperature, temperature_from_older_arguments
 
-__all__ = ["AttentionValueOperator", "critic_step"]
-
-
-def critic_step(
-    encoder: nn.Module,
-    obs: torch.Tensor,
-    stored_obs: torch.Tensor,
-    values: torch.Tensor,
-    beta: float | torch.Tensor,
-    *,
-    beta_ker: float = 1.0,
-    kernel: str = "rbf",
-    validate: bool = True,
-    base: nn.Module | None = None,
-) -> torch.Tensor:
-    """The attention critic's values of ``obs`` over stored observations: a pure function of tensors.
-
-    ``attention_value(phi(obs), phi(stored_obs), values)``, the encoder run over the queries and the
-    keys in one call (one pass per layer).  This is what :class:`AttentionValueOperator` computes on a
-    non-empty memory once it has read it (and drawn its ``memory_sample``); it holds no memory, reads
-    no length and calls no ``.item()``, so ``torch.compile(critic_step, fullgraph=True)`` makes it one
-    graph, its backward (the attention's hand-written one and the encoder's) included: the value
-    checks are skipped while ``torch.compile`` traces.
-
-    Args:
-        encoder: phi, mapping ``[*, *obs_shape]`` to ``[*, d]``.
-        obs: ``[M, *obs_shape]`` query observations.
-        stored_obs: ``[N, *obs_shape]`` the keys' observations, N >= 1.
-        values: ``[N]`` the keys' value targets.
-        beta: the softmax temperature: a number, or a 0-dim tensor (a learned one: its gradient is
-            recorded).
-
-    Keyword Args:
-        beta_ker: kernel inverse width, > 0.
-        kernel: ``"rbf"`` or ``"gaussian"`` (see :func:`~torchrl_attention.functional.attention_value`).
-        validate: run the attention's value checks (see ``attention_value``).
-        base: a value network (``[*, *obs_shape]`` to ``[*, 1]``): the values are then its own,
-            corrected by attention over its residuals at the keys,
-            ``b(obs) + sum_j w_j (values_j - b(stored_obs_j))``
-            (:func:`~torchrl_attention.functional.attention.residual_attention_value`).
-
-    Returns:
-        ``[M]`` values, the encoder's dtype.
-
-    Examples:
-        >>> from torchrl_attention.encoder import make_encoder
-        >>> encoder = make_encoder(3)
-        >>> critic_step(encoder, torch.randn(5, 3), torch.randn(20, 3), torch.randn(20), 10.0).shape
-        torch.Size([5])
-    """
-    both = torch.cat([obs, stored_obs.to(obs.dtype)])
-    embedding = encoder(both)
-    n = obs.shape[0]
-    if isinstance(beta, torch.Tensor):
-        beta = beta.to(embedding.dtype)
-    if base is not None:
-        b = base(both).reshape(-1).to(embedding.dtype)
-        return residual_attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), b[:n], b[n:],
-                                        beta=beta, beta_ker=beta_ker, kernel=kernel, validate=validate)
-    return attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), beta=beta, beta_ker=beta_ker,
-                           kernel=kernel, validate=validate)
+__all__ = ["AttentionValueOperator", "check_compilable", "critic_step"]
 
 
 class AttentionValueOperator(TensorDictModuleBase):
@@ -245,9 +186,10 @@ class AttentionValueOperator(TensorDictModuleBase):
         for name, value in (("validate", validate), ("compile", compile)):
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be a bool, got {value!r}")
-        if compile and temperature.per_query:
-            raise ValueError("compile and target_keys exclude each other (a calibrated temperature): the "
-                             "calibration is no part of the compiled step")
+        if target_keys is None:
+            check_compilable(temperature, compile)
+        else:  # asked for by the older argument: the error names it
+            check_compilable(temperature, compile, temperature_name="target_keys")
         self.validate = validate
         #: the value network the attention corrects (``None``: the thesis's critic)
         self.base = base

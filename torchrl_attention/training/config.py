@@ -413,9 +413,11 @@ def validate_config(cfg: DictConfig) -> None:
     if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "compile"):
         raise ValueError("compile=true compiles the attention critic's step: variant 'ppo' has none")
     critic_temperature = temperatures["critic_temperature"]
-    if OmegaConf.select(cfg, "variant.critic.compile") and critic_temperature is not None and critic_temperature.per_query:
-        raise ValueError("compile=true and critic_temperature=calibrated exclude each other: the calibration is no "
-                         "part of the compiled step")
+    if critic_temperature is not None:  # the critic's rule, in the config's words
+        from torchrl_attention.critic_step import check_compilable
+
+        check_compilable(critic_temperature, bool(OmegaConf.select(cfg, "variant.critic.compile")),
+                         compile_name="compile=true", temperature_name="critic_temperature=calibrated")
     minibatch = OmegaConf.select(cfg, "optim.minibatch_size")
     if minibatch is not None and minibatch > cfg.frames_per_batch:
         raise ValueError(
