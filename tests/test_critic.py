@@ -356,7 +356,7 @@ def test_critic_target_keys_calibrates_each_query_and_reports_the_mean_of_the_lo
     for query in queries:
         outs.append(critic(query.clone())["state_value"].reshape(-1))
         emb = critic.encoder(query["observation"])
-        betas.append(calibrate_beta(emb, keys, target_keys=5.0, kernel="gaussian"))
+        betas.append(calibrate_beta(emb, keys, effective_keys=5.0, kernel="gaussian"))
         torch.testing.assert_close(outs[-1], attention_value(emb, keys, values, beta=betas[-1], kernel="gaussian"))
     assert critic.beta == pytest.approx(float(torch.cat(betas).mean()), rel=1e-6)
     outs[0].sum().backward()
@@ -369,7 +369,7 @@ def test_critic_target_keys_calibrates_each_query_and_reports_the_mean_of_the_lo
     critic(queries[1].clone())
     stored = memory.read()
     want = calibrate_beta(critic.encoder(queries[1]["observation"]), critic.encoder(stored["observation"]),
-                          target_keys=5.0, kernel="gaussian")
+                          effective_keys=5.0, kernel="gaussian")
     assert critic.beta == pytest.approx(float(want.mean()), rel=1e-6)
 
 
@@ -386,9 +386,9 @@ def test_critic_target_keys_under_memory_sample_calibrates_to_the_sampled_share(
     idx = torch.randperm(40)[:10]
     both = critic.encoder(torch.cat([query["observation"], stored["observation"][idx]]))  # as forward runs it
     emb, keys = both[:10], both[10:]  # (under grad: the path forward took; calibrated betas reach ~1e4 here)
-    beta = calibrate_beta(emb, keys, target_keys=2.0, kernel="gaussian")
+    beta = calibrate_beta(emb, keys, effective_keys=2.0, kernel="gaussian")
     want = attention_value(emb, keys, stored["value_target"].reshape(-1)[idx], beta=beta, kernel="gaussian")
-    unscaled = calibrate_beta(emb, keys, target_keys=8.0, kernel="gaussian")
+    unscaled = calibrate_beta(emb, keys, effective_keys=8.0, kernel="gaussian")
     torch.testing.assert_close(out.detach(), want.detach())
     assert critic.beta == pytest.approx(float(beta.mean()), rel=1e-6)
     assert float(unscaled.mean()) < 0.5 * float(beta.mean())  # 8 of 10 keys would be a far blunter softmax
@@ -417,3 +417,19 @@ def test_critic_target_keys_under_stock_gae_vmap(kernel):
 def test_critic_bad_target_keys_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AttentionValueOperator(make_encoder(4), AttentionMemory(10), **kwargs)
+
+
+def test_critic_effective_keys_reads_the_calibrated_temperature_and_target_keys_is_its_deprecated_alias():
+    from torchrl_attention.temperature import CalibratedTemperature
+
+    memory = AttentionMemory(10)
+    calibrated = AttentionValueOperator(make_encoder(4), memory, temperature=CalibratedTemperature(5.0))
+    older = AttentionValueOperator(make_encoder(4), memory, target_keys=5.0)  # the older argument: no warning
+    fixed = AttentionValueOperator(make_encoder(4), memory)
+    assert (calibrated.effective_keys, older.effective_keys, fixed.effective_keys) == (5.0, 5.0, None)
+    for critic in (calibrated, fixed):
+        with pytest.warns(DeprecationWarning) as record:
+            assert critic.target_keys == critic.effective_keys
+        assert [str(w.message) for w in record] == [
+            "AttentionValueOperator.target_keys is deprecated: read effective_keys (the same number)"]
+        assert record[0].filename == __file__  # the reader's line

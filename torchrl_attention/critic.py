@@ -8,11 +8,13 @@ Its temperature (docs/temperatures.md) is an object passed in as ``temperature=`
 learned, or calibrated per query to an effective number of keys; its kernel, likewise an object
 passed in as ``kernel=`` (:mod:`torchrl_attention.kernel`), the thesis's (``RBFKernel``: logits
 ``beta * k`` in ``[0, beta]``) or the gaussian one (``GaussianKernel``: logits
-``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).
+``beta * log k = -beta * beta_ker * d^2``, no cap on the softmax's sharpness).  What it computes on a
+non-empty memory, and ``compile=True`` compiles, is :func:`~torchrl_attention.critic_step.critic_step`.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import torch
@@ -20,75 +22,14 @@ from tensordict import NestedKey, TensorDictBase, unravel_key
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
+from torchrl_attention.critic_step import check_compilable, critic_step
 from torchrl_attention.functional import attention_value
-from torchrl_attention.functional.attention import residual_attention_value
-from torchrl_attention.functional.checks import _as_number, _check_target_keys, _is_wrapped
+from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.kernel import Kernel, as_kernel
 from torchrl_attention.memory import AttentionMemory
-from torchrl_attention.temperature import (CalibratedTemperature, FixedTemperature, LearnedTemperature, Temperature,
-                                           as_temperature)
+from torchrl_attention.temperature import Temperature, temperature_from_older_arguments
 
-__all__ = ["AttentionValueOperator", "critic_step"]
-
-
-def critic_step(
-    encoder: nn.Module,
-    obs: torch.Tensor,
-    stored_obs: torch.Tensor,
-    values: torch.Tensor,
-    beta: float | torch.Tensor,
-    *,
-    beta_ker: float = 1.0,
-    kernel: str = "rbf",
-    validate: bool = True,
-    base: nn.Module | None = None,
-) -> torch.Tensor:
-    """The attention critic's values of ``obs`` over stored observations: a pure function of tensors.
-
-    ``attention_value(phi(obs), phi(stored_obs), values)``, the encoder run over the queries and the
-    keys in one call (one pass per layer).  This is what :class:`AttentionValueOperator` computes on a
-    non-empty memory once it has read it (and drawn its ``memory_sample``); it holds no memory, reads
-    no length and calls no ``.item()``, so ``torch.compile(critic_step, fullgraph=True)`` makes it one
-    graph, its backward (the attention's hand-written one and the encoder's) included: the value
-    checks are skipped while ``torch.compile`` traces.
-
-    Args:
-        encoder: phi, mapping ``[*, *obs_shape]`` to ``[*, d]``.
-        obs: ``[M, *obs_shape]`` query observations.
-        stored_obs: ``[N, *obs_shape]`` the keys' observations, N >= 1.
-        values: ``[N]`` the keys' value targets.
-        beta: the softmax temperature: a number, or a 0-dim tensor (a learned one: its gradient is
-            recorded).
-
-    Keyword Args:
-        beta_ker: kernel inverse width, > 0.
-        kernel: ``"rbf"`` or ``"gaussian"`` (see :func:`~torchrl_attention.functional.attention_value`).
-        validate: run the attention's value checks (see ``attention_value``).
-        base: a value network (``[*, *obs_shape]`` to ``[*, 1]``): the values are then its own,
-            corrected by attention over its residuals at the keys,
-            ``b(obs) + sum_j w_j (values_j - b(stored_obs_j))``
-            (:func:`~torchrl_attention.functional.attention.residual_attention_value`).
-
-    Returns:
-        ``[M]`` values, the encoder's dtype.
-
-    Examples:
-        >>> from torchrl_attention.encoder import make_encoder
-        >>> encoder = make_encoder(3)
-        >>> critic_step(encoder, torch.randn(5, 3), torch.randn(20, 3), torch.randn(20), 10.0).shape
-        torch.Size([5])
-    """
-    both = torch.cat([obs, stored_obs.to(obs.dtype)])
-    embedding = encoder(both)
-    n = obs.shape[0]
-    if isinstance(beta, torch.Tensor):
-        beta = beta.to(embedding.dtype)
-    if base is not None:
-        b = base(both).reshape(-1).to(embedding.dtype)
-        return residual_attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), b[:n], b[n:],
-                                        beta=beta, beta_ker=beta_ker, kernel=kernel, validate=validate)
-    return attention_value(embedding[:n], embedding[n:], values.to(embedding.dtype), beta=beta, beta_ker=beta_ker,
-                           kernel=kernel, validate=validate)
+__all__ = ["AttentionValueOperator", "check_compilable", "critic_step"]
 
 
 class AttentionValueOperator(TensorDictModuleBase):
@@ -211,13 +152,9 @@ class AttentionValueOperator(TensorDictModuleBase):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         if not isinstance(memory, AttentionMemory):
             raise ValueError(f"memory must be an AttentionMemory, got {type(memory).__name__}")
-        if temperature is not None and (beta is not None or learn_beta is not False or target_keys is not None):
-            raise ValueError("temperature and beta / learn_beta / target_keys set the same thing: give "
-                             "temperature alone (e.g. LearnedTemperature(beta), CalibratedTemperature(n))")
-        beta = 10.0 if beta is None else beta
-        beta = _as_number("beta", beta)
-        if not (isinstance(beta, (int, float)) and beta > 0):
-            raise ValueError(f"beta must be > 0, got {beta!r}")
+        temperature = temperature_from_older_arguments("temperature", temperature, beta_name="beta", beta=beta,
+                                                       default_beta=10.0, learn_beta=learn_beta,
+                                                       target_keys=target_keys)
         kernel = as_kernel("kernel", kernel, beta_ker)
         memory_key = memory.tensor_keys.observation
         in_keys = [memory_key] if in_keys is None else [unravel_key(k) for k in in_keys]
@@ -232,17 +169,8 @@ class AttentionValueOperator(TensorDictModuleBase):
         self.in_keys, self.out_keys = in_keys, out_keys
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
-        if not isinstance(learn_beta, bool):
-            raise ValueError(f"learn_beta must be a bool, got {learn_beta!r}")
-        _check_target_keys(target_keys, optional=True)
-        if target_keys is not None and learn_beta:
-            raise ValueError("learn_beta and target_keys exclude each other: beta is learned or calibrated")
         #: the attention's :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
-        if temperature is None:  # the older arguments, as the temperature they name
-            temperature = (CalibratedTemperature(target_keys) if target_keys is not None
-                           else LearnedTemperature(beta) if learn_beta else FixedTemperature(beta))
-        temperature = as_temperature("temperature", temperature)
         if temperature.learned:  # on the encoder's device (the critic itself is not moved by make_agent)
             temperature.to(next(iter(encoder.parameters()), torch.empty(0)).device)
         self.temperature = temperature
@@ -258,9 +186,10 @@ class AttentionValueOperator(TensorDictModuleBase):
         for name, value in (("validate", validate), ("compile", compile)):
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be a bool, got {value!r}")
-        if compile and temperature.per_query:
-            raise ValueError("compile and target_keys exclude each other (a calibrated temperature): the "
-                             "calibration is no part of the compiled step")
+        if target_keys is None:
+            check_compilable(temperature, compile)
+        else:  # asked for by the older argument: the error names it
+            check_compilable(temperature, compile, temperature_name="target_keys")
         self.validate = validate
         #: the value network the attention corrects (``None``: the thesis's critic)
         self.base = base
@@ -285,9 +214,16 @@ class AttentionValueOperator(TensorDictModuleBase):
         return self.temperature.learned
 
     @property
-    def target_keys(self) -> float | None:
+    def effective_keys(self) -> float | None:
         """A calibrated temperature's effective number of keys; ``None`` for any other."""
         return getattr(self.temperature, "effective_keys", None)
+
+    @property
+    def target_keys(self) -> float | None:
+        """:attr:`effective_keys`' older name, deprecated (a ``DeprecationWarning``)."""
+        warnings.warn("AttentionValueOperator.target_keys is deprecated: read effective_keys (the same number)",
+                      DeprecationWarning, stacklevel=2)
+        return self.effective_keys
 
     @property
     def log_beta(self) -> nn.Parameter:
