@@ -20,6 +20,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from torchrl_attention.training.progress import MODES as PROGRESS_MODES
+from torchrl_attention.training.removed_keys import REMOVED_KEYS, removed_key, removed_keys_in  # noqa: F401
 from torchrl_attention.training.variants import VARIANTS
 
 __all__ = ["EVAL_SEED_OFFSET", "GRAD_CLIP_MODES", "OBS_NORM_MODES", "TrainConfig", "VARIANTS", "validate_config"]
@@ -282,66 +283,6 @@ TEMPERATURE_KEYS = ("critic_temperature", "ret_temperature")
 
 #: The kernel groups, likewise: each key's node is a kernel object's config (``_target_``, ``beta_ker``).
 KERNEL_KEYS = ("critic_kernel", "ret_kernel")
-
-#: Keys that were removed, each with what sets the same thing now: a command, a config file or a
-#: checkpoint that has one is refused with that line.
-REMOVED_KEYS = {
-    "beta_critic": "critic_temperature.beta",
-    "learn_beta_critic": "critic_temperature=learned",
-    "critic_target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
-    "beta_ret": "ret_temperature.beta",
-    "ret_target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
-    "variant.critic.beta": "critic_temperature.beta",
-    "variant.critic.learn_beta": "critic_temperature=learned",
-    "variant.critic.target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
-    "variant.estimator.beta_ret": "ret_temperature.beta",
-    "variant.estimator.target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
-    "variant.critic.beta_ker": "critic_kernel.beta_ker",
-    "variant.estimator.beta_ker": "ret_kernel.beta_ker",
-}
-
-
-def removed_key(key: str) -> str | None:
-    """The one-line refusal of a removed key (:data:`REMOVED_KEYS`), or ``None`` for any other key.
-
-    Args:
-        key: a dotted config key, or a command-line override (``beta_critic=3``, ``+beta_ret=30``).
-
-    Returns:
-        ``"<key> was removed: set <new key> instead"``, or ``None``.
-
-    Examples:
-        >>> removed_key("beta_critic=3")
-        'beta_critic was removed: set critic_temperature.beta instead'
-        >>> removed_key("seed=3") is None
-        True
-    """
-    name = key.lstrip("~+").split("=", 1)[0]
-    new = REMOVED_KEYS.get(name)
-    return None if new is None else f"{name} was removed: set {new} instead"
-
-
-def removed_keys_in(cfg: Any) -> str | None:
-    """The refusal of the first removed key (:func:`removed_key`) that a config holds, or ``None``.
-
-    Args:
-        cfg: a config (a run's or a checkpoint's), a ``DictConfig`` or a plain mapping.
-
-    Returns:
-        The line, or ``None`` when it holds none.
-
-    Examples:
-        >>> removed_keys_in({"seed": 0, "variant": {"critic": {"learn_beta": True}}})
-        'variant.critic.learn_beta was removed: set critic_temperature=learned instead'
-    """
-    tree = OmegaConf.create(cfg) if not OmegaConf.is_config(cfg) else cfg
-    for key in REMOVED_KEYS:
-        if OmegaConf.select(tree, key, default=_MISSING_KEY, throw_on_missing=False) is not _MISSING_KEY:
-            return removed_key(key)
-    return None
-
-
-_MISSING_KEY = object()
 
 
 def _instantiated(cfg: DictConfig, key: str):
