@@ -40,26 +40,63 @@ from omegaconf import DictConfig
 from torchrl_attention.experiments.failures import record_failure
 from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.checkpointing import TrainingCheckpoint
-from torchrl_attention.training.config import EVAL_SEED_OFFSET, removed_key, validate_config
+from torchrl_attention.conf import CONFIG_DIR
+from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
 from torchrl_attention.training.loop import (adam_step_ratio, estimate, explained_variance_of, finished_episode_returns,
                                              finished_returns, optimise, spread_signal)
 from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
+from torchrl_attention.training.removed_keys import removed_key, removed_key_in_error
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
 from torchrl_attention.training.reuse import (actor_lr, mark_new_samples, reused_samples, shrink_actor_lr,
                                               update_distance)
 
 
 def main() -> None:
-    """The app, from the command line (see the module's docstring): a removed key is refused first, in one
-    line naming what replaced it (Hydra would only say that it cannot override it)."""
-    for arg in sys.argv[1:]:
-        refusal = removed_key(arg)
-        if refusal is not None:
-            sys.exit(f"train.py: bad configuration: {refusal}")
+    """The app, from the command line (see the module's docstring): a removed key, on the command line or in a
+    config file the command composes, is refused first, in one line naming what replaced it (Hydra would only
+    say that it cannot override it, or that the schema has no such key, in a few lines)."""
+    args = sys.argv[1:]
+    refusal = next(filter(None, map(removed_key, args)), None) or _removed_key_in_files(args)
+    if refusal is not None:
+        sys.exit(f"train.py: bad configuration: {refusal}")
     _main()
+
+
+def _removed_key_in_files(args: list[str]) -> str | None:
+    """The refusal of a removed key that a config file of this command sets at the top level (an experiment
+    file, or one of a ``--config-dir``), or ``None``.
+
+    The config is composed as Hydra is about to compose it: the command line read by Hydra's own parser, the
+    app's configs, ``--config-dir`` and ``--config-name``, the overrides but the sweeps', its warnings
+    silenced (Hydra's composition shows them). Whatever else fails here (``--config-path``, a missing
+    ``--config-dir``, a bad override, a missing group option) is left for Hydra to report as it does; a
+    file's nested removed key composes, and :func:`validate_config` refuses it.
+    """
+    import warnings
+
+    from hydra import compose, initialize_config_dir
+    from hydra._internal.utils import get_args_parser  # what hydra.main reads the command line with
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parsed = get_args_parser().parse_args(args)
+    if parsed.config_path is not None or (parsed.config_dir is not None and not os.path.isdir(parsed.config_dir)):
+        return None
+    overrides = parsed.overrides
+    if parsed.config_dir is not None:  # as --config-dir adds it: searched after the app's configs
+        overrides = [*overrides, f"hydra.searchpath=['file://{os.path.abspath(parsed.config_dir)}']"]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            overrides = [o.input_line for o in OverridesParser.create().parse_overrides(overrides)
+                         if not o.is_sweep_override()]
+            with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+                compose(parsed.config_name or "config", overrides=overrides)
+    except Exception as err:
+        return removed_key_in_error(err)
+    return None
 
 
 @hydra.main(config_path="conf", config_name="config", version_base="1.3")

@@ -309,7 +309,8 @@ def validate_config(cfg: DictConfig) -> None:
         cfg (DictConfig): the composed training config (``torchrl_attention/conf/config.yaml``).
 
     Raises:
-        ValueError: naming the offending key: unknown environment id or variant,
+        ValueError: naming the offending key: a removed key (:mod:`~torchrl_attention.training.removed_keys`:
+            ``variant.critic.beta`` in a config file), unknown environment id or variant,
             ``frames_per_batch`` larger than ``total_frames`` or not a multiple
             of ``num_envs``, a memory capacity smaller than ``frames_per_batch``
             for an attention variant, a non-positive beta, and the like.
@@ -324,6 +325,9 @@ def validate_config(cfg: DictConfig) -> None:
         ...
         ValueError: frames_per_batch=200 must not exceed total_frames=100
     """
+    refusal = removed_keys_in(cfg)
+    if refusal is not None:
+        raise ValueError(refusal)
     name = OmegaConf.select(cfg, "env.name")
     if name not in gym.registry:
         # the same id but for case, else the newest version of the same task
