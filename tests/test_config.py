@@ -153,3 +153,31 @@ def test_validate_config_range_checks_untyped_configs_too():
 
 def test_validate_config_ppo_ignores_memory_capacity():
     validate_config(compose_config("variant=ppo", "memory_capacity=10"))
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["memory_terminal_capacity=-1"], "memory_terminal_capacity=-1 must be an int >= 0 (0: never)"),
+    (["variant.memory_terminal_capacity=-1"], "variant.memory_terminal_capacity=-1 must be an int >= 0 (0: never)"),
+    (["variant.critic.compile=maybe"], "variant.critic.compile='maybe' must be true or false"),
+    (["variant.critic.compile=1"], "variant.critic.compile=1 must be true or false"),
+])
+def test_validate_config_a_variant_copy_names_the_key_the_user_set(overrides, message):
+    # the variant's copy (${memory_terminal_capacity}) is checked as the top-level key; set on its own, by its name
+    for resolve in (False, True):
+        cfg = compose_config(*overrides)
+        if resolve:
+            OmegaConf.resolve(cfg)
+        with pytest.raises(ValueError) as info:
+            validate_config(cfg)
+        assert str(info.value) == message
+
+
+@pytest.mark.parametrize("variant", ["att_critic", "att_ppo"])
+def test_validate_config_checks_a_variant_copy_once_as_its_key(variant):
+    from torchrl_attention.training.config import _COPIES, _copies
+
+    cfg = compose_config(f"variant={variant}")
+    for key, copies in _COPIES.items():
+        for copy in copies:  # each copy interpolates its key in the variant configs: its key's check is its own
+            assert _copies(cfg, copy, key), copy
+            assert not _copies(compose_config(f"variant={variant}", f"{copy}=0"), copy, key), copy  # set on its own

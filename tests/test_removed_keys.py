@@ -48,7 +48,8 @@ def _compose_with(folder, *overrides):
 
 
 def test_removed_key_names_the_new_key_for_a_key_or_an_override():
-    assert removed_key("variant.critic.beta_ker") == "variant.critic.beta_ker was removed: set critic_kernel.beta_ker instead"
+    assert removed_key("variant.critic.beta_ker") == (
+        "variant.critic.beta_ker was removed: set critic_kernel.beta_ker instead")
     assert removed_key("+beta_ret=30") == "beta_ret was removed: set ret_temperature.beta instead"
     assert removed_key("~learn_beta_critic") == "learn_beta_critic was removed: set critic_temperature=learned instead"
     assert removed_key("critic_temperature.beta=3") is None

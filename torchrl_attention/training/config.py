@@ -245,10 +245,8 @@ _RULES = (
     ("beta_ker", *_POSITIVE),
     ("memory_sample", *_POSITIVE_INT),
     ("memory_terminal_capacity", *_NON_NEGATIVE_INT),
-    ("variant.memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("residual_critic", lambda v: isinstance(v, bool), "must be true or false"),
-    ("variant.critic.compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("eval_every", *_NON_NEGATIVE_INT),
     ("checkpoint_every", *_NON_NEGATIVE_INT),
     ("obs_clip", _is_positive, "must be a positive number or null (no clipping)"),
@@ -277,12 +275,28 @@ _RULES = (
 )
 _REQUIRED = ("variant.name", "total_frames", "frames_per_batch", "num_envs")
 
+#: The variant configs' copies of a top-level key (``memory_terminal_capacity: ${memory_terminal_capacity}``):
+#: the key's rule checks the value once, under the key a user sets; a copy set on its own
+#: (``variant.critic.compile=maybe``) is checked by the same rule, under its own name.
+_COPIES = {
+    "memory_terminal_capacity": ("variant.memory_terminal_capacity",),
+    "compile": ("variant.critic.compile",),
+}
+
 #: The temperature groups: each key's node is a temperature object's config (``_target_`` and its
 #: arguments), and the object checks its own arguments.
 TEMPERATURE_KEYS = ("critic_temperature", "ret_temperature")
 
 #: The kernel groups, likewise: each key's node is a kernel object's config (``_target_``, ``beta_ker``).
 KERNEL_KEYS = ("critic_kernel", "ret_kernel")
+
+
+def _copies(cfg: DictConfig, copy: str, key: str) -> bool:
+    """Whether ``cfg``'s ``copy`` is the interpolation ``${key}`` (the variant's copy of a top-level key), not a
+    value of its own."""
+    parent, _, name = copy.rpartition(".")
+    node = OmegaConf.select(cfg, parent)
+    return OmegaConf.is_dict(node) and OmegaConf.to_container(node, resolve=False).get(name) == f"${{{key}}}"
 
 
 def _instantiated(cfg: DictConfig, key: str):
@@ -338,9 +352,10 @@ def validate_config(cfg: DictConfig) -> None:
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(f"env.name={name!r} is not a registered gymnasium environment{hint}")
     for key, ok, rule in _RULES:
-        value = OmegaConf.select(cfg, key)
-        if (value is not None or key in _REQUIRED) and not ok(value):
-            raise ValueError(f"{key}={value!r} {rule}")
+        for checked in (key, *(copy for copy in _COPIES.get(key, ()) if not _copies(cfg, copy, key))):
+            value = OmegaConf.select(cfg, checked)
+            if (value is not None or checked in _REQUIRED) and not ok(value):
+                raise ValueError(f"{checked}={value!r} {rule}")
     if cfg.frames_per_batch > cfg.total_frames:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must not exceed total_frames={cfg.total_frames}"
