@@ -20,6 +20,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from torchrl_attention.training.progress import MODES as PROGRESS_MODES
+from torchrl_attention.training.removed_keys import REMOVED_KEYS, removed_key, removed_keys_in  # noqa: F401
 from torchrl_attention.training.variants import VARIANTS
 
 __all__ = ["EVAL_SEED_OFFSET", "GRAD_CLIP_MODES", "OBS_NORM_MODES", "TrainConfig", "VARIANTS", "validate_config"]
@@ -244,10 +245,8 @@ _RULES = (
     ("beta_ker", *_POSITIVE),
     ("memory_sample", *_POSITIVE_INT),
     ("memory_terminal_capacity", *_NON_NEGATIVE_INT),
-    ("variant.memory_terminal_capacity", *_NON_NEGATIVE_INT),
     ("compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("residual_critic", lambda v: isinstance(v, bool), "must be true or false"),
-    ("variant.critic.compile", lambda v: isinstance(v, bool), "must be true or false"),
     ("eval_every", *_NON_NEGATIVE_INT),
     ("checkpoint_every", *_NON_NEGATIVE_INT),
     ("obs_clip", _is_positive, "must be a positive number or null (no clipping)"),
@@ -276,6 +275,14 @@ _RULES = (
 )
 _REQUIRED = ("variant.name", "total_frames", "frames_per_batch", "num_envs")
 
+#: The variant configs' copies of a top-level key (``memory_terminal_capacity: ${memory_terminal_capacity}``):
+#: the key's rule checks the value once, under the key a user sets; a copy set on its own
+#: (``variant.critic.compile=maybe``) is checked by the same rule, under its own name.
+_COPIES = {
+    "memory_terminal_capacity": ("variant.memory_terminal_capacity",),
+    "compile": ("variant.critic.compile",),
+}
+
 #: The temperature groups: each key's node is a temperature object's config (``_target_`` and its
 #: arguments), and the object checks its own arguments.
 TEMPERATURE_KEYS = ("critic_temperature", "ret_temperature")
@@ -283,65 +290,13 @@ TEMPERATURE_KEYS = ("critic_temperature", "ret_temperature")
 #: The kernel groups, likewise: each key's node is a kernel object's config (``_target_``, ``beta_ker``).
 KERNEL_KEYS = ("critic_kernel", "ret_kernel")
 
-#: Keys that were removed, each with what sets the same thing now: a command, a config file or a
-#: checkpoint that has one is refused with that line.
-REMOVED_KEYS = {
-    "beta_critic": "critic_temperature.beta",
-    "learn_beta_critic": "critic_temperature=learned",
-    "critic_target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
-    "beta_ret": "ret_temperature.beta",
-    "ret_target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
-    "variant.critic.beta": "critic_temperature.beta",
-    "variant.critic.learn_beta": "critic_temperature=learned",
-    "variant.critic.target_keys": "critic_temperature=calibrated critic_temperature.effective_keys=N",
-    "variant.estimator.beta_ret": "ret_temperature.beta",
-    "variant.estimator.target_keys": "ret_temperature=calibrated ret_temperature.effective_keys=N",
-    "variant.critic.beta_ker": "critic_kernel.beta_ker",
-    "variant.estimator.beta_ker": "ret_kernel.beta_ker",
-}
 
-
-def removed_key(key: str) -> str | None:
-    """The one-line refusal of a removed key (:data:`REMOVED_KEYS`), or ``None`` for any other key.
-
-    Args:
-        key: a dotted config key, or a command-line override (``beta_critic=3``, ``+beta_ret=30``).
-
-    Returns:
-        ``"<key> was removed: set <new key> instead"``, or ``None``.
-
-    Examples:
-        >>> removed_key("beta_critic=3")
-        'beta_critic was removed: set critic_temperature.beta instead'
-        >>> removed_key("seed=3") is None
-        True
-    """
-    name = key.lstrip("~+").split("=", 1)[0]
-    new = REMOVED_KEYS.get(name)
-    return None if new is None else f"{name} was removed: set {new} instead"
-
-
-def removed_keys_in(cfg: Any) -> str | None:
-    """The refusal of the first removed key (:func:`removed_key`) that a config holds, or ``None``.
-
-    Args:
-        cfg: a config (a run's or a checkpoint's), a ``DictConfig`` or a plain mapping.
-
-    Returns:
-        The line, or ``None`` when it holds none.
-
-    Examples:
-        >>> removed_keys_in({"seed": 0, "variant": {"critic": {"learn_beta": True}}})
-        'variant.critic.learn_beta was removed: set critic_temperature=learned instead'
-    """
-    tree = OmegaConf.create(cfg) if not OmegaConf.is_config(cfg) else cfg
-    for key in REMOVED_KEYS:
-        if OmegaConf.select(tree, key, default=_MISSING_KEY, throw_on_missing=False) is not _MISSING_KEY:
-            return removed_key(key)
-    return None
-
-
-_MISSING_KEY = object()
+def _copies(cfg: DictConfig, copy: str, key: str) -> bool:
+    """Whether ``cfg``'s ``copy`` is the interpolation ``${key}`` (the variant's copy of a top-level key), not a
+    value of its own."""
+    parent, _, name = copy.rpartition(".")
+    node = OmegaConf.select(cfg, parent)
+    return OmegaConf.is_dict(node) and OmegaConf.to_container(node, resolve=False).get(name) == f"${{{key}}}"
 
 
 def _instantiated(cfg: DictConfig, key: str):
@@ -368,7 +323,8 @@ def validate_config(cfg: DictConfig) -> None:
         cfg (DictConfig): the composed training config (``torchrl_attention/conf/config.yaml``).
 
     Raises:
-        ValueError: naming the offending key: unknown environment id or variant,
+        ValueError: naming the offending key: a removed key (:mod:`~torchrl_attention.training.removed_keys`:
+            ``variant.critic.beta`` in a config file), unknown environment id or variant,
             ``frames_per_batch`` larger than ``total_frames`` or not a multiple
             of ``num_envs``, a memory capacity smaller than ``frames_per_batch``
             for an attention variant, a non-positive beta, and the like.
@@ -383,6 +339,9 @@ def validate_config(cfg: DictConfig) -> None:
         ...
         ValueError: frames_per_batch=200 must not exceed total_frames=100
     """
+    refusal = removed_keys_in(cfg)
+    if refusal is not None:
+        raise ValueError(refusal)
     name = OmegaConf.select(cfg, "env.name")
     if name not in gym.registry:
         # the same id but for case, else the newest version of the same task
@@ -393,9 +352,10 @@ def validate_config(cfg: DictConfig) -> None:
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(f"env.name={name!r} is not a registered gymnasium environment{hint}")
     for key, ok, rule in _RULES:
-        value = OmegaConf.select(cfg, key)
-        if (value is not None or key in _REQUIRED) and not ok(value):
-            raise ValueError(f"{key}={value!r} {rule}")
+        for checked in (key, *(copy for copy in _COPIES.get(key, ()) if not _copies(cfg, copy, key))):
+            value = OmegaConf.select(cfg, checked)
+            if (value is not None or checked in _REQUIRED) and not ok(value):
+                raise ValueError(f"{checked}={value!r} {rule}")
     if cfg.frames_per_batch > cfg.total_frames:
         raise ValueError(
             f"frames_per_batch={cfg.frames_per_batch} must not exceed total_frames={cfg.total_frames}"
