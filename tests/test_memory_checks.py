@@ -104,7 +104,7 @@ def test_check_key_unravels_a_nested_key_and_names_the_argument():
 
     assert _check_key("keys", ("next", ("obs",))) == ("next", "obs")
     assert _check_key("keys", ("obs",)) == "obs"
-    for bad in (3, None, 2.5):
+    for bad in (3, None, 2.5, ("next", 3), ("obs", None), (), ""):  # tensordict reads the tuples as ()
         with pytest.raises(ValueError, match="^observation_key must be a str or a tuple of str"):
             _check_key("observation_key", bad)
 

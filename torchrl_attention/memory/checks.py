@@ -33,12 +33,14 @@ class _AcceptedKeys:
 
 
 def _check_key(name: str, key: Any) -> NestedKey:
+    message = f"{name} must be a str or a tuple of str (a NestedKey), got {key!r}"
     try:
-        return unravel_key(key)
-    except Exception as err:  # tensordict raises TypeError / ValueError
-        raise ValueError(
-            f"{name} must be a str or a tuple of str (a NestedKey), got {key!r}"
-        ) from err
+        unravelled = unravel_key(key)
+    except Exception as err:  # tensordict raises TypeError / ValueError / RuntimeError
+        raise ValueError(message) from err
+    if unravelled in ("", ()):  # unravel_key drops a non-str part of a tuple without a word: ("next", 3) -> ()
+        raise ValueError(message)
+    return unravelled
 
 
 def _stored_keys(keys: _AcceptedKeys) -> tuple[NestedKey, ...]:
