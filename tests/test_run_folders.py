@@ -100,24 +100,6 @@ def test_select_runs_reports_duplicates_and_absent_metric(tmp_path):
     assert any("no value of train/episode_return" in n for n in notes)
 
 
-def test_missing_combinations_lists_combos_withoutconfig_only_run(tmp_path):
-    for seed in (0, 1):
-        config_only_run(tmp_path, f"ppo{seed}", seed=seed)
-    config_only_run(tmp_path, "att", variant="att_ppo", seed=0)
-    assert run_folders.missing_combinations(run_folders.load_runs([tmp_path])) == [("InvertedPendulum-v5", "att_ppo", False, 1)]
-
-
-def test_missing_combinations_crosses_only_the_variant_reward_norm_cells_seen(tmp_path):
-    # experiment=thesis9's shape: att_critic with reward_norm on only, ppo both ways
-    for variant, reward_norm in (("ppo", False), ("ppo", True), ("att_critic", True)):
-        for seed in (0, 1):
-            if (variant, reward_norm, seed) != ("ppo", True, 1):
-                config_only_run(tmp_path, f"{variant}{reward_norm}{seed}", variant=variant, reward_norm=reward_norm,
-                         seed=seed)
-    missing = run_folders.missing_combinations(run_folders.load_runs([tmp_path]))
-    assert missing == [("InvertedPendulum-v5", "ppo", True, 1)]  # not att_critic without reward_norm
-
-
 def test_run_paths_are_shown_relative_to_the_working_directory(tmp_path, monkeypatch):
     make_sweep(tmp_path)
     monkeypatch.chdir(tmp_path)
@@ -157,9 +139,8 @@ def test_select_runs_lists_failed_runs_and_never_uses_them(tmp_path):
                          f"InvertedPendulum-v5 / ppo / seed=1 / reward_norm=False ({bad.resolve()})"]
 
 
-def test_expected_against_found_pairs_in_order_and_extra_sorted():
-    pairs, extra = run_folders.expected_against_found([("b", 1), ("a", 0), ("b", 1)],
-                                                      {("a", 0): "complete", ("z", 9): "partial", ("c", 2): 1})
-    assert pairs == [(("b", 1), None), (("a", 0), "complete")]
-    assert extra == [("c", 2), ("z", 9)]
-    assert run_folders.expected_against_found([], {}) == ([], [])
+def test_cell_of_is_the_cell_override_or_the_variant(tmp_path):
+    run_dir = config_only_run(tmp_path, "a", variant="att_ppo")
+    assert run_folders.cell_of(run_folders.read_run(run_dir)) == "att_ppo"
+    (run_dir / ".hydra" / "overrides.yaml").write_text("[seed=0, cell=att_ppo_rn_learned, env=hopper]")
+    assert run_folders.cell_of(run_folders.read_run(run_dir)) == "att_ppo_rn_learned"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from torchrl_attention.experiments import stats
+from torchrl_attention.experiments.groups import group_by
 from torchrl_attention.experiments.scores import score_runs, summarise
 
 __all__ = ["ablation_cells", "summarise_cells"]
@@ -19,7 +20,8 @@ def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict
     """Group runs into ablation cells: the overrides in which runs differ, seed and variant aside.
 
     An override set on every run with the same value (the task, the budget) names no cell;
-    ``variant`` is kept apart so that each cell compares variants.
+    ``variant`` is kept apart so that each cell compares variants. The runs are grouped by
+    :func:`~torchrl_attention.experiments.groups.group_by`, their key ``(cell, variant)``.
 
     Args:
         runs (sequence of Run): the runs.
@@ -43,11 +45,9 @@ def ablation_cells(runs, overrides, *, ignore=("seed", "hydra.run.dir")) -> dict
     skip = set(ignore) | {"variant"}
     keys = {k for o in overrides for k in o} - skip
     common = {k for k in keys if all(k in o for o in overrides) and len({o[k] for o in overrides}) == 1}
-    cells: dict = {}
-    for run, o in zip(runs, overrides):
-        parts = [f"{k}={o[k]}" for k in sorted(o) if k in keys - common]
-        cells.setdefault((" ".join(parts) or "-", run.variant), []).append(run)
-    return cells
+    names = [" ".join(f"{k}={o[k]}" for k in sorted(o) if k in keys - common) or "-" for o in overrides]
+    cells = group_by(zip(runs, names), key=lambda pair: (pair[1], pair[0].variant))
+    return {cell: [run for run, _ in pairs] for cell, pairs in cells.items()}
 
 
 def summarise_cells(cells: dict, *, metric: str, fraction: float = 0.1,

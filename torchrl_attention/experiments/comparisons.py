@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from torchrl_attention.experiments import run_folders, stats
+from torchrl_attention.experiments.groups import group_by
 from torchrl_attention.experiments.run_folders import COMPLETE
 from torchrl_attention.experiments.scores import get_interval_estimates, mean_of, run_mean, run_scores, verdict
 
@@ -174,7 +175,9 @@ def corner_of(run) -> tuple:
 
 
 def design_of(run) -> str:
-    """A run's design: its ``cell`` override without the ``<variant>_rn_`` (or ``_raw_``) prefix, and its corner.
+    """A run's design (the key :func:`screen` groups runs by): its cell
+    (:func:`~torchrl_attention.experiments.run_folders.cell_of`) without the ``<variant>_rn_`` (or
+    ``_raw_``) prefix, and its corner.
 
     Args:
         run (Run): a run whose folder holds its overrides (its variant if it has no ``cell``).
@@ -183,7 +186,7 @@ def design_of(run) -> str:
         str: ``"learned"``, or ``"learned at beta_ret 10, beta_critic 3"`` for a corner's run
         (the example of :func:`corner_of`).
     """
-    cell = run_folders.run_overrides(run.path).get("cell", run.variant)
+    cell = run_folders.cell_of(run)
     name = cell.removeprefix(f"{run.variant}_rn_").removeprefix(f"{run.variant}_raw_")
     corner = corner_of(run)
     return name + (" at " + ", ".join(f"{k} {v:g}" for k, v in corner) if corner else "")
@@ -257,8 +260,7 @@ def screen(sweep, reference, *, corners=(), baseline_variant: str = "ppo", metri
     if design is not None and any(corner_of(r) for r in sweep):
         raise ValueError(f"design={design!r} names every run one design, but some runs start from a corner")
     name_of = design_of if design is None else (lambda run: design)
-    for name in sorted({name_of(r) for r in sweep}):
-        runs = [r for r in sweep if name_of(r) == name]
+    for name, runs in group_by(sweep, key=name_of, sort_groups=lambda name: name).items():
         corner = corner_of(runs[0])
         against = dict(sides)
         if corner:

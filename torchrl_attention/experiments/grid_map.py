@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_attention.experiments import run_folders
+from torchrl_attention.experiments import groups, run_folders
 from torchrl_attention.experiments.formats import number
 from torchrl_attention.experiments.scores import get_interval_estimates, run_scores, score_runs, summarise, verdict
 
@@ -119,7 +119,7 @@ def summarise_grid(scores: dict, *, beta_ret=BETA_RET, beta_critic=BETA_CRITIC, 
         if len(key) != 3:
             raise ValueError(f"scores: {key!r} is not a (beta_ret, beta_critic, seed) of the grid")
         found[float(key[0]), float(key[1]), int(key[2])] = key
-    pairs, extra = run_folders.expected_against_found(
+    pairs, extra = groups.expected_against_found(
         ((r, c, s) for c in beta_critic for r in beta_ret for s in seeds), found)
     if extra:
         raise ValueError(f"scores: {found[extra[0]]!r} is not a (beta_ret, beta_critic, seed) of the grid")

@@ -10,10 +10,12 @@ writes it (also importable from here). Runs are found by walking the given direc
 normalisation) is read from its config, never from directory names.
 
 The config keys read are ``env.name``, ``variant.name``, ``seed``,
-``reward_norm``, ``total_frames`` and ``frames_per_batch``. The statistics
-over the runs are in :mod:`torchrl_attention.experiments.tables`; the numbers themselves
-in :mod:`torchrl_attention.experiments.stats`. Besides that reader, only the standard
-library, numpy, and omegaconf are used.
+``reward_norm``, ``total_frames`` and ``frames_per_batch``; :func:`run_overrides` reads the
+command-line overrides a run was started with (:func:`cell_of`: its ``cell``). Runs are put in
+groups by :mod:`torchrl_attention.experiments.groups`; the statistics over them are in
+:mod:`torchrl_attention.experiments.tables`, the numbers themselves in
+:mod:`torchrl_attention.experiments.stats`. Besides that reader, only the standard library,
+numpy, and omegaconf are used.
 
 **Failed runs.** A run that fails leaves ``failed.json`` in its directory
 (:func:`torchrl_attention.experiments.failures.record_failure`: the error, its
@@ -26,15 +28,14 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from torchrl_attention.training.metrics import read_metrics_csv
 
-__all__ = ["Run", "by_ratio", "expected_against_found", "find_run_dirs", "load_runs", "missing_combinations",
-           "mixed_ratios", "read_run", "run_overrides", "select_runs"]
+__all__ = ["Run", "cell_of", "find_run_dirs", "load_runs", "read_run", "run_overrides", "select_runs"]
 
 #: Status of a run, from best to worst.
 COMPLETE = "complete"  # all expected rows and final_eval.json
@@ -269,6 +270,30 @@ def run_overrides(run_dir) -> dict[str, str]:
     return out
 
 
+def cell_of(run) -> str:
+    """The cell a run was started with: its ``cell`` override (``.hydra/overrides.yaml``), its variant if none.
+
+    The name by which a screening tells designs of one variant apart
+    (:func:`~torchrl_attention.experiments.comparisons.design_of`) and ``plot_columns --by cell`` groups runs.
+
+    Args:
+        run (Run): a run whose folder holds its overrides.
+
+    Returns:
+        str: the ``cell`` override's value, or ``run.variant``.
+
+    Examples:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
+        >>> cell_of(Run(d, "A-v5", "att_ppo", 0, True))
+        'att_ppo'
+        >>> _ = (d / ".hydra" / "overrides.yaml").write_text("[seed=0, cell=att_ppo_rn_learned]")
+        >>> cell_of(Run(d, "A-v5", "att_ppo", 0, True))
+        'att_ppo_rn_learned'
+    """
+    return run_overrides(run.path).get("cell", run.variant)
+
+
 def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
     """Find and read every run under ``sweep_dirs``.
 
@@ -296,46 +321,6 @@ def load_runs(sweep_dirs, *, progress: bool = False) -> list[Run]:
         if progress and (i + 1) % 50 == 0:
             print(f"read {i + 1}/{len(dirs)} runs", flush=True)
     return runs
-
-
-def mixed_ratios(runs) -> list[tuple]:
-    """The groups (:attr:`Run.group`) whose runs differ in ``frames_per_batch``: their tables would
-    pool two update-to-data ratios as if they were seeds of one setting.
-
-    Args:
-        runs (sequence of Run): the runs.
-
-    Returns:
-        list of tuple: the groups, in the order first seen.
-
-    Examples:
-        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 2000), Run(Path("b"), "Hopper-v5", "ppo", 1, True, 100, 500)]
-        >>> mixed_ratios(runs)
-        [(True, 'Hopper-v5', 'ppo')]
-        >>> mixed_ratios(by_ratio(runs))
-        []
-    """
-    seen: dict[tuple, set] = {}
-    for run in runs:
-        seen.setdefault(run.group, set()).add(run.frames_per_batch)
-    return [group for group, ratios in seen.items() if len(ratios) > 1]
-
-
-def by_ratio(runs) -> list[Run]:
-    """The runs with their ratio in the variant's name (``ppo@500``: 500 frames per iteration), so that
-    each (variant, frames_per_batch) is a group of its own in every table and figure.
-
-    Args:
-        runs (sequence of Run): the runs.
-
-    Returns:
-        list[Run]: copies of the runs, ``variant`` renamed ``<variant>@<frames_per_batch>``.
-
-    Examples:
-        >>> [r.variant for r in by_ratio([Run(Path("a"), "Hopper-v5", "ppo", 0, True, 100, 500)])]
-        ['ppo@500']
-    """
-    return [replace(run, variant=f"{run.variant}@{run.frames_per_batch}") for run in runs]
 
 
 def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[list[Run], list[str]]:
@@ -389,57 +374,3 @@ def select_runs(runs, *, metric: str, include_partial: bool = False) -> tuple[li
         if run.status != COMPLETE:
             notes.append(f"used ({run.status}: {'; '.join(run.problems)}): {run.describe()}")
     return sorted(used, key=lambda r: str(r.path)), notes
-
-
-def expected_against_found(expected, found: dict) -> tuple[list[tuple], list]:
-    """What was expected against what was found: each expected key with what ``found`` holds for it,
-    and the found keys that were not expected.
-
-    The one "expected against found" routine: a sweep's runs against its preset
-    (:func:`torchrl_attention.experiments.sweeps.expected_status`), the cross product of the values
-    seen (:func:`missing_combinations`) and a grid's cells and seeds
-    (:func:`torchrl_attention.experiments.grid_map.summarise_grid`).
-
-    Args:
-        expected (iterable of hashable): the expected keys, in the order to report them (a repeat is
-            reported once, at its first place).
-        found (dict): key -> what was found for it (a status, a score, ...; not ``None``).
-
-    Returns:
-        (pairs, extra): ``(key, found.get(key))`` per expected key in order (``None``: nothing
-        found); the keys of ``found`` not expected, sorted by their ``str``.
-
-    Examples:
-        >>> expected_against_found([("a", 0), ("a", 1), ("a", 0)], {("a", 0): "complete", ("b", 0): "partial"})
-        ([(('a', 0), 'complete'), (('a', 1), None)], [('b', 0)])
-    """
-    expected = list(dict.fromkeys(expected))
-    return [(key, found.get(key)) for key in expected], sorted(set(found) - set(expected), key=str)
-
-
-def missing_combinations(runs) -> list[tuple]:
-    """Task x (variant, reward_norm) x seed combinations of the values seen, with no run directory.
-
-    A sweep is usually a cross product of tasks, seeds and (variant, reward_norm) cells (every
-    variant with reward_norm off and on, or chosen cells such as ``experiment=thesis9``'s five); a
-    combination that no run directory holds (whatever its status) was never started, or was lost.
-    A cell is one seen in at least one run.
-
-    Args:
-        runs (sequence of Run): every run found (invalid ones are ignored).
-
-    Returns:
-        list of ``(env_name, variant, reward_norm, seed)``, sorted.
-
-    Examples:
-        >>> runs = [Run(Path("a"), "Hopper-v5", "ppo", 0, True, status=COMPLETE),
-        ...         Run(Path("b"), "Hopper-v5", "att_ppo", 1, True, status=PARTIAL)]
-        >>> missing_combinations(runs)
-        [('Hopper-v5', 'att_ppo', True, 0), ('Hopper-v5', 'ppo', True, 1)]
-    """
-    valid = [r for r in runs if r.status != INVALID]
-    present = {(r.env_name, r.variant, r.reward_norm, r.seed): r.status for r in valid}
-    envs, seeds = sorted({k[0] for k in present}), sorted({k[3] for k in present})
-    cells = sorted({(k[1], k[2]) for k in present})
-    pairs, _ = expected_against_found(((e, v, n, s) for e in envs for v, n in cells for s in seeds), present)
-    return sorted(key for key, status in pairs if status is None)

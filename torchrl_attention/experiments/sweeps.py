@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_attention.experiments.groups import expected_against_found
 from torchrl_attention.experiments.run_folders import (
     COMPLETE,
     FAILED,
@@ -26,7 +27,6 @@ from torchrl_attention.experiments.run_folders import (
     MISSING,
     NO_FINAL_EVAL,
     PARTIAL,
-    expected_against_found,
     find_run_dirs,
     read_run,
 )

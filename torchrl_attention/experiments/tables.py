@@ -7,7 +7,8 @@ task by task are :mod:`~torchrl_attention.experiments.comparisons`' and an ablat
 :mod:`~torchrl_attention.experiments.ablations`' (their functions are importable from here too).
 
 Runs (from :mod:`torchrl_attention.experiments.run_folders`) are grouped by
-``(reward_norm, env_name, variant)``; the runs of a group are its seeds.
+``(reward_norm, env_name, variant)`` (:func:`group_runs`, by
+:func:`~torchrl_attention.experiments.groups.group_by`); the runs of a group are its seeds.
 Runs with reward normalisation on and off are always separate groups, and
 every table is split by ``reward_norm``.
 
@@ -46,6 +47,7 @@ from torchrl_attention.experiments import stats
 from torchrl_attention.experiments.ablations import ablation_cells, summarise_cells
 from torchrl_attention.experiments.comparisons import column_differences, compare_tasks
 from torchrl_attention.experiments.formats import on_off
+from torchrl_attention.experiments.groups import group_by
 from torchrl_attention.experiments.render import results_markdown
 from torchrl_attention.experiments.scores import (
     SCORES,
@@ -123,10 +125,7 @@ def group_runs(runs) -> dict:
         ...                                                   run("ppo", 0, 4.0)]).items()}
         {(True, 'A-v5', 'ppo'): [0, 1], (True, 'A-v5', 'att_ppo'): [1]}
     """
-    groups = {}
-    for run in runs:
-        groups.setdefault(run.group, []).append(run)
-    return {g: sorted(groups[g], key=lambda r: r.seed) for g in sorted(groups, key=_group_key)}
+    return group_by(runs, key=lambda run: run.group, sort_groups=_group_key, sort_runs=lambda run: run.seed)
 
 
 def summarise_groups(

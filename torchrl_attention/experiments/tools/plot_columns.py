@@ -27,6 +27,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import run_folders, tables  # noqa: E402
+from torchrl_attention.experiments.groups import group_by  # noqa: E402
 from torchrl_attention.experiments.formats import number  # noqa: E402
 
 COLOURS = {"ppo": "tab:blue", "att_critic": "tab:green", "att_ppo": "tab:orange"}
@@ -47,7 +48,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def group_of(run, by: str = "variant") -> str:
-    """A run's group: its variant, or (``by="cell"``) its ``cell`` override, its variant if it has none.
+    """A run's group: its variant, or (``by="cell"``) the cell it was started with
+    (:func:`~torchrl_attention.experiments.run_folders.cell_of`: its variant if it has none).
 
     Args:
         run (Run): the run.
@@ -62,9 +64,7 @@ def group_of(run, by: str = "variant") -> str:
         >>> group_of(run), group_of(run, "cell")
         ('att_ppo', 'att_ppo')
     """
-    if by == "cell":
-        return run_folders.run_overrides(run.path).get("cell", run.variant)
-    return run.variant
+    return run_folders.cell_of(run) if by == "cell" else run.variant
 
 
 def smooth(values: np.ndarray, k: int) -> np.ndarray:
@@ -132,16 +132,16 @@ def main(argv=None) -> None:
     if missing:
         raise SystemExit(f"plot_columns: no run has the column(s) {missing}")
     runs.sort(key=lambda r: (tables.variant_sort_key(r.variant), group_of(r, args.by), r.seed))
+    groups = group_by(runs, key=lambda r: group_of(r, args.by))  # in the order first seen, runs in order
+    colours = {}
+    for group, members in groups.items():  # a group's colour: its own, its variant's, or the first free
+        taken = set(colours.values())
+        colours[group] = COLOURS.get(group) or next(
+            (c for c in (COLOURS.get(members[0].variant), *OTHER_COLOURS) if c and c not in taken), "tab:gray")
     fig, axes = plt.subplots(1, len(args.columns), figsize=(4.4 * len(args.columns), 3.4), squeeze=False)
-    counts, colours = {}, {}
     for run in runs:
         group = group_of(run, args.by)
-        if group not in colours:
-            taken = set(colours.values())
-            colours[group] = COLOURS.get(group) or next(
-                (c for c in (COLOURS.get(run.variant), *OTHER_COLOURS) if c and c not in taken), "tab:gray")
-        style = STYLES[counts.get(group, 0) % len(STYLES)]
-        counts[group] = counts.get(group, 0) + 1
+        style = STYLES[groups[group].index(run) % len(STYLES)]  # solid for its first run, then dashed, dotted
         for ax, c in zip(axes[0], args.columns):
             if c in run.metrics:
                 ax.plot(run.metrics["frames"], smooth(run.metrics[c], args.smooth), style,
@@ -150,7 +150,7 @@ def main(argv=None) -> None:
         ax.set_title(c + (f" (mean of {args.smooth} rows)" if args.smooth > 1 else ""), fontsize="small")
         ax.set_xlabel("frames")
     axes[0][0].legend(loc="best", fontsize="x-small")
-    fig.suptitle(", ".join(f"{v}: {n} run{'s' if n > 1 else ''}" for v, n in counts.items()), fontsize="small")
+    fig.suptitle(", ".join(f"{g}: {len(m)} run{'s' if len(m) > 1 else ''}" for g, m in groups.items()), fontsize="small")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)

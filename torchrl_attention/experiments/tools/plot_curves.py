@@ -49,7 +49,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from torchrl_attention.conf import CONFIG_DIR  # noqa: E402
-from torchrl_attention.experiments import run_folders, sweeps, tables  # noqa: E402
+from torchrl_attention.experiments import groups, run_folders, sweeps, tables  # noqa: E402
 
 CONF = CONFIG_DIR
 
@@ -174,8 +174,8 @@ def main(argv=None) -> None:
     # read every run and choose the usable ones
     runs = run_folders.load_runs(args.sweep_dirs, progress=True)
     if args.by_ratio:
-        runs = run_folders.by_ratio(runs)
-    mixed = run_folders.mixed_ratios([r for r in runs if r.status != run_folders.INVALID])
+        runs = groups.by_ratio(runs)
+    mixed = groups.mixed_ratios([r for r in runs if r.status != run_folders.INVALID])
     if mixed:
         raise SystemExit(f"{len(mixed)} groups mix frames_per_batch values (the first: {mixed[0]}): their runs are "
                          "not seeds of one setting; pass --by-ratio to compare the ratios")
@@ -184,7 +184,7 @@ def main(argv=None) -> None:
     if args.expect is None:
         notes += [
             f"not found (expected from the cross product of values seen): {e} / {v} / seed={s} / reward_norm={n}"
-            for e, v, n, s in run_folders.missing_combinations(runs)
+            for e, v, n, s in groups.missing_combinations(runs)
         ]
     else:
         expected = sweeps.preset_runs(args.expect, config_dir=CONF)
