@@ -71,6 +71,18 @@ def test_get_interval_estimates_a_value_that_is_not_finite_gives_no_interval():
     assert math.isnan(points["d"]) and all(math.isnan(x) for x in intervals["d"])
 
 
+def test_get_interval_estimates_min_scores_one_keeps_a_stratum_with_one_run():
+    strata = ([0.2, 0.6, 0.4], [0.9], [0.1, 0.3])
+    points, intervals = get_interval_estimates({"iqm": strata}, stats.pooled_iqm, num_resamples=400, seed=2,
+                                               min_scores=1)
+    value, low, high = stats.stratified_bootstrap_iqm_ci(strata, num_resamples=400, seed=2)
+    assert (points["iqm"], intervals["iqm"]) == (value, (low, high)) and low < high
+    _, ruled = get_interval_estimates({"iqm": strata}, stats.pooled_iqm, num_resamples=400, seed=2)
+    assert all(math.isnan(x) for x in ruled["iqm"])  # by default the one-seed rule holds
+    with pytest.raises(ValueError, match="min_scores"):
+        get_interval_estimates({"iqm": strata}, stats.pooled_iqm, min_scores=0)
+
+
 def test_get_interval_estimates_bad_resampling_raises_even_without_an_interval():
     with pytest.raises(ValueError, match="confidence"):
         get_interval_estimates({"d": ([1.0], [2.0])}, confidence=1.5)

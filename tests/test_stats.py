@@ -193,3 +193,27 @@ def test_bootstrap_interval_other_aggregate_and_bad_input():
         stats.bootstrap_interval(([1.0], []))
     with pytest.raises(ValueError, match="must not contain NaN"):
         stats.bootstrap_interval(([1.0, float("nan")],), lambda x: x.mean(axis=-1))
+
+
+def test_pooled_iqm_pools_the_groups_over_the_last_axis():
+    assert stats.pooled_iqm(np.array([0.0, 1.0]), np.array([5.0, 5.0, 5.0])) == pytest.approx(11 / 3)
+    resamples = stats.pooled_iqm(np.array([[4.0, 1.0], [0.0, 0.0]]), np.array([[3.0, 2.0], [9.0, 1.0]]))
+    assert resamples.tolist() == [2.5, 0.5]  # row by row: drop 1 and 4; drop 0 and 9
+    rng = np.random.default_rng(0)
+    for n in range(1, 12):
+        x = rng.normal(size=n)
+        assert stats.pooled_iqm(x[:n // 2], x[n // 2:]) == stats.iqm(x)
+
+
+def test_stratified_bootstrap_iqm_ci_draws_task_by_task_from_one_generator():
+    """The stratified IQM is bootstrap_interval over the tasks: the draws of a generator seeded once, task
+    after task, the resamples pooled, sorted and trimmed; the same numbers, bit for bit, as doing so by hand."""
+    tasks = [np.array([0.1, 0.7, 0.2]), np.array([0.9]), np.array([0.4, 0.3, 0.8, 0.6, 0.5])]
+    rng = np.random.default_rng(5)
+    pooled = np.concatenate([t[rng.integers(0, t.size, size=(300, t.size))] for t in tasks], axis=1)
+    pooled.sort(axis=1)
+    cut = int(0.25 * pooled.shape[1])
+    low, high = np.percentile(pooled[:, cut:pooled.shape[1] - cut].mean(axis=1), [2.5, 97.5])
+    want = (stats.iqm(np.concatenate(tasks)), float(low), float(high))
+    assert stats.stratified_bootstrap_iqm_ci(tasks, num_resamples=300, seed=5) == want
+    assert stats.bootstrap_interval(tasks, stats.pooled_iqm, num_resamples=300, seed=5) == want

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fake_sweep import FRAMES_PER_BATCH, TOTAL_FRAMES, level, make_sweep
-from torchrl_attention.experiments import run_folders, tables
+from torchrl_attention.experiments import run_folders, scores, stats, tables
 
 METRIC = "train/episode_return"
 A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
@@ -79,6 +79,22 @@ def test_aggregate_scores_hand_computed_iqm(used):
     assert iqm[(False, "att_ppo")]["n_runs"] == 5 and iqm[(False, "att_ppo")]["n_tasks"] == 2
     for r in rows:
         assert 0.0 <= r["iqm_ci_low"] <= r["iqm"] <= r["iqm_ci_high"] <= 1.0
+
+
+def test_aggregate_scores_is_the_stratified_bootstrap_of_each_variants_tasks(used):
+    rows, _ = tables.aggregate_scores(used, metric=METRIC, num_resamples=300, seed=3)
+    for row in rows:
+        runs = [r for r in used if (r.reward_norm, r.variant) == (row["reward_norm"], row["variant"])]
+        tasks = row["tasks"].split()
+        assert tasks == sorted({r.env_name for r in runs}) and row["n_runs"] == len(runs)
+        per_task = []
+        for task in tasks:
+            values = np.array([scores.run_scores(r, metric=METRIC)[0] for r in used if r.env_name == task])
+            low, high = values.min(), values.max()
+            per_task.append([(scores.run_scores(r, metric=METRIC)[0] - low) / (high - low)
+                             for r in sorted(runs, key=lambda r: str(r.path)) if r.env_name == task])
+        assert (row["iqm"], row["iqm_ci_low"], row["iqm_ci_high"]) == stats.stratified_bootstrap_iqm_ci(
+            per_task, num_resamples=300, seed=3)
 
 
 def test_aggregate_scores_of_auc_hand_computed_iqm(used):

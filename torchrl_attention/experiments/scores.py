@@ -12,7 +12,9 @@
 
 **The one-seed rule**, here and nowhere else: an entry where a group holds fewer than two scores
 (or a score that is not finite) gets its point estimate and no interval (``NaN``, ``NaN``), which
-:func:`verdict` reads as ``"no interval"``: resampling one value shows none of a group's spread.
+:func:`verdict` reads as ``"no interval"``: resampling one value shows none of a group's spread. A
+stratified bootstrap (an aggregate over tasks, its groups the tasks) resamples within each task and
+keeps a task with one run (``min_scores=1``).
 """
 
 from __future__ import annotations
@@ -119,7 +121,7 @@ def mean_of(x):
 
 
 def get_interval_estimates(score_dict: dict, func=stats.mean_difference, *, num_resamples: int = 10_000,
-                           confidence: float = 0.95, seed: int = 0) -> tuple[dict, dict]:
+                           confidence: float = 0.95, seed: int = 0, min_scores: int = 2) -> tuple[dict, dict]:
     """Point estimates and percentile bootstrap intervals of ``func`` over each entry's groups.
 
     Each entry is bootstrapped on its own (:func:`~torchrl_attention.experiments.stats.bootstrap_interval`:
@@ -128,9 +130,15 @@ def get_interval_estimates(score_dict: dict, func=stats.mean_difference, *, num_
     where a group holds fewer than two scores, or a score that is not finite, gets ``func`` of its
     groups as the point estimate and ``(NaN, NaN)`` as its interval.
 
+    A stratified bootstrap is an entry whose groups are the strata of one sample (the tasks of an
+    aggregate over tasks, each task's runs resampled within it, as rliable does:
+    :func:`~torchrl_attention.experiments.stats.pooled_iqm` as ``func``); it passes ``min_scores=1``,
+    since a task with one run only adds that run's score to every resample.
+
     Args:
         score_dict (dict): key -> tuple of 1-D score arrays (the groups ``func`` compares, e.g.
-            ``(variant's, baseline's)``; a one-group tuple for a mean or paired differences).
+            ``(variant's, baseline's)``; a one-group tuple for a mean or paired differences; a
+            stratified aggregate's strata).
         func (callable): the aggregate, ``func(*groups)``, reducing the last axis (default:
             :func:`~torchrl_attention.experiments.stats.mean_difference`, the first group's mean
             minus the second's; :func:`mean_of` for one group).
@@ -139,6 +147,8 @@ def get_interval_estimates(score_dict: dict, func=stats.mean_difference, *, num_
         num_resamples (int): number of bootstrap resamples.
         confidence (float): coverage of the intervals, in (0, 1).
         seed (int): seed of every entry's Generator.
+        min_scores (int): the fewest scores a group holds for its entry to get an interval: 2, the
+            one-seed rule; 1 for a stratified bootstrap.
 
     Returns:
         (point_estimates, interval_estimates): dicts with the keys of ``score_dict``, of floats and
@@ -150,16 +160,22 @@ def get_interval_estimates(score_dict: dict, func=stats.mean_difference, *, num_
         {'same': 2.0, 'one seed': 1.5}
         >>> intervals
         {'same': (2.0, 2.0), 'one seed': (nan, nan)}
+        >>> points, intervals = get_interval_estimates({"iqm": ([0.0, 0.0, 0.0], [1.0])}, stats.pooled_iqm,
+        ...                                            min_scores=1)
+        >>> points, intervals  # a stratified IQM over two tasks, one with a single run: each resample pools 0, 0, 0, 1
+        ({'iqm': 0.0}, {'iqm': (0.0, 0.0)})
         >>> get_interval_estimates({"d": ([1.0, 3.0],)}, mean_of, num_resamples=0)
         Traceback (most recent call last):
         ...
         ValueError: num_resamples must be a positive integer, got 0
     """
     stats.check_resampling(num_resamples, confidence)
+    if isinstance(min_scores, bool) or not isinstance(min_scores, int) or min_scores < 1:
+        raise ValueError(f"min_scores must be a positive integer, got {min_scores!r}")
     points, intervals = {}, {}
     for key, groups in score_dict.items():
         groups = tuple(np.asarray(g, dtype=np.float64) for g in groups)
-        if any(g.size < 2 or not np.isfinite(g).all() for g in groups):  # the one-seed rule
+        if any(g.size < min_scores or not np.isfinite(g).all() for g in groups):  # the one-seed rule
             points[key], intervals[key] = float(func(*groups)), (math.nan, math.nan)
             continue
         point, low, high = stats.bootstrap_interval(groups, func, num_resamples=num_resamples,

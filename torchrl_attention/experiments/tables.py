@@ -221,7 +221,10 @@ def aggregate_scores(
     every variant is aggregated over the same tasks: those where each of that
     setting's variants has runs. A task that only some variants have (a sweep
     still running) is left out of that setting's aggregate, with a note, so
-    that no variant's IQM rests on tasks the others were not scored on.
+    that no variant's IQM rests on tasks the others were not scored on. The IQM
+    and its interval are :func:`~torchrl_attention.experiments.scores.get_interval_estimates`
+    of :func:`~torchrl_attention.experiments.stats.pooled_iqm`, each task a stratum
+    (its runs resampled within it; a task with one run is kept).
 
     Args:
         runs (sequence of Run): the used runs.
@@ -268,26 +271,28 @@ def aggregate_scores(
             have = [v for v in variants if env_name in per_variant[v]]
             notes.append(f"aggregate ({name}, reward_norm {on_off(reward_norm)}): {env_name} left out, only "
                          f"{', '.join(have)} of {', '.join(variants)} have runs there")
-    rows = []
+    # per (reward_norm, variant) its tasks' normalised scores, each task a stratum of the bootstrap
+    strata = {}
     for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
         per_task = {t: scores for t, scores in normalised[key].items() if t in common[key[0]]}
-        tasks = sorted(per_task)
-        if not tasks:
-            continue
-        value, low, high = stats.stratified_bootstrap_iqm_ci(
-            [per_task[t] for t in tasks], num_resamples=num_resamples, confidence=confidence, seed=seed
-        )
+        if per_task:
+            strata[key] = {t: per_task[t] for t in sorted(per_task)}
+    points, intervals = get_interval_estimates(
+        {key: tuple(per_task.values()) for key, per_task in strata.items()}, stats.pooled_iqm,
+        num_resamples=num_resamples, confidence=confidence, seed=seed, min_scores=1)
+    rows = []
+    for key, per_task in strata.items():
         rows.append(
             {
                 "reward_norm": key[0],
                 "variant": key[1],
                 "score": score,
-                "n_tasks": len(tasks),
-                "n_runs": sum(len(per_task[t]) for t in tasks),
-                "tasks": " ".join(tasks),
-                "iqm": value,
-                "iqm_ci_low": low,
-                "iqm_ci_high": high,
+                "n_tasks": len(per_task),
+                "n_runs": sum(len(scores) for scores in per_task.values()),
+                "tasks": " ".join(per_task),
+                "iqm": points[key],
+                "iqm_ci_low": intervals[key][0],
+                "iqm_ci_high": intervals[key][1],
                 "normalisation": f"min-max of {name} over all used runs of the task",
             }
         )
