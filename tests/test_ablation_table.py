@@ -1,4 +1,4 @@
-"""scripts/ablation_table.py and the cell grouping behind it (tables.ablation_cells / summarise_cells)."""
+"""scripts/ablation_table.py and the cell grouping behind it (ablations.ablation_cells / summarise_cells)."""
 import csv
 import json
 import os
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from fake_sweep import level, write_config, write_metrics
-from torchrl_attention.experiments import run_folders, tables
+from torchrl_attention.experiments import ablations, run_folders
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = "InvertedPendulum-v5"
@@ -35,11 +35,11 @@ def _ablation(root):
 def test_ablation_cells_groups_by_the_overrides_that_differ(tmp_path):
     _ablation(tmp_path)
     runs = [r for r in run_folders.load_runs([tmp_path]) if r.status == run_folders.COMPLETE]
-    cells = tables.ablation_cells(runs, [run_folders.run_overrides(r.path) for r in runs])
+    cells = ablations.ablation_cells(runs, [run_folders.run_overrides(r.path) for r in runs])
     assert sorted(cells) == sorted((f"optim.clip_grad={c}", v) for c in ("joint", "per_module")
                                    for v in ("ppo", "att_ppo"))
     assert all(len(m) == 2 for m in cells.values())  # the partial seed is not among them
-    rows = {(r["cell"], r["variant"]): r for r in tables.summarise_cells(cells, metric="train/episode_return")}
+    rows = {(r["cell"], r["variant"]): r for r in ablations.summarise_cells(cells, metric="train/episode_return")}
     row = rows[("optim.clip_grad=per_module", "att_ppo")]
     c = [level(ENV, "att_ppo", s, False) + 100 for s in (0, 1)]
     assert row["n_seeds"] == 2 and row["seeds"] == "0 1"

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from torchrl_attention.experiments import grid_map, stats, tables
+from torchrl_attention.experiments import comparisons, grid_map, stats, tables
 from torchrl_attention.experiments.scores import (
     SCORES,
     get_interval_estimates,
@@ -101,9 +101,9 @@ def test_one_seed_rule_is_the_same_in_every_table(make_run):
     base = [make_run([0.0, 5.0], seed=0, train__entropy=[1.0, 1.0])]
     (row,) = [r for r in tables.summarise_groups(new + base, metric=METRIC) if r["variant"] == "att_ppo"]
     assert math.isnan(row["auc_diff_ci_low"]) and row["verdict"] == "no interval"
-    (row,) = tables.column_differences(new, base, columns=["train/entropy"])
+    (row,) = comparisons.column_differences(new, base, columns=["train/entropy"])
     assert math.isnan(row["auc_low"]) and math.isnan(row["train/entropy_low"])
-    (row,) = tables.compare_tasks(new, base, metric=METRIC)  # the one shared seed
+    (row,) = comparisons.compare_tasks(new, base, metric=METRIC)  # the one shared seed
     assert row["seeds"] == "0" and row["verdict"] == "no interval"
     grid = grid_map.TemperatureGrid(rows=[], scores={(10.0, 3.0, s): run_scores(r, metric=METRIC)
                                                      for s, r in enumerate(new)}, missing=[], notes=[],

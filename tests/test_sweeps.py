@@ -7,10 +7,10 @@ import pytest
 from configs import CONF
 from fake_sweep import MISSING, PARTIAL, make_sweep, write_config, write_metrics
 from torchrl_attention.experiments import run_folders
+from torchrl_attention.experiments.render import costs_markdown
 from torchrl_attention.experiments.sweeps import (
     SMALL_FILES,
     collect_runs,
-    costs_markdown,
     expected_status,
     preset_runs,
     run_costs,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fake_sweep import FRAMES_PER_BATCH, TOTAL_FRAMES, level, make_sweep
-from torchrl_attention.experiments import run_folders, scores, stats, tables
+from torchrl_attention.experiments import render, run_folders, scores, stats, tables
 
 METRIC = "train/episode_return"
 A, B = "InvertedPendulum-v5", "HalfCheetah-v5"
@@ -25,10 +25,10 @@ def _row(rows, reward_norm, env_name, variant):
 def test_run_scores_known_final_and_auc(used):
     run = next(r for r in used if (r.env_name, r.variant, r.seed, r.reward_norm) == (B, "att_critic", 2, False))
     c = level(B, "att_critic", 2, False)
-    final, auc = tables.run_scores(run, metric=METRIC)
+    final, auc = scores.run_scores(run, metric=METRIC)
     assert final == pytest.approx(0.975 * c)  # rows at 950 and 1000 frames: 0.95 c and c
     assert auc == pytest.approx(0.525 * c)  # a line from 0.05 c to c
-    final, auc = tables.run_scores(run, metric="eval/episode_return")
+    final, auc = scores.run_scores(run, metric="eval/episode_return")
     assert (final, auc) == (pytest.approx(c), pytest.approx(c))
 
 
@@ -134,10 +134,10 @@ def test_aggregate_scores_leaves_out_constant_task(used):
     run = used[0]
     rows, notes = tables.aggregate_scores([run], metric=METRIC, num_resamples=10)
     assert rows == [] and notes == [f"aggregate (final return): {run.env_name} left out, all its runs have final "
-                                    f"return {tables.run_scores(run, metric=METRIC)[0]}"]
+                                    f"return {scores.run_scores(run, metric=METRIC)[0]}"]
     rows, notes = tables.aggregate_scores([run], metric=METRIC, score="auc", num_resamples=10)
     assert rows == [] and notes == [f"aggregate (AUC): {run.env_name} left out, all its runs have AUC "
-                                    f"{tables.run_scores(run, metric=METRIC)[1]}"]
+                                    f"{scores.run_scores(run, metric=METRIC)[1]}"]
 
 
 def test_aggregate_scores_uses_only_tasks_every_variant_has(used):
@@ -172,7 +172,7 @@ def test_results_markdown_splits_by_reward_norm_and_lists_notes(used):
     rows = tables.summarise_groups(used, metric=METRIC, num_resamples=100)
     aggregate, _ = tables.aggregate_scores(used, metric=METRIC, num_resamples=100)
     aucs, _ = tables.aggregate_scores(used, metric=METRIC, score="auc", num_resamples=100)
-    text = tables.results_markdown(rows, aggregate + aucs, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
+    text = render.results_markdown(rows, aggregate + aucs, ["excluded (missing: no metrics.csv): X"], metric=METRIC,
                                    fraction=0.1, confidence=0.95, num_resamples=100)
     off, on = text.index("## reward_norm = off"), text.index("## reward_norm = on")
     assert off < on < text.index("## Notes")
@@ -197,10 +197,10 @@ def test_summarise_groups_single_seed_has_no_interval(used):
 
 
 def test_verdict_reads_the_interval_against_zero():
-    assert tables.verdict(1.0, 2.0) == "helps"
-    assert tables.verdict(-2.0, -1.0) == "hurts"
-    assert tables.verdict(-1.0, 2.0) == tables.verdict(0.0, 1.0) == "cannot be told apart"
-    assert tables.verdict(float("nan"), 1.0) == "no interval"
+    assert scores.verdict(1.0, 2.0) == "helps"
+    assert scores.verdict(-2.0, -1.0) == "hurts"
+    assert scores.verdict(-1.0, 2.0) == scores.verdict(0.0, 1.0) == "cannot be told apart"
+    assert scores.verdict(float("nan"), 1.0) == "no interval"
 
 
 def test_critic_gaps_is_attention_minus_mlp_whichever_critic_is_the_shadow():

@@ -1,11 +1,11 @@
-"""tables.column_differences / run_mean and the training_signals tool: what else differs between two variants."""
+"""comparisons.column_differences / run_mean and the training_signals tool: what else differs between two variants."""
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from torchrl_attention.experiments import tables
+from torchrl_attention.experiments import comparisons, scores
 from torchrl_attention.experiments.run_folders import COMPLETE, Run
 from torchrl_attention.experiments.tools import training_signals
 
@@ -24,11 +24,11 @@ def test_column_differences_take_each_runs_mean_and_the_difference_of_the_groups
     att = [_run("A-v5", "att_ppo", s, level=10 + s, entropy=1.0 + 0.01 * s, kl=0.02) for s in range(3)]
     ppo = [_run("A-v5", "ppo", s, level=5 + s, entropy=2.0 + 0.01 * s) for s in range(3)]
     ppo.append(_run("A-v5", "ppo", 3, level=999, entropy=999, status="partial"))  # not complete: left out
-    (row,) = tables.column_differences(att, ppo, columns=["train/entropy", "train/kl_approx"])
+    (row,) = comparisons.column_differences(att, ppo, columns=["train/entropy", "train/kl_approx"])
     assert (row["task"], row["n"], row["ref_n"]) == ("A-v5", 3, 3)
     assert row["train/entropy"] == pytest.approx(1.01) and row["ref_train/entropy"] == pytest.approx(2.01)
     assert row["train/entropy_diff"] == pytest.approx(-1.0) and row["train/entropy_high"] < 0
-    assert row["auc"] == pytest.approx(tables.run_scores(att[1], metric="train/episode_return")[1])
+    assert row["auc"] == pytest.approx(scores.run_scores(att[1], metric="train/episode_return")[1])
     assert row["auc_diff"] == pytest.approx(row["auc"] - row["ref_auc"]) and row["auc_low"] > 0
     # a column one side never logged: its mean is NaN there, and no interval
     assert math.isnan(row["ref_train/kl_approx"]) and math.isnan(row["train/kl_approx_low"])
@@ -37,7 +37,7 @@ def test_column_differences_take_each_runs_mean_and_the_difference_of_the_groups
 def test_column_differences_skip_tasks_one_side_lacks_and_give_one_run_no_interval():
     att = [_run("A-v5", "att_ppo", 0, level=1, entropy=1.0), _run("B-v5", "att_ppo", 0, level=1, entropy=1.0)]
     ppo = [_run("A-v5", "ppo", 0, level=1, entropy=3.0)]
-    (row,) = tables.column_differences(att, ppo, columns=["train/entropy"])
+    (row,) = comparisons.column_differences(att, ppo, columns=["train/entropy"])
     assert row["task"] == "A-v5" and row["train/entropy_diff"] == pytest.approx(-2.0)
     assert math.isnan(row["train/entropy_low"])
 

@@ -30,9 +30,8 @@ from torchrl_attention.experiments.run_folders import (
     find_run_dirs,
     read_run,
 )
-from torchrl_attention.experiments.render import costs_markdown
 
-__all__ = ["SMALL_FILES", "collect_runs", "costs_markdown", "expected_status", "preset_runs", "run_costs"]
+__all__ = ["SMALL_FILES", "collect_runs", "expected_status", "preset_runs", "run_costs"]
 
 #: A run's files that :func:`collect_runs` copies (each when present): what the tables, the
 #: figures and ``skip_complete`` read, and the composed config. Checkpoints and logs stay behind.

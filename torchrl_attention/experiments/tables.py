@@ -4,7 +4,7 @@ Its rows are data (what goes to the csv files); their Markdown is
 :mod:`torchrl_attention.experiments.render`'s. Runs are scored and groups compared by
 :mod:`torchrl_attention.experiments.scores` (the one-seed rule included); two sets of runs compared
 task by task are :mod:`~torchrl_attention.experiments.comparisons`' and an ablation's cells
-:mod:`~torchrl_attention.experiments.ablations`' (their functions are importable from here too).
+:mod:`~torchrl_attention.experiments.ablations`'.
 
 Runs (from :mod:`torchrl_attention.experiments.run_folders`) are grouped by
 ``(reward_norm, env_name, variant)`` (:func:`group_runs`, by
@@ -44,38 +44,18 @@ import math
 import numpy as np
 
 from torchrl_attention.experiments import stats
-from torchrl_attention.experiments.ablations import ablation_cells, summarise_cells
-from torchrl_attention.experiments.comparisons import column_differences, compare_tasks
 from torchrl_attention.experiments.formats import on_off
 from torchrl_attention.experiments.groups import group_by
-from torchrl_attention.experiments.render import results_markdown
-from torchrl_attention.experiments.scores import (
-    SCORES,
-    get_interval_estimates,
-    run_mean,
-    run_scores,
-    score_runs,
-    summarise,
-    verdict,
-)
+from torchrl_attention.experiments.scores import SCORES, get_interval_estimates, run_scores, score_runs, summarise, verdict
 from torchrl_attention.training.variants import VARIANTS
 
 __all__ = [
-    "SCORES",
     "VARIANT_ORDER",
-    "ablation_cells",
-    "column_differences",
-    "summarise_cells",
     "aggregate_scores",
-    "compare_tasks",
     "critic_gap",
     "critic_gaps",
     "group_curves",
     "group_runs",
-    "verdict",
-    "results_markdown",
-    "run_mean",
-    "run_scores",
     "summarise_groups",
     "variant_sort_key",
     "write_csv",

@@ -49,7 +49,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from torchrl_attention.conf import CONFIG_DIR  # noqa: E402
-from torchrl_attention.experiments import groups, run_folders, sweeps, tables  # noqa: E402
+from torchrl_attention.experiments import groups, render, run_folders, scores, sweeps, tables  # noqa: E402
 
 CONF = CONFIG_DIR
 
@@ -201,7 +201,7 @@ def main(argv=None) -> None:
     table = tables.summarise_groups(used, metric=args.metric, baseline=args.baseline, fraction=args.fraction,
                                      **bootstrap)
     aggregate = []
-    for score in tables.SCORES:  # the IQM of final return, then of AUC
+    for score in scores.SCORES:  # the IQM of final return, then of AUC
         rows, aggregate_notes = tables.aggregate_scores(used, metric=args.metric, fraction=args.fraction,
                                                         score=score, **bootstrap)
         aggregate += rows
@@ -210,7 +210,7 @@ def main(argv=None) -> None:
     per_run = []
     for run in runs:
         is_used = run.path in used_paths
-        final, auc = tables.run_scores(run, metric=args.metric, fraction=args.fraction) if is_used else (None, None)
+        final, auc = scores.run_scores(run, metric=args.metric, fraction=args.fraction) if is_used else (None, None)
         per_run.append({"path": run.display_path, "env_name": run.env_name, "variant": run.variant, "seed": run.seed,
                         "reward_norm": run.reward_norm, "status": run.status, "rows": run.num_rows,
                         "expected_rows": run.expected_rows, "used": is_used, "final": final, "auc": auc,
@@ -229,7 +229,7 @@ def main(argv=None) -> None:
     tables.write_csv(table, out / "results.csv")
     tables.write_csv(aggregate, out / "aggregate.csv")
     tables.write_csv(per_run, out / "runs.csv")
-    (out / "results.md").write_text(tables.results_markdown(
+    (out / "results.md").write_text(render.results_markdown(
         table, aggregate, notes, metric=args.metric, fraction=args.fraction, confidence=args.confidence,
         num_resamples=args.num_resamples, baseline=args.baseline, header=header, costs=costs))
     for note in notes:

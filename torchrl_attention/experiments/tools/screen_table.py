@@ -38,6 +38,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import comparisons, render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments.scores import run_scores  # noqa: E402
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -81,7 +82,7 @@ def plot(rows, sweep, *, metric: str, path, design: str | None = None) -> None:
         here = sorted((r for r in rows if r["task"] == task), key=lambda r: r["design"])
         for x, row in enumerate(here):
             seeds = {int(s) for s in row["seeds"].split()}
-            scores = [tables.run_scores(r, metric=metric)[1] for r in sweep if r.env_name == task
+            scores = [run_scores(r, metric=metric)[1] for r in sweep if r.env_name == task
                       and r.seed in seeds and r.status == run_folders.COMPLETE
                       and (design or design_of(r)) == row["design"]]
             ax.plot([x] * len(scores), scores, "o", color="tab:orange", markersize=4, alpha=0.8)
