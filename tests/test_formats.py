@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from torchrl_attention.experiments.formats import cell, number, on_off
+from torchrl_attention.experiments.formats import axis, cell, number, on_off
 
 
 @pytest.mark.parametrize("x, want", [(12.345, "12.3"), (99.94, "99.9"), (100.0, "100"), (-1234.5, "-1234"),
@@ -32,6 +32,11 @@ def test_number_digits_and_whole_from():
 def test_cell_none_empty_float_four_digits_other_str():
     assert (cell(None), cell(1234.567), cell(float("nan")), cell(7), cell("ppo"), cell(True)) == (
         "", "1235", "nan", "7", "ppo", "True")
+
+
+@pytest.mark.parametrize("x", [300.0, 3.0, 0.5, 1000.0, 0.000123456, 1234567.0, 10])
+def test_axis_is_the_g_format(x):
+    assert axis(x) == f"{x:g}" == number(x, digits=6, whole_from=math.inf)
 
 
 def test_on_off():

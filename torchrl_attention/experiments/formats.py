@@ -9,14 +9,15 @@ else its ``str``); :func:`on_off` a boolean setting. The tables' styles, each a 
 - comparisons (``compare.md``, ``screen.md``, ``signals.md``): ``number(x)``, 3 significant digits
   below 100 and whole numbers from there;
 - temperature maps: ``number(x, digits=4, whole_from=1000)``;
-- axis values: ``number(x, digits=6)`` (as ``f"{x:g}"``).
+- axis values (a temperature map's betas, in its tables, notes and ticks): :func:`axis`,
+  ``number(x, digits=6, whole_from=math.inf)`` (as ``f"{x:g}"``).
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["cell", "number", "on_off"]
+__all__ = ["axis", "cell", "number", "on_off"]
 
 
 def number(x: float, *, digits: int = 3, whole_from: float = 100.0, nan: str = "nan", minus: str = "-",
@@ -75,6 +76,22 @@ def cell(x, *, digits: int = 4) -> str:
     if isinstance(x, float):
         return number(x, digits=digits, whole_from=math.inf)
     return str(x)
+
+
+def axis(x: float) -> str:
+    """An axis value (a temperature map's beta): ``number(x, digits=6, whole_from=math.inf)``, as ``f"{x:g}"``.
+
+    Args:
+        x (float): the value.
+
+    Returns:
+        str: the text.
+
+    Examples:
+        >>> axis(300.0), axis(0.5), axis(1234567.0)
+        ('300', '0.5', '1.23457e+06')
+    """
+    return number(x, digits=6, whole_from=math.inf)
 
 
 def on_off(setting: bool) -> str:

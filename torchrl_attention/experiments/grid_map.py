@@ -2,8 +2,10 @@
 
 Runs (from :mod:`torchrl_attention.experiments.run_folders`) of one task, variant and reward_norm
 (arguments; :data:`TEMPERATURES` holds those of the ``experiment=temperatures`` preset, the
-defaults) are put in the cells of a grid by the two top-level config keys ``beta_ret`` and
-``beta_critic`` of their ``.hydra/config.yaml``; the runs of a cell are its seeds. The expected grid
+defaults) are put in the cells of a grid by their two temperatures, read from their
+``.hydra/config.yaml`` (:func:`read_temperatures`): ``ret_temperature.beta`` (beta_ret) and
+``critic_temperature.beta`` (beta_critic) where a run has those groups, the top-level keys
+``beta_ret`` and ``beta_critic`` in runs made before; the runs of a cell are its seeds. The expected grid
 is the axes passed in (default: the preset's, :data:`BETA_RET` x :data:`BETA_CRITIC` x
 :data:`SEEDS`, 45 runs). The Markdown and the labels of the map are
 :mod:`torchrl_attention.experiments.render`'s (:func:`~torchrl_attention.experiments.render.grid_markdown`).
@@ -35,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_attention.experiments import groups, run_folders
-from torchrl_attention.experiments.formats import number
+from torchrl_attention.experiments.formats import axis
 from torchrl_attention.experiments.scores import get_interval_estimates, run_scores, score_runs, summarise, verdict
 
 __all__ = ["BETA_CRITIC", "BETA_RET", "SEEDS", "TEMPERATURES", "TemperatureGrid", "baseline_scores",
@@ -69,11 +71,6 @@ def _check_axis(name: str, values, *, kind) -> tuple:
     if len(set(values)) != len(values):
         raise ValueError(f"{name} must not repeat a value, got {list(values)}")
     return values
-
-
-def _g(x: float) -> str:
-    """An axis value in a note, as ``f"{x:g}"``."""
-    return number(x, digits=6, whole_from=math.inf)
 
 
 def summarise_grid(scores: dict, *, beta_ret=BETA_RET, beta_critic=BETA_CRITIC, seeds=SEEDS) -> tuple[list, list]:
@@ -292,7 +289,7 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
             notes.append(f"excluded (config keys beta_ret and beta_critic not both numbers): {run.describe()}")
             continue
         if (r, c, run.seed) not in expected:
-            notes.append(f"outside the grid (beta_ret={_g(r)}, beta_critic={_g(c)}, seed={run.seed}): "
+            notes.append(f"outside the grid (beta_ret={axis(r)}, beta_critic={axis(c)}, seed={run.seed}): "
                          f"{run.describe()}")
             continue
         by_key.setdefault((r, c, run.seed), []).append(run)
@@ -308,7 +305,7 @@ def temperature_grid(runs, *, metric: str = "train/episode_return", fraction: fl
         else:
             reasons[key] = "; ".join(f"{_why_not(run, metric)} ({run.display_path})" for run in candidates)
     rows, missing = summarise_grid(scores, beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds)
-    notes = [f"missing: beta_ret={_g(r)}, beta_critic={_g(c)}, seed={s}: "
+    notes = [f"missing: beta_ret={axis(r)}, beta_critic={axis(c)}, seed={s}: "
              + reasons.get((r, c, s), "no run folder") for r, c, s in missing] + notes
     return TemperatureGrid(rows=rows, scores=scores, missing=missing, notes=notes, complete=len(scores),
                            expected=len(expected), beta_ret=beta_ret, beta_critic=beta_critic, seeds=seeds, env_name=env_name,

@@ -8,8 +8,9 @@ Usage:
 
 Runs are found by walking the sweep dirs for ``.hydra/config.yaml`` and placed by their config
 (``--variant`` on ``--env-name`` with ``--reward-norm``, by default ``experiment=temperatures``'
-``att_ppo`` on ``InvertedDoublePendulum-v5`` with reward_norm on; the top-level ``beta_ret``
-and ``beta_critic``, ``seed``), never by directory names; only complete runs are used. The
+``att_ppo`` on ``InvertedDoublePendulum-v5`` with reward_norm on; ``ret_temperature.beta`` and
+``critic_temperature.beta``, or the top-level ``beta_ret`` and ``beta_critic`` in runs made before;
+``seed``), never by directory names; only complete runs are used. The
 baseline is the complete ``ppo`` runs on the same task and reward setting found under
 ``--baseline-runs``. Writes into ``--out`` (default: the first sweep dir):
 
@@ -32,7 +33,6 @@ Definitions are in the docstring of ``torchrl_attention/experiments/grid_map.py`
 from __future__ import annotations
 
 import argparse
-import math
 import os
 from pathlib import Path
 
@@ -47,7 +47,7 @@ from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from torchrl_attention.experiments import grid_map, render, run_folders, tables  # noqa: E402
-from torchrl_attention.experiments.formats import number, on_off  # noqa: E402
+from torchrl_attention.experiments.formats import axis, on_off  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -110,8 +110,8 @@ def plot(grid, caption: str, *, baseline_auc, metric: str, path: Path) -> None:
             light = abs(shade - 0.5) < 0.3 if diverging else shade > 0.6  # where black text reads better
             ax.text(j, i, render.cell_label(mean[i, j], se[i, j], int(n[i, j])), ha="center", va="center",
                     fontsize="small", color="black" if n[i, j] == 0 or light else "white")
-    ax.set_xticks(range(len(grid.beta_ret)), [number(b, digits=6, whole_from=math.inf) for b in grid.beta_ret])
-    ax.set_yticks(range(len(grid.beta_critic)), [number(b, digits=6, whole_from=math.inf) for b in grid.beta_critic])
+    ax.set_xticks(range(len(grid.beta_ret)), [axis(b) for b in grid.beta_ret])
+    ax.set_yticks(range(len(grid.beta_critic)), [axis(b) for b in grid.beta_critic])
     ax.set_xlabel("beta_ret (attention-GAE)")
     ax.set_ylabel("beta_critic (attention critic)")
     bar = fig.colorbar(image, ax=ax, label=f"AUC of {metric}")
