@@ -1,0 +1,97 @@
+#!/bin/bash
+# Regenerate the committed tables and figures of docs/results from their committed runs, with the tools.
+#
+# usage: bash docs/results/regenerate.sh OUT
+#
+# OUT (created if absent) gets the same layout as docs/results: OUT/quick/results.md is what
+# docs/results/quick/results.md should be, and so on; OUT/logs/<step>.stdout is each tool's output (the
+# output folder written as OUT, then its exit status). The check: every file OUT/<folder>/<file> the same,
+# byte for byte, as docs/results/<folder>/<file>. The script ends by comparing them itself (cmp), a line
+# per file: "same", "DIFFERS" or "not committed". Two regenerations at two commits compare the same way
+# (diff -r OUT1 OUT2, logs included), which is how a change to the tools is shown to keep every number.
+#
+# Known differences from the committed files:
+# - raw_reward_ablation/confirmation*/: committed by an older plot_curves (no AUC columns, no costs.csv);
+#   today's files add those, the numbers they share are the same;
+# - ratio_screen/ppo_*_ratios/runs.csv: their runs were read from a copy at /tmp/ratio_ppo; here the copy
+#   is OUT/copies/<three|four>/ratio_ppo, read from its parent folder, so the path column lacks "/tmp/".
+#
+# Slow steps (a few minutes on two cores): ratio_screen and thesis9. Run from anywhere; it works in the
+# repository that holds it (the tools of that checkout, its docs/results).
+set -u
+[ $# -eq 1 ] || { echo "usage: bash $0 OUT" >&2; exit 2; }
+mkdir -p "$1" && O=$(cd "$1" && pwd)
+cd "$(dirname "$0")/../.." || exit 1
+export PYTHONPATH=$PWD OMP_NUM_THREADS=1
+ROOT=$PWD R=docs/results  # relative: the tables name the folders as given (docs/results/thesis9/runs)
+mkdir -p "$O/logs"
+
+# run NAME COMMAND...: the command's stdout (OUT for the output folder) and exit status to logs/NAME.stdout
+run() {
+    local name=$1; shift
+    echo "== $name" >&2
+    "$@" 2> "$O/logs/$name.stderr" | sed "s#$O#OUT#g" > "$O/logs/$name.stdout"
+    echo "rc=${PIPESTATUS[0]}" >> "$O/logs/$name.stdout"
+}
+
+run ip_spread python3 scripts/plot_columns.py $R/ip_spread/runs --columns train/episode_return train/entropy \
+    train/spread_signal --smooth 3 --after 30000 --out $O/ip_spread/columns.png
+run memory_sample python3 scripts/compare_runs.py $R/memory_sample/runs --reference $R/thesis9/runs \
+    --variant att_ppo --reward-norm true --label memory_sample=1500 --reference-label "thesis9 att_ppo_rn" \
+    --out $O/memory_sample
+run paired_sample python3 scripts/compare_runs.py $R/paired_sample/runs/*/rnTrue/att_ppo/memory_sample1500 \
+    --reference $R/paired_sample/runs/*/rnTrue/att_ppo/memory_sampleNone --paired \
+    --label sampled --reference-label exact --out $O/paired_sample
+run quick python3 scripts/plot_curves.py $R/quick/runs --out $O/quick
+run ablation python3 scripts/ablation_table.py $R/raw_reward_ablation/runs/ablation --out $O/raw_reward_ablation
+run confirmation python3 scripts/plot_curves.py $R/quick/runs/InvertedDoublePendulum-v5 \
+    $R/raw_reward_ablation/runs/final/InvertedDoublePendulum-v5 --out $O/raw_reward_ablation/confirmation
+run confirmation_ip python3 scripts/plot_curves.py $R/quick/runs/InvertedPendulum-v5 \
+    --out $O/raw_reward_ablation/confirmation_ip
+run confirm_on python3 scripts/screen_table.py $R/temperature_confirm/runs/*/rnTrue --reference $R/thesis9/runs \
+    --out $O/temperature_confirm/rn_on
+run confirm_off python3 scripts/screen_table.py $R/temperature_confirm/runs/*/rnFalse --reference $R/thesis9/runs \
+    --out $O/temperature_confirm/rn_off
+run temperature_screen python3 scripts/screen_table.py $R/temperature_screen/runs --reference $R/thesis9/runs \
+    --corners $R/temperatures/runs --out $O/temperature_screen
+run temperatures python3 scripts/plot_temperatures.py $R/temperatures/runs --baseline-runs $R/thesis9/runs \
+    --out $O/temperatures
+S=$R/temperature_screen/runs; C=rnTrue/att_ppo/att_ppo_rn_learned_ret_beta_ret100.0_beta_critic10.0
+run terminal_screen python3 scripts/screen_table.py $R/terminal_screen/runs $S/InvertedPendulum-v5/$C \
+    $S/InvertedDoublePendulum-v5/$C $S/Hopper-v5/$C --reference $R/thesis9/runs --out $O/terminal_screen
+T9=$R/thesis9/runs/InvertedPendulum-v5/rnTrue/ppo
+run ip_columns python3 scripts/plot_columns.py $T9/seed0 $T9/seed1 $T9/seed2 $S/InvertedPendulum-v5/$C \
+    $R/terminal_screen/runs/InvertedPendulum-v5 --by cell --columns train/episode_return train/entropy \
+    train/spread_signal --smooth 3 --after 40000 --out $O/terminal_screen/ip_columns.png
+run against_learned_ret python3 scripts/compare_runs.py $R/terminal_screen/runs --reference $S/InvertedPendulum-v5/$C \
+    $S/InvertedDoublePendulum-v5/$C $S/Hopper-v5/$C --variant att_ppo --reward-norm true \
+    --out $O/terminal_screen/against_learned_ret --label "terminal reserve"
+run signals_on python3 -m torchrl_attention.experiments training_signals $R/thesis9/runs --reward-norm true \
+    --out $O/thesis9/signals_rn_on
+run signals_off python3 -m torchrl_attention.experiments training_signals $R/thesis9/runs --reward-norm false \
+    --out $O/thesis9/signals_rn_off
+
+# ratio_screen's choice: ppo's runs only, each ratio its own group, the 2,000-frame ones thesis9's seeds 0-2
+# (ppo_three_ratios: before the 250-frame runs; ppo_four_ratios: with them)
+for n in three four; do
+    copy=$O/copies/$n/ratio_ppo
+    rm -rf "$copy" && mkdir -p "$copy"
+    for run_dir in $R/ratio_screen/runs/*/rnTrue/ppo/fpb*; do
+        [ $n = three ] && [ "$(basename $run_dir)" = fpb250 ] && continue
+        task=${run_dir#$R/ratio_screen/runs/}
+        mkdir -p "$copy/$(dirname $task)" && cp -r $run_dir "$copy/$(dirname $task)/"
+    done
+    for t in $R/thesis9/runs/*; do for s in 0 1 2; do
+        mkdir -p "$copy/thesis9/$(basename $t)" && cp -r $t/rnTrue/ppo/seed$s "$copy/thesis9/$(basename $t)/"
+    done; done
+    (cd "$O/copies/$n" && run ratio_$n python3 "$ROOT/scripts/plot_curves.py" ratio_ppo --by-ratio \
+        --baseline ppo@2000 --out $O/ratio_screen/ppo_${n}_ratios)
+done
+run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
+
+# the check: each file made against the committed one of the same path
+cd "$O" && find . -path ./logs -prune -o -path ./copies -prune -o -type f -print | sort | while read -r f; do
+    if [ ! -f "$ROOT/$R/${f#./}" ]; then echo "not committed  ${f#./}"
+    elif cmp -s "$f" "$ROOT/$R/${f#./}"; then echo "same           ${f#./}"
+    else echo "DIFFERS        ${f#./}"; fi
+done
