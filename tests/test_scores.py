@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from torchrl_attention.experiments import grid_map, stats, tables
+from torchrl_attention.experiments import comparisons, grid_map, stats, tables
 from torchrl_attention.experiments.scores import (
     SCORES,
     get_interval_estimates,
@@ -71,6 +71,18 @@ def test_get_interval_estimates_a_value_that_is_not_finite_gives_no_interval():
     assert math.isnan(points["d"]) and all(math.isnan(x) for x in intervals["d"])
 
 
+def test_get_interval_estimates_min_scores_one_keeps_a_stratum_with_one_run():
+    strata = ([0.2, 0.6, 0.4], [0.9], [0.1, 0.3])
+    points, intervals = get_interval_estimates({"iqm": strata}, stats.pooled_iqm, num_resamples=400, seed=2,
+                                               min_scores=1)
+    value, low, high = stats.stratified_bootstrap_iqm_ci(strata, num_resamples=400, seed=2)
+    assert (points["iqm"], intervals["iqm"]) == (value, (low, high)) and low < high
+    _, ruled = get_interval_estimates({"iqm": strata}, stats.pooled_iqm, num_resamples=400, seed=2)
+    assert all(math.isnan(x) for x in ruled["iqm"])  # by default the one-seed rule holds
+    with pytest.raises(ValueError, match="min_scores"):
+        get_interval_estimates({"iqm": strata}, stats.pooled_iqm, min_scores=0)
+
+
 def test_get_interval_estimates_bad_resampling_raises_even_without_an_interval():
     with pytest.raises(ValueError, match="confidence"):
         get_interval_estimates({"d": ([1.0], [2.0])}, confidence=1.5)
@@ -89,9 +101,9 @@ def test_one_seed_rule_is_the_same_in_every_table(make_run):
     base = [make_run([0.0, 5.0], seed=0, train__entropy=[1.0, 1.0])]
     (row,) = [r for r in tables.summarise_groups(new + base, metric=METRIC) if r["variant"] == "att_ppo"]
     assert math.isnan(row["auc_diff_ci_low"]) and row["verdict"] == "no interval"
-    (row,) = tables.column_differences(new, base, columns=["train/entropy"])
+    (row,) = comparisons.column_differences(new, base, columns=["train/entropy"])
     assert math.isnan(row["auc_low"]) and math.isnan(row["train/entropy_low"])
-    (row,) = tables.compare_tasks(new, base, metric=METRIC)  # the one shared seed
+    (row,) = comparisons.compare_tasks(new, base, metric=METRIC)  # the one shared seed
     assert row["seeds"] == "0" and row["verdict"] == "no interval"
     grid = grid_map.TemperatureGrid(rows=[], scores={(10.0, 3.0, s): run_scores(r, metric=METRIC)
                                                      for s, r in enumerate(new)}, missing=[], notes=[],

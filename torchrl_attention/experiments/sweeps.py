@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_attention.experiments.groups import expected_against_found
 from torchrl_attention.experiments.run_folders import (
     COMPLETE,
     FAILED,
@@ -26,13 +27,11 @@ from torchrl_attention.experiments.run_folders import (
     MISSING,
     NO_FINAL_EVAL,
     PARTIAL,
-    expected_against_found,
     find_run_dirs,
     read_run,
 )
-from torchrl_attention.experiments.render import costs_markdown
 
-__all__ = ["SMALL_FILES", "collect_runs", "costs_markdown", "expected_status", "preset_runs", "run_costs"]
+__all__ = ["SMALL_FILES", "collect_runs", "expected_status", "preset_runs", "run_costs"]
 
 #: A run's files that :func:`collect_runs` copies (each when present): what the tables, the
 #: figures and ``skip_complete`` read, and the composed config. Checkpoints and logs stay behind.

@@ -4,10 +4,11 @@ Its rows are data (what goes to the csv files); their Markdown is
 :mod:`torchrl_attention.experiments.render`'s. Runs are scored and groups compared by
 :mod:`torchrl_attention.experiments.scores` (the one-seed rule included); two sets of runs compared
 task by task are :mod:`~torchrl_attention.experiments.comparisons`' and an ablation's cells
-:mod:`~torchrl_attention.experiments.ablations`' (their functions are importable from here too).
+:mod:`~torchrl_attention.experiments.ablations`'.
 
 Runs (from :mod:`torchrl_attention.experiments.run_folders`) are grouped by
-``(reward_norm, env_name, variant)``; the runs of a group are its seeds.
+``(reward_norm, env_name, variant)`` (:func:`group_runs`, by
+:func:`~torchrl_attention.experiments.groups.group_by`); the runs of a group are its seeds.
 Runs with reward normalisation on and off are always separate groups, and
 every table is split by ``reward_norm``.
 
@@ -43,37 +44,18 @@ import math
 import numpy as np
 
 from torchrl_attention.experiments import stats
-from torchrl_attention.experiments.ablations import ablation_cells, summarise_cells
-from torchrl_attention.experiments.comparisons import column_differences, compare_tasks
 from torchrl_attention.experiments.formats import on_off
-from torchrl_attention.experiments.render import results_markdown
-from torchrl_attention.experiments.scores import (
-    SCORES,
-    get_interval_estimates,
-    run_mean,
-    run_scores,
-    score_runs,
-    summarise,
-    verdict,
-)
+from torchrl_attention.experiments.groups import group_by
+from torchrl_attention.experiments.scores import SCORES, get_interval_estimates, run_scores, score_runs, summarise, verdict
 from torchrl_attention.training.variants import VARIANTS
 
 __all__ = [
-    "SCORES",
     "VARIANT_ORDER",
-    "ablation_cells",
-    "column_differences",
-    "summarise_cells",
     "aggregate_scores",
-    "compare_tasks",
     "critic_gap",
     "critic_gaps",
     "group_curves",
     "group_runs",
-    "verdict",
-    "results_markdown",
-    "run_mean",
-    "run_scores",
     "summarise_groups",
     "variant_sort_key",
     "write_csv",
@@ -123,10 +105,7 @@ def group_runs(runs) -> dict:
         ...                                                   run("ppo", 0, 4.0)]).items()}
         {(True, 'A-v5', 'ppo'): [0, 1], (True, 'A-v5', 'att_ppo'): [1]}
     """
-    groups = {}
-    for run in runs:
-        groups.setdefault(run.group, []).append(run)
-    return {g: sorted(groups[g], key=lambda r: r.seed) for g in sorted(groups, key=_group_key)}
+    return group_by(runs, key=lambda run: run.group, sort_groups=_group_key, sort_runs=lambda run: run.seed)
 
 
 def summarise_groups(
@@ -222,7 +201,10 @@ def aggregate_scores(
     every variant is aggregated over the same tasks: those where each of that
     setting's variants has runs. A task that only some variants have (a sweep
     still running) is left out of that setting's aggregate, with a note, so
-    that no variant's IQM rests on tasks the others were not scored on.
+    that no variant's IQM rests on tasks the others were not scored on. The IQM
+    and its interval are :func:`~torchrl_attention.experiments.scores.get_interval_estimates`
+    of :func:`~torchrl_attention.experiments.stats.pooled_iqm`, each task a stratum
+    (its runs resampled within it; a task with one run is kept).
 
     Args:
         runs (sequence of Run): the used runs.
@@ -269,26 +251,28 @@ def aggregate_scores(
             have = [v for v in variants if env_name in per_variant[v]]
             notes.append(f"aggregate ({name}, reward_norm {on_off(reward_norm)}): {env_name} left out, only "
                          f"{', '.join(have)} of {', '.join(variants)} have runs there")
-    rows = []
+    # per (reward_norm, variant) its tasks' normalised scores, each task a stratum of the bootstrap
+    strata = {}
     for key in sorted(normalised, key=lambda k: (k[0], variant_sort_key(k[1]))):
         per_task = {t: scores for t, scores in normalised[key].items() if t in common[key[0]]}
-        tasks = sorted(per_task)
-        if not tasks:
-            continue
-        value, low, high = stats.stratified_bootstrap_iqm_ci(
-            [per_task[t] for t in tasks], num_resamples=num_resamples, confidence=confidence, seed=seed
-        )
+        if per_task:
+            strata[key] = {t: per_task[t] for t in sorted(per_task)}
+    points, intervals = get_interval_estimates(
+        {key: tuple(per_task.values()) for key, per_task in strata.items()}, stats.pooled_iqm,
+        num_resamples=num_resamples, confidence=confidence, seed=seed, min_scores=1)
+    rows = []
+    for key, per_task in strata.items():
         rows.append(
             {
                 "reward_norm": key[0],
                 "variant": key[1],
                 "score": score,
-                "n_tasks": len(tasks),
-                "n_runs": sum(len(per_task[t]) for t in tasks),
-                "tasks": " ".join(tasks),
-                "iqm": value,
-                "iqm_ci_low": low,
-                "iqm_ci_high": high,
+                "n_tasks": len(per_task),
+                "n_runs": sum(len(scores) for scores in per_task.values()),
+                "tasks": " ".join(per_task),
+                "iqm": points[key],
+                "iqm_ci_low": intervals[key][0],
+                "iqm_ci_high": intervals[key][1],
                 "normalisation": f"min-max of {name} over all used runs of the task",
             }
         )
