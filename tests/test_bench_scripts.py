@@ -1,6 +1,5 @@
-"""The benchmark scripts: bench_training's summary of a run, and both scripts end to end (tiny sizes)."""
+"""The benchmarks (``torchrl_attention.benchmarks``): their pieces, and ``scripts/bench_*.py`` end to end (tiny sizes)."""
 
-import importlib.util
 import os
 import subprocess
 import sys
@@ -8,14 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from torchrl_attention.benchmarks import critic as bench_critic
+from torchrl_attention.benchmarks import estimator as bench_estimator
+from torchrl_attention.benchmarks import training as bench_training
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _load(script):
-    spec = importlib.util.spec_from_file_location(f"_script_{Path(script).stem}", ROOT / "scripts" / script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _row(frames, size, collect, estimate, optimise):
@@ -24,16 +20,15 @@ def _row(frames, size, collect, estimate, optimise):
 
 
 def test_bench_training_summarise_uses_iterations_on_the_full_memory():
-    bench = _load("bench_training.py")
     rows = [_row(2000, "2000", 1.0, 0.0, 1.0), _row(4000, "4000", 1.0, 1.0, 2.0),
             _row(6000, "4000", 1.0, 3.0, 4.0), _row(8000, "4000", 1.0, 5.0, 6.0)]
-    fps, phases = bench.summarise(rows)
+    fps, phases = bench_training.summarise(rows)
     assert fps == pytest.approx(8000 / 26.0)  # frames over all phase seconds
     # the third and fourth iterations ran on the 4000-transition memory the second one left
     assert phases == pytest.approx({"collect": 1.0, "estimate": 4.0, "optimise": 5.0})
     # ppo (no memory): every iteration; a memory still growing at the end: the last iteration
-    assert bench.summarise([_row(2000, "", 1.0, 0.0, 1.0), _row(4000, "", 3.0, 0.0, 3.0)])[1]["collect"] == 2.0
-    assert bench.summarise(rows[:2])[1]["optimise"] == 2.0
+    assert bench_training.summarise([_row(2000, "", 1.0, 0.0, 1.0), _row(4000, "", 3.0, 0.0, 3.0)])[1]["collect"] == 2.0
+    assert bench_training.summarise(rows[:2])[1]["optimise"] == 2.0
 
 
 @pytest.mark.slow
@@ -50,19 +45,24 @@ def test_bench_training_runs_and_prints_the_table():
 
 
 def test_bench_estimator_case_reports_time_memory_and_solve():
-    bench = _load("bench_estimator.py")
-    exact = bench.run_case({"n": 1000, "d": 8, "mode": "exact", "repeats": 1})
+    exact = bench_estimator.run_case({"n": 1000, "d": 8, "mode": "exact", "repeats": 1})
     assert exact["seconds"] > 0 and exact["solver"] == "gmres" and exact["residual"] < 1e-5
-    sparse = bench.run_case({"n": 1000, "d": 8, "mode": "exact", "topk": 16, "repeats": 1})
+    sparse = bench_estimator.run_case({"n": 1000, "d": 8, "mode": "exact", "topk": 16, "repeats": 1})
     assert 0.0 <= sparse["dropped_mass_max"] < 1.0
     for mode in ("floor_dense", "floor_sparse"):
-        assert bench.run_case({"n": 1000, "d": 8, "mode": mode, "topk": 16, "repeats": 1})["seconds"] > 0
+        assert bench_estimator.run_case({"n": 1000, "d": 8, "mode": mode, "topk": 16, "repeats": 1})["seconds"] > 0
+
+
+def test_bench_estimator_case_in_a_fresh_process_runs_the_module_itself():
+    """The random-walk table's cases each run in a process of their own (``python -m`` of the module)."""
+    assert bench_estimator.CASE_COMMAND[:2] == ("-m", "torchrl_attention.benchmarks.estimator")
+    r = bench_estimator.in_subprocess({"n": 1000, "d": 8, "mode": "floor_dense", "repeats": 1})
+    assert r["seconds"] > 0 and r["peak_mb"] >= 0
 
 
 def test_bench_training_stage_phases_averages_each_stage():
-    bench = _load("bench_training.py")
     rows = [dict(_row(2000 * i, "", 1.0, float(i), 2.0), iteration=str(i)) for i in range(1, 13)]
-    stages = bench.stage_phases(rows, stages=((1, 2), (11, 20), (40, 50)))
+    stages = bench_training.stage_phases(rows, stages=((1, 2), (11, 20), (40, 50)))
     assert stages[(1, 2)] == pytest.approx({"collect": 1.0, "estimate": 1.5, "optimise": 2.0})
     assert stages[(11, 20)]["estimate"] == pytest.approx(11.5)  # the iterations the run has
     assert (40, 50) not in stages
@@ -90,19 +90,16 @@ def test_bench_training_whole_run_prints_stages_and_the_ratio():
 
 def test_bench_training_whole_run_takes_any_env_even_the_default_one(monkeypatch):
     """--env InvertedPendulum-v5 (the frames/s benchmark's default task) must not become IDP."""
-    bench = _load("bench_training.py")
     seen = []
-    monkeypatch.setattr(bench, "whole_run", lambda args: seen.append((args.env, args.frames)))
+    monkeypatch.setattr(bench_training, "whole_run", lambda args: seen.append((args.env, args.frames)))
     for argv, want in ((["--whole-run"], ("InvertedDoublePendulum-v5", 100_000)),
                        (["--whole-run", "--env", "InvertedPendulum-v5"], ("InvertedPendulum-v5", 100_000)),
                        (["--whole-run", "--env", "Pusher-v5", "--frames", "4000"], ("Pusher-v5", 4000))):
-        monkeypatch.setattr(sys, "argv", ["bench_training.py", *argv])
-        bench.main()
+        bench_training.main(argv)
         assert seen[-1] == want
 
 
 def test_bench_training_compile_adds_a_compiled_twin_of_each_attention_run(monkeypatch, capsys):
-    bench = _load("bench_training.py")
     calls = []
 
     def fake_rows(variant, args, *extra):
@@ -110,16 +107,15 @@ def test_bench_training_compile_adds_a_compiled_twin_of_each_attention_run(monke
         slow = 3.0 if "compile=true" in extra else 1.0  # iteration 2 pays for compiling
         return [_row(2000, "2000", 1.0, 0.0, 1.0), _row(4000, "4000", 1.0, 1.0, slow), _row(6000, "4000", 1.0, 1.0, 0.5)]
 
-    monkeypatch.setattr(bench, "run_rows", fake_rows)
-    monkeypatch.setattr(sys, "argv", ["bench_training.py", "--variants", "ppo", "att_ppo", "--compile", "--no-sb3"])
-    bench.main()
+    monkeypatch.setattr(bench_training, "run_rows", fake_rows)
+    bench_training.main(["--variants", "ppo", "att_ppo", "--compile", "--no-sb3"])
     assert calls == [("ppo",), ("att_ppo",), ("att_ppo", "compile=true")]
     out = capsys.readouterr().out
     assert "| iteration 2 optimise s |" in out
     row = next(line for line in out.splitlines() if line.startswith("| att_ppo compile=true |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[6] == "0.500" and cells[7] == "3.000"  # optimise on the full memory; iteration 2
-    assert bench.with_compiled({"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}) == {
+    assert bench_training.with_compiled({"ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null")}) == {
         "ppo": ("ppo",), "att_ppo memory_sample=null": ("att_ppo", "memory_sample=null"),
         "att_ppo memory_sample=null compile=true": ("att_ppo", "memory_sample=null", "compile=true")}
 
@@ -149,12 +145,11 @@ def test_bench_training_whole_run_refuses_variants():
 def test_bench_critic_flops_count_every_product():
     from torch import nn
 
-    bench = _load("bench_critic.py")
     layers = [nn.Linear(3, 5), nn.Linear(5, 2)]
     # encoder: forward 2*R*(15 + 10), weight grads the same, input grads of layer 2 only: 2*R*10
     # attention (M queries, N keys, d = 2): distances 2*M*N*(d+2), weighting 2*M*N, two gradients 2*(2*M*N*d)
     want = 2 * (2 * 7 * 25) + 2 * 7 * 10 + 2 * 4 * 6 * 4 + 2 * 4 * 6 + 2 * (2 * 4 * 6 * 2)
-    assert bench.step_flops(layers, rows=7, queries=4, keys=6, d=2) == want
+    assert bench_critic.step_flops(layers, rows=7, queries=4, keys=6, d=2) == want
 
 
 def test_bench_critic_runs_on_the_committed_snapshot_and_prints_both_floors():
@@ -181,12 +176,11 @@ SNAPSHOTS = {name: ROOT / "docs" / "benchmarks" / f"late_{name}_att_ppo_rn_seed0
 def test_memory_sample_gradient_is_nearly_unbiased_on_the_committed_snapshots(name):
     """A quarter of the memory per step: each step's encoder gradient is noisy, their mean is the
     exact one's direction (measured: mean cosine 0.99-1.00 over 32 draws on these snapshots)."""
-    bench = _load("bench_critic.py")
-    r = bench.compare_sampled(SNAPSHOTS[name], 1500, draws=16)
+    r = bench_critic.compare_sampled(SNAPSHOTS[name], 1500, draws=16)
     assert r["memory"] == 6000
     assert r["mean_cosine"] > 0.95 and 0.3 < r["cosine"] < 1.0
     assert 0 < r["value_error"] < 0.4
-    exact = bench.compare_sampled(SNAPSHOTS[name], 6000, draws=1)  # the whole memory: the exact step
+    exact = bench_critic.compare_sampled(SNAPSHOTS[name], 6000, draws=1)  # the whole memory: the exact step
     assert exact["value_error"] == 0 and exact["cosine"] == pytest.approx(1.0)
 
 
@@ -274,11 +268,7 @@ def test_bench_training_busy_protocol_runs_a_companion_of_the_same_kind_on_the_o
     """--protocols busy: the timed run (seed 0) and, while it runs, one of the same variant and options
     (seed 1) on the other core; the companion is stopped when the timed run ends."""
     import argparse
-    import importlib.util
 
-    spec = importlib.util.spec_from_file_location("bench_training", ROOT / "scripts" / "bench_training.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
     seen = []
 
     class Companion:
@@ -294,23 +284,23 @@ def test_bench_training_busy_protocol_runs_a_companion_of_the_same_kind_on_the_o
         run_dir = Path(next(c for c in cmd if c.startswith("hydra.run.dir=")).split("=", 1)[1])
         (run_dir / "metrics.csv").write_text("iteration,frames\n1,200\n")
 
-    monkeypatch.setattr(bench.subprocess, "Popen", Companion)
-    monkeypatch.setattr(bench.subprocess, "run", timed)
-    monkeypatch.setattr(bench.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(bench_training.subprocess, "Popen", Companion)
+    monkeypatch.setattr(bench_training.subprocess, "run", timed)
+    monkeypatch.setattr(bench_training.os, "cpu_count", lambda: 2)
     args = argparse.Namespace(env="Hopper-v5", frames=200, frames_per_batch=200, num_envs=2, device="cpu")
-    rows = bench.run_rows("att_ppo", args, "reward_norm=true", busy=True)
+    rows = bench_training.run_rows("att_ppo", args, "reward_norm=true", busy=True)
     assert rows == [{"iteration": "1", "frames": "200"}]
     (kind_a, companion, pinned_a), (kind_b, run, pinned_b), killed = seen
     assert (kind_a, kind_b, killed) == ("companion", "timed", ("killed",)) and pinned_a and pinned_b
     strip = lambda cmd: [c for c in cmd if not c.startswith(("seed=", "hydra.run.dir="))]
     assert strip(companion) == strip(run) and "seed=1" in companion and "seed=0" in run
+    assert run[:3] == [sys.executable, "-c", "from torchrl_attention.app import main; main()"]  # the app, not a script
     seen.clear()
-    bench.run_rows("att_ppo", args, busy=False)
+    bench_training.run_rows("att_ppo", args, busy=False)
     assert [k[0] for k in seen] == ["timed"]  # alone: no companion
 
 
 def test_bench_training_whole_run_no_exact_leaves_out_the_exact_critic_only(monkeypatch, capsys):
-    bench = _load("bench_training.py")
     ran = []
 
     def fake_rows(variant, args, *extra, busy=False):
@@ -318,11 +308,10 @@ def test_bench_training_whole_run_no_exact_leaves_out_the_exact_critic_only(monk
         return [{"iteration": str(i), "time/collect_s": "1", "time/estimate_s": "1", "time/optimise_s": "1",
                  "memory/size": ""} for i in range(1, 3)]
 
-    monkeypatch.setattr(bench, "run_rows", fake_rows)
+    monkeypatch.setattr(bench_training, "run_rows", fake_rows)
     for argv, exact in ((["--whole-run", "--no-exact"], False), (["--whole-run"], True)):
         ran.clear()
-        monkeypatch.setattr(sys, "argv", ["bench_training.py", *argv, "--protocols", "alone"])
-        bench.main()
+        bench_training.main([*argv, "--protocols", "alone"])
         out = capsys.readouterr().out
         assert ("| att_ppo memory_sample=null |" in out) == exact
         assert "| att_ppo memory_sample=1500 |" in out and "| ppo |" in out
@@ -346,8 +335,21 @@ def test_bench_warm_start_solves_each_full_memory_system_to_the_cold_answer():
     assert 0 < float(cells[3]) and 0 < float(cells[6])
 
 
+def test_bench_warm_start_puts_the_solve_and_the_command_line_back(monkeypatch):
+    """The training runs in the caller's process: the estimator's own solve and ``sys.argv`` are restored
+    after it, even when the benchmark ends without a row (two iterations: no previous solve of the same size)."""
+    import torchrl_attention.functional.gae as gae
+    from torchrl_attention.benchmarks import warm_start
+
+    solve, argv = gae._solve, ["caller", "--its-own"]
+    monkeypatch.setattr(sys, "argv", argv)
+    with pytest.raises(SystemExit, match="no iteration had a full memory"):
+        warm_start.main(["--batch", "200", "env.name=InvertedPendulum-v5", "total_frames=400", "num_envs=2",
+                         "memory_capacity=400"])
+    assert gae._solve is solve and sys.argv is argv
+
+
 def test_bench_training_whole_run_reports_each_rounds_ratio_to_its_own_ppo(monkeypatch, capsys):
-    bench = _load("bench_training.py")
     times = {"ppo": iter([10.0, 20.0, 30.0]), "att_ppo": iter([20.0, 30.0, 90.0])}
 
     def fake_rows(variant, args, *extra, busy=False):
@@ -355,10 +357,8 @@ def test_bench_training_whole_run_reports_each_rounds_ratio_to_its_own_ppo(monke
         return [{"iteration": "1", "time/collect_s": str(t), "time/estimate_s": str(t), "time/optimise_s": str(t),
                  "memory/size": ""}]
 
-    monkeypatch.setattr(bench, "run_rows", fake_rows)
-    monkeypatch.setattr(sys, "argv", ["bench_training.py", "--whole-run", "--no-exact", "--protocols", "alone",
-                                      "--repeats", "3"])
-    bench.main()
+    monkeypatch.setattr(bench_training, "run_rows", fake_rows)
+    bench_training.main(["--whole-run", "--no-exact", "--protocols", "alone", "--repeats", "3"])
     (row,) = [line for line in capsys.readouterr().out.splitlines()
               if line.startswith("| att_ppo memory_sample=1500 |") and line.count("%") == 3]
     cells = [c.strip() for c in row.strip("|").split("|")]
@@ -367,7 +367,6 @@ def test_bench_training_whole_run_reports_each_rounds_ratio_to_its_own_ppo(monke
 
 
 def test_bench_training_whole_run_times_a_design_given_with_also_and_overrides_for_all(monkeypatch, capsys):
-    bench = _load("bench_training.py")
     ran = []
 
     def fake_rows(variant, args, *extra, busy=False):
@@ -375,11 +374,9 @@ def test_bench_training_whole_run_times_a_design_given_with_also_and_overrides_f
         return [{"iteration": str(i), "time/collect_s": "1", "time/estimate_s": "1", "time/optimise_s": "1",
                  "memory/size": ""} for i in range(1, 3)]
 
-    monkeypatch.setattr(bench, "run_rows", fake_rows)
-    monkeypatch.setattr(sys, "argv", ["bench_training.py", "--whole-run", "--no-exact", "--protocols", "alone",
-                                      "--also", "ppo reuse.batches=2", "--also", "att_ppo residual_critic=true",
-                                      "--override", "optim.epochs=40"])
-    bench.main()
+    monkeypatch.setattr(bench_training, "run_rows", fake_rows)
+    bench_training.main(["--whole-run", "--no-exact", "--protocols", "alone", "--also", "ppo reuse.batches=2",
+                         "--also", "att_ppo residual_critic=true", "--override", "optim.epochs=40"])
     out = capsys.readouterr().out
     assert "| ppo reuse.batches=2 |" in out and "| att_ppo residual_critic=true |" in out
     assert ("ppo", ("reward_norm=true", "optim.epochs=40", "reuse.batches=2")) in ran

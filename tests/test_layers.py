@@ -1,14 +1,16 @@
-"""The package's imports run one way, in floors (STYLE.md, "Layout"): a module imports its own floor or
-lower, never a higher one. Read from the source with ``ast``: every ``import``, at module level or inside a
-function, absolute or relative."""
+"""The package's imports run one way, in floors: a module imports its own floor or lower, never a higher one,
+so the math never depends on the modules built on it, nor those on the training app or the tools above them.
+Read from the source with ``ast``: every ``import``, at module level or inside a function, absolute or
+relative."""
 
 import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_attention"
 
-#: Each part of the package and its floor, lowest first: STYLE.md's floors, with its third
-#: ("critic.py, then estimator.py") as two, since the estimator imports the critic.
+#: Each part of the package and its floor, lowest first: the math; storage and the default embedding; the
+#: TorchRL modules (the critic, then the estimator, which imports it); what trains an agent and the analyses;
+#: the experiment tooling; the training app; the benchmarks.
 FLOORS = {
     "functional": 1, "conf": 1,  # conf: the app's Hydra configs (CONFIG_DIR), no imports
     "memory": 2, "encoder": 2, "temperature": 2, "kernel": 2,  # temperature, kernel: the attention's beta, its kernel, as objects
@@ -17,6 +19,7 @@ FLOORS = {
     "training": 5, "analysis": 5, "hooks": 5,  # hooks: the memory's store as TorchRL trainer ops
     "experiments": 6, "configs": 6,  # configs: the parts as TorchRL trainer configs (they build hooks)
     "app": 7,  # the training app: the loop over training's pieces, experiments' failure marker
+    "benchmarks": 8,  # they time the modules and run the app; nothing of the package imports them
 }
 #: The package's own ``__init__.py`` re-exports public names from every floor: it sits above them all,
 #: and a module that imports from it (``from torchrl_attention import AttentionGAE``) imports the top.
@@ -85,6 +88,16 @@ def test_layers_imports_run_one_way():
     assert not upward, "\n".join(upward)
 
 
+def test_layers_nothing_imports_the_benchmarks():
+    """Not even the package's ``__init__`` (the top floor, which the test above leaves out)."""
+    importers = [f"{_module_name(path)}:{line}" for path in sorted(PACKAGE.rglob("*.py"))
+                 if "benchmarks" not in path.relative_to(PACKAGE).parts
+                 for line, target in _imported_modules(path.read_text(), _module_name(path),
+                                                       is_package=path.name == "__init__.py")
+                 if target.startswith("torchrl_attention.benchmarks")]
+    assert not importers, importers
+
+
 def test_layers_an_upward_import_is_caught_in_every_form():
     functional = "torchrl_attention.functional.gae"
     for source in ("from torchrl_attention.critic import AttentionValueOperator",
@@ -95,6 +108,8 @@ def test_layers_an_upward_import_is_caught_in_every_form():
                    "def f():\n    from torchrl_attention.training import metrics\n"):
         (line,) = _upward_imports(source, functional)
         assert line.startswith(f"{functional}:")
+    (line,) = _upward_imports("from torchrl_attention.benchmarks import critic", "torchrl_attention.app")
+    assert line.endswith("imports torchrl_attention.benchmarks.critic (floor 8)")
     (line,) = _upward_imports("from ..experiments import run_folders", "torchrl_attention.training", is_package=True)
     assert line.endswith("imports torchrl_attention.experiments.run_folders (floor 6)")
     # the same floor or lower is fine: training and analysis share theirs

@@ -1,10 +1,10 @@
 """training/subnormals.py: the counter, and the library's math free of subnormal floats on trained runs."""
-import importlib.util
 from pathlib import Path
 
 import pytest
 import torch
 
+from torchrl_attention.benchmarks.critic import subnormal_counts
 from torchrl_attention.functional import attention_gae, attention_value
 from torchrl_attention.training.subnormals import SubnormalCounter
 
@@ -58,13 +58,6 @@ def test_attention_gae_far_states_give_no_subnormal_weight(kernel, scale, cases)
         assert counter.total == 0, (beta_ret, topk, counter.counts)
 
 
-def _bench_critic():
-    spec = importlib.util.spec_from_file_location("_bench_critic", ROOT / "scripts" / "bench_critic.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize("name", ["late_ip", "late_idp", "idp", "late_pusher"])
 def test_no_subnormal_floats_on_the_committed_snapshots(name):
     """Measured before the floors on the late InvertedPendulum snapshot: the estimator made 24M
@@ -72,6 +65,6 @@ def test_no_subnormal_floats_on_the_committed_snapshots(name):
     critic step at most a few hundred (of its 384,000 weights), in its gradient's last product."""
     path = {"late_ip": "late_ip_att_ppo_rn_seed0.npz", "late_idp": "late_idp_att_ppo_rn_seed0.npz",
             "idp": "idp_att_ppo_rn_seed0_it10.npz", "late_pusher": "late_pusher_att_ppo_rn_seed0.npz"}[name]
-    counts = _bench_critic().subnormal_counts(ROOT / "docs" / "benchmarks" / path)
+    counts = subnormal_counts(ROOT / "docs" / "benchmarks" / path)
     assert counts["estimator"].total == 0, counts["estimator"].counts
     assert counts["step"].total <= 0.002 * 64 * 6000, counts["step"].counts
