@@ -204,14 +204,15 @@ def test_train_library_logs_go_to_train_log_not_the_terminal(att_ppo_runs, att_p
 
 
 # A run killed by a real signal in the middle of a checkpoint save. The child is the real
-# train.py; the driver only stops it (SIGSTOP) at a chosen point of the second save, and the
-# test kills it there with SIGKILL, as a scheduler's time limit or the OOM killer would.
+# training app (what train.py runs); the driver only stops it (SIGSTOP) at a chosen point of the
+# second save, and the test kills it there with SIGKILL, as a scheduler's time limit or the OOM killer would.
 _KILL_DRIVER = """
-import os, runpy, signal, sys
+import os, signal, sys
 import torchrl.checkpoint._checkpoint as torchrl_checkpoint
 import torchrl_attention.training.checkpointing as checkpointing
+from torchrl_attention.app import main
 
-where, train_py, args = sys.argv[1], sys.argv[2], sys.argv[3:]
+where, args = sys.argv[1], sys.argv[2:]
 count = {"saved": 0, "components": 0}
 publish, save_component = checkpointing._publish, torchrl_checkpoint.StateDictCheckpointAdapter.save
 
@@ -234,8 +235,8 @@ def counted_component(self, *args, **kwargs):
 
 checkpointing._publish = counted_publish
 torchrl_checkpoint.StateDictCheckpointAdapter.save = counted_component
-sys.argv = [train_py, *args]
-runpy.run_path(train_py, run_name="__main__")
+sys.argv = ["train.py", *args]
+main()
 """
 
 
@@ -270,8 +271,8 @@ def test_train_killed_during_a_save_resumes_from_the_last_complete_checkpoint(tm
     driver.write_text(_KILL_DRIVER)
     killed = tmp_path / "killed"
     common = ["variant=att_ppo", "reward_norm=true", "checkpoint_every=1", *TINY]
-    _run_until_stopped_then_kill([sys.executable, str(driver), where, str(ROOT / "scripts" / "train.py"),
-                                  *common, "total_frames=800", f"hydra.run.dir={killed}"])
+    _run_until_stopped_then_kill([sys.executable, str(driver), where, *common, "total_frames=800",
+                                  f"hydra.run.dir={killed}"])
     folder = killed / "checkpoints"
     names = sorted(p.name for p in folder.iterdir())
     assert [n for n in names if not n.startswith(".")] == ["checkpoint-000000000001"]
@@ -376,10 +377,9 @@ def test_train_resume_refuses_a_key_the_checkpoint_fixes_with_one_line(tmp_path)
 @pytest.mark.slow
 def test_train_critic_update_attends_over_the_memory_before_the_batch(tmp_path, monkeypatch):
     """Algorithm 1's order (docs/method.md#no-self-leakage): optimise over the old memory, then store the batch."""
-    import runpy
-
     import torch
 
+    from torchrl_attention.app import main
     from torchrl_attention.critic import AttentionValueOperator
     from torchrl_attention.memory import AttentionMemory
 
@@ -400,7 +400,7 @@ def test_train_critic_update_attends_over_the_memory_before_the_batch(tmp_path, 
     monkeypatch.setattr(AttentionValueOperator, "forward", spy_forward)
     monkeypatch.setattr(sys, "argv", ["train.py", "variant=att_ppo", "total_frames=600", *TINY,
                                       "checkpoint_every=0", "progress=none", f"hydra.run.dir={tmp_path}"])
-    runpy.run_path(str(ROOT / "scripts" / "train.py"), run_name="__main__")
+    main()  # the app, in this process, from its command line
 
     size, seen = 0, []
     for kind, n in events:

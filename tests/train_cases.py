@@ -1,5 +1,5 @@
-"""Run ``scripts/train.py`` once per case in one Python process, as ``python scripts/train.py <case>``
-would (the script's module code and Hydra's ``main``, with ``sys.argv`` set), and print, as JSON,
+"""Run the training app once per case in one Python process, as ``python scripts/train.py <case>``
+would (the app's ``main``, what the script calls, with ``sys.argv`` set), and print, as JSON,
 each case's exit status, stdout and stderr. Starting Python, torch and TorchRL once instead of per
 case keeps ``tests/test_bad_inputs.py`` fast.
 
@@ -11,11 +11,7 @@ test process only) by one that raises, so such a case fails its row instead of t
 import contextlib
 import io
 import json
-import runpy
 import sys
-from pathlib import Path
-
-TRAIN = Path(__file__).resolve().parents[1] / "scripts" / "train.py"
 
 
 def _refuse_to_train(cfg):
@@ -24,16 +20,18 @@ def _refuse_to_train(cfg):
 
 def run_cases(run_root: str, cases: list) -> list:
     import torchrl_attention.training.agent
+    from torchrl_attention import app
 
-    torchrl_attention.training.agent.make_agent = _refuse_to_train
+    # the agent's builder, and the app's own name for it (bound when the app was imported)
+    torchrl_attention.training.agent.make_agent = app.make_agent = _refuse_to_train
     results = []
     for i, overrides in enumerate(cases):
         out, err = io.StringIO(), io.StringIO()
-        sys.argv = [str(TRAIN), *overrides, f"hydra.run.dir={run_root}/{i}"]
+        sys.argv = ["train.py", *overrides, f"hydra.run.dir={run_root}/{i}"]
         code = 0
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             try:
-                runpy.run_path(str(TRAIN), run_name="__main__")
+                app.main()
             except SystemExit as exit_:
                 code = exit_.code
         if isinstance(code, str):  # what the interpreter does with sys.exit("message")
