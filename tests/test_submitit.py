@@ -7,6 +7,7 @@ through the same launcher up to the ``sbatch`` script it would submit."""
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -106,6 +107,12 @@ def test_submitit_local_failing_job_leaves_failed_json_and_the_sweep_reports_it(
     failed = json.loads((sweep / "seed1" / run_folders.FAILED_FILE).read_text())
     assert failed["type"] == "FileExistsError" and "checkpoints" in failed["error"]
     assert "Traceback (most recent call last)" in failed["traceback"]
+    # the job unpickled the app's function by reference: its frames name the app's own file, which exists
+    # (not a script's code run as ``__main__``, nor source pickled by value: ``<dynamic-code>``)
+    assert "<dynamic-code>" not in failed["traceback"]
+    files = {Path(name) for name in re.findall(r'File "([^"]+)", line \d+, in ', failed["traceback"])}
+    (app_file,) = {f for f in files if f.parts[-2:] == ("torchrl_attention", "app.py")}
+    assert app_file.is_file(), failed["traceback"]
     assert "the run failed" in (sweep / "seed1" / "train.log").read_text()
     # the job's own report is in its submitit log, as a joblib job's is on the terminal
     errors = _job_logs(sweep, "err")

@@ -62,15 +62,18 @@ def main() -> None:
     _main()
 
 
-@hydra.main(config_path="conf", config_name="config", version_base="1.3")
-def _main(cfg: DictConfig) -> None:
-    """The app: ``cfg`` composed by Hydra from the command line."""
+def _job(cfg: DictConfig) -> None:
+    """The app: ``cfg`` composed by Hydra from the command line. Hydra's task function, undecorated under its
+    own name, so that a launcher pickles it by reference and a job's traceback names this file."""
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     # library logs to <run_dir>/train.log; a failure leaves failed.json (a multirun job goes on)
     with log_to_file(run_dir / "train.log"), record_failure(run_dir, keep_going=hydra_cfg.mode == RunMode.MULTIRUN):
         train(cfg, run_dir)
+
+
+_main = hydra.main(config_path="conf", config_name="config", version_base="1.3")(_job)
 
 
 def train(cfg: DictConfig, run_dir: Path) -> None:
