@@ -91,7 +91,7 @@ def test_temperature_learned_is_a_critic_parameter_trained_by_the_loss_and_an_ol
     temperature = LearnedTemperature(10.0)
     critic = seeded_critic(memory, temperature=temperature)
     assert critic.log_beta is temperature.log_beta
-    assert [n for n, _ in critic.named_parameters()][-1] == "temperature.log_beta"  # after the encoder's
+    assert [n for n, _ in critic.named_parameters()][0] == "temperature.log_beta"  # first, as the critic's own was
     critic(queries.clone())["state_value"].square().sum().backward()
     assert temperature.log_beta.grad is not None and temperature.log_beta.grad.abs() > 0
     # a state dict written when log_beta was the critic's own parameter loads into the temperature

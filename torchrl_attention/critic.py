@@ -167,13 +167,15 @@ class AttentionValueOperator(TensorDictModuleBase):
                 f"compare the batch's {in_keys[0]!r} with stored {memory_key!r} states; rename the memory's "
                 f"key first, memory.set_keys(observation={in_keys[0]!r}) (or leave in_keys out: it follows the memory)")
         self.in_keys, self.out_keys = in_keys, out_keys
+        if temperature.learned:  # on the encoder's device (the critic itself is not moved by make_agent)
+            temperature.to(next(iter(encoder.parameters()), torch.empty(0)).device)
+        # registered before the encoder: a learned log_beta is the first parameter, as it was when the critic
+        # held it itself (the optimiser's order, and so the rounding of its gradient-norm sums, unchanged)
+        self.temperature = temperature
         self.encoder = encoder
         self.__dict__["memory"] = memory  # by reference: not a submodule, not a buffer
         #: the attention's :class:`~torchrl_attention.kernel.Kernel`
         self.kernel = kernel
-        if temperature.learned:  # on the encoder's device (the critic itself is not moved by make_agent)
-            temperature.to(next(iter(encoder.parameters()), torch.empty(0)).device)
-        self.temperature = temperature
         self._register_load_state_dict_pre_hook(_rename_log_beta, with_module=True)
         self.empty_value = float(empty_value)
         if empty_memory not in ("constant", "batch_returns"):
