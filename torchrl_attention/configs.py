@@ -216,7 +216,7 @@ def make_memory(*, capacity: int, terminal_capacity: int = 0, keys=None, device=
         >>> make_memory(capacity=10, keys={"observation": "pixels"}).tensor_keys.observation
         'pixels'
     """
-    from torchrl_attention import AttentionMemory
+    from torchrl_attention.memory import AttentionMemory
 
     memory = AttentionMemory(capacity, terminal_capacity=terminal_capacity, device=device)
     if keys:
