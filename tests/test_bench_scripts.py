@@ -336,17 +336,23 @@ def test_bench_warm_start_solves_each_full_memory_system_to_the_cold_answer():
 
 
 def test_bench_warm_start_puts_the_solve_and_the_command_line_back(monkeypatch):
-    """The training runs in the caller's process: the estimator's own solve and ``sys.argv`` are restored
+    """The training runs in the caller's process: the estimator's own solve, ``sys.argv`` and the root logger are restored
     after it, even when the benchmark ends without a row (two iterations: no previous solve of the same size)."""
     import torchrl_attention.functional.gae as gae
     from torchrl_attention.benchmarks import warm_start
 
+    import logging
+
     solve, argv = gae._solve, ["caller", "--its-own"]
+    handlers, level = logging.getLogger().handlers[:], logging.getLogger().level
     monkeypatch.setattr(sys, "argv", argv)
     with pytest.raises(SystemExit, match="no iteration had a full memory"):
         warm_start.main(["--batch", "200", "env.name=InvertedPendulum-v5", "total_frames=400", "num_envs=2",
                          "memory_capacity=400"])
     assert gae._solve is solve and sys.argv is argv
+    # and the root logger: Hydra's job logging left a file handler in the deleted run folder, which failed
+    # the next test that logged
+    assert logging.getLogger().handlers == handlers and logging.getLogger().level == level
 
 
 def test_bench_training_whole_run_reports_each_rounds_ratio_to_its_own_ppo(monkeypatch, capsys):

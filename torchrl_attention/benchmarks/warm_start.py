@@ -19,6 +19,7 @@ Example (any training overrides after ``--``)::
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import statistics
 import sys
@@ -92,14 +93,21 @@ def main(argv: list[str] | None = None) -> None:
         return advantage, info
 
     argv_before, gae._solve = sys.argv, observed
+    root = logging.getLogger()
+    handlers_before, level_before = root.handlers[:], root.level  # Hydra's job logging replaces the root's
     try:
         with tempfile.TemporaryDirectory() as run_dir:
             sys.argv = ["train.py", "variant=att_ppo", "reward_norm=true", "eval_every=0",  # the app's command line
                         "checkpoint_every=0", "logger=none", "progress=none", f"frames_per_batch={args.batch}",
                         f"hydra.run.dir={run_dir}", *args.overrides]
             app.main()
-    finally:  # the estimator's own solve and the command line back, for whoever called this
+    finally:  # the estimator's own solve, the command line and the root logger back, for whoever called this
         sys.argv, gae._solve = argv_before, cold_solve
+        for handler in root.handlers:
+            if handler not in handlers_before:  # e.g. a file handler in the run folder, deleted by now
+                handler.close()
+        root.handlers[:] = handlers_before
+        root.setLevel(level_before)
     if not rows:
         raise SystemExit("no iteration had a full memory and a previous solve: run more frames")
     print("| solves | cold products | " + " | ".join(f"{g} products | {g} median r0/delta | {g} max diff" for g in GUESSES)
