@@ -74,12 +74,18 @@ def test_extend_stores_detached_copies():
     assert torch.equal(stored["observation"][:, 0], torch.arange(0.0, 3.0))
 
 
-def test_memory_custom_keys_are_stored_and_read():
+def renamed_transitions():
+    """Three transitions under the keys pixels, ("next", "pixels"), ("next", "r") and vt."""
     batch = transitions(torch.arange(0, 3))
     batch.rename_key_("observation", "pixels")
     batch.rename_key_(("next", "observation"), ("next", "pixels"))
     batch.rename_key_(("next", "reward"), ("next", "r"))
     batch.rename_key_("value_target", "vt")
+    return batch
+
+
+def test_memory_custom_keys_are_stored_and_read():
+    batch = renamed_transitions()
     memory = AttentionMemory(4)
     memory.set_keys(observation="pixels", reward="r", value_target="vt")
     memory.extend(batch)
@@ -91,11 +97,7 @@ def test_memory_custom_keys_are_stored_and_read():
 
 
 def test_memory_set_keys_renames_as_the_key_arguments_do():
-    batch = transitions(torch.arange(0, 3))
-    batch.rename_key_("observation", "pixels")
-    batch.rename_key_(("next", "observation"), ("next", "pixels"))
-    batch.rename_key_(("next", "reward"), ("next", "r"))
-    batch.rename_key_("value_target", "vt")
+    batch = renamed_transitions()
     with pytest.warns(DeprecationWarning, match="set_keys"):  # the deprecated arguments: the same memory
         by_arguments = AttentionMemory(4, observation_key="pixels", reward_key="r", value_target_key="vt")
     by_set_keys = AttentionMemory(4)
