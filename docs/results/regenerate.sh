@@ -87,6 +87,14 @@ for n in three four; do
     (cd "$O/copies/$n" && run ratio_$n python3 "$ROOT/scripts/plot_curves.py" ratio_ppo --by-ratio \
         --baseline ppo@2000 --out $O/ratio_screen/ppo_${n}_ratios)
 done
+# att_ppo against ppo at the chosen ratio, 500 frames per iteration (ratio_screen's seeds 0-2)
+copy=$O/copies/at500/at500
+rm -rf "$copy" && mkdir -p "$copy"
+for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do
+    mkdir -p "$copy/$(basename $t)/rnTrue/$v" && cp -r $t/rnTrue/$v/fpb500 "$copy/$(basename $t)/rnTrue/$v/"
+done; done
+(cd "$O/copies/at500" && run att_vs_ppo_500 python3 "$ROOT/scripts/plot_curves.py" at500 --by-ratio \
+    --baseline ppo@500 --columns 3 --out $O/ratio_screen/att_vs_ppo_500)
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path
