@@ -11,8 +11,6 @@
 # (diff -r OUT1 OUT2, logs included), which is how a change to the tools is shown to keep every number.
 #
 # Known differences from the committed files:
-# - raw_reward_ablation/confirmation*/: committed by an older plot_curves (no AUC columns, no costs.csv);
-#   today's files add those, the numbers they share are the same;
 # - ratio_screen/ppo_*_ratios/runs.csv: their runs were read from a copy at /tmp/ratio_ppo; here the copy
 #   is OUT/copies/<three|four>/ratio_ppo, read from its parent folder, so the path column lacks "/tmp/".
 #
