@@ -4,10 +4,10 @@
 # targets, both critics' held-out explained variance logged (against the value targets and against the Monte
 # Carlo returns of the episodes that end in the batch). The shadow changes nothing the run computes, so each
 # run's own columns are those of the same run without it. Nine tasks, seeds 0-2, at the thesis protocol:
-# 9 x 2 x 3 = 54 runs; add ratio=fpb1000 (or the ratio ratio_screen chooses) for the second protocol.
+# 9 x 2 x 3 = 54 runs; add ratio=fpb500 (the ratio ratio_screen chose) for the second protocol.
 # Run folders have fixed names and skip_complete is on: rerunning the same command resumes the sweep.
 #   python scripts/train.py -m experiment=critic_shadow hydra/launcher=local
-#   python scripts/train.py -m experiment=critic_shadow hydra/launcher=local ratio=fpb1000
+#   python scripts/train.py -m experiment=critic_shadow hydra/launcher=local ratio=fpb500
 # Table: torchrl_attention.experiments.tables.critic_gaps (attention minus MLP per iteration, iterations 10-29).
 total_frames: 100000
 shadow_critic: true
