@@ -94,7 +94,8 @@ done; done
 (cd "$O/copies/at500" && run att_vs_ppo_500 python3 "$ROOT/scripts/plot_curves.py" at500 --by-ratio \
     --baseline ppo@500 --columns 3 --out $O/ratio_screen/att_vs_ppo_500)
 (cd "$O/copies/at500" && run signals_500 python3 -m torchrl_attention.experiments training_signals at500 \
-    --reward-norm true --out $O/ratio_screen/signals_500)
+    --reward-norm true --columns train/advantage_std train/spread_signal train/entropy train/kl_approx \
+    train/clip_fraction --out $O/ratio_screen/signals_500)
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path
