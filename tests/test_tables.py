@@ -201,27 +201,3 @@ def test_verdict_reads_the_interval_against_zero():
     assert scores.verdict(-2.0, -1.0) == "hurts"
     assert scores.verdict(-1.0, 2.0) == scores.verdict(0.0, 1.0) == "cannot be told apart"
     assert scores.verdict(float("nan"), 1.0) == "no interval"
-
-
-def test_critic_gaps_is_attention_minus_mlp_whichever_critic_is_the_shadow():
-    from pathlib import Path
-
-    import numpy as np
-
-    from torchrl_attention.experiments.run_folders import Run
-    from torchrl_attention.experiments.tables import critic_gaps
-
-    def run(variant, seed, own, shadow):
-        its = np.arange(1.0, len(own) + 1)
-        return Run(Path(f"{variant}{seed}"), "Hopper-v5", variant, seed, True, 100, 10, metrics={
-            "iteration": its, "critic/explained_variance_mc": np.array(own),
-            "shadow/explained_variance_mc": np.array(shadow)})
-    runs = [run("ppo", 0, [0.5, 0.5, 0.5], [0.9, 0.1, 0.8]),      # MLP own, attention shadow: +0.4, -0.4, +0.3
-            run("ppo", 1, [0.2, 0.2, np.nan], [0.3, 0.3, 0.9]),   # +0.1, +0.1, left out
-            run("att_ppo", 0, [0.6, 0.6, 0.6], [0.5, 0.7, 0.6])]  # attention own: +0.1, -0.1, 0
-    rows = {r["variant"]: r for r in critic_gaps(runs, first=1, last=3, suffix="_mc")}
-    assert rows["ppo"]["iterations"] == 5 and rows["ppo"]["attention_ahead"] == 4 and rows["ppo"]["seeds"] == "0 1"
-    assert rows["ppo"]["median_gap"] == pytest.approx(0.1)
-    assert rows["att_ppo"]["attention_ahead"] == 1 and rows["att_ppo"]["median_gap"] == pytest.approx(0.0)
-    only_first = {r["variant"]: r for r in critic_gaps(runs, first=1, last=1, suffix="_mc")}
-    assert only_first["ppo"]["iterations"] == 2  # the iteration window is honoured

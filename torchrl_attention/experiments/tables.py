@@ -52,8 +52,6 @@ from torchrl_attention.training.variants import VARIANTS
 __all__ = [
     "VARIANT_ORDER",
     "aggregate_scores",
-    "critic_gap",
-    "critic_gaps",
     "group_curves",
     "group_runs",
     "summarise_groups",
@@ -277,73 +275,6 @@ def aggregate_scores(
             }
         )
     return rows, notes
-
-
-def critic_gap(run, *, first: int = 10, last: int = 29, suffix: str = "") -> np.ndarray:
-    """Per iteration ``first..last`` of a run with a shadow critic: the attention critic's held-out
-    explained variance minus the MLP critic's (``critic/explained_variance{suffix}`` and
-    ``shadow/explained_variance{suffix}``, ``suffix="_mc"`` for the Monte Carlo targets).
-
-    A ``ppo`` run's own critic is the MLP and its shadow the attention critic; an attention run's the
-    other way round.  Iterations where either is empty are left out.
-
-    Args:
-        run (Run): a run whose metrics.csv has both critics' explained variance.
-
-    Keyword Args:
-        first, last (int): the iterations kept (both included).
-        suffix (str): ``""`` (the GAE targets) or ``"_mc"`` (the Monte Carlo ones).
-
-    Returns:
-        np.ndarray: the gap per kept iteration.
-
-    Examples:
-        >>> from pathlib import Path
-        >>> from torchrl_attention.experiments.run_folders import Run
-        >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200, metrics={
-        ...     "iteration": np.array([1.0, 2.0, 3.0]), "critic/explained_variance": np.array([0.5, 0.6, np.nan]),
-        ...     "shadow/explained_variance": np.array([0.7, 0.5, 0.9])})
-        >>> critic_gap(run, first=1, last=3).round(2).tolist()  # attention (the shadow) minus the MLP
-        [0.2, -0.1]
-    """
-    iteration = run.metrics["iteration"]
-    own, shadow = run.metrics[f"critic/explained_variance{suffix}"], run.metrics[f"shadow/explained_variance{suffix}"]
-    gap = shadow - own if run.variant == "ppo" else own - shadow
-    keep = (iteration >= first) & (iteration <= last) & np.isfinite(gap)
-    return gap[keep]
-
-
-def critic_gaps(runs, *, first: int = 10, last: int = 29, suffix: str = "") -> list[dict]:
-    """:func:`critic_gap` per ``(reward_norm, env_name, variant)`` group, over its runs' iterations pooled:
-    the median gap (attention minus MLP) and how many iterations the attention critic is ahead.
-
-    Args:
-        runs (sequence of Run): runs with a shadow critic.
-
-    Keyword Args:
-        first, last, suffix: as :func:`critic_gap`'s.
-
-    Returns:
-        rows with keys ``reward_norm, env_name, variant, seeds, iterations, median_gap, attention_ahead``.
-
-    Examples:
-        >>> from pathlib import Path
-        >>> from torchrl_attention.experiments.run_folders import Run
-        >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200, metrics={
-        ...     "iteration": np.array([1.0, 2.0]), "critic/explained_variance": np.array([0.5, 0.6]),
-        ...     "shadow/explained_variance": np.array([0.7, 0.5])})
-        >>> row, = critic_gaps([run], first=1, last=2)
-        >>> row["iterations"], round(row["median_gap"], 2), row["attention_ahead"]
-        (2, 0.05, 1)
-    """
-    rows = []
-    for (reward_norm, env_name, variant), group in group_runs(runs).items():
-        gaps = np.concatenate([critic_gap(r, first=first, last=last, suffix=suffix) for r in group])
-        rows.append({"reward_norm": reward_norm, "env_name": env_name, "variant": variant,
-                     "seeds": " ".join(str(r.seed) for r in group), "iterations": int(gaps.size),
-                     "median_gap": float(np.median(gaps)) if gaps.size else math.nan,
-                     "attention_ahead": int((gaps > 0).sum())})
-    return rows
 
 
 def group_curves(runs, *, metric: str) -> dict:

@@ -8,7 +8,8 @@
 # Run folders have fixed names and skip_complete is on: rerunning the same command resumes the sweep.
 #   python scripts/train.py -m experiment=critic_shadow hydra/launcher=local
 #   python scripts/train.py -m experiment=critic_shadow hydra/launcher=local ratio=fpb500
-# Table: torchrl_attention.experiments.tables.critic_gaps (attention minus MLP per iteration, iterations 10-29).
+# Table: python -m torchrl_attention.experiments critic_table multirun/critic_shadow --out <dir> (attention minus
+# MLP, held out, over the iterations at frames 20,000-60,000).
 total_frames: 100000
 shadow_critic: true
 skip_complete: true

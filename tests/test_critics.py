@@ -1,0 +1,111 @@
+"""experiments.critics and the critic_table tool: the attention critic against the MLP, held out."""
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_attention.experiments import critics
+from torchrl_attention.experiments.groups import by_ratio
+from torchrl_attention.experiments.run_folders import Run
+from torchrl_attention.experiments.tools import critic_table
+
+
+def _run(variant, seed, own, shadow, *, env="Hopper-v5", fpb=100, suffix="_mc", own_vt=None, shadow_vt=None):
+    frames = fpb * np.arange(1.0, len(own) + 1)
+    metrics = {"frames": frames, f"critic/explained_variance{suffix}": np.array(own, dtype=float),
+               f"shadow/explained_variance{suffix}": np.array(shadow, dtype=float)}
+    if own_vt is not None:
+        metrics |= {"critic/explained_variance": np.array(own_vt, dtype=float),
+                    "shadow/explained_variance": np.array(shadow_vt, dtype=float)}
+    return Run(Path(f"{env}/{variant}/{fpb}/{seed}"), env, variant, seed, True, fpb * len(own), fpb,
+               metrics=metrics, status="complete")
+
+
+def test_the_gap_is_attention_minus_mlp_whichever_critic_is_the_shadow():
+    runs = [_run("ppo", 0, [0.5, 0.5, 0.5], [0.9, 0.1, 0.8]),      # MLP own, attention shadow: +0.4, -0.4, +0.3
+            _run("ppo", 1, [0.2, 0.2, np.nan], [0.3, 0.3, 0.9]),   # +0.1, +0.1, left out
+            _run("att_ppo", 0, [0.6, 0.6, 0.6], [0.5, 0.7, 0.6])]  # attention own: +0.1, -0.1, 0
+    rows = {r["variant"]: r for r in critics.critic_gaps(runs, frames=(100, 300))}
+    ppo, att = rows["ppo"], rows["att_ppo"]
+    assert (ppo["iterations"], ppo["attention_ahead"], ppo["seeds"], ppo["critic"]) == (5, 4, "0 1", "mlp")
+    assert ppo["median_gap"] == pytest.approx(0.1)
+    assert ppo["mlp"] == pytest.approx(0.5) and ppo["attention"] == pytest.approx(0.3)  # medians over 5 iterations
+    assert (att["attention_ahead"], att["critic"]) == (1, "attention") and att["median_gap"] == pytest.approx(0.0)
+    # per seed: medians 0.3 (seed 0) and 0.1 (seed 1); their mean, and an interval only with two seeds or more
+    assert ppo["seed_gap"] == pytest.approx(0.2) and ppo["seed_gap_low"] <= 0.2 <= ppo["seed_gap_high"]
+    assert att["seed_gap"] == pytest.approx(0.0) and math.isnan(att["seed_gap_low"])
+
+
+def test_the_window_is_in_frames_so_two_ratios_compare_the_same_stretch_of_training():
+    gaps = [0.1, 0.1, -0.5, -0.5]
+    slow = _run("att_ppo", 0, [0.5 + g for g in gaps], [0.5] * 4, fpb=200)          # frames 200..800
+    fast = _run("att_ppo", 0, [0.5 + g for g in gaps * 2], [0.5] * 8, fpb=100)      # frames 100..800
+    rows = {r["variant"]: r for r in critics.critic_gaps(by_ratio([slow, fast]), frames=(100, 400))}
+    assert rows["att_ppo@200"]["iterations"] == 2 and rows["att_ppo@200"]["median_gap"] == pytest.approx(0.1)
+    assert rows["att_ppo@100"]["iterations"] == 4 and rows["att_ppo@100"]["median_gap"] == pytest.approx(-0.2)
+    # by_ratio's names keep the run's kind: ppo@100's own critic is the MLP
+    (row,) = critics.critic_gaps(by_ratio([_run("ppo", 0, [0.5], [0.9])]), frames=(0, 100))
+    assert row["critic"] == "mlp" and row["median_gap"] == pytest.approx(0.4)
+
+
+def test_the_targets_are_chosen_by_the_suffix():
+    run = _run("ppo", 0, [0.5, 0.5], [0.6, 0.6], own_vt=[0.9, 0.9], shadow_vt=[0.1, 0.1])
+    (mc,) = critics.critic_gaps([run], frames=(0, 200), suffix="_mc")
+    (vt,) = critics.critic_gaps([run], frames=(0, 200), suffix="")
+    assert mc["median_gap"] == pytest.approx(0.1) and mc["targets"] == "Monte Carlo returns"
+    assert vt["median_gap"] == pytest.approx(-0.8) and vt["targets"] == "value targets"
+
+
+def test_gap_curves_average_the_seeds_on_one_grid():
+    runs = [_run("att_ppo", 0, [0.5, 0.7], [0.5, 0.5]), _run("att_ppo", 1, [0.9, np.nan], [0.5, 0.5])]
+    frames, gap, n = critics.gap_curves(runs)[(True, "Hopper-v5", "att_ppo")]
+    assert frames.tolist() == [100.0, 200.0] and n.tolist() == [2, 1]
+    assert gap.round(6).tolist() == [0.2, 0.2]
+
+
+@pytest.mark.parametrize("frames, match", [((5,), "two finite numbers"), ((9, 1), "low <= high"),
+                                           ((0, float("nan")), "finite"), (3, "two numbers"),
+                                           ((True, 5), "two")])
+def test_bad_windows_are_refused_by_name(frames, match):
+    with pytest.raises(ValueError, match=f"frames must be .*{match}"):
+        critics.critic_gap(_run("ppo", 0, [0.5], [0.5]), frames=frames)
+
+
+def test_a_run_without_a_shadow_and_an_unknown_suffix_are_refused():
+    plain = Run(Path("plain"), "Hopper-v5", "ppo", 0, True, 100, 100,
+                metrics={"frames": np.array([100.0]), "critic/explained_variance": np.array([0.5])})
+    with pytest.raises(ValueError, match="plain has no values in shadow/explained_variance_mc: .*shadow_critic=true"):
+        critics.critic_gap(plain)
+    empty = _run("ppo", 0, [0.5], [np.nan])  # the column is in every metrics.csv, empty without a shadow
+    with pytest.raises(ValueError, match="has no values in shadow/explained_variance_mc"):
+        critics.critic_gaps([empty])
+    with pytest.raises(ValueError, match="suffix must be one of"):
+        critics.critic_gap(_run("ppo", 0, [0.5], [0.5]), suffix="_td")
+
+
+def test_critic_table_writes_the_table_the_csv_and_the_figure(tmp_path, monkeypatch):
+    runs = [_run("ppo", s, [0.5, 0.5], [0.7 + 0.01 * s, 0.8], own_vt=[0.9, 0.9], shadow_vt=[0.8, 0.8], fpb=f)
+            for s in range(3) for f in (100, 50)]
+    runs += [_run("att_ppo", s, [0.4, 0.4], [0.6, 0.6], own_vt=[0.4, 0.4], shadow_vt=[0.6, 0.6]) for s in range(3)]
+    monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: runs)
+    critic_table.main(["sweep", "--frames", "0", "200", "--out", str(tmp_path)])
+    text = (tmp_path / "critic_gaps.md").read_text()
+    assert "| Hopper-v5 | ppo@100 (mlp) | 0 1 2 | 0.5 | 0.76 |" in text and "| Hopper-v5 | ppo@50 (mlp) |" in text
+    assert "| Hopper-v5 | att_ppo@100 (attention) | 0 1 2 | 0.6 | 0.4 | **-0.2 [-0.2, -0.2]** | 0 of 6 |" in text
+    assert "at frames 0-200." in text
+    order = [line.split(" | ")[1] for line in text.splitlines() if line.startswith("| Hopper-v5")]
+    assert order == ["ppo@100 (mlp)", "att_ppo@100 (attention)", "ppo@50 (mlp)"]  # protocols in turn, ppo first
+    with open(tmp_path / "critic_gaps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 3 and {r["targets"] for r in rows} == set(critics.TARGETS.values())
+    assert (tmp_path / "critic_gaps.png").stat().st_size > 10_000
+
+
+def test_critic_table_refuses_runs_without_a_shadow(tmp_path, monkeypatch):
+    plain = Run(Path("sweep/plain"), "Hopper-v5", "ppo", 0, True, 100, 100, status="complete",
+                metrics={"frames": np.array([100.0])})
+    monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: [plain])
+    with pytest.raises(SystemExit, match="critic_table: run sweep/plain has no values in .*shadow_critic=true"):
+        critic_table.main(["sweep", "--out", str(tmp_path)])

@@ -1,0 +1,69 @@
+"""The two critics compared, as Markdown: ``critic_table``'s ``critic_gaps.md`` (:func:`critic_gaps_markdown`).
+
+The rows are those of :func:`torchrl_attention.experiments.critics.critic_gaps`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from torchrl_attention.experiments.formats import number, on_off
+
+__all__ = ["critic_gaps_markdown"]
+
+
+def _gap(row: dict) -> str:
+    point, low, high = row["seed_gap"], row["seed_gap_low"], row["seed_gap_high"]
+    if math.isnan(low):
+        return f"{number(point, nan='–')} (no interval)"
+    text = f"{number(point)} [{number(low)}, {number(high)}]"
+    return f"**{text}**" if low > 0 or high < 0 else text
+
+
+def critic_gaps_markdown(rows, *, frames) -> str:
+    """The rows as tables, one per reward setting: a line per task and variant, the Monte Carlo targets
+    and the value targets side by side.
+
+    Args:
+        rows (list of dict): ``critic_gaps`` rows for either targets (matched by reward setting, task
+            and variant).
+
+    Keyword Args:
+        frames (tuple): the window the rows were taken over, for the caption.
+
+    Returns:
+        str: the Markdown.
+
+    Examples:
+        >>> row = {"reward_norm": True, "env_name": "A-v5", "variant": "ppo@500", "critic": "mlp",
+        ...        "seeds": "0 1", "iterations": 4, "mlp": 0.5, "attention": 0.7, "median_gap": 0.2,
+        ...        "attention_ahead": 3, "seed_gap": 0.2, "seed_gap_low": 0.1, "seed_gap_high": 0.3}
+        >>> rows = [dict(row, targets="Monte Carlo returns"), dict(row, targets="value targets")]
+        >>> critic_gaps_markdown(rows, frames=(0, 10)).splitlines()[-1]
+        '| A-v5 | ppo@500 (mlp) | 0 1 | 0.5 | 0.7 | **0.2 [0.1, 0.3]** | 3 of 4 | **0.2 [0.1, 0.3]** | 3 of 4 |'
+    """
+    by_key = {}
+    for r in rows:
+        by_key.setdefault((r["reward_norm"], r["env_name"], r["variant"]), {})[r["targets"]] = r
+    lines = []
+    for reward_norm in sorted({k[0] for k in by_key}, key=lambda rn: not rn):
+        lines += ["", f"## reward_norm = {on_off(reward_norm)}", "",
+                  f"Held-out explained variance over the iterations at frames {frames[0]:,.0f}-{frames[1]:,.0f}. "
+                  "Monte Carlo returns: the discounted returns of the episodes that end in the batch, targets "
+                  "neither critic made; value targets: the run's own, which bootstrap from its own critic. "
+                  "Gap: attention minus MLP, each seed's median over the window, mean over seeds "
+                  "[95% bootstrap CI over seeds] (bold: the interval excludes 0); ahead: iterations with a "
+                  "gap above 0, seeds pooled.", "",
+                  "| task | run (its own critic) | seeds | MLP, MC (median) | attention, MC (median) | "
+                  "gap, MC | ahead, MC | gap, value targets | ahead, value targets |",
+                  "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+        for (rn, env_name, variant), sides in by_key.items():
+            if rn != reward_norm:
+                continue
+            mc, vt = sides.get("Monte Carlo returns"), sides.get("value targets")
+            first = mc or vt
+            cells = [f"{number(mc['mlp'], nan='–')} | {number(mc['attention'], nan='–')} | {_gap(mc)} | "
+                     f"{mc['attention_ahead']} of {mc['iterations']}" if mc else "– | – | – | –",
+                     f"{_gap(vt)} | {vt['attention_ahead']} of {vt['iterations']}" if vt else "– | –"]
+            lines.append(f"| {env_name} | {variant} ({first['critic']}) | {first['seeds']} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines).lstrip("\n") + "\n"

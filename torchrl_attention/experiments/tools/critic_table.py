@@ -1,0 +1,90 @@
+"""Which critic predicts better, held out: the attention critic against the MLP in runs with a shadow critic.
+
+Usage:
+    python -m torchrl_attention.experiments critic_table multirun/critic_shadow --out docs/results/critic_shadow \
+        [--frames 20000 60000]
+
+For runs trained with ``shadow_critic=true`` (``experiment=critic_shadow``), per reward setting, task and
+variant at its update-to-data ratio (``ppo@500``: 500 frames per iteration): both critics' held-out explained
+variance over the iterations in the frame window, against the Monte Carlo returns of the episodes that
+end in the batch and against the run's value targets, and the gap (attention minus MLP) with its 95%
+bootstrap interval over seeds (:mod:`torchrl_attention.experiments.critics`). Writes ``critic_gaps.csv``,
+``critic_gaps.md`` and ``critic_gaps.png`` (the gap against the Monte Carlo returns over each whole run,
+mean over seeds, one panel per task) into ``--out``. Complete runs only; a run without the shadow's
+columns is refused by name.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from torchrl_attention.experiments import critics, groups, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments.formats import on_off  # noqa: E402
+from torchrl_attention.experiments.render.critics import critic_gaps_markdown  # noqa: E402
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dirs", nargs="+", type=Path, help="directories holding the run dirs")
+    parser.add_argument("--frames", nargs=2, type=float, default=list(critics.DEFAULT_FRAMES),
+                        metavar=("LOW", "HIGH"), help="the frames of the iterations compared (both included)")
+    parser.add_argument("--out", type=Path, required=True)
+    return parser.parse_args(argv)
+
+
+def plot(runs, path: Path, *, frames, columns: int = 3) -> None:
+    """The gap against the Monte Carlo returns over each whole run, one panel per (reward setting, task)."""
+    curves = critics.gap_curves(runs, suffix="_mc")
+    panels = sorted({(rn, env) for rn, env, _ in curves}, key=lambda p: (not p[0], p[1]))
+    rows = -(-len(panels) // columns)
+    width = min(columns, len(panels))
+    fig, axes = plt.subplots(rows, width, figsize=(max(4.6 * width, 7.5), 3.3 * rows + 0.6), squeeze=False)
+    for ax, (rn, env) in zip(axes.flat, panels):
+        for (k_rn, k_env, variant), (grid, gap, n) in curves.items():
+            if (k_rn, k_env) == (rn, env):
+                ax.plot(grid, gap, label=f"{variant} run (n={int(n.max())})", lw=1.2)
+        ax.axhline(0.0, color="black", lw=0.6)
+        ax.axvspan(*frames, color="grey", alpha=0.12, lw=0)
+        ax.set_ylim(max(ax.get_ylim()[0], -1.0), min(ax.get_ylim()[1], 1.0))
+        ax.set_title(f"{env}, reward_norm {on_off(rn)}", fontsize=10)
+        ax.set_xlabel("frames")
+        ax.set_ylabel("attention − MLP explained variance")
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle("Held-out explained variance, Monte Carlo returns: attention critic minus MLP\n"
+                 "mean over seeds (n per line), clipped to [-1, 1]; shaded: the table's window", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    frames = tuple(args.frames)
+    runs = [r for r in run_folders.load_runs(args.dirs) if r.status == run_folders.COMPLETE]
+    if not runs:
+        raise SystemExit(f"critic_table: no complete runs under {', '.join(map(str, args.dirs))}")
+    runs = groups.by_ratio(runs)  # each update-to-data ratio its own group: ppo@2000, ppo@500
+    try:
+        rows = [row for suffix in critics.TARGETS for row in critics.critic_gaps(runs, frames=frames, suffix=suffix)]
+    except ValueError as error:
+        raise SystemExit(f"critic_table: {error}") from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    tables.write_csv(rows, args.out / "critic_gaps.csv")
+    text = f"# The two critics, held out ({len(runs)} runs)\n\n" + critic_gaps_markdown(rows, frames=frames)
+    (args.out / "critic_gaps.md").write_text(text)
+    plot(runs, args.out / "critic_gaps.png", frames=frames)
+    print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
