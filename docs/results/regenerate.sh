@@ -96,6 +96,25 @@ done; done
 (cd "$O/copies/at500" && run signals_500 python3 -m torchrl_attention.experiments training_signals at500 \
     --reward-norm true --columns train/advantage_std train/spread_signal train/entropy train/kl_approx \
     train/clip_fraction --out $O/ratio_screen/signals_500)
+# att_ppo against ppo at 1,000 frames per iteration (ratio_screen's seeds 0-2)
+copy=$O/copies/at1000/at1000
+rm -rf "$copy" && mkdir -p "$copy"
+for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do
+    mkdir -p "$copy/$(basename $t)/rnTrue/$v" && cp -r $t/rnTrue/$v/fpb1000 "$copy/$(basename $t)/rnTrue/$v/"
+done; done
+(cd "$O/copies/at1000" && run att_vs_ppo_1000 python3 "$ROOT/scripts/plot_curves.py" at1000 --by-ratio \
+    --baseline ppo@1000 --columns 3 --out $O/ratio_screen/att_vs_ppo_1000)
+# both variants at the three ratios, against ppo at the chosen one (500); 2,000 is thesis9's seeds 0-2
+copy=$O/copies/both/both_ratios
+rm -rf "$copy" && mkdir -p "$copy"
+for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do for f in fpb1000 fpb500; do
+    mkdir -p "$copy/$(basename $t)/rnTrue/$v" && cp -r $t/rnTrue/$v/$f "$copy/$(basename $t)/rnTrue/$v/"
+done; done; done
+for t in $R/thesis9/runs/*; do for v in ppo att_ppo; do for s in 0 1 2; do
+    mkdir -p "$copy/thesis9/$(basename $t)/$v" && cp -r $t/rnTrue/$v/seed$s "$copy/thesis9/$(basename $t)/$v/"
+done; done; done
+(cd "$O/copies/both" && run both_three_ratios python3 "$ROOT/scripts/plot_curves.py" both_ratios --by-ratio \
+    --baseline ppo@500 --columns 3 --out $O/ratio_screen/both_three_ratios)
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path

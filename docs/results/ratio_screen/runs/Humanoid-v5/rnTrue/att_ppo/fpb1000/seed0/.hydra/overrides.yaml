@@ -1,0 +1,5 @@
+- seed=0
+- ratio=fpb1000
+- env=humanoid
+- cell=att_ppo_rn
+- experiment=ratio_screen

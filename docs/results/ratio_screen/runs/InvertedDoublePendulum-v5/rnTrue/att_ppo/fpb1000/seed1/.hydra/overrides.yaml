@@ -1,0 +1,5 @@
+- seed=1
+- ratio=fpb1000
+- env=inverted_double_pendulum
+- cell=att_ppo_rn
+- experiment=ratio_screen

@@ -1,0 +1,5 @@
+- seed=1
+- ratio=fpb1000
+- env=walker2d
+- cell=att_ppo_rn
+- experiment=ratio_screen
