@@ -115,6 +115,15 @@ for t in $R/thesis9/runs/*; do for v in ppo att_ppo; do for s in 0 1 2; do
 done; done; done
 (cd "$O/copies/both" && run both_three_ratios python3 "$ROOT/scripts/plot_curves.py" both_ratios --by-ratio \
     --baseline ppo@500 --columns 3 --out $O/ratio_screen/both_three_ratios)
+# memory_ratio: att_ppo with a 1,500-transition memory at 500 frames per iteration, paired with the default's
+copy=$O/copies/memory_ratio
+rm -rf "$copy" && mkdir -p "$copy/at500_6000" && cp -r $R/memory_ratio/runs "$copy/memory_1500"
+for t in Hopper-v5 InvertedDoublePendulum-v5 InvertedPendulum-v5; do
+    mkdir -p "$copy/at500_6000/$t/rnTrue/att_ppo" && cp -r $R/ratio_screen/runs/$t/rnTrue/att_ppo/fpb500 "$copy/at500_6000/$t/rnTrue/att_ppo/"
+done
+(cd "$copy" && run memory_ratio python3 "$ROOT/scripts/compare_runs.py" memory_1500 --reference at500_6000 \
+    --variant att_ppo --reward-norm true --label "memory 1,500" --reference-label "memory 6,000 (default)" --paired \
+    --out $O/memory_ratio/against_default)
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path

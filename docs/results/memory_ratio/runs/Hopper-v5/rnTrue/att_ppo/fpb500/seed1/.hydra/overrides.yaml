@@ -1,0 +1,7 @@
+- seed=1
+- ratio=fpb500
+- env=hopper
+- cell=att_ppo_rn
+- experiment=ratio_screen
+- memory_capacity=1500
+- memory_sample=null
