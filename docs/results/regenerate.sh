@@ -85,31 +85,26 @@ for n in three four; do
     (cd "$O/copies/$n" && run ratio_$n python3 "$ROOT/scripts/plot_curves.py" ratio_ppo --by-ratio \
         --baseline ppo@2000 --out $O/ratio_screen/ppo_${n}_ratios)
 done
-# att_ppo against ppo at the chosen ratio, 500 frames per iteration (ratio_screen's seeds 0-2)
-copy=$O/copies/at500/at500
-rm -rf "$copy" && mkdir -p "$copy"
-for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do
-    mkdir -p "$copy/$(basename $t)/rnTrue/$v" && cp -r $t/rnTrue/$v/fpb500 "$copy/$(basename $t)/rnTrue/$v/"
-done; done
-(cd "$O/copies/at500" && run att_vs_ppo_500 python3 "$ROOT/scripts/plot_curves.py" at500 --by-ratio \
-    --baseline ppo@500 --columns 3 --out $O/ratio_screen/att_vs_ppo_500)
+# screen_copy DEST FPB...: ratio_screen's ppo and att_ppo runs with reward normalisation, seeds 0-2 (the
+# screen's; the verdict adds seeds 3-4 to the same folders), at each FPB frames per iteration, into DEST
+screen_copy() {
+    local dest=$1 t v f s; shift
+    for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do for f in "$@"; do for s in 0 1 2; do
+        mkdir -p "$dest/$(basename $t)/rnTrue/$v/fpb$f" && cp -r $t/rnTrue/$v/fpb$f/seed$s "$dest/$(basename $t)/rnTrue/$v/fpb$f/"
+    done; done; done; done
+}
+# att_ppo against ppo at 500 frames per iteration (the chosen ratio) and at 1,000, and what else differs at 500
+for f in 500 1000; do
+    rm -rf "$O/copies/at$f" && screen_copy "$O/copies/at$f/at$f" $f
+    (cd "$O/copies/at$f" && run att_vs_ppo_$f python3 "$ROOT/scripts/plot_curves.py" at$f --by-ratio \
+        --baseline ppo@$f --columns 3 --out $O/ratio_screen/att_vs_ppo_$f)
+done
 (cd "$O/copies/at500" && run signals_500 python3 -m torchrl_attention.experiments training_signals at500 \
     --reward-norm true --columns train/advantage_std train/spread_signal train/entropy train/kl_approx \
     train/clip_fraction --out $O/ratio_screen/signals_500)
-# att_ppo against ppo at 1,000 frames per iteration (ratio_screen's seeds 0-2)
-copy=$O/copies/at1000/at1000
-rm -rf "$copy" && mkdir -p "$copy"
-for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do
-    mkdir -p "$copy/$(basename $t)/rnTrue/$v" && cp -r $t/rnTrue/$v/fpb1000 "$copy/$(basename $t)/rnTrue/$v/"
-done; done
-(cd "$O/copies/at1000" && run att_vs_ppo_1000 python3 "$ROOT/scripts/plot_curves.py" at1000 --by-ratio \
-    --baseline ppo@1000 --columns 3 --out $O/ratio_screen/att_vs_ppo_1000)
 # both variants at the three ratios, against ppo at the chosen one (500); 2,000 is thesis9's seeds 0-2
 copy=$O/copies/both/both_ratios
-rm -rf "$copy" && mkdir -p "$copy"
-for t in $R/ratio_screen/runs/*; do for v in ppo att_ppo; do for f in fpb1000 fpb500; do
-    mkdir -p "$copy/$(basename $t)/rnTrue/$v" && cp -r $t/rnTrue/$v/$f "$copy/$(basename $t)/rnTrue/$v/"
-done; done; done
+rm -rf "$O/copies/both" && screen_copy "$copy" 1000 500
 for t in $R/thesis9/runs/*; do for v in ppo att_ppo; do for s in 0 1 2; do
     mkdir -p "$copy/thesis9/$(basename $t)/$v" && cp -r $t/rnTrue/$v/seed$s "$copy/thesis9/$(basename $t)/$v/"
 done; done; done
@@ -119,7 +114,8 @@ done; done; done
 copy=$O/copies/memory_ratio
 rm -rf "$copy" && mkdir -p "$copy/at500_6000" && cp -r $R/memory_ratio/runs "$copy/memory_1500"
 for t in Hopper-v5 InvertedDoublePendulum-v5 InvertedPendulum-v5; do
-    mkdir -p "$copy/at500_6000/$t/rnTrue/att_ppo" && cp -r $R/ratio_screen/runs/$t/rnTrue/att_ppo/fpb500 "$copy/at500_6000/$t/rnTrue/att_ppo/"
+    mkdir -p "$copy/at500_6000/$t/rnTrue/att_ppo/fpb500"
+    for s in 0 1 2; do cp -r $R/ratio_screen/runs/$t/rnTrue/att_ppo/fpb500/seed$s "$copy/at500_6000/$t/rnTrue/att_ppo/fpb500/"; done
 done
 (cd "$copy" && run memory_ratio python3 "$ROOT/scripts/compare_runs.py" memory_1500 --reference at500_6000 \
     --variant att_ppo --reward-norm true --label "memory 1,500" --reference-label "memory 6,000 (default)" --paired \
