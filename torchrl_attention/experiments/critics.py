@@ -105,6 +105,11 @@ def _group_key(group):
     return (not reward_norm, env_name, -int(ratio) if ratio.isdigit() else 0, own_critic(variant) != "mlp", variant)
 
 
+def _groups(runs) -> dict:
+    """Runs by ``(reward_norm, env_name, variant)`` in :func:`_group_key`'s order, seeds sorted within."""
+    return group_by(runs, key=lambda run: run.group, sort_groups=_group_key, sort_runs=lambda run: run.seed)
+
+
 def critic_gaps(runs, *, frames=DEFAULT_FRAMES, suffix: str = "_mc", **resampling) -> list[dict]:
     """:func:`critic_gap` per ``(reward_norm, env_name, variant)`` group.
 
@@ -134,7 +139,7 @@ def critic_gaps(runs, *, frames=DEFAULT_FRAMES, suffix: str = "_mc", **resamplin
         (2, 0.05, 1, 'mlp')
     """
     rows = []
-    groups = group_by(runs, key=lambda run: run.group, sort_groups=_group_key, sort_runs=lambda run: run.seed)
+    groups = _groups(runs)
     for (reward_norm, env_name, variant), group in groups.items():
         per_run = [critic_gap(r, frames=frames, suffix=suffix) for r in group]
         pooled = {k: np.concatenate([g[k] for g in per_run]) for k in ("attention", "mlp", "gap")}
@@ -176,7 +181,7 @@ def gap_curves(runs, *, suffix: str = "_mc") -> dict:
         ([200.0, 400.0], [0.5, 0.1], [2, 2])
     """
     curves = {}
-    groups = group_by(runs, key=lambda run: run.group, sort_groups=_group_key, sort_runs=lambda run: run.seed)
+    groups = _groups(runs)
     for key, group in groups.items():
         per_run = [_whole_gap(r, suffix) for r in group]
         grid, values = stats.align_curves([f for f, _ in per_run], [g for _, g in per_run])
