@@ -42,6 +42,15 @@ def test_mixed_ratios_names_groups_pooling_two_ratios_until_by_ratio_splits_them
     assert groups.mixed_ratios(split) == [] and [r.variant for r in runs][0] == "ppo"  # copies, not changed
 
 
+def test_by_cell_names_runs_by_their_cell_and_keeps_the_variant_where_none_was_given(tmp_path):
+    started = config_only_run(tmp_path, "reuse", seed=0)
+    (started / ".hydra" / "overrides.yaml").write_text("- seed=0\n- cell=ppo_rn_reuse\n")
+    plain = config_only_run(tmp_path, "plain", seed=1)
+    runs = run_folders.load_runs([started, plain])
+    named = {r.seed: r.variant for r in groups.by_cell(runs)}
+    assert named == {0: "ppo_rn_reuse", 1: "ppo"} and {r.variant for r in runs} == {"ppo"}  # copies
+
+
 def test_missing_combinations_lists_combos_withoutconfig_only_run(tmp_path):
     for seed in (0, 1):
         config_only_run(tmp_path, f"ppo{seed}", seed=seed)

@@ -169,3 +169,26 @@ def test_plot_curves_refuses_to_pool_two_ratios_and_compares_them_with_by_ratio(
     assert float(rows[("False", A, "ppo@25")]["auc_mean"]) == pytest.approx(0.525 * 500.0)
     assert float(rows[("False", A, "ppo@50")]["auc_mean"]) == pytest.approx(0.525 * 101.0)  # its 3 seeds alone
     assert {r["variant"] for r in _read_csv(tmp_path / "aggregate.csv")} >= {"ppo@50", "att_ppo@50"}
+
+
+def test_plot_curves_by_cell_keeps_two_designs_of_one_variant_apart(tmp_path):
+    """Two cells of ppo (the same variant.name, another option): without --by-cell one cell's runs are excluded as
+    duplicates of the other's seeds; with it, two groups named by their cell, compared with --baseline's."""
+    for cell, c in (("ppo_rn", 100.0), ("ppo_rn_reuse", 200.0)):
+        for seed in (0, 1):
+            run_dir = tmp_path / "runs" / cell / f"seed{seed}"
+            write_config(run_dir, env_name=A, variant="ppo", seed=seed, reward_norm=True)
+            (run_dir / ".hydra" / "overrides.yaml").write_text(f"- seed={seed}\n- cell={cell}\n")
+            write_metrics(run_dir, c + seed)
+            (run_dir / "final_eval.json").write_text('{"eval/episode_return": 1.0}')
+    pooled = _plot(tmp_path / "runs", "--num-resamples", "200", "--out", tmp_path / "pooled", cwd=tmp_path)
+    assert pooled.returncode == 0, pooled.stderr
+    (row,) = _read_csv(tmp_path / "pooled" / "results.csv")
+    assert row["variant"] == "ppo" and int(row["n_seeds"]) == 2 and "excluded (duplicate of" in pooled.stdout
+    done = _plot(tmp_path / "runs", "--by-cell", "--baseline", "ppo_rn", "--num-resamples", "200",
+                 "--out", tmp_path / "cells", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    rows = {r["variant"]: r for r in _read_csv(tmp_path / "cells" / "results.csv")}
+    assert set(rows) == {"ppo_rn", "ppo_rn_reuse"} and rows["ppo_rn"]["n_seeds"] == "2"
+    assert float(rows["ppo_rn_reuse"]["auc_diff"]) == pytest.approx(0.525 * 100.0)
+    assert rows["ppo_rn_reuse"]["baseline"] == "ppo_rn"

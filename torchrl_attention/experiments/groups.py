@@ -3,18 +3,20 @@
 :func:`group_by` is the grouping every table and figure uses: runs in, a dict of group -> runs out, by a
 key function (a run's ``(reward_norm, env_name, variant)``, an ablation's cell, a screening's design, the
 ``cell`` a run was started with). :func:`mixed_ratios` and :func:`by_ratio` keep two update-to-data
-ratios out of one group. :func:`expected_against_found` is the one "expected against found" routine (a
+ratios out of one group; :func:`by_cell` names runs by their cell, so that designs of one variant are groups
+of their own. :func:`expected_against_found` is the one "expected against found" routine (a
 sweep's runs against its preset, :func:`missing_combinations`, a temperature map's cells and seeds).
-The runs are :class:`~torchrl_attention.experiments.run_folders.Run` s; nothing here reads a folder.
+The runs are :class:`~torchrl_attention.experiments.run_folders.Run` s; nothing here reads a folder but
+:func:`by_cell` (each run's overrides).
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 
-from torchrl_attention.experiments.run_folders import INVALID
+from torchrl_attention.experiments.run_folders import INVALID, cell_of
 
-__all__ = ["by_ratio", "expected_against_found", "group_by", "missing_combinations", "mixed_ratios"]
+__all__ = ["by_cell", "by_ratio", "expected_against_found", "group_by", "missing_combinations", "mixed_ratios"]
 
 
 def group_by(runs, key, *, sort_groups=None, sort_runs=None) -> dict:
@@ -85,6 +87,30 @@ def by_ratio(runs) -> list:
         ['ppo@500']
     """
     return [replace(run, variant=f"{run.variant}@{run.frames_per_batch}") for run in runs]
+
+
+def by_cell(runs) -> list:
+    """The runs with their cell as the variant's name (``ppo_rn_reuse``), so that two designs of one variant
+    (the same ``variant.name``, other options) are groups of their own in every table and figure.
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Returns:
+        list[Run]: copies of the runs, ``variant`` renamed to the ``cell`` override they were started with
+        (:func:`~torchrl_attention.experiments.run_folders.cell_of`; a run started without one keeps its
+        variant's name).
+
+    Examples:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> d = Path(tempfile.mkdtemp()); (d / ".hydra").mkdir()
+        >>> _ = (d / ".hydra" / "overrides.yaml").write_text("[seed=0, cell=ppo_rn_reuse]")
+        >>> [r.variant for r in by_cell([Run(d, "Hopper-v5", "ppo", 0, True, 100, 500)])]
+        ['ppo_rn_reuse']
+    """
+    return [replace(run, variant=cell_of(run)) for run in runs]
 
 
 def expected_against_found(expected, found: dict) -> tuple[list[tuple], list]:

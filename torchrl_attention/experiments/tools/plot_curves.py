@@ -70,6 +70,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--by-ratio", action="store_true",
                         help="group by variant and frames_per_batch (labels ppo@1000): runs of one variant at "
                              "other ratios are refused otherwise")
+    parser.add_argument("--by-cell", action="store_true",
+                        help="group by the cell a run was started with (labels ppo_rn_reuse), not its variant: "
+                             "two designs of one variant apart; with --by-ratio, labels ppo_rn_reuse@500")
     parser.add_argument("--include-partial", action="store_true", help="also use runs that have not logged all rows")
     parser.add_argument("--expect", default=None, metavar="PRESET",
                         help="experiment preset whose runs are expected (missing ones are listed)")
@@ -173,6 +176,8 @@ def main(argv=None) -> None:
 
     # read every run and choose the usable ones
     runs = run_folders.load_runs(args.sweep_dirs, progress=True)
+    if args.by_cell:
+        runs = groups.by_cell(runs)
     if args.by_ratio:
         runs = groups.by_ratio(runs)
     mixed = groups.mixed_ratios([r for r in runs if r.status != run_folders.INVALID])
