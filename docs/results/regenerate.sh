@@ -120,6 +120,29 @@ done
 (cd "$copy" && run memory_ratio python3 "$ROOT/scripts/compare_runs.py" memory_1500 --reference at500_6000 \
     --variant att_ppo --reward-norm true --label "memory 1,500" --reference-label "memory 6,000 (default)" --paired \
     --out $O/memory_ratio/against_default)
+# reuse_screen: the memory in the policy update (ppo and att_ppo with reuse) and the residual critic at 500 frames
+# per iteration, against ppo and att_ppo at 500 (ratio_screen's runs of the six tasks, seeds 0-2: reproduced)
+copy=$O/copies/reuse/reuse_screen
+rm -rf "$O/copies/reuse" && mkdir -p "$copy" && cp -r $R/reuse_screen/runs/. "$copy/"
+for t in Hopper-v5 Walker2d-v5 HalfCheetah-v5 InvertedDoublePendulum-v5 Pusher-v5 InvertedPendulum-v5; do
+    for v in ppo att_ppo; do for s in 0 1 2; do
+        mkdir -p "$copy/$t/rnTrue/$v/reuse0_residualFalse/fpb500"
+        cp -r $R/ratio_screen/runs/$t/rnTrue/$v/fpb500/seed$s "$copy/$t/rnTrue/$v/reuse0_residualFalse/fpb500/"
+    done; done
+done
+(cd "$O/copies/reuse" && run reuse_against_ppo python3 "$ROOT/scripts/plot_curves.py" reuse_screen --by-cell \
+    --baseline ppo_rn --columns 3 --out $O/reuse_screen/against_ppo)
+(cd "$O/copies/reuse" && run reuse_against_ppo_reuse python3 "$ROOT/scripts/plot_curves.py" \
+    reuse_screen/*/rnTrue/*/reuse2_residualFalse --by-cell --baseline ppo_rn_reuse --columns 3 \
+    --out $O/reuse_screen/against_ppo_reuse)
+# each design against its own variant without it, paired by seed
+for d in ppo:reuse2_residualFalse:"ppo with reuse" att_ppo:reuse2_residualFalse:"att_ppo with reuse" \
+         att_ppo:reuse0_residualTrue:"att_ppo, residual critic"; do
+    IFS=: read -r v cell label <<< "$d"
+    (cd "$O/copies/reuse" && run paired_${v}_$cell python3 "$ROOT/scripts/compare_runs.py" reuse_screen/*/rnTrue/$v/$cell \
+        --reference reuse_screen/*/rnTrue/$v/reuse0_residualFalse --variant $v --reward-norm true --label "$label" \
+        --reference-label "$v" --paired --out $O/reuse_screen/paired_${v}_$cell)
+done
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path
