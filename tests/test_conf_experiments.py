@@ -370,3 +370,21 @@ def test_experiment_reuse_screen_sweeps_90_runs_at_the_ratio_given_into_fixed_fo
                        ("att_ppo", 0, True)}
     assert len(folders) == 90
     assert "multirun/reuse_screen/Hopper-v5/rnTrue/ppo/reuse2_residualFalse/fpb500/seed2" in folders
+
+
+def test_experiment_reuse_confirm_sweeps_180_runs_of_both_variants_with_reuse_at_500_frames():
+    grid = _sweep(compose_config("experiment=reuse_confirm", return_hydra_config=True))
+    assert grid["seed"] == [0, 1, 2, 3, 4] and len(grid["env"]) == 9 and grid["ratio"] == ["fpb500"]
+    folders, designs = set(), set()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        for env in grid["env"]:
+            for cell in grid["cell"]:
+                cfg = compose("config", overrides=["experiment=reuse_confirm", f"env={env}", f"cell={cell}",
+                                                   "ratio=fpb500"], return_hydra_config=True)
+                assert (cfg.total_frames, cfg.skip_complete, cfg.frames_per_batch, cfg.optim.epochs) == (
+                    100_000, True, 500, 40)
+                designs.add((cfg.variant.name, cfg.reward_norm, cfg.reuse.batches, cfg.residual_critic))
+                folders |= _seed_folders(cfg, grid["seed"])
+    assert designs == {(v, rn, 2, False) for v in ("ppo", "att_ppo") for rn in (True, False)}
+    assert len(folders) == 180
+    assert "multirun/reuse_confirm/Ant-v5/rnFalse/att_ppo/reuse2/fpb500/seed4" in folders
