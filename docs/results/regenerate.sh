@@ -143,6 +143,13 @@ for d in ppo:reuse2_residualFalse:"ppo with reuse" att_ppo:reuse2_residualFalse:
         --reference reuse_screen/*/rnTrue/$v/reuse0_residualFalse --variant $v --reward-norm true --label "$label" \
         --reference-label "$v" --paired --out $O/reuse_screen/paired_${v}_$cell)
 done
+# what reuse changes beside the data: the policy's step (KL), its entropy, the actor's learning rate (GePPO's rule)
+for t in HalfCheetah-v5 InvertedDoublePendulum-v5; do
+    (cd "$O/copies/reuse" && run reuse_columns_$t python3 "$ROOT/scripts/plot_columns.py" \
+        reuse_screen/$t/rnTrue/*/reuse0_residualFalse reuse_screen/$t/rnTrue/*/reuse2_residualFalse --by cell \
+        --columns train/kl_approx train/entropy reuse/actor_lr --smooth 5 --after 20000 \
+        --out $O/reuse_screen/columns_$t.png)
+done
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path
