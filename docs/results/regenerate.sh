@@ -150,6 +150,17 @@ for t in HalfCheetah-v5 InvertedDoublePendulum-v5; do
         --columns train/kl_approx train/entropy reuse/actor_lr --smooth 5 --after 20000 \
         --out $O/reuse_screen/columns_$t.png)
 done
+# reuse_adapt: reuse without GePPO's learning-rate rule (reuse.adapt_lr=false), paired with reuse_screen's runs
+# with it and with the same variant without reuse (ratio_screen's, copied above)
+for v in ppo att_ppo; do
+    run adapt_$v python3 scripts/compare_runs.py $R/reuse_adapt/runs/*/rnTrue/$v/reuse2_residualFalse \
+        --reference $R/reuse_screen/runs/*/rnTrue/$v/reuse2_residualFalse --variant $v --reward-norm true \
+        --label "reuse, adapt_lr=false" --reference-label "reuse (GePPO's rule)" --paired --out $O/reuse_adapt/against_rule_$v
+    (cd "$O/copies/reuse" && run adapt_noreuse_$v python3 "$ROOT/scripts/compare_runs.py" \
+        "$ROOT"/$R/reuse_adapt/runs/*/rnTrue/$v/reuse2_residualFalse \
+        --reference reuse_screen/*/rnTrue/$v/reuse0_residualFalse --variant $v --reward-norm true \
+        --label "reuse, adapt_lr=false" --reference-label "$v" --paired --out $O/reuse_adapt/against_$v)
+done
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path
