@@ -352,20 +352,23 @@ def test_experiment_critic_shadow_runs_both_variants_with_a_shadow_at_either_rat
             f"multirun/critic_shadow/Hopper-v5/rnTrue/ppo/fpb{frames}/seed1"
 
 
+def _cell_configs(preset, grid, *extra):
+    """Every (env, cell) config of a preset's grid, composed with ``extra`` overrides."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return [compose("config", overrides=[f"experiment={preset}", f"env={env}", f"cell={cell}", *extra],
+                        return_hydra_config=True) for env in grid["env"] for cell in grid["cell"]]
+
+
 def test_experiment_reuse_screen_sweeps_90_runs_at_the_ratio_given_into_fixed_folders():
     grid = _sweep(compose_config("experiment=reuse_screen", return_hydra_config=True))
     assert grid["seed"] == [0, 1, 2] and len(grid["env"]) == 6
     assert grid["cell"] == ["ppo_rn", "ppo_rn_reuse", "att_ppo_rn", "att_ppo_rn_reuse", "att_ppo_rn_residual"]
     folders, designs = set(), set()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        for env in grid["env"]:
-            for cell in grid["cell"]:
-                cfg = compose("config", overrides=["experiment=reuse_screen", f"env={env}", f"cell={cell}",
-                                                   "ratio=fpb500"], return_hydra_config=True)
-                assert (cfg.total_frames, cfg.skip_complete, cfg.reward_norm, cfg.frames_per_batch) == (
-                    100_000, True, True, 500)
-                designs.add((cfg.variant.name, cfg.reuse.batches, cfg.residual_critic))
-                folders |= _seed_folders(cfg, grid["seed"])
+    for cfg in _cell_configs("reuse_screen", grid, "ratio=fpb500"):
+        assert (cfg.total_frames, cfg.skip_complete, cfg.reward_norm, cfg.frames_per_batch) == (
+            100_000, True, True, 500)
+        designs.add((cfg.variant.name, cfg.reuse.batches, cfg.residual_critic))
+        folders |= _seed_folders(cfg, grid["seed"])
     assert designs == {("ppo", 0, False), ("ppo", 2, False), ("att_ppo", 0, False), ("att_ppo", 2, False),
                        ("att_ppo", 0, True)}
     assert len(folders) == 90
@@ -376,15 +379,10 @@ def test_experiment_reuse_confirm_sweeps_180_runs_of_both_variants_with_reuse_at
     grid = _sweep(compose_config("experiment=reuse_confirm", return_hydra_config=True))
     assert grid["seed"] == [0, 1, 2, 3, 4] and len(grid["env"]) == 9 and grid["ratio"] == ["fpb500"]
     folders, designs = set(), set()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        for env in grid["env"]:
-            for cell in grid["cell"]:
-                cfg = compose("config", overrides=["experiment=reuse_confirm", f"env={env}", f"cell={cell}",
-                                                   "ratio=fpb500"], return_hydra_config=True)
-                assert (cfg.total_frames, cfg.skip_complete, cfg.frames_per_batch, cfg.optim.epochs) == (
-                    100_000, True, 500, 40)
-                designs.add((cfg.variant.name, cfg.reward_norm, cfg.reuse.batches, cfg.residual_critic))
-                folders |= _seed_folders(cfg, grid["seed"])
+    for cfg in _cell_configs("reuse_confirm", grid, "ratio=fpb500"):
+        assert (cfg.total_frames, cfg.skip_complete, cfg.frames_per_batch, cfg.optim.epochs) == (100_000, True, 500, 40)
+        designs.add((cfg.variant.name, cfg.reward_norm, cfg.reuse.batches, cfg.residual_critic))
+        folders |= _seed_folders(cfg, grid["seed"])
     assert designs == {(v, rn, 2, False) for v in ("ppo", "att_ppo") for rn in (True, False)}
     assert len(folders) == 180
     assert "multirun/reuse_confirm/Ant-v5/rnFalse/att_ppo/reuse2/fpb500/seed4" in folders
