@@ -1,4 +1,5 @@
 """comparisons.column_differences / run_mean and the training_signals tool: what else differs between two variants."""
+import dataclasses
 import math
 from pathlib import Path
 
@@ -59,3 +60,20 @@ def test_training_signals_says_when_no_task_has_both(tmp_path, monkeypatch):
                         lambda dirs: [_run("A-v5", "ppo", 0, level=1, entropy=1.0)])
     with pytest.raises(SystemExit, match="no task has complete runs of both att_ppo and ppo"):
         training_signals.main(["x", "--out", str(tmp_path)])
+
+
+def test_training_signals_by_cell_compares_two_designs_of_one_variant(tmp_path, monkeypatch):
+    def with_cell(run, cell):
+        (tmp_path / cell / str(run.seed) / ".hydra").mkdir(parents=True)
+        (tmp_path / cell / str(run.seed) / ".hydra" / "overrides.yaml").write_text(f"[seed={run.seed}, cell={cell}]")
+        return dataclasses.replace(run, path=tmp_path / cell / str(run.seed))
+    runs = [with_cell(_run("A-v5", "att_ppo", s, level=10, entropy=1.0), "att_ppo_rn_residual") for s in range(2)]
+    runs += [with_cell(_run("A-v5", "att_ppo", s, level=10, entropy=3.0), "att_ppo_rn") for s in range(2)]
+    monkeypatch.setattr(training_signals.run_folders, "load_runs", lambda dirs: runs)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit, match="no task has complete runs of both att_ppo and ppo"):
+        training_signals.main(["x", "--columns", "train/entropy", "--out", str(out)])  # one variant: no pair
+    training_signals.main(["x", "--by-cell", "--variant", "att_ppo_rn_residual", "--reference-variant", "att_ppo_rn",
+                           "--columns", "train/entropy", "--out", str(out)])
+    (line,) = [l for l in (out / "signals.md").read_text().splitlines() if l.startswith("| A-v5")]
+    assert "1 vs 3" in line  # the residual design's entropy against the default's

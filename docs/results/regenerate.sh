@@ -150,6 +150,17 @@ for t in HalfCheetah-v5 InvertedDoublePendulum-v5; do
         --columns train/kl_approx train/entropy reuse/actor_lr --smooth 5 --after 20000 \
         --out $O/reuse_screen/columns_$t.png)
 done
+# the residual critic's signals: against att_ppo (the training columns), and against the reuse designs of the
+# same commit (the critics' held-out explained variance, which the att_ppo runs predate)
+(cd "$O/copies/reuse" && run residual_signals python3 -m torchrl_attention.experiments training_signals \
+    reuse_screen/*/rnTrue/att_ppo/reuse0_* --by-cell --variant att_ppo_rn_residual --reference-variant att_ppo_rn \
+    --columns train/advantage_std train/entropy train/kl_approx train/clip_fraction loss/critic \
+    --out $O/reuse_screen/residual_signals)
+for ref in ppo_rn_reuse att_ppo_rn_reuse; do
+    (cd "$O/copies/reuse" && run residual_ev_$ref python3 -m torchrl_attention.experiments training_signals \
+        reuse_screen --by-cell --variant att_ppo_rn_residual --reference-variant $ref \
+        --columns critic/explained_variance critic/explained_variance_mc --out $O/reuse_screen/residual_ev_$ref)
+done
 # reuse_adapt: reuse without GePPO's learning-rate rule (reuse.adapt_lr=false), paired with reuse_screen's runs
 # with it and with the same variant without reuse (ratio_screen's, copied above)
 for v in ppo att_ppo; do
