@@ -1,0 +1,123 @@
+"""Whether a rerun reproduces a committed run: every metrics.csv cell and final_eval.json value, exactly.
+
+Usage:
+    python -m torchrl_attention.experiments reproduced RERUN REFERENCE [RERUN REFERENCE ...] [--out check.txt]
+
+Each pair is two run folders (``metrics.csv`` and ``final_eval.json`` in each). Compared as text, cell by
+cell: every ``metrics.csv`` column both runs have except the timings (``time/*``), row by row, and every
+``final_eval.json`` key both have. A column only one run logs (a newer commit's extra metric) is named and
+not compared; a differing row count is a difference. One paragraph per pair ends ``IDENTICAL`` or
+``DIFFERENT``; the exit status is 1 when any pair differs, so a sweep that reuses committed runs as a
+baseline can check one rerun of them first.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+#: the metrics.csv columns that differ between two identical runs: wall-clock timings
+TIMING_PREFIX = "time/"
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """What differs between a rerun and its reference.
+
+    Attributes:
+        rows: the two runs' metrics.csv row counts (rerun, reference).
+        compared: the metrics.csv columns compared.
+        only_in_one: the columns one run logs and the other does not (not compared), sorted.
+        cells: ``(row, column, rerun's text, reference's text)`` for each differing cell.
+        final_eval: ``(key, rerun's value, reference's value)`` for each differing final_eval.json key.
+    """
+
+    rows: tuple
+    compared: tuple
+    only_in_one: tuple
+    cells: tuple
+    final_eval: tuple
+
+    @property
+    def identical(self) -> bool:
+        return self.rows[0] == self.rows[1] and not self.cells and not self.final_eval
+
+
+def _rows(path: Path) -> tuple[list[str], list[dict]]:
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def compare(rerun: Path, reference: Path) -> Reproduction:
+    """Compare a rerun's metrics.csv and final_eval.json with its reference's, exactly.
+
+    Args:
+        rerun (Path): the rerun's folder.
+        reference (Path): the committed run's folder.
+
+    Returns:
+        Reproduction: what differs.
+
+    Examples:
+        >>> import tempfile
+        >>> a, b = Path(tempfile.mkdtemp()), Path(tempfile.mkdtemp())
+        >>> for d, t in ((a, "0.5"), (b, "0.7")):
+        ...     _ = (d / "metrics.csv").write_text(f"frames,loss,time/fps\\n100,0.25,{t}\\n")
+        ...     _ = (d / "final_eval.json").write_text('{"eval/episode_return": 3.0}')
+        >>> compare(a, b).identical  # the timings are not compared
+        True
+    """
+    for folder, name in ((rerun, "rerun"), (reference, "reference")):
+        for file in ("metrics.csv", "final_eval.json"):
+            if not (folder / file).is_file():
+                raise ValueError(f"{name}: {folder} has no {file}")
+    columns_a, rows_a = _rows(rerun / "metrics.csv")
+    columns_b, rows_b = _rows(reference / "metrics.csv")
+    compared = tuple(c for c in columns_a if c in columns_b and not c.startswith(TIMING_PREFIX))
+    only = tuple(sorted(set(columns_a) ^ set(columns_b)))
+    cells = tuple((i, c, x[c], y[c]) for i, (x, y) in enumerate(zip(rows_a, rows_b)) for c in compared if x[c] != y[c])
+    eval_a = json.loads((rerun / "final_eval.json").read_text())
+    eval_b = json.loads((reference / "final_eval.json").read_text())
+    final = tuple((k, eval_a[k], eval_b[k]) for k in eval_a if k in eval_b and eval_a[k] != eval_b[k])
+    return Reproduction((len(rows_a), len(rows_b)), compared, only, cells, final)
+
+
+def report(rerun: Path, reference: Path, result: Reproduction) -> str:
+    """One paragraph: the pair, what was compared, the first differences, and the verdict."""
+    lines = [f"{rerun} against {reference}: rows {result.rows[0]} vs {result.rows[1]}, "
+             f"{len(result.compared)} columns compared, only in one: {list(result.only_in_one)}",
+             f"  differing cells: {len(result.cells)} {list(result.cells[:3])}; "
+             f"final_eval differing: {list(result.final_eval[:3])}",
+             "IDENTICAL" if result.identical else "DIFFERENT"]
+    return "\n".join(lines) + "\n"
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("pairs", nargs="+", type=Path, metavar="RERUN REFERENCE",
+                        help="run folders in pairs: a rerun, then the committed run it should reproduce")
+    parser.add_argument("--out", type=Path, help="also write the report to this file")
+    args = parser.parse_args(argv)
+    if len(args.pairs) % 2:
+        parser.error(f"pairs: {len(args.pairs)} folders given; they come in pairs (RERUN REFERENCE)")
+    return args
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    pairs = list(zip(args.pairs[0::2], args.pairs[1::2]))
+    results = [compare(a, b) for a, b in pairs]
+    text = "".join(report(a, b, r) for (a, b), r in zip(pairs, results))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+    print(text, end="")
+    if not all(r.identical for r in results):
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()
