@@ -1,0 +1,5 @@
+- seed=3
+- ratio=fpb500
+- env=half_cheetah
+- cell=ppo_rn
+- experiment=ratio_screen

@@ -1,0 +1,5 @@
+- seed=4
+- ratio=fpb500
+- env=walker2d
+- cell=att_ppo_rn
+- experiment=ratio_screen

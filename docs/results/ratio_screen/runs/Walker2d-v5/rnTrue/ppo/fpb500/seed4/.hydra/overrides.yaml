@@ -1,0 +1,5 @@
+- seed=4
+- ratio=fpb500
+- env=walker2d
+- cell=ppo_rn
+- experiment=ratio_screen
