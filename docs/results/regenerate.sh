@@ -110,9 +110,8 @@ for t in $R/thesis9/runs/*; do for v in ppo att_ppo; do for s in 0 1 2; do
 done; done; done
 (cd "$O/copies/both" && run both_three_ratios python3 "$ROOT/scripts/plot_curves.py" both_ratios --by-ratio \
     --baseline ppo@500 --columns 3 --out $O/ratio_screen/both_three_ratios)
-# the verdict at the chosen ratio: att_ppo against ppo at 500 frames per iteration, both reward settings, seeds 0-3
-# (every run of the four seeds; seed 4 is running)
-run verdict_500 python3 scripts/plot_curves.py $R/ratio_screen/runs/*/rn*/*/fpb500/seed[0-3] --baseline ppo --columns 3 \
+# the verdict at the chosen ratio: att_ppo against ppo at 500 frames per iteration, both reward settings, seeds 0-4
+run verdict_500 python3 scripts/plot_curves.py $R/ratio_screen/runs/*/rn*/*/fpb500 --baseline ppo --columns 3 \
     --out $O/ratio_screen/verdict_500
 # memory_ratio: att_ppo with a 1,500-transition memory at 500 frames per iteration, paired with the default's
 copy=$O/copies/memory_ratio

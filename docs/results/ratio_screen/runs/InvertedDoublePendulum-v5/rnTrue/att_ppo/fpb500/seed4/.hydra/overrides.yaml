@@ -1,0 +1,5 @@
+- seed=4
+- ratio=fpb500
+- env=inverted_double_pendulum
+- cell=att_ppo_rn
+- experiment=ratio_screen

@@ -1,0 +1,5 @@
+- seed=4
+- ratio=fpb500
+- env=reacher
+- cell=att_ppo_raw
+- experiment=ratio_screen
