@@ -113,6 +113,13 @@ done; done; done
 # the verdict at the chosen ratio: att_ppo against ppo at 500 frames per iteration, both reward settings, seeds 0-4
 run verdict_500 python3 scripts/plot_curves.py $R/ratio_screen/runs/*/rn*/*/fpb500 --baseline ppo --columns 3 \
     --out $O/ratio_screen/verdict_500
+# what else differs at the verdict: the training signals of its runs, seeds 0-4, each reward setting
+for rn in on off; do
+    run signals_verdict_500_$rn python3 -m torchrl_attention.experiments training_signals \
+        $R/ratio_screen/runs/*/rn*/*/fpb500 --reward-norm $([ $rn = on ] && echo true || echo false) \
+        --columns train/advantage_std train/spread_signal train/entropy train/kl_approx train/clip_fraction \
+        --out $O/ratio_screen/signals_verdict_500_rn_$rn
+done
 # memory_ratio: att_ppo with a 1,500-transition memory at 500 frames per iteration, paired with the default's
 copy=$O/copies/memory_ratio
 rm -rf "$copy" && mkdir -p "$copy/at500_6000" && cp -r $R/memory_ratio/runs "$copy/memory_1500"
