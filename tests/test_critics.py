@@ -16,9 +16,9 @@ def _run(variant, seed, own, shadow, *, env="Hopper-v5", fpb=100, suffix="_mc", 
     frames = fpb * np.arange(1.0, len(own) + 1)
     metrics = {"frames": frames, f"critic/explained_variance{suffix}": np.array(own, dtype=float),
                f"shadow/explained_variance{suffix}": np.array(shadow, dtype=float)}
-    if own_vt is not None:
-        metrics |= {"critic/explained_variance": np.array(own_vt, dtype=float),
-                    "shadow/explained_variance": np.array(shadow_vt, dtype=float)}
+    if suffix:  # the value targets' columns: given, or the same as the Monte Carlo ones
+        metrics |= {"critic/explained_variance": np.array(own if own_vt is None else own_vt, dtype=float),
+                    "shadow/explained_variance": np.array(shadow if shadow_vt is None else shadow_vt, dtype=float)}
     return Run(Path(f"{env}/{variant}/{fpb}/{seed}"), env, variant, seed, True, fpb * len(own), fpb,
                metrics=metrics, status="complete")
 
@@ -76,13 +76,27 @@ def test_bad_windows_are_refused_by_name(frames, match):
 def test_a_run_without_a_shadow_and_an_unknown_suffix_are_refused():
     plain = Run(Path("plain"), "Hopper-v5", "ppo", 0, True, 100, 100,
                 metrics={"frames": np.array([100.0]), "critic/explained_variance": np.array([0.5])})
-    with pytest.raises(ValueError, match="plain has no values in shadow/explained_variance_mc: .*shadow_critic=true"):
+    with pytest.raises(ValueError, match="plain has no values in shadow/explained_variance: .*shadow_critic=true"):
         critics.critic_gap(plain)
-    empty = _run("ppo", 0, [0.5], [np.nan])  # the column is in every metrics.csv, empty without a shadow
-    with pytest.raises(ValueError, match="has no values in shadow/explained_variance_mc"):
+    empty = _run("ppo", 0, [0.5], [np.nan])  # the columns are in every metrics.csv, empty without a shadow
+    with pytest.raises(ValueError, match="has no values in shadow/explained_variance:"):
         critics.critic_gaps([empty])
     with pytest.raises(ValueError, match="suffix must be one of"):
         critics.critic_gap(_run("ppo", 0, [0.5], [0.5]), suffix="_td")
+
+
+def test_a_task_where_no_episode_terminates_has_value_target_gaps_and_no_monte_carlo_ones(tmp_path, monkeypatch):
+    # HalfCheetah ends only by its time limit: the Monte Carlo columns stay empty, the value targets' do not
+    runs = [_run("ppo", s, [np.nan] * 2, [np.nan] * 2, env="HalfCheetah-v5", own_vt=[0.9, 0.9], shadow_vt=[0.7, 0.7])
+            for s in range(2)]
+    (mc,) = critics.critic_gaps(runs, frames=(0, 200), suffix="_mc")
+    (vt,) = critics.critic_gaps(runs, frames=(0, 200), suffix="")
+    assert mc["iterations"] == 0 and math.isnan(mc["seed_gap"])
+    assert vt["iterations"] == 4 and vt["seed_gap"] == pytest.approx(-0.2)
+    monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: runs)
+    critic_table.main(["sweep", "--frames", "0", "200", "--out", str(tmp_path)])
+    assert ("| HalfCheetah-v5 | ppo@100 (mlp) | 0 1 | – | – | no episode terminates | – | **-0.2 [-0.2, -0.2]** | 0 of 4 |"
+            in (tmp_path / "critic_gaps.md").read_text())
 
 
 def test_critic_table_writes_the_table_the_csv_and_the_figure(tmp_path, monkeypatch):

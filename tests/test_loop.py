@@ -150,20 +150,24 @@ def test_explained_variance_is_one_minus_the_residuals_share_of_the_targets_vari
         explained_variance(TensorDict({"value_target": torch.ones(4), "state_value": torch.zeros(3)}, []))
 
 
-def test_finished_returns_are_monte_carlo_returns_of_the_episodes_that_end_in_the_batch():
+def test_finished_returns_are_monte_carlo_returns_of_the_episodes_that_terminate_in_the_batch():
     from torchrl_attention.training.loop import explained_variance_of, finished_returns
 
     def flags(rows):
         return torch.tensor(rows).unsqueeze(-1)
     # two env rows of 5 steps: row 0 terminates at step 1, truncates at 3, then is cut by the batch end;
-    # row 1 runs on to the batch end (no episode ends in it)
-    terminated = flags([[0, 1, 0, 0, 0], [0, 0, 0, 0, 0]]).bool()
+    # row 1 terminates at its last step
+    terminated = flags([[0, 1, 0, 0, 0], [0, 0, 0, 0, 1]]).bool()
     truncated = flags([[0, 0, 0, 1, 0], [0, 0, 0, 0, 0]]).bool()
     reward = torch.arange(10.0).reshape(2, 5, 1)
     batch = TensorDict({"next": {"reward": reward, "done": terminated | truncated, "terminated": terminated,
                                  "truncated": truncated}}, [2, 5])
     returns, finished = finished_returns(batch, gamma=0.5)
-    assert finished.tolist() == [True, True, True, True, False] + [False] * 5
-    torch.testing.assert_close(returns[:4], torch.tensor([0 + 0.5 * 1, 1.0, 2 + 0.5 * 3, 3.0]))
+    # the episode cut by the time limit (steps 2-3) has no Monte Carlo return: its sum is short of the value
+    assert finished.tolist() == [True, True, False, False, False] + [True] * 5
+    torch.testing.assert_close(returns[:2], torch.tensor([0 + 0.5 * 1, 1.0]))
+    torch.testing.assert_close(returns[5:], torch.tensor([5 + 0.5 * (6 + 0.5 * (7 + 0.5 * (8 + 0.5 * 9))),
+                                                          6 + 0.5 * (7 + 0.5 * (8 + 0.5 * 9)),
+                                                          7 + 0.5 * (8 + 0.5 * 9), 8 + 0.5 * 9, 9.0]))
     assert explained_variance_of(returns[finished], returns[finished]) == 1.0
     assert explained_variance_of(torch.ones(1), torch.zeros(1)) is None  # one target: nothing to explain

@@ -41,6 +41,16 @@ def test_reproduced_any_difference_is_different_and_exits_1(tmp_path, capsys, ch
     assert (tmp_path / "check.txt").read_text().splitlines()[-1] == "DIFFERENT" == capsys.readouterr().out.split()[-1]
 
 
+def test_reproduced_leaves_out_the_columns_named_by_ignore_and_says_so(tmp_path, capsys):
+    rerun, committed = _run(tmp_path / "rerun", loss="0.5"), _run(tmp_path / "committed")
+    assert not reproduced.compare(rerun, committed).identical  # without it the column differs
+    result = reproduced.compare(rerun, committed, ignore=["loss/critic", "not/logged"])
+    assert result.identical and result.ignored == ("loss/critic",) and "loss/critic" not in result.compared
+    reproduced.main([str(rerun), str(committed), "--ignore", "loss/critic"])
+    out = capsys.readouterr().out
+    assert "left out by name: ['loss/critic']" in out and out.splitlines()[-1] == "IDENTICAL"
+
+
 def test_reproduced_bad_inputs(tmp_path):
     committed = _run(tmp_path / "committed")
     with pytest.raises(ValueError, match="rerun: .* has no metrics.csv"):

@@ -174,7 +174,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         t2 = time.perf_counter()
 
         # held out: the critic's values before the update and the store, against the value targets and against
-        # the Monte Carlo returns of the episodes that end in the batch (targets no critic made)
+        # the Monte Carlo returns of the episodes that terminate in the batch (targets no critic made)
         target, value = batch.get("value_target").reshape(-1), batch.get("state_value").reshape(-1)
         mc, finished = finished_returns(batch, gamma=cfg.gamma)
         held_out = {"critic/explained_variance": explained_variance_of(target, value),

@@ -4,7 +4,7 @@ A run trained with ``shadow_critic=true`` logs, every iteration, the held-out ex
 ``1 - Var(y - V) / Var(y)`` of its own critic (``critic/explained_variance``) and of the other kind of
 critic trained beside it on the same minibatches and targets (``shadow/explained_variance``), both
 taken on the new batch before either is updated on it. ``y`` is the run's value target, or, with
-the ``_mc`` suffix, the discounted return of each episode that ends in the batch: targets neither
+the ``_mc`` suffix, the discounted return of each episode that terminates in the batch: targets neither
 critic made, the fair comparison (the value targets bootstrap from the run's own critic, which
 favours it). In a ``ppo`` run the MLP is its own critic and the attention critic the shadow; in an
 attention run the other way round.
@@ -48,11 +48,14 @@ def own_critic(variant: str) -> str:
 def _columns(run, suffix: str):
     if suffix not in TARGETS:
         raise ValueError(f"suffix must be one of {sorted(TARGETS)}, got {suffix!r}")
-    names = (f"critic/explained_variance{suffix}", f"shadow/explained_variance{suffix}")
     absent = np.full(np.shape(run.metrics["frames"]), np.nan)
+    # metrics.csv has the columns always, empty without a shadow; the Monte Carlo ones are empty too where
+    # no episode terminates (a task that ends only by its time limit), so the value targets' column tells
+    if not np.isfinite(np.asarray(run.metrics.get("shadow/explained_variance", absent), dtype=float)).any():
+        raise ValueError(f"run {run.path} has no values in shadow/explained_variance: "
+                         "it was not trained with shadow_critic=true")
+    names = (f"critic/explained_variance{suffix}", f"shadow/explained_variance{suffix}")
     own, shadow = (np.asarray(run.metrics.get(n, absent), dtype=float) for n in names)
-    if not np.isfinite(shadow).any():  # metrics.csv has the column always, empty without a shadow
-        raise ValueError(f"run {run.path} has no values in {names[1]}: it was not trained with shadow_critic=true")
     return (own, shadow) if own_critic(run.variant) == "attention" else (shadow, own)
 
 
@@ -87,7 +90,8 @@ def critic_gap(run, *, frames=DEFAULT_FRAMES, suffix: str = "_mc") -> dict:
         >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200, metrics={
         ...     "frames": np.array([200.0, 400.0, 600.0]),
         ...     "critic/explained_variance_mc": np.array([0.5, 0.6, np.nan]),
-        ...     "shadow/explained_variance_mc": np.array([0.7, 0.5, 0.9])})
+        ...     "shadow/explained_variance_mc": np.array([0.7, 0.5, 0.9]),
+        ...     "shadow/explained_variance": np.array([0.8, 0.8, 0.8])})
         >>> critic_gap(run, frames=(0, 600))["gap"].round(2).tolist()  # attention (the shadow) minus the MLP
         [0.2, -0.1]
     """
@@ -133,7 +137,7 @@ def critic_gaps(runs, *, frames=DEFAULT_FRAMES, suffix: str = "_mc", **resamplin
         >>> from torchrl_attention.experiments.run_folders import Run
         >>> run = Run(Path("r"), "Hopper-v5", "ppo", 0, True, 600, 200, metrics={
         ...     "frames": np.array([200.0, 400.0]), "critic/explained_variance_mc": np.array([0.5, 0.6]),
-        ...     "shadow/explained_variance_mc": np.array([0.7, 0.5])})
+        ...     "shadow/explained_variance_mc": np.array([0.7, 0.5]), "shadow/explained_variance": np.ones(2)})
         >>> row, = critic_gaps([run], frames=(0, 400))
         >>> row["iterations"], round(row["median_gap"], 2), row["attention_ahead"], row["critic"]
         (2, 0.05, 1, 'mlp')
@@ -175,7 +179,8 @@ def gap_curves(runs, *, suffix: str = "_mc") -> dict:
         >>> from torchrl_attention.experiments.run_folders import Run
         >>> runs = [Run(Path(f"r{s}"), "Hopper-v5", "att_ppo", s, True, 400, 200, metrics={
         ...     "frames": np.array([200.0, 400.0]), "critic/explained_variance_mc": np.array([0.5, 0.6]),
-        ...     "shadow/explained_variance_mc": np.array([0.5 - s, 0.5])}) for s in (0, 1)]
+        ...     "shadow/explained_variance_mc": np.array([0.5 - s, 0.5]), "shadow/explained_variance": np.ones(2)})
+        ...     for s in (0, 1)]
         >>> frames, gap, n = gap_curves(runs)[(True, "Hopper-v5", "att_ppo")]
         >>> frames.tolist(), gap.round(2).tolist(), n.tolist()
         ([200.0, 400.0], [0.5, 0.1], [2, 2])

@@ -315,31 +315,31 @@ def explained_variance_of(target: torch.Tensor, value: torch.Tensor) -> float | 
 def finished_returns(batch: TensorDictBase, *, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Value targets that no critic made: each transition's discounted return to its episode's end.
 
-    Only a transition whose episode ends within the batch has one: the episode ended by termination
-    or by the time limit (``("next", "terminated")`` or ``("next", "truncated")``), not by the end of
-    the batch's row, which cuts the episode before its end.  The return after a time limit is left
-    out (it is a truncated sum), alike for every critic compared on these targets.  The rewards are the
+    Only a transition whose episode terminates within the batch has one (``("next", "terminated")``).
+    An episode cut by the time limit (``("next", "truncated")``) or by the end of the batch's row has
+    no Monte Carlo return: its sum stops where the value a critic learns does not (the value after
+    a time limit is bootstrapped, not zero), so the sum is short of that value by ``gamma ** k``
+    times the value at the cut, ``k`` steps on, and no critic could predict it.  The rewards are the
     batch's as they stand (after reward scaling, in the value targets' units).
 
     Args:
-        batch: a ``[*B, T]`` batch (time last) with ``("next", "reward")``, ``("next", "done")``,
-            ``("next", "terminated")`` and ``("next", "truncated")``; its rows' last steps are
-            segment ends (``done``) or are taken as such.
+        batch: a ``[*B, T]`` batch (time last) with ``("next", "reward")``, ``("next", "done")`` and
+            ``("next", "terminated")``; its rows' last steps are segment ends (``done``) or are
+            taken as such.
 
     Keyword Args:
         gamma: the discount.
 
     Returns:
         ``(returns [N], finished [N])`` over the flat batch: the discounted return of every
-        transition, and whether its episode ends in the batch (where the return is a Monte Carlo
-        value target).
+        transition to its segment's end, and whether its episode terminates in the batch (where the
+        return is a Monte Carlo value target).
 
     Examples:
         >>> from tensordict import TensorDict
         >>> flag = lambda *v: torch.tensor(v).reshape(1, 4, 1)
         >>> batch = TensorDict({"next": {"reward": torch.ones(1, 4, 1), "done": flag(False, True, False, False),
-        ...                              "terminated": flag(False, True, False, False),
-        ...                              "truncated": flag(False, False, False, False)}}, [1, 4])
+        ...                              "terminated": flag(False, True, False, False)}}, [1, 4])
         >>> returns, finished = finished_returns(batch, gamma=0.5)
         >>> returns.tolist(), finished.tolist()  # the second episode is cut by the batch's end
         ([1.5, 1.0, 1.5, 1.0], [True, True, False, False])
@@ -348,7 +348,7 @@ def finished_returns(batch: TensorDictBase, *, gamma: float) -> tuple[torch.Tens
     done = batch.get(("next", "done")).clone()
     done[..., -1, :] = True  # a row's last step ends its segment
     done = done.reshape(-1).bool()
-    ended = (batch.get(("next", "terminated")) | batch.get(("next", "truncated"))).reshape(-1).bool()
+    ended = batch.get(("next", "terminated")).reshape(-1).bool()
     returns = segment_returns(reward, done, gamma=gamma)
     index = torch.arange(done.numel(), device=done.device)
     last = torch.where(done, index, done.numel())  # each segment's last transition: the next done at or after

@@ -49,11 +49,12 @@ def critic_gaps_markdown(rows, *, frames) -> str:
     for reward_norm in sorted({k[0] for k in by_key}, key=lambda rn: not rn):
         lines += ["", f"## reward_norm = {on_off(reward_norm)}", "",
                   f"Held-out explained variance over the iterations at frames {frames[0]:,.0f}-{frames[1]:,.0f}. "
-                  "Monte Carlo returns: the discounted returns of the episodes that end in the batch, targets "
+                  "Monte Carlo returns: the discounted returns of the episodes that terminate in the batch, targets "
                   "neither critic made; value targets: the run's own, which bootstrap from its own critic. "
                   "Gap: attention minus MLP, each seed's median over the window, mean over seeds "
                   "[95% bootstrap CI over seeds] (bold: the interval excludes 0); ahead: iterations with a "
-                  "gap above 0, seeds pooled.", "",
+                  "gap above 0, seeds pooled. An episode cut by the time limit has no Monte Carlo return, so a task "
+                  "that ends only by its time limit has none.", "",
                   "| task | run (its own critic) | seeds | MLP, MC (median) | attention, MC (median) | "
                   "gap, MC | ahead, MC | gap, value targets | ahead, value targets |",
                   "|---|---|---|---:|---:|---:|---:|---:|---:|"]
@@ -63,7 +64,8 @@ def critic_gaps_markdown(rows, *, frames) -> str:
             mc, vt = sides.get("Monte Carlo returns"), sides.get("value targets")
             first = mc or vt
             cells = [f"{number(mc['mlp'], nan='–')} | {number(mc['attention'], nan='–')} | {_gap(mc)} | "
-                     f"{mc['attention_ahead']} of {mc['iterations']}" if mc else "– | – | – | –",
+                     f"{mc['attention_ahead']} of {mc['iterations']}" if mc and mc["iterations"]
+                     else "– | – | no episode terminates | –" if mc else "– | – | – | –",
                      f"{_gap(vt)} | {vt['attention_ahead']} of {vt['iterations']}" if vt else "– | –"]
             lines.append(f"| {env_name} | {variant} ({first['critic']}) | {first['seeds']} | {cells[0]} | {cells[1]} |")
     return "\n".join(lines).lstrip("\n") + "\n"

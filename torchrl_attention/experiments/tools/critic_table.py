@@ -7,7 +7,7 @@ Usage:
 For runs trained with ``shadow_critic=true`` (``experiment=critic_shadow``), per reward setting, task and
 variant at its update-to-data ratio (``ppo@500``: 500 frames per iteration): both critics' held-out explained
 variance over the iterations in the frame window, against the Monte Carlo returns of the episodes that
-end in the batch and against the run's value targets, and the gap (attention minus MLP) with its 95%
+terminate in the batch and against the run's value targets, and the gap (attention minus MLP) with its 95%
 bootstrap interval over seeds (:mod:`torchrl_attention.experiments.critics`). Writes ``critic_gaps.csv``,
 ``critic_gaps.md`` and ``critic_gaps.png`` (the gap against the Monte Carlo returns over each whole run,
 mean over seeds, one panel per task) into ``--out``. Complete runs only; a run without the shadow's
@@ -48,16 +48,22 @@ def plot(runs, path: Path, *, frames, columns: int = 3) -> None:
     width = min(columns, len(panels))
     fig, axes = plt.subplots(rows, width, figsize=(max(4.6 * width, 7.5), 3.3 * rows + 0.6), squeeze=False)
     for ax, (rn, env) in zip(axes.flat, panels):
+        drawn = 0
         for (k_rn, k_env, variant), (grid, gap, n) in curves.items():
-            if (k_rn, k_env) == (rn, env):
+            if (k_rn, k_env) == (rn, env) and grid.size:  # no points where no episode terminates
                 ax.plot(grid, gap, label=f"{variant} run (n={int(n.max())})", lw=1.2)
+                drawn += 1
+        if not drawn:
+            ax.text(0.5, 0.5, "no episode terminates:\nno Monte Carlo returns", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=9)
         ax.axhline(0.0, color="black", lw=0.6)
         ax.axvspan(*frames, color="grey", alpha=0.12, lw=0)
         ax.set_ylim(max(ax.get_ylim()[0], -1.0), min(ax.get_ylim()[1], 1.0))
         ax.set_title(f"{env}, reward_norm {on_off(rn)}", fontsize=10)
         ax.set_xlabel("frames")
         ax.set_ylabel("attention − MLP explained variance")
-        ax.legend(fontsize=7)
+        if drawn:
+            ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(panels):]:
         ax.axis("off")
     fig.suptitle("Held-out explained variance, Monte Carlo returns: attention critic minus MLP\n"

@@ -1,12 +1,15 @@
 """Whether a rerun reproduces a committed run: every metrics.csv cell and final_eval.json value, exactly.
 
 Usage:
-    python -m torchrl_attention.experiments reproduced RERUN REFERENCE [RERUN REFERENCE ...] [--out check.txt]
+    python -m torchrl_attention.experiments reproduced RERUN REFERENCE [RERUN REFERENCE ...] [--out check.txt] \
+        [--ignore COLUMN ...]
 
 Each pair is two run folders (``metrics.csv`` and ``final_eval.json`` in each). Compared as text, cell by
 cell: every ``metrics.csv`` column both runs have except the timings (``time/*``), row by row, and every
 ``final_eval.json`` key both have. A column only one run logs (a newer commit's extra metric) is named and
-not compared; a differing row count is a difference. One paragraph per pair ends ``IDENTICAL`` or
+not compared; a differing row count is a difference. ``--ignore`` leaves out more columns by name: a
+logged metric whose definition changed between the two commits while the training did not (the report
+names them). One paragraph per pair ends ``IDENTICAL`` or
 ``DIFFERENT``; the exit status is 1 when any pair differs, so a sweep that reuses committed runs as a
 baseline can check one rerun of them first.
 """
@@ -29,6 +32,7 @@ class Reproduction:
     Attributes:
         rows: the two runs' metrics.csv row counts (rerun, reference).
         compared: the metrics.csv columns compared.
+        ignored: the columns both runs log that were left out by name, sorted.
         only_in_one: the columns one run logs and the other does not (not compared), sorted.
         cells: ``(row, column, rerun's text, reference's text)`` for each differing cell.
         final_eval: ``(key, rerun's value, reference's value)`` for each differing final_eval.json key.
@@ -36,6 +40,7 @@ class Reproduction:
 
     rows: tuple
     compared: tuple
+    ignored: tuple
     only_in_one: tuple
     cells: tuple
     final_eval: tuple
@@ -51,12 +56,15 @@ def _rows(path: Path) -> tuple[list[str], list[dict]]:
         return list(reader.fieldnames or []), list(reader)
 
 
-def compare(rerun: Path, reference: Path) -> Reproduction:
+def compare(rerun: Path, reference: Path, *, ignore=()) -> Reproduction:
     """Compare a rerun's metrics.csv and final_eval.json with its reference's, exactly.
 
     Args:
         rerun (Path): the rerun's folder.
         reference (Path): the committed run's folder.
+
+    Keyword Args:
+        ignore (iterable of str): metrics.csv columns not to compare (besides the timings).
 
     Returns:
         Reproduction: what differs.
@@ -76,19 +84,23 @@ def compare(rerun: Path, reference: Path) -> Reproduction:
                 raise ValueError(f"{name}: {folder} has no {file}")
     columns_a, rows_a = _rows(rerun / "metrics.csv")
     columns_b, rows_b = _rows(reference / "metrics.csv")
-    compared = tuple(c for c in columns_a if c in columns_b and not c.startswith(TIMING_PREFIX))
+    ignore = set(ignore)
+    shared = [c for c in columns_a if c in columns_b and not c.startswith(TIMING_PREFIX)]
+    compared = tuple(c for c in shared if c not in ignore)
+    ignored = tuple(sorted(set(shared) & ignore))
     only = tuple(sorted(set(columns_a) ^ set(columns_b)))
     cells = tuple((i, c, x[c], y[c]) for i, (x, y) in enumerate(zip(rows_a, rows_b)) for c in compared if x[c] != y[c])
     eval_a = json.loads((rerun / "final_eval.json").read_text())
     eval_b = json.loads((reference / "final_eval.json").read_text())
     final = tuple((k, eval_a[k], eval_b[k]) for k in eval_a if k in eval_b and eval_a[k] != eval_b[k])
-    return Reproduction((len(rows_a), len(rows_b)), compared, only, cells, final)
+    return Reproduction((len(rows_a), len(rows_b)), compared, ignored, only, cells, final)
 
 
 def report(rerun: Path, reference: Path, result: Reproduction) -> str:
     """One paragraph: the pair, what was compared, the first differences, and the verdict."""
     lines = [f"{rerun} against {reference}: rows {result.rows[0]} vs {result.rows[1]}, "
-             f"{len(result.compared)} columns compared, only in one: {list(result.only_in_one)}",
+             f"{len(result.compared)} columns compared, only in one: {list(result.only_in_one)}"
+             + (f", left out by name: {list(result.ignored)}" if result.ignored else ""),
              f"  differing cells: {len(result.cells)} {list(result.cells[:3])}; "
              f"final_eval differing: {list(result.final_eval[:3])}",
              "IDENTICAL" if result.identical else "DIFFERENT"]
@@ -100,6 +112,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("pairs", nargs="+", type=Path, metavar="RERUN REFERENCE",
                         help="run folders in pairs: a rerun, then the committed run it should reproduce")
     parser.add_argument("--out", type=Path, help="also write the report to this file")
+    parser.add_argument("--ignore", nargs="+", default=[], metavar="COLUMN",
+                        help="metrics.csv columns not to compare: a metric whose definition changed between the commits")
     args = parser.parse_args(argv)
     if len(args.pairs) % 2:
         parser.error(f"pairs: {len(args.pairs)} folders given; they come in pairs (RERUN REFERENCE)")
@@ -109,7 +123,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> None:
     args = parse_args(argv)
     pairs = list(zip(args.pairs[0::2], args.pairs[1::2]))
-    results = [compare(a, b) for a, b in pairs]
+    results = [compare(a, b, ignore=args.ignore) for a, b in pairs]
     text = "".join(report(a, b, r) for (a, b), r in zip(pairs, results))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
