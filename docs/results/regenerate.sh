@@ -182,6 +182,18 @@ for v in ppo att_ppo; do
         --reference reuse_screen/*/rnTrue/$v/reuse0_residualFalse --variant $v --reward-norm true \
         --label "reuse, adapt_lr=false" --reference-label "$v" --paired --out $O/reuse_adapt/against_$v)
 done
+# reuse_band: the smaller band alone (loss.clip_epsilon=0.1, no reuse), paired with the same variant at 0.2
+# (ratio_screen's runs, copied above) and with reuse at the same band without the learning-rate rule (reuse_adapt)
+for v in ppo att_ppo; do
+    (cd "$O/copies/reuse" && run band_$v python3 "$ROOT/scripts/compare_runs.py" \
+        "$ROOT"/$R/reuse_band/runs/*/rnTrue/$v/reuse0_residualFalse \
+        --reference reuse_screen/*/rnTrue/$v/reuse0_residualFalse --variant $v --reward-norm true \
+        --label "clip_epsilon=0.1" --reference-label "$v (0.2)" --paired --out $O/reuse_band/against_$v)
+    run band_reuse_$v python3 scripts/compare_runs.py $R/reuse_adapt/runs/*/rnTrue/$v/reuse2_residualFalse \
+        --reference $R/reuse_band/runs/*/rnTrue/$v/reuse0_residualFalse --variant $v --reward-norm true \
+        --label "reuse, band 0.1, adapt_lr=false" --reference-label "band 0.1, no reuse" --paired \
+        --out $O/reuse_band/reuse_against_band_$v
+done
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 
 # the check: each file made against the committed one of the same path

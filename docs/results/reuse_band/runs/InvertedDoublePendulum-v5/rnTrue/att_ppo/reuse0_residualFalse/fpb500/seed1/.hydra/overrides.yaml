@@ -1,0 +1,6 @@
+- seed=1
+- env=inverted_double_pendulum
+- cell=att_ppo_rn
+- experiment=reuse_screen
+- ratio=fpb500
+- loss.clip_epsilon=0.1
