@@ -15,6 +15,7 @@ from torchrl_attention.experiments.sweeps import (
     preset_runs,
     run_costs,
 )
+from torchrl_attention.training.machine import read_machines, record_machine
 
 
 def test_preset_runs_thesis9_is_the_225_runs_of_its_five_cells():
@@ -51,6 +52,7 @@ def test_collect_runs_copies_finished_runs_small_files_only(tmp_path):
         (run_dir / "checkpoints" / "checkpoint-1").mkdir(parents=True)
         (run_dir / "checkpoints" / "checkpoint-1" / "manifest.json").write_text("{}")
         (run_dir / "train.log").write_text("log\n")
+        record_machine(run_dir, {"cpu_model": "A"})  # machine.json goes with the results
     copy = tmp_path / "docs" / "runs"
     written = collect_runs(sweep, copy)
     statuses = {r.path.name: r.status for r in run_folders.load_runs([sweep])}
@@ -62,6 +64,7 @@ def test_collect_runs_copies_finished_runs_small_files_only(tmp_path):
     files = {p.relative_to(copy).as_posix().split("/", 1)[1] for p in copy.rglob("*") if p.is_file()}
     assert files == set(SMALL_FILES)  # no checkpoint, no log
     assert (copy / "failed_run" / run_folders.FAILED_FILE).is_file()
+    assert all(read_machines(p) == [{"cpu_model": "A"}] for p in written)
     for run in copied:  # the copies read as their originals did
         assert run.status == statuses[run.path.name]
     again = collect_runs(sweep, copy)  # idempotent: the same folders, overwritten

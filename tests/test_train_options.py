@@ -22,6 +22,7 @@ from torch.optim.optimizer import register_optimizer_step_pre_hook
 
 from configs import compose_config
 from torchrl_attention.training import checkpointing
+from torchrl_attention.training.machine import read_machines
 from torchrl_attention.training.resume import RESUMABLE_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,7 +138,8 @@ def train():
                     rows = [{k: v for k, v in r.items() if not k.startswith("time/") and k not in REPORTS}
                             for r in csv.DictReader(f)]
                 final = json.loads((run_dir / "final_eval.json").read_text())
-                result = {"computed": (rows, {k: v for k, v in final.items() if k not in REPORTS}), **spied}
+                result = {"computed": (rows, {k: v for k, v in final.items() if k not in REPORTS}),
+                          "machines": read_machines(run_dir), **spied}
                 if again:
                     return result
                 runs[overrides] = result
@@ -159,6 +161,12 @@ def test_train_options_baseline_twice_is_the_same_run(train, name):
 def test_train_option_changes_the_run(train, name, case):
     assert train(*BASELINES[name], case)["computed"] != train(*BASELINES[name])["computed"], \
         f"{case} did not reach the run"
+
+
+@pytest.mark.slow
+def test_train_records_the_machine_of_its_start(train):
+    machines = train(*BASELINES[next(iter(BASELINES))])["machines"]
+    assert len(machines) == 1 and machines[0]["torch"] == torch.__version__ and machines[0]["cpu_capability"]
 
 
 def test_train_options_every_key_has_a_case():

@@ -49,6 +49,7 @@ from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.removed_keys import removed_key, removed_key_in_error
+from torchrl_attention.training.machine import record_machine
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
 from torchrl_attention.training.reuse import (actor_lr, mark_new_samples, reused_samples, shrink_actor_lr,
                                               update_distance)
@@ -136,6 +137,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
             except (OSError, ValueError, KeyError) as err:
                 sys.exit(f"train.py: skip_complete: cannot continue {run_dir}: {err}")
             print(f"train.py: skip_complete: continuing the interrupted run in {run_dir} from {cfg.resume}")
+    record_machine(run_dir)  # machine.json: runs reproduce byte for byte only on the machine that made them
     torch.set_num_threads(cfg.threads)
     # distribution argument checks cost more than the math at minibatch 64
     torch.distributions.Distribution.set_default_validate_args(False)

@@ -30,6 +30,7 @@ from torchrl_attention.experiments.run_folders import (
     find_run_dirs,
     read_run,
 )
+from torchrl_attention.training.machine import MACHINE_FILE
 
 __all__ = ["SMALL_FILES", "collect_runs", "expected_status", "preset_runs", "run_costs"]
 
@@ -40,7 +41,8 @@ _RANK = {COMPLETE: 0, NO_FINAL_EVAL: 1, PARTIAL: 2, FAILED: 3, MISSING: 4, INVAL
 _TEXT = {NO_FINAL_EVAL: "no final_eval.json", PARTIAL: "partial", FAILED: "failed (failed.json)",
          MISSING: "started, nothing logged", INVALID: "config unreadable"}
 
-SMALL_FILES = ("metrics.csv", "final_eval.json", FAILED_FILE, ".hydra/config.yaml", ".hydra/overrides.yaml")
+SMALL_FILES = ("metrics.csv", "final_eval.json", FAILED_FILE, MACHINE_FILE, ".hydra/config.yaml",
+               ".hydra/overrides.yaml")
 
 
 def preset_runs(experiment: str, *, config_dir: str | Path) -> list[tuple]:

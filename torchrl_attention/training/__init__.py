@@ -5,5 +5,5 @@ the config groups replaced, refused in one line), :mod:`.variants`, :mod:`.envs`
 :mod:`.networks` (actor, MLP critic), :mod:`.agent` (:func:`~.agent.make_agent`: everything
 built from a config), :mod:`.loop` (the estimate and optimise phases), :mod:`.reward_norm`,
 :mod:`.obs_norm`, :mod:`.checkpointing`, :mod:`.resume` (what a continued run may change), :mod:`.metrics` (``metrics.csv``: its columns are an
-interface), :mod:`.progress` and :mod:`.malloc`.
+interface), :mod:`.progress`, :mod:`.malloc` and :mod:`.machine` (``machine.json``: the machine a run ran on).
 """

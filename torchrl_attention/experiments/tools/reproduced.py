@@ -11,7 +11,9 @@ not compared; a differing row count is a difference. ``--ignore`` leaves out mor
 logged metric whose definition changed between the two commits while the training did not (the report
 names them). One paragraph per pair ends ``IDENTICAL`` or
 ``DIFFERENT``; the exit status is 1 when any pair differs, so a sweep that reuses committed runs as a
-baseline can check one rerun of them first.
+baseline can check one rerun of them first. A run reproduces byte for byte only on the kind of machine
+that made it: the report names the two runs' processors (``machine.json``) and says when they differ or
+are unknown, where a difference is the machine's, not the code's.
 """
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
+
+from torchrl_attention.training.machine import read_machines
 
 #: the metrics.csv columns that differ between two identical runs: wall-clock timings
 TIMING_PREFIX = "time/"
@@ -36,6 +40,8 @@ class Reproduction:
         only_in_one: the columns one run logs and the other does not (not compared), sorted.
         cells: ``(row, column, rerun's text, reference's text)`` for each differing cell.
         final_eval: ``(key, rerun's value, reference's value)`` for each differing final_eval.json key.
+        machines: the processors the two ran on (``machine.json``'s ``cpu_model``, family, model and
+            torch's ``cpu_capability``, of each start), ``()`` for a run without the file.
     """
 
     rows: tuple
@@ -44,6 +50,7 @@ class Reproduction:
     only_in_one: tuple
     cells: tuple
     final_eval: tuple
+    machines: tuple = ((), ())
 
     @property
     def identical(self) -> bool:
@@ -93,7 +100,30 @@ def compare(rerun: Path, reference: Path, *, ignore=()) -> Reproduction:
     eval_a = json.loads((rerun / "final_eval.json").read_text())
     eval_b = json.loads((reference / "final_eval.json").read_text())
     final = tuple((k, eval_a[k], eval_b[k]) for k in eval_a if k in eval_b and eval_a[k] != eval_b[k])
-    return Reproduction((len(rows_a), len(rows_b)), compared, ignored, only, cells, final)
+    machines = tuple(tuple(_processor(e) for e in read_machines(d)) for d in (rerun, reference))
+    return Reproduction((len(rows_a), len(rows_b)), compared, ignored, only, cells, final, machines)
+
+
+def _processor(entry: dict) -> str:
+    """A machine.json entry in one line: the fields that decide the rounding."""
+    return (f"{entry.get('cpu_model', 'unknown')} (family {entry.get('cpu_family', '?')}, model "
+            f"{entry.get('cpu_model_number', '?')}, {entry.get('cpu_capability', '?')})")
+
+
+def machine_note(result: Reproduction) -> str:
+    """Whether the two runs ran on the same kind of machine, in words.
+
+    Examples:
+        >>> r = Reproduction((1, 1), (), (), (), (), (), (("A (family 23, model 49, AVX2)",), ()))
+        >>> machine_note(r)
+        'machines: rerun A (family 23, model 49, AVX2), reference unknown (no machine.json)'
+    """
+    a, b = (", ".join(sorted(set(m))) if m else "unknown (no machine.json)" for m in result.machines)
+    if result.machines[0] and set(result.machines[0]) == set(result.machines[1]):
+        return f"machines: the same, {a}"
+    if result.machines[0] and result.machines[1]:
+        return f"machines DIFFER: rerun {a}, reference {b} (a difference may be the machine's)"
+    return f"machines: rerun {a}, reference {b}"
 
 
 def report(rerun: Path, reference: Path, result: Reproduction) -> str:
@@ -103,6 +133,7 @@ def report(rerun: Path, reference: Path, result: Reproduction) -> str:
              + (f", left out by name: {list(result.ignored)}" if result.ignored else ""),
              f"  differing cells: {len(result.cells)} {list(result.cells[:3])}; "
              f"final_eval differing: {list(result.final_eval[:3])}",
+             "  " + machine_note(result),
              "IDENTICAL" if result.identical else "DIFFERENT"]
     return "\n".join(lines) + "\n"
 
