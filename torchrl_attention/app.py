@@ -45,11 +45,11 @@ from torchrl_attention.training.config import EVAL_SEED_OFFSET, validate_config
 from torchrl_attention.training.envs import evaluate, max_episode_steps
 from torchrl_attention.training.loop import (adam_step_ratio, estimate, explained_variance_of, finished_episode_returns,
                                              finished_returns, optimise, spread_signal)
+from torchrl_attention.training.machine import record_machine
 from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.removed_keys import removed_key, removed_key_in_error
-from torchrl_attention.training.machine import record_machine
 from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
 from torchrl_attention.training.reuse import (actor_lr, mark_new_samples, reused_samples, shrink_actor_lr,
                                               update_distance)
