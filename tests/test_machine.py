@@ -52,6 +52,12 @@ def test_read_machines_refuses_a_file_that_is_not_a_list_of_objects(tmp_path):
         read_machines(tmp_path)
 
 
+def test_read_machines_refuses_a_file_that_is_not_json(tmp_path):
+    (tmp_path / MACHINE_FILE).write_text('[{"cpu_model": "A"}')  # cut short, as by a full disk
+    with pytest.raises(ValueError, match="machine.json: not JSON"):
+        read_machines(tmp_path)
+
+
 def _run(folder, machine=None):
     folder.mkdir()
     (folder / "metrics.csv").write_text("iteration,loss\n1,0.5\n")

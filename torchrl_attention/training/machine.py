@@ -106,7 +106,7 @@ def read_machines(run_dir: str | Path) -> list[dict]:
         list of dict: the entries, oldest first.
 
     Raises:
-        ValueError: the file is not a JSON list of objects.
+        ValueError: the file is not JSON, or not a list of objects.
 
     Examples:
         >>> import tempfile
@@ -117,7 +117,10 @@ def read_machines(run_dir: str | Path) -> list[dict]:
     path = Path(run_dir) / MACHINE_FILE
     if not path.is_file():
         return []
-    entries = json.loads(path.read_text())
+    try:
+        entries = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not JSON ({err}); expected a list of objects, one per start of the run") from None
     if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
         raise ValueError(f"{path}: expected a JSON list of objects, one per start of the run")
     return entries
