@@ -13,6 +13,7 @@ cpu family\t: 23
 model\t\t: 49
 model name\t: AMD EPYC
 stepping\t: 0
+microcode\t: 0x8301055
 flags\t\t: fpu avx2
 
 processor\t: 1
@@ -25,7 +26,8 @@ model name\t: another
 
 def test_parse_cpuinfo_reads_the_first_processor_only():
     assert parse_cpuinfo(CPUINFO) == {"cpu_vendor": "AuthenticAMD", "cpu_family": "23", "cpu_model_number": "49",
-                                      "cpu_model": "AMD EPYC", "cpu_stepping": "0"}
+                                      "cpu_model": "AMD EPYC", "cpu_stepping": "0", "cpu_microcode": "0x8301055",
+                                      "cpu_flags": "fpu avx2"}
     assert parse_cpuinfo("") == {}
 
 
@@ -80,3 +82,16 @@ def test_reproduced_names_the_two_machines(tmp_path, capsys, rerun, reference, n
     assert result.identical and reproduced.machine_note(result) == note  # the verdict is the files'
     reproduced.main([str(a), str(b)])
     assert capsys.readouterr().out.splitlines()[-2:] == ["  " + note, "IDENTICAL"]
+
+
+def test_reproduced_tells_two_machines_apart_by_their_flags_and_microcode(tmp_path):
+    base = {"cpu_model": "AMD EPYC", "cpu_family": "25", "cpu_model_number": "1", "cpu_capability": "AVX2",
+            "cpu_microcode": "0xa", "cpu_flags": "fpu avx2"}
+    folders = {}
+    for name, change in [("a", {}), ("same", {"cpu_flags": "avx2 fpu"}), ("flags", {"cpu_flags": "fpu avx2 vaes"}),
+                         ("microcode", {"cpu_microcode": "0xb"})]:
+        folders[name] = _run(tmp_path / name)
+        record_machine(folders[name], {**base, **change})
+    note = lambda other: reproduced.machine_note(reproduced.compare(folders["a"], folders[other]))  # noqa: E731
+    assert note("same").startswith("machines: the same")  # the flags' order is not a difference
+    assert note("flags").startswith("machines DIFFER") and note("microcode").startswith("machines DIFFER")

@@ -1,7 +1,7 @@
 """The machine a run ran on, written beside its results as ``machine.json``.
 
-A run is deterministic on one machine and does not reproduce byte for byte on another CPU: the
-kernels' rounding differs between processors (docs/results/behaviour_check). So each run folder
+A run is deterministic on one machine and need not reproduce byte for byte on another, even one
+that reports the same processor: the kernels' rounding differs (docs/results/behaviour_check). So each run folder
 records, for every start of the run (a resumed run may continue elsewhere), the processor and the
 numerical libraries it used, and a reproduction check can tell a rerun on another machine from a
 change in the code.
@@ -16,20 +16,22 @@ from pathlib import Path
 #: the file a run folder holds the machine of each of its starts in
 MACHINE_FILE = "machine.json"
 
-#: the fields of /proc/cpuinfo that name a processor
+#: the fields of /proc/cpuinfo that name a processor and what it offers the kernels
 _CPUINFO_FIELDS = {"model name": "cpu_model", "vendor_id": "cpu_vendor", "cpu family": "cpu_family",
-                   "model": "cpu_model_number", "stepping": "cpu_stepping"}
+                   "model": "cpu_model_number", "stepping": "cpu_stepping", "microcode": "cpu_microcode",
+                   "flags": "cpu_flags"}
 
 
 def parse_cpuinfo(text: str) -> dict[str, str]:
-    """The processor's name fields from the text of ``/proc/cpuinfo`` (its first processor).
+    """The processor's fields from the text of ``/proc/cpuinfo`` (its first processor).
 
     Args:
         text (str): the file's text.
 
     Returns:
         dict: ``cpu_model``, ``cpu_vendor``, ``cpu_family``, ``cpu_model_number``, ``cpu_stepping``,
-        those the text has.
+        ``cpu_microcode`` and ``cpu_flags`` (the instruction-set flags the machine exposes), those the
+        text has.
 
     Examples:
         >>> parse_cpuinfo("processor\\t: 0\\nvendor_id\\t: AuthenticAMD\\ncpu family\\t: 23\\nmodel\\t\\t: 49\\n"

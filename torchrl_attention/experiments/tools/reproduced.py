@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,9 +106,15 @@ def compare(rerun: Path, reference: Path, *, ignore=()) -> Reproduction:
 
 
 def _processor(entry: dict) -> str:
-    """A machine.json entry in one line: the fields that decide the rounding."""
+    """A machine.json entry in one line: the fields that decide the rounding (the flags as a digest)."""
+    extra = ""
+    if "cpu_microcode" in entry:
+        extra += f", microcode {entry['cpu_microcode']}"
+    if "cpu_flags" in entry:
+        flags = " ".join(sorted(entry["cpu_flags"].split()))
+        extra += f", flags {hashlib.sha1(flags.encode()).hexdigest()[:8]}"
     return (f"{entry.get('cpu_model', 'unknown')} (family {entry.get('cpu_family', '?')}, model "
-            f"{entry.get('cpu_model_number', '?')}, {entry.get('cpu_capability', '?')})")
+            f"{entry.get('cpu_model_number', '?')}{extra}, {entry.get('cpu_capability', '?')})")
 
 
 def machine_note(result: Reproduction) -> str:
