@@ -11,9 +11,10 @@ not compared; a differing row count is a difference. ``--ignore`` leaves out mor
 logged metric whose definition changed between the two commits while the training did not (the report
 names them). One paragraph per pair ends ``IDENTICAL`` or
 ``DIFFERENT``; the exit status is 1 when any pair differs, so a sweep that reuses committed runs as a
-baseline can check one rerun of them first. A run reproduces byte for byte only on the kind of machine
-that made it: the report names the two runs' processors (``machine.json``) and says when they differ or
-are unknown, where a difference is the machine's, not the code's.
+baseline can check one rerun of them first. A run need not reproduce byte for byte on another machine,
+even one reporting the same processor: the report names the two runs' processors (``machine.json``: model,
+microcode, a digest of the flags) and says when they differ or are unknown, where a difference may be the
+machine's, not the code's.
 """
 from __future__ import annotations
 
@@ -118,7 +119,7 @@ def _processor(entry: dict) -> str:
 
 
 def machine_note(result: Reproduction) -> str:
-    """Whether the two runs ran on the same kind of machine, in words.
+    """Whether the two runs' machine.json files name the same processor, in words.
 
     Examples:
         >>> r = Reproduction((1, 1), (), (), (), (), (), (("A (family 23, model 49, AVX2)",), ()))
