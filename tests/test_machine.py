@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from torchrl_attention.experiments.tools import reproduced
-from torchrl_attention.training.machine import MACHINE_FILE, machine_info, parse_cpuinfo, read_machines, record_machine
+from torchrl_attention.training.machine import (MACHINE_FILE, cpu_caches, machine_info, parse_cpuinfo, read_machines,
+                                                record_machine)
 
 CPUINFO = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -35,9 +36,19 @@ def test_machine_info_names_torch_and_its_vector_path(monkeypatch):
     monkeypatch.delenv("MKL_CBWR", raising=False)
     info = machine_info()
     assert info["torch"] == torch.__version__ and info["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
-    assert "MKL_CBWR" not in info and info["cpu_model"]
+    assert "MKL_CBWR" not in info and info["cpu_model"] and int(info["cpu_count"]) >= 1
     monkeypatch.setenv("MKL_CBWR", "COMPATIBLE")
     assert machine_info()["MKL_CBWR"] == "COMPATIBLE"
+
+
+def test_cpu_caches_lists_each_cache_in_index_order(tmp_path):
+    for i, (level, kind, size) in enumerate([("1", "Data", "32K"), ("2", "Unified", "512K")]):
+        entry = tmp_path / f"index{i}"
+        entry.mkdir()
+        for name, value in (("level", level), ("type", kind), ("size", size)):
+            (entry / name).write_text(value + "\n")
+    assert cpu_caches(tmp_path) == "L1 Data 32K, L2 Unified 512K"
+    assert cpu_caches(tmp_path / "absent") == ""
 
 
 def test_record_machine_appends_one_entry_per_start(tmp_path):
@@ -84,14 +95,15 @@ def test_reproduced_names_the_two_machines(tmp_path, capsys, rerun, reference, n
     assert capsys.readouterr().out.splitlines()[-2:] == ["  " + note, "IDENTICAL"]
 
 
-def test_reproduced_tells_two_machines_apart_by_their_flags_and_microcode(tmp_path):
+def test_reproduced_tells_two_machines_apart_by_their_flags_microcode_caches_and_count(tmp_path):
     base = {"cpu_model": "AMD EPYC", "cpu_family": "25", "cpu_model_number": "1", "cpu_capability": "AVX2",
             "cpu_microcode": "0xa", "cpu_flags": "fpu avx2"}
     folders = {}
     for name, change in [("a", {}), ("same", {"cpu_flags": "avx2 fpu"}), ("flags", {"cpu_flags": "fpu avx2 vaes"}),
-                         ("microcode", {"cpu_microcode": "0xb"})]:
+                         ("microcode", {"cpu_microcode": "0xb"}), ("caches", {"cpu_caches": "L3 Unified 16384K"}),
+                         ("count", {"cpu_count": "4"})]:
         folders[name] = _run(tmp_path / name)
         record_machine(folders[name], {**base, **change})
     note = lambda other: reproduced.machine_note(reproduced.compare(folders["a"], folders[other]))  # noqa: E731
     assert note("same").startswith("machines: the same")  # the flags' order is not a difference
-    assert note("flags").startswith("machines DIFFER") and note("microcode").startswith("machines DIFFER")
+    assert all(note(other).startswith("machines DIFFER") for other in ("flags", "microcode", "caches", "count"))

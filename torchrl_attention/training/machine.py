@@ -46,13 +46,41 @@ def parse_cpuinfo(text: str) -> dict[str, str]:
     return info
 
 
+def cpu_caches(root: str | Path = "/sys/devices/system/cpu/cpu0/cache") -> str:
+    """The first processor's caches as Linux lists them, e.g. ``"L1 Data 32K, L1 Instruction 32K, L2 ..."``.
+
+    Math libraries size their blocks by the caches, so two machines reporting one processor model
+    may still sum in different orders.
+
+    Args:
+        root (str or Path): the folder of the ``index*`` cache entries.
+
+    Returns:
+        str: one ``L<level> <type> <size>`` per cache, in index order; ``""`` where the folder is absent.
+
+    Examples:
+        >>> cpu_caches("/nonexistent")
+        ''
+    """
+    entries = []
+    for index in sorted(Path(root).glob("index*")):
+        try:
+            level, kind, size = ((index / name).read_text().strip() for name in ("level", "type", "size"))
+        except OSError:
+            continue
+        entries.append(f"L{level} {kind} {size}")
+    return ", ".join(entries)
+
+
 def machine_info() -> dict[str, str]:
     """What decides a run's rounding: the processor, torch's build and its vector code path.
 
     Returns:
         dict of str: ``platform`` and ``machine`` (``platform.platform()``, ``platform.machine()``), the
-        processor's fields of :func:`parse_cpuinfo` where ``/proc/cpuinfo`` exists, ``torch``,
-        ``cpu_capability`` (the vector instructions torch's kernels use) and ``MKL_CBWR`` when set.
+        processor's fields of :func:`parse_cpuinfo` where ``/proc/cpuinfo`` exists, ``cpu_caches``
+        (:func:`cpu_caches`, where Linux lists them), ``cpu_count`` (the processors this process may
+        use), ``torch``, ``cpu_capability`` (the vector instructions torch's kernels use) and
+        ``MKL_CBWR`` when set.
 
     Examples:
         >>> import torch
@@ -67,6 +95,9 @@ def machine_info() -> dict[str, str]:
         info.update(parse_cpuinfo(Path("/proc/cpuinfo").read_text()))
     except OSError:
         info["cpu_model"] = platform.processor() or "unknown"
+    if caches := cpu_caches():
+        info["cpu_caches"] = caches
+    info["cpu_count"] = str(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
     info["torch"] = torch.__version__
     info["cpu_capability"] = torch.backends.cpu.get_cpu_capability()
     if "MKL_CBWR" in os.environ:

@@ -107,13 +107,15 @@ def compare(rerun: Path, reference: Path, *, ignore=()) -> Reproduction:
 
 
 def _processor(entry: dict) -> str:
-    """A machine.json entry in one line: the fields that decide the rounding (the flags as a digest)."""
+    """A machine.json entry in one line: the fields that decide the rounding (flags, caches and processor count
+    as one digest)."""
     extra = ""
     if "cpu_microcode" in entry:
         extra += f", microcode {entry['cpu_microcode']}"
-    if "cpu_flags" in entry:
-        flags = " ".join(sorted(entry["cpu_flags"].split()))
-        extra += f", flags {hashlib.sha1(flags.encode()).hexdigest()[:8]}"
+    features = [" ".join(sorted(entry.get("cpu_flags", "").split())), entry.get("cpu_caches", ""),
+                entry.get("cpu_count", "")]
+    if any(features):
+        extra += f", features {hashlib.sha1(repr(features).encode()).hexdigest()[:8]}"
     return (f"{entry.get('cpu_model', 'unknown')} (family {entry.get('cpu_family', '?')}, model "
             f"{entry.get('cpu_model_number', '?')}{extra}, {entry.get('cpu_capability', '?')})")
 
