@@ -117,6 +117,24 @@ def test_critic_table_writes_the_table_the_csv_and_the_figure(tmp_path, monkeypa
     assert (tmp_path / "critic_gaps.png").stat().st_size > 10_000
 
 
+def test_critic_table_puts_the_verdict_of_each_ratio_beside_its_rows(tmp_path, monkeypatch):
+    runs = [_run(v, s, [0.5, 0.5], [0.6, 0.6], fpb=f) for v in ("ppo", "att_ppo") for s in range(2) for f in (100, 50)]
+    monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: runs)
+    results = tmp_path / "results.csv"
+    fields = "reward_norm,env_name,variant,baseline,auc_diff,auc_diff_ci_low,auc_diff_ci_high,verdict"
+    results.write_text(f"{fields}\nTrue,Hopper-v5,ppo,,,,,\n"
+                       "True,Hopper-v5,att_ppo,ppo,-12.5,-40,3,cannot be told apart\n"
+                       "False,Hopper-v5,att_ppo,ppo,99,1,200,helps\n")
+    critic_table.main(["sweep", "--frames", "0", "200", "--verdicts", f"100={results}", "--out", str(tmp_path)])
+    rows = {line.split(" | ")[1]: line for line in (tmp_path / "critic_gaps.md").read_text().splitlines()
+            if line.startswith("| Hopper-v5")}
+    for variant in ("ppo@100 (mlp)", "att_ppo@100 (attention)"):  # reward normalisation on: its own row
+        assert rows[variant].endswith("| −12.5 [−40, +3] cannot be told apart |")
+    assert rows["att_ppo@50 (attention)"].endswith("| – |")  # no verdict runs at that ratio
+    with pytest.raises(SystemExit, match="--verdicts takes FRAMES_PER_BATCH=RESULTS_CSV, got 'results.csv'"):
+        critic_table.main(["sweep", "--verdicts", "results.csv", "--out", str(tmp_path)])
+
+
 def test_critic_table_refuses_runs_without_a_shadow(tmp_path, monkeypatch):
     plain = Run(Path("sweep/plain"), "Hopper-v5", "ppo", 0, True, 100, 100, status="complete",
                 metrics={"frames": np.array([100.0])})

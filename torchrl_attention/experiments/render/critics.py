@@ -9,7 +9,7 @@ import math
 
 from torchrl_attention.experiments.formats import number, on_off
 
-__all__ = ["critic_gaps_markdown"]
+__all__ = ["critic_gaps_markdown", "verdict_text"]
 
 
 def _gap(row: dict) -> str:
@@ -20,7 +20,20 @@ def _gap(row: dict) -> str:
     return f"**{text}**" if low > 0 or high < 0 else text
 
 
-def critic_gaps_markdown(rows, *, frames) -> str:
+def verdict_text(row: dict) -> str:
+    """A verdict table's row (``results.csv``) as one cell: the AUC difference with its interval, and the verdict.
+
+    Examples:
+        >>> verdict_text({"auc_diff": "546.2", "auc_diff_ci_low": "32.1", "auc_diff_ci_high": "1060",
+        ...               "verdict": "helps"})
+        '+546 [+32.1, +1060] helps'
+    """
+    diff, low, high = (number(float(row[k]), plus="+", minus="−") for k in
+                       ("auc_diff", "auc_diff_ci_low", "auc_diff_ci_high"))
+    return f"{diff} [{low}, {high}] {row['verdict']}"
+
+
+def critic_gaps_markdown(rows, *, frames, verdicts=None) -> str:
     """The rows as tables, one per reward setting: a line per task and variant, the Monte Carlo targets
     and the value targets side by side.
 
@@ -30,6 +43,9 @@ def critic_gaps_markdown(rows, *, frames) -> str:
 
     Keyword Args:
         frames (tuple): the window the rows were taken over, for the caption.
+        verdicts (dict or None): ``(reward_norm, env_name, frames_per_batch)`` to the text of att_ppo's
+            verdict against ppo there (:func:`verdict_text`): a last column, on both of a task's rows at
+            that ratio (``–`` where there is none). None: no such column.
 
     Returns:
         str: the Markdown.
@@ -56,8 +72,9 @@ def critic_gaps_markdown(rows, *, frames) -> str:
                   "gap above 0, seeds pooled. An episode cut by the time limit has no Monte Carlo return, so a task "
                   "that ends only by its time limit has none.", "",
                   "| task | run (its own critic) | seeds | MLP, MC (median) | attention, MC (median) | "
-                  "gap, MC | ahead, MC | gap, value targets | ahead, value targets |",
-                  "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+                  "gap, MC | ahead, MC | gap, value targets | ahead, value targets |"
+                  + (" att_ppo vs ppo, AUC (verdict runs) |" if verdicts is not None else ""),
+                  "|---|---|---|---:|---:|---:|---:|---:|---:|" + ("---|" if verdicts is not None else "")]
         for (rn, env_name, variant), sides in by_key.items():
             if rn != reward_norm:
                 continue
@@ -67,5 +84,9 @@ def critic_gaps_markdown(rows, *, frames) -> str:
                      f"{mc['attention_ahead']} of {mc['iterations']}" if mc and mc["iterations"]
                      else "– | – | no episode terminates | –" if mc else "– | – | – | –",
                      f"{_gap(vt)} | {vt['attention_ahead']} of {vt['iterations']}" if vt else "– | –"]
-            lines.append(f"| {env_name} | {variant} ({first['critic']}) | {first['seeds']} | {cells[0]} | {cells[1]} |")
+            line = f"| {env_name} | {variant} ({first['critic']}) | {first['seeds']} | {cells[0]} | {cells[1]} |"
+            if verdicts is not None:
+                ratio = int(variant.rpartition("@")[2]) if "@" in variant else None
+                line += f" {verdicts.get((rn, env_name, ratio), '–')} |"
+            lines.append(line)
     return "\n".join(lines).lstrip("\n") + "\n"

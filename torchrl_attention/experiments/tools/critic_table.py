@@ -2,7 +2,7 @@
 
 Usage:
     python -m torchrl_attention.experiments critic_table multirun/critic_shadow --out docs/results/critic_shadow \
-        [--frames 20000 60000]
+        [--frames 20000 60000] [--verdicts 500=docs/results/ratio_screen/verdict_500/results.csv ...]
 
 For runs trained with ``shadow_critic=true`` (``experiment=critic_shadow``), per reward setting, task and
 variant at its update-to-data ratio (``ppo@500``: 500 frames per iteration): both critics' held-out explained
@@ -10,12 +10,14 @@ variance over the iterations in the frame window, against the Monte Carlo return
 terminate in the batch and against the run's value targets, and the gap (attention minus MLP) with its 95%
 bootstrap interval over seeds (:mod:`torchrl_attention.experiments.critics`). Writes ``critic_gaps.csv``,
 ``critic_gaps.md`` and ``critic_gaps.png`` (the gap against the Monte Carlo returns over each whole run,
-mean over seeds, one panel per task) into ``--out``. Complete runs only; a run without the shadow's
-columns is refused by name.
+mean over seeds, one panel per task) into ``--out``; with ``--verdicts``, the table's last column is
+att_ppo's verdict against ppo at each ratio, from the verdict runs' ``results.csv``. Complete runs only;
+a run without the shadow's columns is refused by name.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 from pathlib import Path
 
@@ -28,7 +30,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from torchrl_attention.experiments import critics, groups, run_folders, tables  # noqa: E402
 from torchrl_attention.experiments.formats import on_off  # noqa: E402
-from torchrl_attention.experiments.render.critics import critic_gaps_markdown  # noqa: E402
+from torchrl_attention.experiments.render.critics import critic_gaps_markdown, verdict_text  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -36,8 +38,34 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("dirs", nargs="+", type=Path, help="directories holding the run dirs")
     parser.add_argument("--frames", nargs=2, type=float, default=list(critics.DEFAULT_FRAMES),
                         metavar=("LOW", "HIGH"), help="the frames of the iterations compared (both included)")
+    parser.add_argument("--verdicts", nargs="+", default=[], metavar="FRAMES_PER_BATCH=RESULTS_CSV",
+                        help="a verdict table's results.csv per ratio (500=docs/results/ratio_screen/verdict_500/"
+                             "results.csv): att_ppo against ppo there, in a last column")
     parser.add_argument("--out", type=Path, required=True)
     return parser.parse_args(argv)
+
+
+def read_verdicts(specs) -> dict | None:
+    """``["500=results.csv", ...]`` to ``{(reward_norm, env_name, 500): text}`` for att_ppo's rows against ppo.
+
+    Args:
+        specs (list of str): ``FRAMES_PER_BATCH=PATH`` each; empty: no verdicts (None).
+
+    Returns:
+        dict or None: the cells of :func:`~torchrl_attention.experiments.render.critics.verdict_text`.
+    """
+    if not specs:
+        return None
+    verdicts = {}
+    for spec in specs:
+        ratio, sep, path = spec.partition("=")
+        if not sep or not ratio.isdigit():
+            raise SystemExit(f"critic_table: --verdicts takes FRAMES_PER_BATCH=RESULTS_CSV, got {spec!r}")
+        with open(path) as f:
+            for row in csv.DictReader(f):
+                if row["variant"] == "att_ppo" and row["baseline"] == "ppo":
+                    verdicts[(row["reward_norm"] == "True", row["env_name"], int(ratio))] = verdict_text(row)
+    return verdicts
 
 
 def plot(runs, path: Path, *, frames, columns: int = 3) -> None:
@@ -86,7 +114,8 @@ def main(argv=None) -> None:
         raise SystemExit(f"critic_table: {error}") from None
     args.out.mkdir(parents=True, exist_ok=True)
     tables.write_csv(rows, args.out / "critic_gaps.csv")
-    text = f"# The two critics, held out ({len(runs)} runs)\n\n" + critic_gaps_markdown(rows, frames=frames)
+    text = (f"# The two critics, held out ({len(runs)} runs)\n\n"
+            + critic_gaps_markdown(rows, frames=frames, verdicts=read_verdicts(args.verdicts)))
     (args.out / "critic_gaps.md").write_text(text)
     plot(runs, args.out / "critic_gaps.png", frames=frames)
     print(text, end="")
