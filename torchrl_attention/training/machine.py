@@ -1,10 +1,10 @@
 """The machine a run ran on, written beside its results as ``machine.json``.
 
 A run is deterministic on one machine and need not reproduce byte for byte on another, even one
-that reports the same processor: the kernels' rounding differs (docs/results/behaviour_check). So each run folder
-records, for every start of the run (a resumed run may continue elsewhere), the processor and the
-numerical libraries it used, and a reproduction check can tell a rerun on another machine from a
-change in the code.
+that reports the same processor: the kernels' rounding differs (docs/results/behaviour_check). So
+each run folder records, for every start of the run (a resumed run may continue elsewhere), the
+processor and the numerical libraries it used, and a reproduction check can tell a rerun on
+another machine from a change in the code.
 """
 from __future__ import annotations
 
