@@ -55,6 +55,22 @@ def test_training_signals_writes_the_table_and_bolds_an_interval_without_zero(tm
     assert (tmp_path / "signals.csv").read_text().startswith("task,n,ref_n,auc,")
 
 
+def test_training_signals_figure_colours_each_task_by_its_auc_verdict(tmp_path, monkeypatch):
+    runs = [_run(task, "att_ppo", s, level=level + s, entropy=1.0) for task, level in (("A-v5", 20), ("B-v5", 0))
+            for s in range(3)]
+    runs += [_run(task, "ppo", s, level=10 + s, entropy=2.0) for task in ("A-v5", "B-v5") for s in range(3)]
+    monkeypatch.setattr(training_signals.run_folders, "load_runs", lambda dirs: runs)
+    drawn = {}
+    real_plot = training_signals.plot
+    monkeypatch.setattr(training_signals, "plot", lambda rows, *a, **k: (drawn.update(rows=rows),
+                                                                         real_plot(rows, *a, **k)))
+    training_signals.main(["x", "--columns", "train/entropy", "--out", str(tmp_path)])
+    assert not (tmp_path / "signals.png").exists() and not drawn  # only with --figure
+    training_signals.main(["x", "--columns", "train/entropy", "--figure", "--out", str(tmp_path)])
+    assert (tmp_path / "signals.png").stat().st_size > 5_000
+    assert {r["task"]: training_signals.verdict(r) for r in drawn["rows"]} == {"A-v5": "ahead", "B-v5": "behind"}
+
+
 def test_training_signals_says_when_no_task_has_both(tmp_path, monkeypatch):
     monkeypatch.setattr(training_signals.run_folders, "load_runs",
                         lambda dirs: [_run("A-v5", "ppo", 0, level=1, entropy=1.0)])

@@ -3,21 +3,30 @@
 Usage:
     python -m torchrl_attention.experiments training_signals docs/results/thesis9/runs --variant att_ppo \
         --reference-variant ppo --reward-norm true --out docs/results/thesis9/signals_rn_on \
-        [--columns train/advantage_std train/entropy train/kl_approx train/clip_fraction] [--by-cell]
+        [--columns train/advantage_std train/entropy train/kl_approx train/clip_fraction] [--by-cell] [--figure]
 
 For every task with complete runs of both variants (same reward setting): the AUC difference
 (``--variant`` minus ``--reference-variant``) and, for each column, each run's mean over training,
 the two variants' means and their difference with its 95% bootstrap interval over runs (bold where
-it excludes 0). Writes ``signals.md`` and ``signals.csv`` into ``--out``. With ``--by-cell`` a run's group is
-the cell it was started with (``att_ppo_rn_residual``), not its variant, so two designs of one variant compare.
+it excludes 0). Writes ``signals.md`` and ``signals.csv`` into ``--out``, and with ``--figure``
+``signals.png`` (a panel per column, the tasks coloured by the AUC verdict). With ``--by-cell`` a
+run's group is the cell it was started with (``att_ppo_rn_residual``), not its variant, so two
+designs of one variant compare.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import comparisons, groups, render, run_folders, tables  # noqa: E402
 
@@ -35,8 +44,52 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--columns", nargs="+", default=list(COLUMNS))
     parser.add_argument("--by-cell", action="store_true",
                         help="group by the cell a run was started with (att_ppo_rn_reuse), not its variant")
+    parser.add_argument("--figure", action="store_true",
+                        help="also signals.png: each column's difference per task, coloured by the AUC verdict")
     parser.add_argument("--out", type=Path, required=True)
     return parser.parse_args(argv)
+
+
+def verdict(row: dict) -> str:
+    """``"ahead"``, ``"behind"`` or ``"level"``: where the row's AUC interval lies (level: it holds 0, or none).
+
+    Examples:
+        >>> verdict({"auc_low": 1.0, "auc_high": 3.0}), verdict({"auc_low": -1.0, "auc_high": 3.0})
+        ('ahead', 'level')
+    """
+    if row["auc_low"] > 0:
+        return "ahead"
+    if row["auc_high"] < 0:
+        return "behind"
+    return "level"
+
+
+#: the colour of each verdict in signals.png
+VERDICT_COLOURS = {"ahead": "tab:green", "level": "tab:gray", "behind": "tab:red"}
+
+
+def plot(rows, columns, path: Path, *, variant: str, reference: str) -> None:
+    """One panel per column: each task's difference (``variant`` minus ``reference``) with its 95% interval,
+    the tasks ordered and coloured by the AUC verdict."""
+    order = {"ahead": 0, "level": 1, "behind": 2}
+    rows = sorted(rows, key=lambda r: (order[verdict(r)], r["task"]))
+    fig, axes = plt.subplots(1, len(columns), figsize=(3.2 * len(columns) + 1.6, 0.42 * len(rows) + 1.6),
+                             sharey=True, squeeze=False)
+    y = np.arange(len(rows))[::-1]
+    for ax, column in zip(axes[0], columns):
+        for yi, row in zip(y, rows):
+            point, low, high = row[f"{column}_diff"], row[f"{column}_low"], row[f"{column}_high"]
+            err = None if math.isnan(low) else [[point - low], [high - point]]
+            ax.errorbar(point, yi, xerr=err, fmt="o", ms=4, capsize=2, color=VERDICT_COLOURS[verdict(row)])
+        ax.axvline(0.0, color="black", lw=0.6)
+        ax.set_title(column, fontsize=9)
+        ax.tick_params(labelsize=8)
+    axes[0][0].set_yticks(y, [f"{r['task']} ({verdict(r)}, n={r['n']} vs {r['ref_n']})" for r in rows], fontsize=8)
+    fig.suptitle(f"{variant} minus {reference}: mean over training per run, difference of the means [95% CI]; "
+                 f"colour: AUC verdict (green ahead, grey level, red behind)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 #: the rows as signals.md's table (render.signals_markdown)
@@ -58,6 +111,8 @@ def main(argv=None) -> None:
     tables.write_csv(rows, args.out / "signals.csv")
     text = markdown(rows, args.columns, args.variant, args.reference_variant)
     (args.out / "signals.md").write_text(text)
+    if args.figure:
+        plot(rows, args.columns, args.out / "signals.png", variant=args.variant, reference=args.reference_variant)
     print(text, end="")
 
 
