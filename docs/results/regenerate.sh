@@ -65,9 +65,9 @@ run against_learned_ret python3 scripts/compare_runs.py $R/terminal_screen/runs 
     $S/InvertedDoublePendulum-v5/$C $S/Hopper-v5/$C --variant att_ppo --reward-norm true \
     --out $O/terminal_screen/against_learned_ret --label "terminal reserve"
 run signals_on python3 -m torchrl_attention.experiments training_signals $R/thesis9/runs --reward-norm true \
-    --out $O/thesis9/signals_rn_on
+    --figure --out $O/thesis9/signals_rn_on
 run signals_off python3 -m torchrl_attention.experiments training_signals $R/thesis9/runs --reward-norm false \
-    --out $O/thesis9/signals_rn_off
+    --figure --out $O/thesis9/signals_rn_off
 
 # ratio_screen's choice: ppo's runs only, each ratio its own group, the 2,000-frame ones thesis9's seeds 0-2
 # (ppo_three_ratios: before the 250-frame runs; ppo_four_ratios: with them)
@@ -118,7 +118,7 @@ for rn in on off; do
     run signals_verdict_500_$rn python3 -m torchrl_attention.experiments training_signals \
         $R/ratio_screen/runs/*/rn*/*/fpb500 --reward-norm $([ $rn = on ] && echo true || echo false) \
         --columns train/advantage_std train/spread_signal train/entropy train/kl_approx train/clip_fraction \
-        --out $O/ratio_screen/signals_verdict_500_rn_$rn
+        --figure --out $O/ratio_screen/signals_verdict_500_rn_$rn
 done
 # memory_ratio: att_ppo with a 1,500-transition memory at 500 frames per iteration, paired with the default's
 copy=$O/copies/memory_ratio
