@@ -1,0 +1,5 @@
+- seed=0
+- env=half_cheetah
+- cell=ppo_rn_reuse
+- experiment=reuse_screen
+- ratio=fpb500

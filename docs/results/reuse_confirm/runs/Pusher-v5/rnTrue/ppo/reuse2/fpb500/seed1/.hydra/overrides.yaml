@@ -1,0 +1,5 @@
+- seed=1
+- env=pusher
+- cell=ppo_rn_reuse
+- experiment=reuse_screen
+- ratio=fpb500

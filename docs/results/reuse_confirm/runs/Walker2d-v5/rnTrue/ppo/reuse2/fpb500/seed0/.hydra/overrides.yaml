@@ -1,0 +1,5 @@
+- seed=0
+- env=walker2d
+- cell=ppo_rn_reuse
+- experiment=reuse_screen
+- ratio=fpb500
