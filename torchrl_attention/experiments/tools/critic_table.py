@@ -27,6 +27,7 @@ import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import critics, groups, run_folders, tables  # noqa: E402
 from torchrl_attention.experiments.formats import on_off  # noqa: E402
@@ -68,6 +69,23 @@ def read_verdicts(specs) -> dict | None:
     return verdicts
 
 
+def break_gaps(grid, values):
+    """``grid`` and ``values`` with a NaN put in wherever the grid skips iterations, so that a line drawn
+    through them stops there instead of bridging the stretch where no episode terminated.
+
+    Examples:
+        >>> grid, values = break_gaps(np.array([1.0, 2.0, 3.0, 7.0, 8.0]), np.array([0.1, 0.2, 0.3, 0.7, 0.8]))
+        >>> grid.tolist()[:5], values.tolist()[3:]
+        ([1.0, 2.0, 3.0, nan, 7.0], [nan, 0.7, 0.8])
+    """
+    grid, values = np.asarray(grid, dtype=float), np.asarray(values, dtype=float)
+    if grid.size < 3:
+        return grid, values
+    steps = np.diff(grid)
+    breaks = np.flatnonzero(steps > 1.5 * np.median(steps)) + 1
+    return np.insert(grid, breaks, np.nan), np.insert(values, breaks, np.nan)
+
+
 def plot(runs, path: Path, *, frames, columns: int = 3) -> None:
     """The gap against the Monte Carlo returns over each whole run, one panel per (reward setting, task)."""
     curves = critics.gap_curves(runs, suffix="_mc")
@@ -79,7 +97,7 @@ def plot(runs, path: Path, *, frames, columns: int = 3) -> None:
         drawn = 0
         for (k_rn, k_env, variant), (grid, gap, n) in curves.items():
             if (k_rn, k_env) == (rn, env) and grid.size:  # no points where no episode terminates
-                ax.plot(grid, gap, label=f"{variant} run (n={int(n.max())})", lw=1.2)
+                ax.plot(*break_gaps(grid, gap), label=f"{variant} run (n={int(n.max())})", lw=1.2, marker=".", ms=2.5)
                 drawn += 1
         if not drawn:
             ax.text(0.5, 0.5, "no episode terminates:\nno Monte Carlo returns", ha="center", va="center",
