@@ -68,7 +68,7 @@ def test_training_signals_figure_colours_each_task_by_its_auc_verdict(tmp_path, 
     assert not (tmp_path / "signals.png").exists() and not drawn  # only with --figure
     training_signals.main(["x", "--columns", "train/entropy", "--figure", "--out", str(tmp_path)])
     assert (tmp_path / "signals.png").stat().st_size > 5_000
-    assert {r["task"]: training_signals.verdict(r) for r in drawn["rows"]} == {"A-v5": "ahead", "B-v5": "behind"}
+    assert {r["task"]: training_signals.verdict(r) for r in drawn["rows"]} == {"A-v5": "helps", "B-v5": "hurts"}
 
 
 def test_training_signals_says_when_no_task_has_both(tmp_path, monkeypatch):

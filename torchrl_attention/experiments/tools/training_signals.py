@@ -28,7 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import comparisons, groups, render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import comparisons, groups, render, run_folders, scores, tables  # noqa: E402
 
 #: the signals of a PPO update that the AUC does not show: the advantages' scale, the policy's entropy,
 #: how far each update moved it (approximate KL) and how often the clip bit
@@ -51,27 +51,24 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def verdict(row: dict) -> str:
-    """``"ahead"``, ``"behind"`` or ``"level"``: where the row's AUC interval lies (level: it holds 0, or none).
+    """The row's AUC verdict (:func:`~torchrl_attention.experiments.scores.verdict` of its interval).
 
     Examples:
         >>> verdict({"auc_low": 1.0, "auc_high": 3.0}), verdict({"auc_low": -1.0, "auc_high": 3.0})
-        ('ahead', 'level')
+        ('helps', 'cannot be told apart')
     """
-    if row["auc_low"] > 0:
-        return "ahead"
-    if row["auc_high"] < 0:
-        return "behind"
-    return "level"
+    return scores.verdict(row["auc_low"], row["auc_high"])
 
 
 #: the colour of each verdict in signals.png
-VERDICT_COLOURS = {"ahead": "tab:green", "level": "tab:gray", "behind": "tab:red"}
+VERDICT_COLOURS = {"helps": "tab:green", "cannot be told apart": "tab:gray", "no interval": "tab:gray",
+                   "hurts": "tab:red"}
 
 
 def plot(rows, columns, path: Path, *, variant: str, reference: str) -> None:
     """One panel per column: each task's difference (``variant`` minus ``reference``) with its 95% interval,
     the tasks ordered and coloured by the AUC verdict."""
-    order = {"ahead": 0, "level": 1, "behind": 2}
+    order = {"helps": 0, "cannot be told apart": 1, "no interval": 1, "hurts": 2}
     rows = sorted(rows, key=lambda r: (order[verdict(r)], r["task"]))
     fig, axes = plt.subplots(1, len(columns), figsize=(3.2 * len(columns) + 1.6, 0.42 * len(rows) + 1.6),
                              sharey=True, squeeze=False)
@@ -86,7 +83,7 @@ def plot(rows, columns, path: Path, *, variant: str, reference: str) -> None:
         ax.tick_params(labelsize=8)
     axes[0][0].set_yticks(y, [f"{r['task']} ({verdict(r)}, n={r['n']} vs {r['ref_n']})" for r in rows], fontsize=8)
     fig.suptitle(f"{variant} minus {reference}: mean over training per run, difference of the means [95% CI]; "
-                 f"colour: AUC verdict (green ahead, grey level, red behind)", fontsize=9)
+                 f"colour: AUC verdict (green helps, grey cannot be told apart, red hurts)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
