@@ -47,6 +47,35 @@ def test_final_return_bad_input_raises():
         stats.final_return([1.0, 2.0], [1.0])
 
 
+def _slow_frames_to_reach(frames, values, target):
+    for f, v in zip(frames, values):
+        if not math.isnan(v) and v >= target:
+            return float(f)
+    return NAN
+
+
+def test_frames_to_reach_is_the_first_row_at_or_above_the_level_as_a_loop_finds_it():
+    rng = np.random.default_rng(0)
+    frames = np.arange(1.0, 41.0) * 500
+    for _ in range(50):
+        values = rng.normal(size=40).cumsum()
+        values[rng.random(40) < 0.2] = NAN
+        target = float(rng.normal(scale=3.0))
+        got, want = stats.frames_to_reach(frames, values, target), _slow_frames_to_reach(frames, values, target)
+        assert got == want or (math.isnan(got) and math.isnan(want))
+    # reached exactly on a row counts; a later dip does not undo it; never reached, or a NaN level: NaN
+    assert stats.frames_to_reach([1.0, 2.0, 3.0], [0.0, 2.0, 1.0], 2.0) == 2.0
+    assert math.isnan(stats.frames_to_reach([1.0, 2.0], [0.0, 1.0], 1.5))
+    assert math.isnan(stats.frames_to_reach([1.0, 2.0], [0.0, 1.0], NAN))
+
+
+def test_frames_to_reach_bad_input_raises():
+    with pytest.raises(ValueError, match="same shape"):
+        stats.frames_to_reach([1.0, 2.0], [1.0], 0.0)
+    with pytest.raises(ValueError, match="frames must not contain NaN"):
+        stats.frames_to_reach([1.0, NAN], [1.0, 2.0], 0.0)
+
+
 def test_auc_uneven_frames_by_trapezoid():
     # area 0.5 * 1 * (0 + 1) + 2 * 1 = 2.5 over a span of 3
     assert stats.auc([0.0, 1.0, 3.0], [0.0, 1.0, 1.0]) == pytest.approx(2.5 / 3.0)

@@ -120,6 +120,9 @@ for rn in on off; do
         --columns train/advantage_std train/spread_signal train/entropy train/kl_approx train/clip_fraction \
         --figure --out $O/ratio_screen/signals_verdict_500_rn_$rn
 done
+# how soon att_ppo's mean curve reaches ppo's final return at the verdict (share 0.5: in half the frames)
+run reach_verdict_500 python3 -m torchrl_attention.experiments reach_table $R/ratio_screen/runs/*/rn*/*/fpb500 \
+    --out $O/ratio_screen/reach_verdict_500
 # memory_ratio: att_ppo with a 1,500-transition memory at 500 frames per iteration, paired with the default's
 copy=$O/copies/memory_ratio
 rm -rf "$copy" && mkdir -p "$copy/at500_6000" && cp -r $R/memory_ratio/runs "$copy/memory_1500"
@@ -195,6 +198,7 @@ for v in ppo att_ppo; do
         --out $O/reuse_band/reuse_against_band_$v
 done
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
+run reach_thesis9 python3 -m torchrl_attention.experiments reach_table $R/thesis9/runs --out $O/thesis9/reach
 
 # the check: each file made against the committed one of the same path
 cd "$O" && find . -path ./logs -prune -o -path ./copies -prune -o -type f -print | sort | while read -r f; do

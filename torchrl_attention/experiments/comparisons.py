@@ -4,7 +4,8 @@ baseline, the thesis's pair and their fixed-temperature corner.
 Every comparison here scores and compares through :mod:`torchrl_attention.experiments.scores`
 (its one-seed rule included): :func:`compare_tasks` (``compare_runs``' table; ``paired``: a bootstrap
 of the per-seed differences), :func:`column_differences` (``training_signals``': other metrics.csv
-columns beside the AUC) and :func:`screen` (``screen_table``'s: each design of a screening sweep
+columns beside the AUC), :func:`reach` (``reach_table``'s: how soon a variant's mean curve reaches the
+reference's final return) and :func:`screen` (``screen_table``'s: each design of a screening sweep
 against three references, every side on the seeds the design shares with all of them).
 """
 
@@ -17,7 +18,8 @@ from torchrl_attention.experiments.groups import group_by
 from torchrl_attention.experiments.run_folders import COMPLETE
 from torchrl_attention.experiments.scores import get_interval_estimates, mean_of, run_mean, run_scores, verdict
 
-__all__ = ["CORNER_KEYS", "column_differences", "compare_tasks", "corner_of", "design_of", "final_beta", "screen"]
+__all__ = ["CORNER_KEYS", "column_differences", "compare_tasks", "corner_of", "design_of", "final_beta", "reach",
+           "screen"]
 
 #: the config keys whose command-line values name a corner of the temperature map
 CORNER_KEYS = ("beta_ret", "beta_critic")
@@ -145,6 +147,69 @@ def column_differences(runs, reference, *, columns, metric: str = "train/episode
             row[name], row[f"ref_{name}"] = float(va.mean()), float(vb.mean())
             row[f"{name}_diff"], (row[f"{name}_low"], row[f"{name}_high"]) = points[name], intervals[name]
         rows.append(row)
+    return rows
+
+
+def _mean_curve(runs, metric):
+    """(grid, mean over runs) of the runs' ``metric`` on one frame grid."""
+    grid, values = stats.align_curves([r.metrics["frames"] for r in runs], [r.metrics[metric] for r in runs])
+    return grid, stats.mean_se(values, axis=0)[0]
+
+
+def reach(runs, reference, *, metric: str = "train/episode_return", fraction: float = 0.1,
+          share: float = 0.5) -> list[dict]:
+    """How soon each side's mean curve reaches the reference's final return, task by task.
+
+    For each task both sides have complete runs of: the reference's final return (the mean over its
+    runs of :func:`~torchrl_attention.experiments.stats.final_return`, as the results tables give it),
+    the frames at which each side's mean curve over its runs first reaches it
+    (:func:`~torchrl_attention.experiments.stats.frames_to_reach`; unsmoothed, so a mean curve that
+    only touches the level once counts), the first over the second (the share of the reference's
+    frames ``runs`` need: 0.5 is twice as data-efficient), and how many of ``runs`` reach it on their
+    own curve within ``share`` of the reference's frames.
+
+    Args:
+        runs, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run`, one
+            variant and reward setting each (the caller selects them).
+
+    Keyword Args:
+        metric (str): the metrics.csv column.
+        fraction (float): share of the frames that forms the final window.
+        share (float): the share of the reference's frames a side must reach the level within, in (0, 1].
+
+    Returns:
+        One dict per task: ``task``, ``n``, ``ref_n``, ``target`` (the reference's final return),
+        ``frames`` and ``ref_frames`` (where each mean curve first reaches ``target``; NaN: never),
+        ``share`` (``frames / ref_frames``), ``within`` (``share`` at most the ``share`` asked for) and
+        ``runs_within`` (of the ``n`` runs).
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> def run(variant, seed, curve):
+        ...     return Run(Path(f"{variant}{seed}"), "A-v5", variant, seed, True, 40, 10, status="complete",
+        ...                metrics={"frames": np.array([10.0, 20.0, 30.0, 40.0]), "m": np.array(curve)})
+        >>> (row,) = reach([run("att", 0, [2.0, 4.0, 4.0, 4.0]), run("att", 1, [0.0, 2.0, 4.0, 4.0])],
+        ...                [run("ppo", 0, [0.0, 1.0, 2.0, 3.0])], metric="m", fraction=0.25)
+        >>> row["target"], row["frames"], row["ref_frames"], row["share"], row["within"], row["runs_within"]
+        (3.0, 20.0, 40.0, 0.5, True, 1)
+    """
+    if not 0.0 < share <= 1.0:
+        raise ValueError(f"share must lie in (0, 1], got {share}")
+    rows = []
+    for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
+        a = [r for r in runs if r.env_name == task and r.status == COMPLETE]
+        b = [r for r in reference if r.env_name == task and r.status == COMPLETE]
+        if not a or not b:
+            continue
+        target = float(np.mean([run_scores(r, metric=metric, fraction=fraction)[0] for r in b]))
+        frames = stats.frames_to_reach(*_mean_curve(a, metric), target)
+        ref_frames = stats.frames_to_reach(*_mean_curve(b, metric), target)
+        runs_within = sum(stats.frames_to_reach(r.metrics["frames"], r.metrics[metric], target)
+                          <= share * ref_frames for r in a)
+        rows.append({"task": task, "n": len(a), "ref_n": len(b), "target": target, "frames": frames,
+                     "ref_frames": ref_frames, "share": frames / ref_frames,
+                     "within": bool(frames <= share * ref_frames), "runs_within": int(runs_within)})
     return rows
 
 

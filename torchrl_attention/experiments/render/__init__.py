@@ -10,7 +10,8 @@ family of tables:
 - :mod:`.results`: :func:`results_markdown`, ``plot_curves``' ``results.md`` (with :func:`costs_markdown`);
 - :mod:`.comparisons`: :func:`compare_markdown`, ``compare_runs``' ``compare.md``;
   :func:`screen_markdown` (with :func:`tally`), ``screen_table``'s ``screen.md``;
-  :func:`signals_markdown`, ``training_signals``' ``signals.md``;
+  :func:`signals_markdown`, ``training_signals``' ``signals.md``; :func:`reach_markdown`, ``reach_table``'s
+  ``reach.md``;
 - :mod:`.critics`: :func:`critic_gaps_markdown`, ``critic_table``'s ``critic_gaps.md``;
 - :mod:`.ablations`: :func:`ablation_markdown`, ``ablation_table``'s ``ablation.md``;
 - :mod:`.temperature_map`: :func:`grid_markdown`, :func:`cell_label`, :func:`difference_label`,
@@ -19,7 +20,13 @@ family of tables:
 
 from torchrl_attention.experiments.render.ablations import ablation_markdown
 from torchrl_attention.experiments.render.critics import critic_gaps_markdown
-from torchrl_attention.experiments.render.comparisons import compare_markdown, screen_markdown, signals_markdown, tally
+from torchrl_attention.experiments.render.comparisons import (
+    compare_markdown,
+    reach_markdown,
+    screen_markdown,
+    signals_markdown,
+    tally,
+)
 from torchrl_attention.experiments.render.results import costs_markdown, results_markdown
 from torchrl_attention.experiments.render.temperature_map import (
     baseline_caption,
@@ -29,4 +36,4 @@ from torchrl_attention.experiments.render.temperature_map import (
 )
 
 __all__ = ["ablation_markdown", "baseline_caption", "cell_label", "compare_markdown", "costs_markdown", "critic_gaps_markdown",
-           "difference_label", "grid_markdown", "results_markdown", "screen_markdown", "signals_markdown", "tally"]
+           "difference_label", "grid_markdown", "reach_markdown", "results_markdown", "screen_markdown", "signals_markdown", "tally"]

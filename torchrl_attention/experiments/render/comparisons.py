@@ -1,6 +1,6 @@
 """Two sets of runs compared, as Markdown: ``compare_runs``' ``compare.md`` (:func:`compare_markdown`),
-``screen_table``'s ``screen.md`` (:func:`screen_markdown`, with :func:`tally`) and ``training_signals``'
-``signals.md`` (:func:`signals_markdown`).
+``screen_table``'s ``screen.md`` (:func:`screen_markdown`, with :func:`tally`), ``training_signals``'
+``signals.md`` (:func:`signals_markdown`) and ``reach_table``'s ``reach.md`` (:func:`reach_markdown`).
 
 The rows are those of :mod:`torchrl_attention.experiments.comparisons`.
 """
@@ -11,7 +11,7 @@ import math
 
 from torchrl_attention.experiments.formats import number
 
-__all__ = ["compare_markdown", "screen_markdown", "signals_markdown", "tally"]
+__all__ = ["compare_markdown", "reach_markdown", "screen_markdown", "signals_markdown", "tally"]
 
 
 def compare_markdown(rows, label: str, reference_label: str = "reference") -> str:
@@ -149,4 +149,44 @@ def signals_markdown(rows, columns, variant: str, reference: str) -> str:
     for r in rows:
         cells = " | ".join(_signal(r, c) for c in columns)
         lines.append(f"| {r['task']} | {r['n']} vs {r['ref_n']} | {_signal(r, 'auc', with_values=False)} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def reach_markdown(rows, *, variant: str, reference: str, share: float = 0.5) -> str:
+    """:func:`~torchrl_attention.experiments.comparisons.reach`'s rows as a table, with a count of the tasks
+    where ``variant``'s mean curve reaches ``reference``'s final return within ``share`` of the frames
+    ``reference``'s own mean curve needs.
+
+    Args:
+        rows (list of dict): the rows, one per task (one reward setting).
+
+    Keyword Args:
+        variant, reference (str): the two sides' names, for the header.
+        share (float): the share the rows were asked to reach the level within.
+
+    Returns:
+        str: the count's line and the table.
+
+    Examples:
+        >>> row = {"task": "A-v5", "n": 2, "ref_n": 1, "target": 3.0, "frames": 20.0, "ref_frames": 40.0,
+        ...        "share": 0.5, "within": True, "runs_within": 1}
+        >>> text = reach_markdown([row], variant="att_ppo", reference="ppo")
+        >>> text.splitlines()[0]
+        "att_ppo's mean curve reaches ppo's final return in 0.5 of ppo's frames or fewer on 1 of 1 tasks."
+        >>> text.splitlines()[-1]
+        '| A-v5 | 2 vs 1 | 3 | 20 | 40 | 0.50 | 1 of 2 |'
+    """
+    def frames(x):
+        return "never" if math.isnan(x) else f"{x:,.0f}"
+
+    within = sum(r["within"] for r in rows)
+    lines = [f"{variant}'s mean curve reaches {reference}'s final return in {share:g} of {reference}'s frames or "
+             f"fewer on {within} of {len(rows)} tasks.", "",
+             f"| task | runs | {reference}'s final return | frames {variant}'s mean curve reaches it | "
+             f"{reference}'s | share | {variant}'s runs in {share:g} of {reference}'s frames |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        ratio = "–" if math.isnan(r["share"]) else f"{r['share']:.2f}"
+        lines.append(f"| {r['task']} | {r['n']} vs {r['ref_n']} | {number(r['target'])} | {frames(r['frames'])} | "
+                     f"{frames(r['ref_frames'])} | {ratio} | {r['runs_within']} of {r['n']} |")
     return "\n".join(lines) + "\n"

@@ -5,7 +5,8 @@ returns numbers or arrays, holds no state and never modifies its inputs. Two mod
 
 - :mod:`.curves`: a learning curve's numbers: a run's final return (:func:`final_return`) and AUC
   (:func:`auc`), several runs on one frame grid (:func:`align_curves`), mean and standard error over
-  runs (:func:`mean_se`), min-max normalisation (:func:`normalise_min_max`);
+  runs (:func:`mean_se`), min-max normalisation (:func:`normalise_min_max`), the frames a curve takes
+  to reach a level (:func:`frames_to_reach`);
 - :mod:`.bootstrap`: the one resampling routine, :func:`bootstrap_interval` (an aggregate of groups of
   scores with a percentile bootstrap interval, each group resampled on its own), and its aggregates,
   :func:`mean_difference` and :func:`pooled_iqm` (with the tasks as the groups, rliable's stratified
@@ -28,7 +29,14 @@ from torchrl_attention.experiments.stats.bootstrap import (  # noqa: F401  (the 
     pooled_iqm,
     stratified_bootstrap_iqm_ci,
 )
-from torchrl_attention.experiments.stats.curves import align_curves, auc, final_return, mean_se, normalise_min_max
+from torchrl_attention.experiments.stats.curves import (
+    align_curves,
+    auc,
+    final_return,
+    frames_to_reach,
+    mean_se,
+    normalise_min_max,
+)
 
 __all__ = [
     "align_curves",
@@ -36,6 +44,7 @@ __all__ = [
     "bootstrap_interval",
     "check_resampling",
     "final_return",
+    "frames_to_reach",
     "iqm",
     "mean_difference",
     "mean_se",

@@ -1,5 +1,5 @@
 """A learning curve's numbers: a run's final return and AUC, several runs on one frame grid, mean and
-standard error over runs, min-max normalisation.
+standard error over runs, min-max normalisation, the frames a curve takes to reach a level.
 
 Small pure numpy functions over arrays (:mod:`torchrl_attention.experiments.stats`). Missing values
 are ``NaN``: the per-run functions (:func:`final_return`, :func:`auc`) skip rows whose value is
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["align_curves", "auc", "final_return", "mean_se", "normalise_min_max"]
+__all__ = ["align_curves", "auc", "final_return", "frames_to_reach", "mean_se", "normalise_min_max"]
 
 
 def _as_1d(x, name: str, *, allow_nan: bool = True) -> np.ndarray:
@@ -110,6 +110,37 @@ def final_return(frames, values, *, fraction: float = 0.1) -> float:
     if not window.any():
         return float(v[has_value][-1])
     return float(v[window].mean())
+
+
+def frames_to_reach(frames, values, target: float) -> float:
+    """The frames at which a learning curve first reaches ``target``: the ``frames`` of the first row
+    whose value is at least ``target``, unsmoothed and not interpolated (a row is an iteration).
+
+    Rows whose value is ``NaN`` are skipped. ``NaN`` if no row reaches ``target`` or ``target`` is
+    ``NaN``.
+
+    Args:
+        frames (array_like): 1-D, frames collected so far at each row, increasing.
+        values (array_like): 1-D, the metric at each row (``NaN``: absent).
+        target (float): the level to reach.
+
+    Returns:
+        float: the frames, or ``NaN``.
+
+    Examples:
+        >>> frames_to_reach([100, 200, 300, 400], [0.0, 5.0, 4.0, 9.0], 4.5)
+        200.0
+        >>> frames_to_reach([100, 200, 300, 400], [0.0, float("nan"), 4.0, 9.0], 9.0)
+        400.0
+        >>> frames_to_reach([100, 200], [0.0, 1.0], 2.0)
+        nan
+    """
+    f = _as_1d(frames, "frames", allow_nan=False)
+    v = _as_1d(values, "values")
+    if f.shape != v.shape:
+        raise ValueError(f"frames and values must have the same shape, got {f.shape} and {v.shape}")
+    reached = np.flatnonzero(v >= target)  # NaN compares False either side
+    return float(f[reached[0]]) if reached.size else float("nan")
 
 
 def auc(frames, values) -> float:

@@ -6,7 +6,7 @@ analysis tools (the thesis's rocks world, bias/variance experiment and bias boun
 """
 
 _EXPERIMENTS = ("ablation_table", "checkpoint_adam", "collect_runs", "compare_runs", "critic_table", "plot_columns",
-                "plot_curves", "plot_temperatures", "reproduced", "screen_table", "training_signals")
+                "plot_curves", "plot_temperatures", "reach_table", "reproduced", "screen_table", "training_signals")
 _ANALYSIS = ("bound_check", "toy_bias_variance", "toy_stitching")
 
 #: the subcommands of ``python -m torchrl_attention.experiments``: name -> the module holding its ``main``
