@@ -93,3 +93,14 @@ def test_training_signals_by_cell_compares_two_designs_of_one_variant(tmp_path, 
                            "--columns", "train/entropy", "--out", str(out)])
     (line,) = [l for l in (out / "signals.md").read_text().splitlines() if l.startswith("| A-v5")]
     assert "1 vs 3" in line  # the residual design's entropy against the default's
+
+
+def test_training_signals_refuses_runs_of_two_ratios_in_one_group(tmp_path, monkeypatch):
+    runs = [_run("A-v5", v, s, level=10, entropy=1.0) for v in ("att_ppo", "ppo") for s in range(2)]
+    runs.append(dataclasses.replace(_run("A-v5", "ppo", 2, level=10, entropy=1.0), frames_per_batch=50))
+    monkeypatch.setattr(training_signals.run_folders, "load_runs", lambda dirs: runs)
+    with pytest.raises(SystemExit, match="training_signals: 1 groups mix frames_per_batch values"):
+        training_signals.main(["x", "--columns", "train/entropy", "--out", str(tmp_path)])
+    runs.pop()  # one ratio: the same call tabulates
+    training_signals.main(["x", "--columns", "train/entropy", "--out", str(tmp_path)])
+    assert (tmp_path / "signals.md").exists()

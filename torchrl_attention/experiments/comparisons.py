@@ -33,6 +33,15 @@ def _complete_scores(runs, metric):
     return {r.seed: run_scores(r, metric=metric) for r in runs if r.status == COMPLETE}
 
 
+def _complete_by_task(runs, reference):
+    """``(task, runs' complete ones, reference's complete ones)`` for each task both sides have complete runs of."""
+    for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
+        a = [r for r in runs if r.env_name == task and r.status == COMPLETE]
+        b = [r for r in reference if r.env_name == task and r.status == COMPLETE]
+        if a and b:
+            yield task, a, b
+
+
 def compare_tasks(sweep, reference, *, metric: str, paired: bool = False) -> list[dict]:
     """One row per task of ``sweep``: both sides' scores on the seeds both have, and the difference.
 
@@ -132,11 +141,7 @@ def column_differences(runs, reference, *, columns, metric: str = "train/episode
         (2, 1, 1.5, 1.5, nan)
     """
     rows = []
-    for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
-        a = [r for r in runs if r.env_name == task and r.status == COMPLETE]
-        b = [r for r in reference if r.env_name == task and r.status == COMPLETE]
-        if not a or not b:
-            continue
+    for task, a, b in _complete_by_task(runs, reference):
         row = {"task": task, "n": len(a), "ref_n": len(b)}
         measures = {"auc": lambda r: run_scores(r, metric=metric)[1],
                     **{c: (lambda r, c=c: run_mean(r, c)) for c in columns}}
@@ -197,11 +202,7 @@ def reach(runs, reference, *, metric: str = "train/episode_return", fraction: fl
     if not 0.0 < share <= 1.0:
         raise ValueError(f"share must lie in (0, 1], got {share}")
     rows = []
-    for task in sorted({r.env_name for r in runs} & {r.env_name for r in reference}):
-        a = [r for r in runs if r.env_name == task and r.status == COMPLETE]
-        b = [r for r in reference if r.env_name == task and r.status == COMPLETE]
-        if not a or not b:
-            continue
+    for task, a, b in _complete_by_task(runs, reference):
         target = float(np.mean([run_scores(r, metric=metric, fraction=fraction)[0] for r in b]))
         frames = stats.frames_to_reach(*_mean_curve(a, metric), target)
         ref_frames = stats.frames_to_reach(*_mean_curve(b, metric), target)

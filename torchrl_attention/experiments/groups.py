@@ -4,7 +4,8 @@
 key function (a run's ``(reward_norm, env_name, variant)``, an ablation's cell, a screening's design, the
 ``cell`` a run was started with). :func:`mixed_ratios` and :func:`by_ratio` keep two update-to-data
 ratios out of one group; :func:`by_cell` names runs by their cell, so that designs of one variant are groups
-of their own. :func:`expected_against_found` is the one "expected against found" routine (a
+of their own; :func:`labelled` is the two as a tool's ``--by-cell`` and ``--by-ratio`` ask, refusing groups
+that mix ratios. :func:`expected_against_found` is the one "expected against found" routine (a
 sweep's runs against its preset, :func:`missing_combinations`, a temperature map's cells and seeds).
 The runs are :class:`~torchrl_attention.experiments.run_folders.Run` s; nothing here reads a folder but
 :func:`by_cell` (each run's overrides).
@@ -16,7 +17,8 @@ from dataclasses import replace
 
 from torchrl_attention.experiments.run_folders import INVALID, cell_of
 
-__all__ = ["by_cell", "by_ratio", "expected_against_found", "group_by", "missing_combinations", "mixed_ratios"]
+__all__ = ["by_cell", "by_ratio", "expected_against_found", "group_by", "labelled", "missing_combinations",
+           "mixed_ratios"]
 
 
 def group_by(runs, key, *, sort_groups=None, sort_runs=None) -> dict:
@@ -111,6 +113,44 @@ def by_cell(runs) -> list:
         ['ppo_rn_reuse']
     """
     return [replace(run, variant=cell_of(run)) for run in runs]
+
+
+def labelled(runs, *, cell: bool = False, ratio: bool = False) -> list:
+    """The runs named as a tool's ``--by-cell`` (:func:`by_cell`) and ``--by-ratio`` (:func:`by_ratio`) ask,
+    refused where a group still mixes ratios (:func:`mixed_ratios`).
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Keyword Args:
+        cell (bool): name each run by the cell it was started with (``--by-cell``).
+        ratio (bool): add each run's frames per batch to its name (``--by-ratio``).
+
+    Returns:
+        list[Run]: the runs, renamed as asked.
+
+    Raises:
+        ValueError: a group (readable runs only) mixes ``frames_per_batch`` values, naming the first.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> runs = [Run(Path(name), "Hopper-v5", "ppo", 0, True, 100, fpb, status="complete")
+        ...         for name, fpb in (("a", 2000), ("b", 500))]
+        >>> [r.variant for r in labelled(runs, ratio=True)]
+        ['ppo@2000', 'ppo@500']
+        >>> labelled(runs)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: 1 groups mix frames_per_batch values (the first: (True, 'Hopper-v5', 'ppo')): ...
+    """
+    runs = by_cell(runs) if cell else list(runs)
+    runs = by_ratio(runs) if ratio else runs
+    mixed = mixed_ratios([r for r in runs if r.status != INVALID])
+    if mixed:
+        raise ValueError(f"{len(mixed)} groups mix frames_per_batch values (the first: {mixed[0]}): their runs are "
+                         "not seeds of one setting; pass --by-ratio to compare the ratios")
+    return runs
 
 
 def expected_against_found(expected, found: dict) -> tuple[list[tuple], list]:

@@ -175,15 +175,11 @@ def main(argv=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
 
     # read every run and choose the usable ones
-    runs = run_folders.load_runs(args.sweep_dirs, progress=True)
-    if args.by_cell:
-        runs = groups.by_cell(runs)
-    if args.by_ratio:
-        runs = groups.by_ratio(runs)
-    mixed = groups.mixed_ratios([r for r in runs if r.status != run_folders.INVALID])
-    if mixed:
-        raise SystemExit(f"{len(mixed)} groups mix frames_per_batch values (the first: {mixed[0]}): their runs are "
-                         "not seeds of one setting; pass --by-ratio to compare the ratios")
+    try:
+        runs = groups.labelled(run_folders.load_runs(args.sweep_dirs, progress=True), cell=args.by_cell,
+                               ratio=args.by_ratio)
+    except ValueError as e:
+        raise SystemExit(f"plot_curves: {e}") from None
     used, notes = run_folders.select_runs(runs, metric=args.metric, include_partial=args.include_partial)
     header, expected = [], None
     if args.expect is None:

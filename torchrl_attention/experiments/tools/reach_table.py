@@ -47,15 +47,10 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> None:
     args = parse_args(argv)
-    runs = run_folders.load_runs(args.dirs)
-    if args.by_cell:
-        runs = groups.by_cell(runs)
-    if args.by_ratio:
-        runs = groups.by_ratio(runs)
-    mixed = groups.mixed_ratios([r for r in runs if r.status != run_folders.INVALID])
-    if mixed:
-        raise SystemExit(f"reach_table: {len(mixed)} groups mix frames_per_batch values (the first: {mixed[0]}): "
-                         "their runs are not seeds of one setting; pass --by-ratio to keep the ratios apart")
+    try:
+        runs = groups.labelled(run_folders.load_runs(args.dirs), cell=args.by_cell, ratio=args.by_ratio)
+    except ValueError as e:
+        raise SystemExit(f"reach_table: {e}") from None
     rows, sections = [], []
     for reward_norm in sorted({r.reward_norm for r in runs}, reverse=True):
         mine = [r for r in runs if r.reward_norm == reward_norm]

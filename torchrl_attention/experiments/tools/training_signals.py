@@ -96,9 +96,11 @@ markdown = render.signals_markdown
 def main(argv=None) -> None:
     args = parse_args(argv)
     reward_norm = args.reward_norm == "true"
-    runs = [r for r in run_folders.load_runs(args.dirs) if r.reward_norm == reward_norm]
-    if args.by_cell:
-        runs = groups.by_cell(runs)
+    try:
+        runs = groups.labelled([r for r in run_folders.load_runs(args.dirs) if r.reward_norm == reward_norm],
+                               cell=args.by_cell)
+    except ValueError as e:
+        raise SystemExit(f"training_signals: {e}") from None
     rows = comparisons.column_differences([r for r in runs if r.variant == args.variant],
                                      [r for r in runs if r.variant == args.reference_variant], columns=args.columns)
     if not rows:
