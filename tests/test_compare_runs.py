@@ -1,4 +1,5 @@
 """scripts/compare_runs.py: a sweep against reference runs of the same variant, task by task."""
+import shutil
 from pathlib import Path
 
 import pytest
@@ -13,8 +14,8 @@ AUC = 0.525  # fake_sweep's curve of level c over 20 rows: AUC 0.525 c (final re
 
 
 
-def _run(run_dir, *, env_name, seed, level, variant="att_ppo", reward_norm=True, final=True):
-    write_config(run_dir, env_name=env_name, variant=variant, seed=seed, reward_norm=reward_norm)
+def _run(run_dir, *, env_name, seed, level, variant="att_ppo", reward_norm=True, final=True, **config):
+    write_config(run_dir, env_name=env_name, variant=variant, seed=seed, reward_norm=reward_norm, **config)
     write_metrics(run_dir, level, num_rows=20)
     if final:
         (run_dir / "final_eval.json").write_text("{}")
@@ -77,3 +78,16 @@ def test_compare_runs_paired_resamples_the_per_seed_differences(tmp_path):
     out = tmp_path / "out"
     compare_runs.main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(out), "--paired"])
     assert "auc_diff_share" in (out / "compare.csv").read_text().splitlines()[0]
+
+
+def test_compare_runs_refuses_a_side_that_mixes_two_ratios(tmp_path):
+    # seed 0 at two ratios: scored by seed, one would silently stand for the other
+    _run(tmp_path / "s" / "0", env_name="A-v5", seed=0, level=10.0)
+    _run(tmp_path / "s" / "0b", env_name="A-v5", seed=0, level=99.0, frames_per_batch=25)
+    _run(tmp_path / "r" / "0", env_name="A-v5", seed=0, level=20.0)
+    args = [str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit, match="compare_runs: 1 groups mix frames_per_batch values"):
+        compare_runs.main(args)
+    shutil.rmtree(tmp_path / "s" / "0b")
+    compare_runs.main(args)  # one ratio a side: compared
+    assert (tmp_path / "o" / "compare.md").exists()

@@ -29,7 +29,7 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from torchrl_attention.experiments import comparisons, render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import comparisons, groups, render, run_folders, tables  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -79,7 +79,10 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     reward_norm = args.reward_norm == "true"
     keep = lambda runs: [r for r in runs if r.variant == args.variant and r.reward_norm == reward_norm]  # noqa: E731
-    sweep, reference = keep(run_folders.load_runs(args.dirs)), keep(run_folders.load_runs(args.reference))
+    try:  # a side's runs of two ratios are not seeds of one setting: refused, not pooled
+        sweep, reference = (groups.labelled(keep(run_folders.load_runs(d))) for d in (args.dirs, args.reference))
+    except ValueError as e:
+        raise SystemExit(f"compare_runs: {e}") from None
     rows = compare(sweep, reference, metric=args.metric, paired=args.paired)
     if not rows:
         raise SystemExit("compare_runs: no task has complete runs on both sides with the same seeds")
