@@ -74,10 +74,10 @@ run signals_off python3 -m torchrl_attention.experiments training_signals $R/the
 for n in three four; do
     copy=$O/copies/$n/ratio_ppo
     rm -rf "$copy" && mkdir -p "$copy"
-    for run_dir in $R/ratio_screen/runs/*/rnTrue/ppo/fpb*; do
+    for run_dir in $R/ratio_screen/runs/*/rnTrue/ppo/fpb*; do  # the screen's seeds 0-2 (the verdict's 3-4 later)
         [ $n = three ] && [ "$(basename $run_dir)" = fpb250 ] && continue
         task=${run_dir#$R/ratio_screen/runs/}
-        mkdir -p "$copy/$(dirname $task)" && cp -r $run_dir "$copy/$(dirname $task)/"
+        mkdir -p "$copy/$task" && for s in 0 1 2; do cp -r $run_dir/seed$s "$copy/$task/"; done
     done
     for t in $R/thesis9/runs/*; do for s in 0 1 2; do
         mkdir -p "$copy/thesis9/$(basename $t)" && cp -r $t/rnTrue/ppo/seed$s "$copy/thesis9/$(basename $t)/"
