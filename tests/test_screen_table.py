@@ -13,8 +13,8 @@ AUC = 0.525  # fake_sweep's curve of level c over 20 rows: AUC 0.525 c
 
 
 
-def _run(run_dir, *, seed, level, variant="att_ppo", env_name="A-v5", overrides=()):
-    write_config(run_dir, env_name=env_name, variant=variant, seed=seed, reward_norm=True)
+def _run(run_dir, *, seed, level, variant="att_ppo", env_name="A-v5", overrides=(), **config):
+    write_config(run_dir, env_name=env_name, variant=variant, seed=seed, reward_norm=True, **config)
     write_metrics(run_dir, level, num_rows=20)
     (run_dir / "final_eval.json").write_text("{}")
     (run_dir / ".hydra" / "overrides.yaml").write_text("[" + ", ".join([f"seed={seed}", *overrides]) + "]")
@@ -57,6 +57,18 @@ def test_screen_table_without_shared_seeds_stops_with_a_message(tmp_path):
     _run(tmp_path / "r" / "0", seed=1, level=20.0, variant="ppo")
     with pytest.raises(SystemExit, match="no design has complete runs on seeds the references have"):
         screen_table.main([str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")])
+
+
+def test_screen_table_refuses_runs_at_two_ratios(tmp_path):
+    _run(tmp_path / "s" / "0", seed=0, level=10.0, overrides=["cell=att_ppo_rn_learned"], frames_per_batch=25)
+    _run(tmp_path / "r" / "0", seed=0, level=20.0, variant="ppo")
+    _run(tmp_path / "r" / "1", seed=0, level=20.0)
+    args = [str(tmp_path / "s"), "--reference", str(tmp_path / "r"), "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit, match=r"screen_table: the runs mix frames_per_batch values \[25, 50\]"):
+        screen_table.main(args)
+    _run(tmp_path / "s" / "0", seed=0, level=10.0, overrides=["cell=att_ppo_rn_learned"])  # now at 50, as they are
+    screen_table.main(args)
+    assert (tmp_path / "o" / "screen.md").exists()
 
 
 def test_screen_table_design_counts_two_cells_as_one_design(tmp_path):

@@ -102,9 +102,13 @@ def plot(rows, sweep, *, metric: str, path, design: str | None = None) -> None:
 
 def main(argv=None) -> None:
     args = parse_args(argv)
-    sweep = run_folders.load_runs(args.dirs)
-    rows = screen(sweep, run_folders.load_runs(args.reference), corners=run_folders.load_runs(args.corners)
-                  if args.corners else [], baseline_variant=args.baseline_variant, metric=args.metric,
+    sweep, reference = run_folders.load_runs(args.dirs), run_folders.load_runs(args.reference)
+    corners = run_folders.load_runs(args.corners) if args.corners else []
+    ratios = sorted({r.frames_per_batch for r in (*sweep, *reference, *corners) if r.status != run_folders.INVALID})
+    if len(ratios) > 1:  # a design against references at another ratio, or pooled over two: not one setting
+        raise SystemExit(f"screen_table: the runs mix frames_per_batch values {ratios}: a screen compares its designs "
+                         "and references at one update-to-data ratio")
+    rows = screen(sweep, reference, corners=corners, baseline_variant=args.baseline_variant, metric=args.metric,
                   design=args.design)
     if not rows:
         raise SystemExit("screen_table: no design has complete runs on seeds the references have")
