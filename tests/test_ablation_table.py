@@ -61,3 +61,14 @@ def test_ablation_table_script_writes_table_figure_and_lists_unfinished_runs(tmp
     assert (tmp_path / "out" / "ablation.png").read_bytes()[:4] == b"\x89PNG"
     with open(tmp_path / "out" / "ablation.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == 4
+
+
+def test_ablation_table_refuses_cells_at_two_ratios(tmp_path):
+    from torchrl_attention.experiments.tools import ablation_table
+
+    _ablation(tmp_path / "runs")
+    run = tmp_path / "runs" / "joint" / "ppo" / "9"  # one run at another frames_per_batch
+    write_config(run, env_name=ENV, variant="ppo", seed=9, reward_norm=False, frames_per_batch=25)
+    write_metrics(run, 1.0)
+    with pytest.raises(SystemExit, match=r"ablation_table: the runs mix frames_per_batch values \[25, 50\]"):
+        ablation_table.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")])

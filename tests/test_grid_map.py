@@ -314,6 +314,14 @@ def test_plot_temperatures_writes_the_map_the_table_and_the_csv(sweep, tmp_path,
     assert not (sweep / "temperatures.md").exists()
 
 
+def test_plot_temperatures_refuses_a_baseline_at_another_ratio(sweep, tmp_path):
+    baseline = _make_baseline(tmp_path / "baseline")
+    write_config(baseline / "ppo_at25", env_name=IDP, variant="ppo", seed=7, reward_norm=True, frames_per_batch=25)
+    write_metrics(baseline / "ppo_at25", 1.0)
+    with pytest.raises(SystemExit, match=r"plot_temperatures: the runs mix frames_per_batch values \[25, 50\]"):
+        _main(sweep, "--baseline-runs", baseline, "--out", tmp_path / "out")
+
+
 def test_plot_temperatures_without_baseline_runs_says_so(tmp_path, capsys):
     _write_run(tmp_path / "sweep" / "1", seed=0, beta_ret=10.0, beta_critic=3.0, level=2.0)
     (tmp_path / "empty").mkdir()

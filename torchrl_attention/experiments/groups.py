@@ -5,7 +5,7 @@ key function (a run's ``(reward_norm, env_name, variant)``, an ablation's cell, 
 ``cell`` a run was started with). :func:`mixed_ratios` and :func:`by_ratio` keep two update-to-data
 ratios out of one group; :func:`by_cell` names runs by their cell, so that designs of one variant are groups
 of their own; :func:`labelled` is the two as a tool's ``--by-cell`` and ``--by-ratio`` ask, refusing groups
-that mix ratios. :func:`expected_against_found` is the one "expected against found" routine (a
+that mix ratios; :func:`one_ratio` refuses runs of more than one ratio where a table has no ratio axis. :func:`expected_against_found` is the one "expected against found" routine (a
 sweep's runs against its preset, :func:`missing_combinations`, a temperature map's cells and seeds).
 The runs are :class:`~torchrl_attention.experiments.run_folders.Run` s; nothing here reads a folder but
 :func:`by_cell` (each run's overrides).
@@ -18,7 +18,7 @@ from dataclasses import replace
 from torchrl_attention.experiments.run_folders import INVALID, cell_of
 
 __all__ = ["by_cell", "by_ratio", "expected_against_found", "group_by", "labelled", "missing_combinations",
-           "mixed_ratios"]
+           "mixed_ratios", "one_ratio"]
 
 
 def group_by(runs, key, *, sort_groups=None, sort_runs=None) -> dict:
@@ -151,6 +151,38 @@ def labelled(runs, *, cell: bool = False, ratio: bool = False) -> list:
         raise ValueError(f"{len(mixed)} groups mix frames_per_batch values (the first: {mixed[0]}): their runs are "
                          "not seeds of one setting; pass --by-ratio to compare the ratios")
     return runs
+
+
+def one_ratio(runs) -> int | None:
+    """The one ``frames_per_batch`` of the readable runs, for a table that compares them at one update-to-data
+    ratio (a screen's designs against its references, an ablation's cells, a temperature map and its baseline).
+
+    Args:
+        runs (sequence of Run): the runs.
+
+    Returns:
+        int or None: the ratio (None: no readable run).
+
+    Raises:
+        ValueError: the runs hold more than one, naming them.
+
+    Examples:
+        >>> from pathlib import Path
+        >>> from torchrl_attention.experiments.run_folders import Run
+        >>> runs = [Run(Path(name), "Hopper-v5", "ppo", 0, True, 100, fpb, status="complete")
+        ...         for name, fpb in (("a", 2000), ("b", 500))]
+        >>> one_ratio(runs[:1])
+        2000
+        >>> one_ratio(runs)
+        Traceback (most recent call last):
+        ...
+        ValueError: the runs mix frames_per_batch values [500, 2000]: the table compares them at one update-to-data ratio
+    """
+    ratios = sorted({r.frames_per_batch for r in runs if r.status != INVALID})
+    if len(ratios) > 1:
+        raise ValueError(f"the runs mix frames_per_batch values {ratios}: the table compares them at one "
+                         "update-to-data ratio")
+    return ratios[0] if ratios else None
 
 
 def expected_against_found(expected, found: dict) -> tuple[list[tuple], list]:

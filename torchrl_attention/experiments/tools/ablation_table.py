@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import ablations, render, run_folders, stats, tables  # noqa: E402
+from torchrl_attention.experiments import ablations, groups, render, run_folders, stats, tables  # noqa: E402
 
 EXTRA = ("train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic")
 
@@ -42,6 +42,10 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> None:
     args = parse_args(argv)
     runs = run_folders.load_runs(args.dirs)
+    try:  # an ablation's cells at two ratios would differ by more than their option
+        groups.one_ratio(runs)
+    except ValueError as e:
+        raise SystemExit(f"ablation_table: {e}") from None
     done = [r for r in runs if r.status == run_folders.COMPLETE]
     cells = ablations.ablation_cells(done, [run_folders.run_overrides(r.path) for r in done])
     rows = ablations.summarise_cells(cells, metric=args.metric, fraction=args.fraction, extra=EXTRA)

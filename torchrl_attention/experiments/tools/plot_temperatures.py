@@ -46,7 +46,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import Normalize, TwoSlopeNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from torchrl_attention.experiments import grid_map, render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import grid_map, groups, render, run_folders, tables  # noqa: E402
 from torchrl_attention.experiments.formats import axis, on_off  # noqa: E402
 
 
@@ -138,6 +138,10 @@ def main(argv=None) -> None:
                                      beta_critic=args.beta_critic, seeds=args.seeds, env_name=args.env_name,
                                      variant=args.variant, reward_norm=args.reward_norm == "true")
     baseline_runs = run_folders.load_runs([args.baseline_runs], progress=True)
+    try:  # the map's cells and its baseline at one update-to-data ratio
+        groups.one_ratio([*runs, *baseline_runs])
+    except ValueError as e:
+        raise SystemExit(f"plot_temperatures: {e}") from None
     baseline, baseline_notes = grid_map.baseline_scores(baseline_runs, metric=args.metric,
                                                          fraction=args.fraction, env_name=grid.env_name,
                                                          reward_norm=grid.reward_norm)

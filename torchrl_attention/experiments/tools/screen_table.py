@@ -37,7 +37,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from torchrl_attention.experiments import comparisons, render, run_folders, tables  # noqa: E402
+from torchrl_attention.experiments import comparisons, groups, render, run_folders, tables  # noqa: E402
 from torchrl_attention.experiments.scores import run_scores  # noqa: E402
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -104,10 +104,10 @@ def main(argv=None) -> None:
     args = parse_args(argv)
     sweep, reference = run_folders.load_runs(args.dirs), run_folders.load_runs(args.reference)
     corners = run_folders.load_runs(args.corners) if args.corners else []
-    ratios = sorted({r.frames_per_batch for r in (*sweep, *reference, *corners) if r.status != run_folders.INVALID})
-    if len(ratios) > 1:  # a design against references at another ratio, or pooled over two: not one setting
-        raise SystemExit(f"screen_table: the runs mix frames_per_batch values {ratios}: a screen compares its designs "
-                         "and references at one update-to-data ratio")
+    try:  # a design against references at another ratio, or pooled over two: not one setting
+        groups.one_ratio([*sweep, *reference, *corners])
+    except ValueError as e:
+        raise SystemExit(f"screen_table: {e}") from None
     rows = screen(sweep, reference, corners=corners, baseline_variant=args.baseline_variant, metric=args.metric,
                   design=args.design)
     if not rows:
