@@ -75,7 +75,7 @@ def _runs():
 
 
 def test_reach_table_writes_a_section_per_reward_setting(tmp_path, monkeypatch):
-    one_ratio = [r for r in _runs() if r.frames_per_batch == 100]
+    one_ratio = [r for r in _runs() if r.frames_per_batch == 100] + [Run(Path("unreadable"))]  # no config: skipped
     monkeypatch.setattr(reach_table.run_folders, "load_runs", lambda dirs: one_ratio)
     reach_table.main(["x", "--out", str(tmp_path)])
     text = (tmp_path / "reach.md").read_text()

@@ -52,7 +52,7 @@ def main(argv=None) -> None:
     except ValueError as e:
         raise SystemExit(f"reach_table: {e}") from None
     rows, sections = [], []
-    for reward_norm in sorted({r.reward_norm for r in runs}, reverse=True):
+    for reward_norm in sorted({r.reward_norm for r in runs if r.reward_norm is not None}, reverse=True):
         mine = [r for r in runs if r.reward_norm == reward_norm]
         found = comparisons.reach([r for r in mine if r.variant == args.variant],
                                   [r for r in mine if r.variant == args.reference_variant],
