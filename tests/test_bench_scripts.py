@@ -72,7 +72,7 @@ def test_bench_training_stage_phases_averages_each_stage():
 def test_bench_training_whole_run_prints_stages_and_the_ratio():
     out = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "bench_training.py"), "--whole-run", "--frames", "2000",
-         "--frames-per-batch", "200", "--num-envs", "2"],
+         "--frames-per-batch", "200", "--num-envs", "2", "--override", "optim.epochs=2"],  # epochs: test time
         check=True, capture_output=True, text=True, cwd=ROOT, env={**os.environ, "OMP_NUM_THREADS": "1"},
     ).stdout
     assert "InvertedDoublePendulum-v5, reward_norm=true, 2000 frames" in out
