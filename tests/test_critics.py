@@ -133,6 +133,13 @@ def test_critic_table_puts_the_verdict_of_each_ratio_beside_its_rows(tmp_path, m
     assert rows["att_ppo@50 (attention)"].endswith("| – |")  # no verdict runs at that ratio
     with pytest.raises(SystemExit, match="--verdicts takes FRAMES_PER_BATCH=RESULTS_CSV, got 'results.csv'"):
         critic_table.main(["sweep", "--verdicts", "results.csv", "--out", str(tmp_path)])
+    # a file that is no verdict table, one without att_ppo against ppo, a reward setting that is no bool: refused
+    for text, message in (("reward_norm,env_name\nTrue,Hopper-v5\n", "is no verdict table .*lacks the column"),
+                          (f"{fields}\nTrue,Hopper-v5,att_ppo@100,ppo@100,1,0,2,helps\n", "has no row of att_ppo"),
+                          (f"{fields}\ntrue,Hopper-v5,att_ppo,ppo,1,0,2,helps\n", "reward_norm must be True or False")):
+        results.write_text(text)
+        with pytest.raises(SystemExit, match=message):
+            critic_table.main(["sweep", "--verdicts", f"100={results}", "--out", str(tmp_path)])
 
 
 def test_critic_table_refuses_runs_without_a_shadow(tmp_path, monkeypatch):

@@ -46,6 +46,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+#: the columns of a verdict table (``plot_curves``' ``results.csv``) that :func:`read_verdicts` reads
+VERDICT_COLUMNS = ("reward_norm", "env_name", "variant", "baseline", "auc_diff", "auc_diff_ci_low", "auc_diff_ci_high",
+                   "verdict")
+
+
 def read_verdicts(specs) -> dict | None:
     """``["500=results.csv", ...]`` to ``{(reward_norm, env_name, 500): text}`` for att_ppo's rows against ppo.
 
@@ -63,9 +68,19 @@ def read_verdicts(specs) -> dict | None:
         if not sep or not ratio.isdigit():
             raise SystemExit(f"critic_table: --verdicts takes FRAMES_PER_BATCH=RESULTS_CSV, got {spec!r}")
         with open(path) as f:
-            for row in csv.DictReader(f):
-                if row["variant"] == "att_ppo" and row["baseline"] == "ppo":
-                    verdicts[(row["reward_norm"] == "True", row["env_name"], int(ratio))] = verdict_text(row)
+            reader = csv.DictReader(f)
+            missing = [c for c in VERDICT_COLUMNS if c not in (reader.fieldnames or ())]
+            if missing:
+                raise SystemExit(f"critic_table: {path} is no verdict table (plot_curves' results.csv): it lacks "
+                                 f"the column(s) {missing}")
+            rows = [r for r in reader if r["variant"] == "att_ppo" and r["baseline"] == "ppo"]
+        if not rows:
+            raise SystemExit(f"critic_table: {path} has no row of att_ppo against ppo (a table made with --by-ratio "
+                             "names them att_ppo@N: make it without)")
+        for row in rows:
+            if row["reward_norm"] not in ("True", "False"):
+                raise SystemExit(f"critic_table: {path}: reward_norm must be True or False, got {row['reward_norm']!r}")
+            verdicts[(row["reward_norm"] == "True", row["env_name"], int(ratio))] = verdict_text(row)
     return verdicts
 
 
