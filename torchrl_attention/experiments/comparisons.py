@@ -171,7 +171,7 @@ def reach(runs, reference, *, metric: str = "train/episode_return", fraction: fl
     (:func:`~torchrl_attention.experiments.stats.frames_to_reach`; unsmoothed, so a mean curve that
     only touches the level once counts), the first over the second (the share of the reference's
     frames ``runs`` need: 0.5 is twice as data-efficient), and how many of ``runs`` reach it on their
-    own curve within ``share`` of the reference's frames.
+    own curve within ``share`` of the frames the reference's mean curve needs.
 
     Args:
         runs, reference: lists of :class:`~torchrl_attention.experiments.run_folders.Run`, one
@@ -180,7 +180,8 @@ def reach(runs, reference, *, metric: str = "train/episode_return", fraction: fl
     Keyword Args:
         metric (str): the metrics.csv column.
         fraction (float): share of the frames that forms the final window.
-        share (float): the share of the reference's frames a side must reach the level within, in (0, 1].
+        share (float): the share of the frames the reference's mean curve needs that a run of ``runs`` must
+            reach the level within (``runs_within``) and the mean curve of ``runs`` (``within``), in (0, 1].
 
     Returns:
         One dict per task: ``task``, ``n``, ``ref_n``, ``target`` (the reference's final return),
