@@ -7,8 +7,9 @@ ratios out of one group; :func:`by_cell` names runs by their cell, so that desig
 of their own; :func:`labelled` is the two as a tool's ``--by-cell`` and ``--by-ratio`` ask, refusing groups
 that mix ratios; :func:`one_ratio` refuses runs of more than one ratio where a table has no ratio axis.
 :func:`expected_against_found` is the one "expected against found" routine (a sweep's runs against its
-preset, :func:`missing_combinations`, a temperature map's cells and seeds). The runs are :class:`~torchrl_attention.experiments.run_folders.Run` s; nothing here reads a folder but
-:func:`by_cell` (each run's overrides).
+preset, :func:`missing_combinations`, a temperature map's cells and seeds). The runs are
+:class:`~torchrl_attention.experiments.run_folders.Run` s; nothing here reads a folder but :func:`by_cell`
+(each run's overrides).
 """
 
 from __future__ import annotations
