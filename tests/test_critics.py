@@ -148,3 +148,72 @@ def test_critic_table_refuses_runs_without_a_shadow(tmp_path, monkeypatch):
     monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: [plain])
     with pytest.raises(SystemExit, match="critic_table: run sweep/plain has no values in .*shadow_critic=true"):
         critic_table.main(["sweep", "--out", str(tmp_path)])
+
+
+def _gap_row(variant, targets, gap, *, spread=0.01, iterations=4, env="A-v5"):
+    """A critic_gaps row with a gap and an interval of +-spread around it (NaN: no interval)."""
+    return {"reward_norm": True, "env_name": env, "variant": variant, "targets": targets, "iterations": iterations,
+            "seed_gap": gap, "seed_gap_low": gap - spread, "seed_gap_high": gap + spread}
+
+
+MC, VT = critics.TARGETS["_mc"], critics.TARGETS[""]
+
+
+def test_attention_worse_reads_the_monte_carlo_returns_in_both_kinds_of_run():
+    rows = [_gap_row("ppo@500", MC, -0.05), _gap_row("att_ppo@500", MC, -0.03),
+            _gap_row("ppo@500", VT, +0.5), _gap_row("att_ppo@500", VT, +0.5)]  # value targets: not read here
+    (found,) = critics.attention_worse(rows)
+    assert (found["ratio"], found["basis"], found["worse"]) == ("500", MC, True)
+    assert found["gaps"] == {"ppo@500": -0.05, "att_ppo@500": -0.03}
+    # must differ: worse in one kind of run only, inside the margin, or with an interval that holds 0
+    for changed in (_gap_row("att_ppo@500", MC, +0.03), _gap_row("att_ppo@500", MC, -0.005, spread=0.001),
+                    _gap_row("att_ppo@500", MC, -0.03, spread=0.05)):
+        assert not critics.attention_worse([rows[0], changed, *rows[2:]])[0]["worse"]
+    assert not critics.attention_worse(rows, margin=0.04)[0]["worse"]  # the margin is read
+    one_seed = _gap_row("att_ppo@500", MC, -0.5, spread=math.nan)
+    assert not critics.attention_worse([rows[0], one_seed])[0]["worse"]  # no interval: not worse
+
+
+def test_attention_worse_falls_back_to_the_attention_runs_own_targets_only_where_no_episode_terminates():
+    none_terminate = [_gap_row("ppo", MC, math.nan, iterations=0), _gap_row("att_ppo", MC, math.nan, iterations=0),
+                      _gap_row("ppo", VT, -0.3), _gap_row("att_ppo", VT, -0.03)]
+    (found,) = critics.attention_worse(none_terminate)
+    assert (found["ratio"], found["basis"], found["worse"]) == ("", "value targets of the attention run", True)
+    assert found["gaps"] == {"att_ppo": -0.03}  # the MLP run's own targets favour the MLP: not read
+    ahead_on_its_own = [*none_terminate[:3], _gap_row("att_ppo", VT, +0.1)]
+    assert not critics.attention_worse(ahead_on_its_own)[0]["worse"]
+    # Monte Carlo returns in one kind of run only: cannot count, whatever the value targets say
+    one_kind = [_gap_row("ppo", MC, -0.5), *none_terminate[1:]]
+    (found,) = critics.attention_worse(one_kind)
+    assert (found["basis"], found["worse"], found["gaps"]) == ("none", False, {})
+
+
+def test_attention_worse_keeps_tasks_ratios_and_reward_settings_apart_and_refuses_a_negative_margin():
+    rows = [_gap_row(v, MC, -0.05, env=e) for v in ("ppo@500", "att_ppo@500", "ppo@2000", "att_ppo@2000")
+            for e in ("A-v5", "B-v5")]
+    rows.append({**_gap_row("ppo@500", MC, -0.05), "reward_norm": False})
+    found = critics.attention_worse(rows)
+    assert len(found) == 5 and sum(f["worse"] for f in found) == 4
+    assert {(f["env_name"], f["ratio"]) for f in found if f["worse"]} == {(e, r) for e in ("A-v5", "B-v5")
+                                                                           for r in ("500", "2000")}
+    with pytest.raises(ValueError, match="margin must be >= 0"):
+        critics.attention_worse(rows, margin=-0.1)
+
+
+def test_critic_table_ends_with_where_the_attention_critic_predicts_worse(tmp_path, monkeypatch):
+    # MC gaps: ppo runs -0.2, att_ppo runs -0.2 (3 seeds each, one value: a zero-width interval)
+    runs = [_run("ppo", s, [0.5, 0.5], [0.3, 0.3], own_vt=[0.5, 0.5], shadow_vt=[0.5, 0.5]) for s in range(3)]
+    runs += [_run("att_ppo", s, [0.3, 0.3], [0.5, 0.5], own_vt=[0.5, 0.5], shadow_vt=[0.5, 0.5]) for s in range(3)]
+    monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: runs)
+    critic_table.main(["sweep", "--frames", "0", "200", "--out", str(tmp_path)])
+    text = (tmp_path / "critic_gaps.md").read_text()
+    assert "**Worse on 1 of 1.**" in text
+    assert text.rstrip().endswith(
+        "| on | Hopper-v5 | 100 | Monte Carlo returns | ppo@100 -0.2, att_ppo@100 -0.2 | **worse** |")
+    with open(tmp_path / "attention_worse.csv") as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["worse"] == "True" and row["gaps"].startswith("ppo@100=-0.2")
+    critic_table.main(["sweep", "--frames", "0", "200", "--worse-by", "0.5", "--out", str(tmp_path)])  # must differ
+    assert "**Worse on 0 of 1.**" in (tmp_path / "critic_gaps.md").read_text()
+    with pytest.raises(SystemExit):
+        critic_table.main(["sweep", "--worse-by", "-1", "--out", str(tmp_path)])

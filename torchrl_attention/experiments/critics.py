@@ -16,6 +16,10 @@ gives both critics' median explained variance, the median gap over the group's i
 how many of those iterations the attention critic is ahead, and the mean over seeds of each seed's
 median gap with its percentile bootstrap interval over seeds. Variants renamed by
 :func:`~torchrl_attention.experiments.groups.by_ratio` (``ppo@500``) keep their kind.
+
+:func:`attention_worse` reads those rows by one rule: where the attention critic predicts worse than
+the MLP on targets that do not favour it (the Monte Carlo returns in both kinds of run, or, where no
+episode terminates, the attention run's own value targets), by more than a margin.
 """
 from __future__ import annotations
 
@@ -27,7 +31,8 @@ import numpy as np
 from torchrl_attention.experiments import stats
 from torchrl_attention.experiments.groups import group_by
 
-__all__ = ["DEFAULT_FRAMES", "TARGETS", "critic_gap", "critic_gaps", "gap_curves", "own_critic"]
+__all__ = ["DEFAULT_FRAMES", "TARGETS", "attention_worse", "critic_gap", "critic_gaps", "gap_curves",
+           "own_critic"]
 
 #: the frames whose iterations are compared (both ends included)
 DEFAULT_FRAMES = (20_000, 60_000)
@@ -200,3 +205,74 @@ def gap_curves(runs, *, suffix: str = "_mc") -> dict:
 def _whole_gap(run, suffix: str):
     attention, mlp = _columns(run, suffix)
     return np.asarray(run.metrics["frames"], dtype=float), attention - mlp
+
+
+def _below(row, margin: float) -> bool:
+    """The row's gap has an interval, below 0, and is more than ``margin`` below it."""
+    high = row["seed_gap_high"]
+    return not math.isnan(high) and high < 0 and row["seed_gap"] < -margin
+
+
+def attention_worse(rows, *, margin: float = 0.01) -> list[dict]:
+    """Where the attention critic predicts worse than the MLP on targets that do not favour it.
+
+    Per reward setting, task and update-to-data ratio (the ``@`` of a variant's name), from
+    :func:`critic_gaps`' rows for both targets, one of three bases:
+
+    - **Monte Carlo returns**, where both kinds of run (the MLP's own, e.g. ``ppo``, and an attention
+      variant's) have iterations with them: the task counts where the gap is worse in both;
+    - **the attention run's value targets**, where no run of either kind has a Monte Carlo return (no
+      episode terminates): those targets bootstrap from the attention critic, so they favour it, and the
+      task counts where the gap is worse there all the same;
+    - **none**, where only one kind of run has Monte Carlo returns: the task cannot count.
+
+    A gap is worse where its interval over seeds lies below 0 and the gap is more than ``margin`` below
+    0 (a gap without an interval, one seed, is not).
+
+    Args:
+        rows (sequence of dict): :func:`critic_gaps` rows, both targets.
+
+    Keyword Args:
+        margin (float): how far below 0 a gap must be, >= 0 (explained variance: 0.01 is 1% of the
+            targets' variance).
+
+    Returns:
+        One dict per (reward setting, task, ratio): ``reward_norm``, ``env_name``, ``ratio`` (``""``
+        without one), ``basis`` (``"Monte Carlo returns"``, ``"value targets of the attention run"`` or
+        ``"none"``), ``gaps`` (the gaps read, ``{variant: seed_gap}``) and ``worse`` (bool).
+
+    Examples:
+        >>> def row(variant, targets, gap, high, iterations=4):
+        ...     return {"reward_norm": True, "env_name": "A-v5", "variant": variant, "targets": targets,
+        ...             "iterations": iterations, "seed_gap": gap, "seed_gap_low": gap - 0.01, "seed_gap_high": high}
+        >>> mc, vt = "Monte Carlo returns", "value targets"
+        >>> rows = [row("ppo@500", mc, -0.05, -0.02), row("att_ppo@500", mc, -0.03, -0.01),
+        ...         row("ppo@500", vt, -0.2, -0.1), row("att_ppo@500", vt, 0.1, 0.2)]
+        >>> (found,) = attention_worse(rows)
+        >>> found["ratio"], found["basis"], found["worse"]
+        ('500', 'Monte Carlo returns', True)
+        >>> attention_worse(rows, margin=0.04)[0]["worse"]  # the attention run's gap is 0.03
+        False
+    """
+    if not margin >= 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    by_key = {}
+    for r in rows:
+        variant, _, ratio = r["variant"].partition("@")
+        key = (r["reward_norm"], r["env_name"], ratio)
+        by_key.setdefault(key, {})[(own_critic(r["variant"]), r["targets"])] = r
+    found = []
+    for (reward_norm, env_name, ratio), sides in by_key.items():
+        mc = [sides.get((kind, TARGETS["_mc"])) for kind in ("mlp", "attention")]
+        with_mc = [r for r in mc if r is not None and r["iterations"]]
+        att_vt = sides.get(("attention", TARGETS[""]))
+        if len(with_mc) == 2:
+            basis, read = TARGETS["_mc"], with_mc
+        elif not with_mc and att_vt is not None:
+            basis, read = "value targets of the attention run", [att_vt]
+        else:
+            basis, read = "none", []
+        found.append({"reward_norm": reward_norm, "env_name": env_name, "ratio": ratio, "basis": basis,
+                      "gaps": {r["variant"]: r["seed_gap"] for r in read},
+                      "worse": bool(read) and all(_below(r, margin) for r in read)})
+    return found

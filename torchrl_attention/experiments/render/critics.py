@@ -1,6 +1,8 @@
-"""The two critics compared, as Markdown: ``critic_table``'s ``critic_gaps.md`` (:func:`critic_gaps_markdown`).
+"""The two critics compared, as Markdown: ``critic_table``'s ``critic_gaps.md`` (:func:`critic_gaps_markdown`,
+and :func:`attention_worse_markdown` for its last section).
 
-The rows are those of :func:`torchrl_attention.experiments.critics.critic_gaps`.
+The rows are those of :func:`torchrl_attention.experiments.critics.critic_gaps` and
+:func:`~torchrl_attention.experiments.critics.attention_worse`.
 """
 
 from __future__ import annotations
@@ -9,7 +11,7 @@ import math
 
 from torchrl_attention.experiments.formats import number, on_off
 
-__all__ = ["critic_gaps_markdown", "verdict_text"]
+__all__ = ["attention_worse_markdown", "critic_gaps_markdown", "verdict_text"]
 
 
 def _gap(row: dict) -> str:
@@ -90,3 +92,31 @@ def critic_gaps_markdown(rows, *, frames, verdicts=None) -> str:
                 line += f" {verdicts.get((rn, env_name, ratio), '–')} |"
             lines.append(line)
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def attention_worse_markdown(found, *, margin: float) -> str:
+    """:func:`~torchrl_attention.experiments.critics.attention_worse`'s rows as a section: the rule, a count
+    and a line per reward setting, task and ratio.
+
+    Examples:
+        >>> found = [{"reward_norm": True, "env_name": "A-v5", "ratio": "500", "basis": "Monte Carlo returns",
+        ...           "gaps": {"ppo@500": -0.05, "att_ppo@500": -0.03}, "worse": True}]
+        >>> text = attention_worse_markdown(found, margin=0.01)
+        >>> text.splitlines()[-1]
+        '| on | A-v5 | 500 | Monte Carlo returns | ppo@500 -0.05, att_ppo@500 -0.03 | **worse** |'
+    """
+    worse = sum(f["worse"] for f in found)
+    lines = ["## Where the attention critic predicts worse", "",
+             "On targets that do not favour it: the Monte Carlo returns where both kinds of run have them, "
+             "else (no episode terminates) the attention run's own value targets, which bootstrap from it; a "
+             "task where only one kind of run has Monte Carlo returns cannot count. Worse: the gap's interval "
+             f"lies below 0 and the gap is more than {margin:g} below it, on every gap read. "
+             f"**Worse on {worse} of {len(found)}.**", "",
+             "| reward_norm | task | frames per iteration | judged on | gaps (attention minus MLP) | attention |",
+             "|---|---|---|---|---|---|"]
+    for f in found:
+        gaps = ", ".join(f"{v} {number(g, nan='–')}" for v, g in f["gaps"].items()) or "–"
+        verdict = "**worse**" if f["worse"] else ("cannot count" if f["basis"] == "none" else "not worse")
+        lines.append(f"| {on_off(f['reward_norm'])} | {f['env_name']} | {f['ratio'] or '–'} | {f['basis']} | "
+                     f"{gaps} | {verdict} |")
+    return "\n".join(lines) + "\n"

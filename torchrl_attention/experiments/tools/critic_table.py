@@ -11,8 +11,10 @@ terminate in the batch and against the run's value targets, and the gap (attenti
 bootstrap interval over seeds (:mod:`torchrl_attention.experiments.critics`). Writes ``critic_gaps.csv``,
 ``critic_gaps.md`` and ``critic_gaps.png`` (the gap against the Monte Carlo returns over each whole run,
 mean over seeds, one panel per task) into ``--out``; with ``--verdicts``, the table's last column is
-att_ppo's verdict against ppo at each ratio, from the verdict runs' ``results.csv``. Complete runs only;
-a run without the shadow's columns is refused by name.
+att_ppo's verdict against ppo at each ratio, from the verdict runs' ``results.csv``. The last section and
+``attention_worse.csv`` say where the attention critic predicts worse than the MLP on targets that do
+not favour it, by more than ``--worse-by`` (:func:`~torchrl_attention.experiments.critics.attention_worse`).
+Complete runs only; a run without the shadow's columns is refused by name.
 """
 from __future__ import annotations
 
@@ -31,7 +33,11 @@ import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import critics, groups, run_folders, tables  # noqa: E402
 from torchrl_attention.experiments.formats import on_off  # noqa: E402
-from torchrl_attention.experiments.render.critics import critic_gaps_markdown, verdict_text  # noqa: E402
+from torchrl_attention.experiments.render.critics import (  # noqa: E402
+    attention_worse_markdown,
+    critic_gaps_markdown,
+    verdict_text,
+)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -42,8 +48,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--verdicts", nargs="+", default=[], metavar="FRAMES_PER_BATCH=RESULTS_CSV",
                         help="a verdict table's results.csv per ratio (500=docs/results/ratio_screen/verdict_500/"
                              "results.csv): att_ppo against ppo there, in a last column")
+    parser.add_argument("--worse-by", type=float, default=0.01,
+                        help="how far below 0 a gap must be for the attention critic to predict worse (default 0.01)")
     parser.add_argument("--out", type=Path, required=True)
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if not args.worse_by >= 0:
+        parser.error(f"--worse-by must be >= 0, got {args.worse_by}")
+    return args
 
 
 #: the columns of a verdict table (``plot_curves``' ``results.csv``) that :func:`read_verdicts` reads
@@ -145,10 +156,14 @@ def main(argv=None) -> None:
         rows = [row for suffix in critics.TARGETS for row in critics.critic_gaps(runs, frames=frames, suffix=suffix)]
     except ValueError as error:
         raise SystemExit(f"critic_table: {error}") from None
+    worse = critics.attention_worse(rows, margin=args.worse_by)
     args.out.mkdir(parents=True, exist_ok=True)
     tables.write_csv(rows, args.out / "critic_gaps.csv")
+    tables.write_csv([{**f, "gaps": " ".join(f"{v}={g!r}" for v, g in f["gaps"].items())} for f in worse],
+                     args.out / "attention_worse.csv")
     text = (f"# The two critics, held out ({len(runs)} runs)\n\n"
-            + critic_gaps_markdown(rows, frames=frames, verdicts=read_verdicts(args.verdicts)))
+            + critic_gaps_markdown(rows, frames=frames, verdicts=read_verdicts(args.verdicts)) + "\n"
+            + attention_worse_markdown(worse, margin=args.worse_by))
     (args.out / "critic_gaps.md").write_text(text)
     plot(runs, args.out / "critic_gaps.png", frames=frames)
     print(text, end="")
