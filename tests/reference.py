@@ -218,3 +218,15 @@ def residual_attention_value(query, keys, values, base_query, base_keys, beta, b
     residuals = [v - b for v, b in zip(values, base_keys)]
     correction = attention_value(query, keys, residuals, beta, beta_ker, exclude, kernel)
     return [b + c for b, c in zip(base_query, correction)]
+
+
+def bisimulation_loss(embedding, next_embedding, reward, terminated, pair, gamma, reward_scale=1.0):
+    """mean_i (||z_i - z_j|| - (c |r_i - r_j| + gamma (1 - t_i)(1 - t_j) ||z'_i - z'_j||))^2, j = pair[i]."""
+    total = 0.0
+    for i, j in enumerate(pair):
+        distance = math.sqrt(squared_distance(embedding[i], embedding[j]))
+        successors = 0.0 if terminated[i] or terminated[j] else math.sqrt(
+            squared_distance(next_embedding[i], next_embedding[j]))
+        target = reward_scale * abs(reward[i] - reward[j]) + gamma * successors
+        total += (distance - target) ** 2
+    return total / len(pair)

@@ -92,6 +92,23 @@ def test_optimise_returns_its_metrics_by_column_name():
                                               rel=1e-5, abs=1e-6)
 
 
+def test_optimise_adds_an_extra_loss_to_the_total_and_logs_it():
+    from torchrl_attention.training.loop import optimise
+    from torchrl_attention.training.metrics import COLUMNS
+
+    agent = make_agent(compose_config("variant=att_ppo", "bisim.coeff=2", *SMALL))
+    try:
+        assert agent.bisim is not None and agent.bisim.coeff == 2.0 and agent.bisim.encoder is agent.encoder
+        batch = estimate(agent, next(iter(agent.collector)))
+        out = optimise(agent.loss, agent.optimizer, batch, epochs=2, minibatch_size=64, max_grad_norm=0.5,
+                       extra_loss=agent.bisim)
+    finally:
+        agent.close()
+    assert "loss/bisim" in out and set(out) <= set(COLUMNS) and out["loss/bisim"] > 0
+    assert out["loss/total"] == pytest.approx(out["loss/objective"] + out["loss/critic"] + out["loss/entropy"]
+                                              + out["loss/bisim"], rel=1e-5, abs=1e-6)
+
+
 def test_prepare_batch_scales_rewards_then_ends_segments_and_runs_no_estimator():
     # bench_estimator's snapshot and the estimate phase share it: what the estimator is given
     from types import SimpleNamespace

@@ -178,6 +178,18 @@ def test_train_resume_with_a_terminal_reserve_equals_uninterrupted_run(tmp_path)
 
 
 @pytest.mark.slow
+def test_train_resume_with_the_encoder_objective_equals_uninterrupted_run(tmp_path):
+    """The encoder objective draws its pairs from the global generator, which the checkpoint holds: a run
+    resumed from its second of three checkpoints computes what the uninterrupted run did, and logs the term."""
+    common = ["variant=att_ppo", "checkpoint_every=1", *TINY, "total_frames=600", "bisim.coeff=1"]
+    _train(tmp_path / "full", *common)
+    full = _rows(tmp_path / "full")
+    assert all(float(r["loss/bisim"]) > 0 for r in full)
+    _train(tmp_path / "resumed", f"resume={tmp_path / 'full' / 'checkpoints' / 'checkpoint-000000000002'}")
+    assert _learning(_rows(tmp_path / "resumed")) == _learning(full)
+
+
+@pytest.mark.slow
 def test_train_same_seed_same_learning_columns(variant_runs):
     base, _ = variant_runs
     assert _learning(_rows(base / "full")) == _learning(_rows(base / "again"))

@@ -37,7 +37,9 @@ BASELINES = {"att_ppo": ["variant=att_ppo"], "ppo": ["variant=ppo"],
              "att_ppo_calibrated": ["variant=att_ppo", "critic_temperature=calibrated", "ret_temperature=calibrated"],
              # three iterations reusing the last batch, a band narrow enough that the learning-rate rule acts
              "att_ppo_reuse": ["variant=att_ppo", "total_frames=192", "reuse.batches=1", "reuse.clip_epsilon=0.002"],
-             "ppo_reuse": ["variant=ppo", "total_frames=192", "reuse.batches=1", "reuse.clip_epsilon=0.002"]}
+             "ppo_reuse": ["variant=ppo", "total_frames=192", "reuse.batches=1", "reuse.clip_epsilon=0.002"],
+             # the encoder objective on: its own numbers
+             "att_ppo_bisim": ["variant=att_ppo", "bisim.coeff=1"]}
 #: Columns that report a setting rather than what was computed with it (a run that ignored
 #: ``reward_norm`` or ``memory_capacity`` would still report it)
 REPORTS = ("train/reward_scale", "memory/size", "eval/episodes", "critic/beta", "estimate/beta_ret",
@@ -66,7 +68,10 @@ CASES = [("att_ppo", case) for case in [
 ]] + [("ppo", case) for case in ["gamma=0.9", "lmbda=0.5", "variant.critic.num_cells=[32]", "optim.clip_grad=joint"]
       ] + [("att_ppo_3", "memory_capacity=64"), ("att_ppo_3_small", "memory_terminal_capacity=64"),
            ("att_ppo_3", "reuse.batches=1"), ("ppo", "reuse.batches=1"),  # the last batches in the policy update
-           ("att_ppo_3", "residual_critic=true")  # an MLP corrected by attention over its residuals
+           ("att_ppo_3", "residual_critic=true"),  # an MLP corrected by attention over its residuals
+           ("att_ppo", "bisim.coeff=1"),  # the encoder objective (docs/method.md#the-encoder-objective)
+           ("att_ppo_bisim", "bisim.coeff=3"), ("att_ppo_bisim", "bisim.gamma=0.5"),
+           ("att_ppo_bisim", "bisim.reward_scale=3"),
       ] + [(name, case) for name in ("att_ppo_reuse", "ppo_reuse") for case in [
           "reuse.batches=2", "reuse.clip_epsilon=0.05", "reuse.adapt_lr=false", "reuse.adapt_factor=0.5"]]
 

@@ -3,12 +3,13 @@
 The attention critic (:class:`AttentionValueOperator`), the attention-GAE value estimator
 (:class:`AttentionGAE`), the memory of past transitions (:class:`AttentionMemory`), the default
 encoder (:func:`make_encoder`), the recent batches a policy update reuses (:class:`RecentBatches`,
-:class:`ReuseClipPPOLoss`) and the pure tensor math they share
+:class:`ReuseClipPPOLoss`), the encoder objective (:class:`BisimulationLoss`) and the pure tensor math they share
 (:mod:`torchrl_attention.functional`).  Around this core: :mod:`torchrl_attention.training` (what
 ``scripts/train.py`` is assembled from), :mod:`torchrl_attention.analysis` (the thesis's
 analyses) and :mod:`torchrl_attention.experiments` (reading and summarising run folders).
 """
 
+from torchrl_attention.bisimulation import BisimulationLoss
 from torchrl_attention.critic import AttentionValueOperator
 from torchrl_attention.encoder import make_encoder
 from torchrl_attention.estimator import AttentionGAE
@@ -20,6 +21,7 @@ __all__ = [
     "AttentionGAE",
     "AttentionMemory",
     "AttentionValueOperator",
+    "BisimulationLoss",
     "attention_gae",
     "attention_value",
     "RecentBatches",

@@ -191,7 +191,7 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         losses = optimise(agent.loss, agent.optimizer, batch, epochs=cfg.optim.epochs,
                           minibatch_size=cfg.optim.minibatch_size, max_grad_norm=cfg.optim.max_grad_norm,
                           per_module=per_module, after_step=agent.shadow.step if agent.shadow else None,
-                          reused=reused)
+                          reused=reused, extra_loss=agent.bisim)
         reuse_metrics = {}
         if agent.recent is not None:  # how far the update moved the policy; GePPO's learning-rate rule
             distance = update_distance(agent, batch, reused)

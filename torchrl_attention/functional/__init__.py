@@ -15,10 +15,13 @@ input dtype and device, has no hidden state and never modifies its inputs.
   :func:`episode_ends_terminated`;
 - :mod:`.reuse`: :func:`reuse_clip_bounds`, :func:`reuse_clip_epsilon`, :func:`reuse_total_variation` (GePPO's
   clip and distance for recent batches in the policy update);
+- :mod:`.bisimulation`: :func:`bisimulation_loss`, :func:`bisimulation_targets` (the encoder objective: embedding
+  distances regressed onto a sampled on-policy bisimulation metric);
 - :mod:`.checks`: the input checks, each a ``ValueError`` naming the argument.
 """
 
 from torchrl_attention.functional.attention import attention_value, attention_weights, rbf_kernel
+from torchrl_attention.functional.bisimulation import bisimulation_loss, bisimulation_targets
 from torchrl_attention.functional.checks import _is_wrapped
 from torchrl_attention.functional.distances import squared_distances
 from torchrl_attention.functional.gae import SolveInfo, attention_gae, episode_ends_terminated, segment_returns
@@ -30,4 +33,5 @@ from torchrl_attention.functional.temperature import (calibrate_beta, calibrate_
 __all__ = ["rbf_kernel", "attention_value", "attention_weights", "attention_gae", "segment_returns",
            "episode_ends_terminated",
            "SolveInfo", "calibrate_beta", "calibrate_beta_shared", "calibrate_beta_ret", "effective_keys",
-           "strided_rows", "squared_distances", "reuse_clip_bounds", "reuse_clip_epsilon", "reuse_total_variation"]
+           "strided_rows", "squared_distances", "reuse_clip_bounds", "reuse_clip_epsilon", "reuse_total_variation",
+           "bisimulation_loss", "bisimulation_targets"]

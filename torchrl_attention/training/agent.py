@@ -35,6 +35,7 @@ from torchrl.envs import ExplorationType, ObservationNorm, TransformedEnv
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss
 
+from torchrl_attention.bisimulation import BisimulationLoss
 from torchrl_attention.functional.reuse import reuse_clip_epsilon
 from torchrl_attention.loss import ReuseClipPPOLoss
 from torchrl_attention.memory import RecentBatches
@@ -73,6 +74,8 @@ class Agent:
         shadow: a :class:`~torchrl_attention.training.shadow.ShadowCritic` when ``shadow_critic`` is on.
         recent: the last collected batches (a :class:`~torchrl_attention.memory.RecentBatches`) when
             ``reuse.batches`` > 0; ``loss`` is then a :class:`~torchrl_attention.loss.ReuseClipPPOLoss`.
+        bisim: the encoder objective (a :class:`~torchrl_attention.bisimulation.BisimulationLoss` over
+            ``encoder``) when ``bisim.coeff`` > 0.
     """
 
     env: TransformedEnv
@@ -90,6 +93,7 @@ class Agent:
     reward_scaler: RewardScaler | None = None
     shadow: Any = None
     recent: Any = None
+    bisim: Any = None
 
     def close(self) -> None:
         """Shut the collector and both environments down."""
@@ -256,12 +260,17 @@ def make_agent(cfg: DictConfig) -> Agent:
                               num_cells=num_cells, beta=_shadow_beta(cfg), memory_capacity=cfg.memory_capacity,
                               lr=cfg.optim.lr, eps=cfg.optim.eps, max_grad_norm=cfg.optim.max_grad_norm,
                               loss_critic_type=cfg.loss.loss_critic_type, preprocess=normalizer, device=device)
+    bisim = None
+    if OmegaConf.select(cfg, "bisim.coeff"):  # the encoder objective, beside the critic's loss
+        gamma = OmegaConf.select(cfg, "bisim.gamma")
+        bisim = BisimulationLoss(encoder, gamma=cfg.gamma if gamma is None else gamma,
+                                 reward_scale=cfg.bisim.reward_scale, coeff=cfg.bisim.coeff)
     return Agent(
         env=env, eval_env=eval_env, actor=actor, critic=critic, estimator=estimator,
         loss=loss, optimizer=optimizer, collector=collector,
         obs_norm=normalizer if normalizer is not None else _observation_norm(env),
         eval_obs_norm=normalizer if normalizer is not None else _observation_norm(eval_env),
         memory=memory, encoder=encoder,
-        reward_scaler=reward_scaler, shadow=shadow, recent=recent,
+        reward_scaler=reward_scaler, shadow=shadow, recent=recent, bisim=bisim,
     )
 

@@ -111,6 +111,19 @@ class ReuseConfig:
 
 
 @dataclass
+class BisimConfig:
+    """The encoder objective (docs/method.md#the-encoder-objective): the attention critic's embedding distances
+    regressed onto a sampled on-policy bisimulation metric, a term beside the critic's loss."""
+
+    # the term's weight; 0: off (the critic's loss alone shapes the encoder)
+    coeff: float = 0.0
+    # the metric's discount; null: the run's gamma
+    gamma: Optional[float] = None
+    # embedding distance per unit of reward difference (of the rewards as the loss sees them: scaled with reward_norm)
+    reward_scale: float = 1.0
+
+
+@dataclass
 class TrainConfig:
     """``torchrl_attention/conf/config.yaml``: every key of a training run, its type and its default."""
 
@@ -180,6 +193,7 @@ class TrainConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     reuse: ReuseConfig = field(default_factory=ReuseConfig)
+    bisim: BisimConfig = field(default_factory=BisimConfig)
 
     # evaluation: deterministic (mean action) episodes on a separate env copy
     eval_every: int = 10  # iterations between evaluations; 0 = only the final one
@@ -267,6 +281,9 @@ _RULES = (
     ("reuse.clip_epsilon", *_POSITIVE_NUMBER),
     ("reuse.adapt_lr", lambda v: isinstance(v, bool), "must be true or false"),
     ("reuse.adapt_factor", *_POSITIVE_NUMBER),
+    ("bisim.coeff", lambda v: _is_positive(v) or v == 0, "must be a number >= 0 (0: off)"),
+    ("bisim.gamma", *_UNIT),
+    ("bisim.reward_scale", *_POSITIVE_NUMBER),
     ("network.num_cells", lambda v: len(v) > 0 and all(_is_int(c) and c > 0 for c in v),
      "must be a non-empty list of positive ints"),
     ("variant.encoder.embed_dim", *_POSITIVE_INT),
@@ -370,6 +387,9 @@ def validate_config(cfg: DictConfig) -> None:
     if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "residual_critic"):
         raise ValueError("residual_critic=true corrects the attention critic's MLP: variant 'ppo' has an MLP critic "
                          "alone (att_critic and att_ppo take it)")
+    if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "bisim.coeff"):
+        raise ValueError(f"bisim.coeff={cfg.bisim.coeff!r} shapes the attention critic's encoder: variant 'ppo' has "
+                         "none (att_critic and att_ppo take it)")
     if cfg.variant.name == "ppo" and OmegaConf.select(cfg, "compile"):
         raise ValueError("compile=true compiles the attention critic's step: variant 'ppo' has none")
     critic_temperature = temperatures["critic_temperature"]

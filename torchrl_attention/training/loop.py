@@ -71,6 +71,7 @@ def optimise(
     per_module: bool = True,
     after_step: Callable[[TensorDictBase], None] | None = None,
     reused: TensorDictBase | None = None,
+    extra_loss: LossModule | None = None,
 ) -> dict[str, float]:
     """The optimise phase: ``epochs`` passes of shuffled minibatches of the flat batch.
 
@@ -101,18 +102,24 @@ def optimise(
             splits them into as many chunks as the batch's minibatches, each step's minibatch is the batch's
             with one chunk beside it (the same steps, the critic's loss on the batch's rows as without them;
             ``after_step`` sees the batch's rows).  None: the batch alone.
+        extra_loss: a loss module over each minibatch's batch rows (its ``in_keys`` are selected from the
+            batch), e.g. :class:`~torchrl_attention.bisimulation.BisimulationLoss`: each ``"loss_<name>"``
+            it writes joins the sum that is backpropagated and is logged as ``loss/<name>``.
 
     Returns:
         Means over the steps, by ``metrics.csv`` column: ``loss/objective``, ``loss/critic``,
         ``loss/entropy``, ``loss/total``, ``train/entropy``, ``train/kl_approx``,
-        ``train/clip_fraction``, ``train/grad_norm`` (all groups together) and
-        ``train/grad_norm_<group>`` for each parameter group.
+        ``train/clip_fraction``, ``train/grad_norm`` (all groups together),
+        ``train/grad_norm_<group>`` for each parameter group and ``loss/<name>`` for each of
+        ``extra_loss``'s terms.
     """
     keys = ["observation", "action", loss.tensor_keys.sample_log_prob, "advantage", "value_target"]
     if isinstance(loss, ReuseClipPPOLoss):  # the batch's marks (and the reused samples', when any)
         keys += [loss.tensor_keys.proximal_log_prob, loss.tensor_keys.reused]
     if reused is not None:
         reused = reused.select(*keys)
+    if extra_loss is not None:
+        keys += [key for key in extra_loss.in_keys if key not in keys]
     data = batch.select(*keys).reshape(-1)
     groups = [group["params"] for group in optimizer.param_groups]
     names = [group.get("name", str(i)) for i, group in enumerate(optimizer.param_groups)]
@@ -124,6 +131,11 @@ def optimise(
         for i, idx in enumerate(minibatches):
             out = loss(data[idx] if chunks is None else torch.cat([data[idx], reused[chunks[i]]]))
             total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+            extra = {}
+            if extra_loss is not None:
+                extra = {f"loss/{key[5:]}": value for key, value in extra_loss(data[idx]).items()
+                         if key.startswith("loss_")}
+                total = total + sum(extra.values())
             optimizer.zero_grad(set_to_none=True)
             total.backward()
             norms = clip_gradients(groups, max_grad_norm, per_module=per_module)
@@ -133,7 +145,7 @@ def optimise(
                 "loss/entropy": out["loss_entropy"], "loss/total": total, "train/entropy": out["entropy"],
                 "train/kl_approx": out["kl_approx"], "train/clip_fraction": out["clip_fraction"],
                 "train/grad_norm": norms.norm(),
-                **{f"train/grad_norm_{name}": norm for name, norm in zip(names, norms)},
+                **{f"train/grad_norm_{name}": norm for name, norm in zip(names, norms)}, **extra,
             }
             for key, value in step.items():  # sums in the loss's dtype, from 0
                 sums[key] = sums.get(key, 0.0) + value.detach()

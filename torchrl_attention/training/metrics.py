@@ -28,7 +28,7 @@ __all__ = ["COLUMNS", "LEARNING_COLUMNS", "MetricsTable", "make_backend_logger",
 COLUMNS = (
     "iteration", "frames",
     "train/episode_return", "train/episodes", "eval/episode_return",
-    "loss/objective", "loss/critic", "loss/entropy", "loss/total",
+    "loss/objective", "loss/critic", "loss/entropy", "loss/bisim", "loss/total",
     "train/entropy", "train/kl_approx", "train/clip_fraction", "train/grad_norm",
     "train/grad_norm_actor", "train/grad_norm_critic", "train/adam_step_actor", "train/adam_step_critic",
     "train/advantage_std", "train/spread_signal", "train/value_target_mean", "train/reward_scale",

@@ -45,6 +45,7 @@ ADDED_KEYS = {
     "memory_sample": None, "variant.critic.memory_sample": None,  # absent: the exact critic
     "memory_terminal_capacity": 0, "variant.memory_terminal_capacity": 0,
     "shadow_critic": False,
+    "bisim.coeff": 0.0, "bisim.gamma": None, "bisim.reward_scale": 1.0,  # absent: no encoder objective
     "compile": False, "variant.critic.compile": False,  # absent: the eager step
 }
 

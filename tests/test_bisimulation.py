@@ -1,0 +1,75 @@
+"""BisimulationLoss: the encoder objective's keys and wiring around functional.bisimulation."""
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from torchrl_attention.bisimulation import BisimulationLoss
+from torchrl_attention.encoder import make_encoder
+from torchrl_attention.functional.bisimulation import bisimulation_loss
+
+
+def _batch(shape=(2, 6), obs_dim=3, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict({"observation": torch.randn(*shape, obs_dim, generator=g),
+                       "next": {"observation": torch.randn(*shape, obs_dim, generator=g),
+                                "reward": torch.randn(*shape, 1, generator=g),
+                                "terminated": torch.rand(*shape, 1, generator=g) < 0.3}}, list(shape))
+
+
+def test_loss_is_coeff_times_the_functional_loss_on_the_pairs_it_draws():
+    torch.manual_seed(0)
+    encoder = make_encoder(3)
+    td = _batch()
+    torch.manual_seed(7)
+    got = BisimulationLoss(encoder, gamma=0.9, reward_scale=2.0, coeff=0.5)(td)["loss_bisim"]
+    torch.manual_seed(7)
+    pair = torch.randperm(12)
+    flat = td.reshape(-1)
+    want = bisimulation_loss(encoder(flat["observation"]), encoder(flat["next", "observation"]),
+                             flat["next", "reward"].reshape(-1), flat["next", "terminated"].reshape(-1), pair,
+                             gamma=0.9, reward_scale=2.0)
+    torch.testing.assert_close(got, 0.5 * want)
+
+
+def test_gradient_reaches_the_encoder_and_each_setting_counts():
+    torch.manual_seed(1)
+    encoder = make_encoder(3)
+    td = _batch(seed=1)
+    losses = {}
+    for name, kwargs in {"base": {}, "gamma": {"gamma": 0.2}, "reward_scale": {"reward_scale": 4.0},
+                         "coeff": {"coeff": 2.0}}.items():
+        torch.manual_seed(3)
+        losses[name] = BisimulationLoss(encoder, **{"gamma": 0.9, **kwargs})(td)["loss_bisim"]
+    losses["base"].backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in encoder.parameters())
+    for name in ("gamma", "reward_scale", "coeff"):
+        assert not torch.allclose(losses[name], losses["base"]), name
+
+
+def test_set_keys_reads_other_keys():
+    encoder = make_encoder(3)
+    td = _batch().rename_key_("observation", "pixels_state")
+    loss = BisimulationLoss(encoder, gamma=0.9)
+    loss.set_keys(observation="pixels_state")
+    assert loss.in_keys[0] == "pixels_state"
+    assert loss(td)["loss_bisim"].ndim == 0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(gamma=2.0), "gamma must be a number in [0, 1], got 2.0"),
+    (dict(reward_scale=-1.0), "reward_scale must be a positive finite number, got -1.0"),
+    (dict(coeff=0.0), "coeff must be a positive finite number, got 0.0"),
+    (dict(encoder="mlp"), "encoder must be an nn.Module, got str"),
+])
+def test_bad_settings_are_refused_by_name(kwargs, message):
+    with pytest.raises(ValueError) as err:
+        BisimulationLoss(**{"encoder": nn.Linear(3, 2), "gamma": 0.9, **kwargs})
+    assert str(err.value) == message
+
+
+def test_a_reward_of_the_wrong_shape_is_refused():
+    td = _batch()
+    td["next", "reward"] = torch.zeros(2, 6, 2)
+    with pytest.raises(ValueError, match=r"reward \(\('next', 'reward'\)\) must hold one entry per transition"):
+        BisimulationLoss(make_encoder(3), gamma=0.9)(td)
