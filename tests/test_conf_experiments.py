@@ -375,6 +375,21 @@ def test_experiment_reuse_screen_sweeps_90_runs_at_the_ratio_given_into_fixed_fo
     assert "multirun/reuse_screen/Hopper-v5/rnTrue/ppo/reuse2_residualFalse/fpb500/seed2" in folders
 
 
+def test_experiment_bisim_screen_sweeps_72_runs_with_the_encoder_objective_in_one_cell():
+    grid = _sweep(compose_config("experiment=bisim_screen", return_hydra_config=True))
+    assert grid["seed"] == [0, 1, 2] and len(grid["env"]) == 6
+    assert grid["cell"] == ["ppo_rn", "ppo_rn_reuse", "att_ppo_rn", "att_ppo_rn_bisim"]
+    folders, designs = set(), set()
+    for cfg in _cell_configs("bisim_screen", grid, "ratio=fpb500"):
+        assert (cfg.total_frames, cfg.skip_complete, cfg.reward_norm, cfg.frames_per_batch) == (
+            100_000, True, True, 500)
+        designs.add((cfg.variant.name, cfg.reuse.batches, cfg.bisim.coeff))
+        folders |= _seed_folders(cfg, grid["seed"])
+    assert designs == {("ppo", 0, 0.0), ("ppo", 2, 0.0), ("att_ppo", 0, 0.0), ("att_ppo", 0, 1.0)}
+    assert len(folders) == 72
+    assert "multirun/bisim_screen/HalfCheetah-v5/rnTrue/att_ppo/reuse0_bisim1.0/fpb500/seed2" in folders
+
+
 def test_experiment_reuse_confirm_sweeps_180_runs_of_both_variants_with_reuse_at_500_frames():
     grid = _sweep(compose_config("experiment=reuse_confirm", return_hydra_config=True))
     assert grid["seed"] == [0, 1, 2, 3, 4] and len(grid["env"]) == 9 and grid["ratio"] == ["fpb500"]
