@@ -73,3 +73,38 @@ def test_a_reward_of_the_wrong_shape_is_refused():
     td["next", "reward"] = torch.zeros(2, 6, 2)
     with pytest.raises(ValueError, match=r"reward \(\('next', 'reward'\)\) must hold one entry per transition"):
         BisimulationLoss(make_encoder(3), gamma=0.9)(td)
+
+
+def test_a_torchrl_rollout_trains_the_critics_encoder_beside_clipppoloss():
+    """In a user's own loop: a TorchRL rollout's keys as they come, the term added to ClipPPOLoss's, one step."""
+    from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
+    from torchrl.modules import ProbabilisticActor, TanhNormal
+    from tensordict.nn import NormalParamExtractor, TensorDictModule
+
+    from torchrl_attention import AttentionMemory, AttentionValueOperator
+
+    torch.manual_seed(0)
+    env = TransformedEnv(GymEnv("InvertedPendulum-v5"), DoubleToFloat())
+    env.set_seed(0)
+    try:
+        actor = ProbabilisticActor(
+            TensorDictModule(nn.Sequential(nn.Linear(4, 2), NormalParamExtractor()), in_keys=["observation"],
+                             out_keys=["loc", "scale"]),
+            in_keys=["loc", "scale"], distribution_class=TanhNormal, spec=env.action_spec,
+            distribution_kwargs={"low": -3.0, "high": 3.0}, return_log_prob=True)
+        critic = AttentionValueOperator(make_encoder(4), AttentionMemory(100), beta=10.0)
+        loss = ClipPPOLoss(actor, critic)
+        bisim = BisimulationLoss(critic.encoder, gamma=0.99)
+        with torch.no_grad():
+            data = env.rollout(50, actor, break_when_any_done=False)
+            GAE(gamma=0.99, lmbda=0.95, value_network=critic)(data)
+        before = [p.detach().clone() for p in critic.encoder.parameters()]
+        out, term = loss(data), bisim(data)
+        (out["loss_objective"] + out["loss_critic"] + term["loss_bisim"]).backward()
+        torch.optim.SGD(loss.parameters(), lr=0.1).step()
+    finally:
+        env.close()
+    assert term["loss_bisim"] > 0  # the memory is empty: the critic's loss gives the encoder no gradient
+    assert any(not torch.equal(a, b) for a, b in zip(before, critic.encoder.parameters()))
