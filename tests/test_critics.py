@@ -142,6 +142,32 @@ def test_critic_table_puts_the_verdict_of_each_ratio_beside_its_rows(tmp_path, m
             critic_table.main(["sweep", "--verdicts", f"100={results}", "--out", str(tmp_path)])
 
 
+def test_critic_table_checks_the_ratio_a_verdict_table_was_made_at(tmp_path, monkeypatch, capsys):
+    runs = [_run(v, s, [0.5, 0.5], [0.6, 0.6], fpb=100) for v in ("ppo", "att_ppo") for s in range(2)]
+    monkeypatch.setattr(critic_table.run_folders, "load_runs", lambda dirs: runs)
+    monkeypatch.chdir(tmp_path)
+    verdict = tmp_path / "verdict"
+    verdict.mkdir()
+    fields = "reward_norm,env_name,variant,baseline,auc_diff,auc_diff_ci_low,auc_diff_ci_high,verdict"
+    (verdict / "results.csv").write_text(f"{fields}\nTrue,Hopper-v5,att_ppo,ppo,-12.5,-40,3,cannot be told apart\n")
+    critic_table.main(["sweep", "--frames", "0", "200", "--verdicts", "100=verdict/results.csv", "--out", "out"])
+    assert "cannot check that verdict/results.csv was made at frames_per_batch=100" in capsys.readouterr().err
+    listing = ["path,used"]
+    for name, fpb in (("runs/a", 50), ("runs/b", 50), ("runs/unused", 100)):
+        (tmp_path / name / ".hydra").mkdir(parents=True)
+        (tmp_path / name / ".hydra" / "config.yaml").write_text(
+            f"env:\n  name: Hopper-v5\nvariant:\n  name: ppo\nseed: 0\nreward_norm: true\ntotal_frames: 100\n"
+            f"frames_per_batch: {fpb}\n")
+        listing.append(f"{name},{name != 'runs/unused'}")
+    (verdict / "runs.csv").write_text("\n".join(listing) + "\n")
+    assert critic_table.verdict_ratios(verdict / "results.csv") == {50}
+    with pytest.raises(SystemExit, match=r"--verdicts 100=verdict/results.csv: its runs .* were made at "
+                                         r"frames_per_batch \[50\], not 100"):
+        critic_table.main(["sweep", "--frames", "0", "200", "--verdicts", "100=verdict/results.csv", "--out", "out"])
+    critic_table.main(["sweep", "--frames", "0", "200", "--verdicts", "50=verdict/results.csv", "--out", "out"])
+    assert "cannot check" not in capsys.readouterr().err
+
+
 def test_critic_table_refuses_runs_without_a_shadow(tmp_path, monkeypatch):
     plain = Run(Path("sweep/plain"), "Hopper-v5", "ppo", 0, True, 100, 100, status="complete",
                 metrics={"frames": np.array([100.0])})

@@ -11,7 +11,8 @@ terminate in the batch and against the run's value targets, and the gap (attenti
 bootstrap interval over seeds (:mod:`torchrl_attention.experiments.critics`). Writes ``critic_gaps.csv``,
 ``critic_gaps.md`` and ``critic_gaps.png`` (the gap against the Monte Carlo returns over each whole run,
 mean over seeds, one panel per task) into ``--out``; with ``--verdicts``, the table's last column is
-att_ppo's verdict against ppo at each ratio, from the verdict runs' ``results.csv``. The last section and
+att_ppo's verdict against ppo at each ratio, from the verdict runs' ``results.csv`` (refused where the
+``runs.csv`` beside it lists runs made at another ratio; a note where it cannot be checked). The last section and
 ``attention_worse.csv`` say where the attention critic predicts worse than the MLP on targets that do
 not favour it, by more than ``--worse-by`` (:func:`~torchrl_attention.experiments.critics.attention_worse`).
 Complete runs only; a run without the shadow's columns is refused by name.
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -62,6 +64,27 @@ VERDICT_COLUMNS = ("reward_norm", "env_name", "variant", "baseline", "auc_diff",
                    "verdict")
 
 
+def verdict_ratios(path) -> set[int] | None:
+    """The ``frames_per_batch`` values of the runs a verdict table was made from: those its ``runs.csv``
+    (written beside ``results.csv`` by the same tool) marks used, read from their run folders' configs.
+
+    Args:
+        path (path-like): the verdict table's ``results.csv``.
+
+    Returns:
+        set of int, or None where that cannot be read (no ``runs.csv`` beside it, or none of its run
+        folders is here).
+    """
+    listing = Path(path).parent / "runs.csv"
+    if not listing.is_file():
+        return None
+    with open(listing) as f:
+        used = [Path(r["path"]) for r in csv.DictReader(f) if r.get("used") == "True" and r.get("path")]
+    ratios = {run_folders.read_run(p).frames_per_batch for p in used if (p / ".hydra" / "config.yaml").is_file()}
+    ratios.discard(None)
+    return ratios or None
+
+
 def read_verdicts(specs) -> dict | None:
     """``["500=results.csv", ...]`` to ``{(reward_norm, env_name, 500): text}`` for att_ppo's rows against ppo.
 
@@ -88,6 +111,13 @@ def read_verdicts(specs) -> dict | None:
         if not rows:
             raise SystemExit(f"critic_table: {path} has no row of att_ppo against ppo (a table made with --by-ratio "
                              "names them att_ppo@N: make it without)")
+        made_at = verdict_ratios(path)
+        if made_at is None:
+            print(f"critic_table: cannot check that {path} was made at frames_per_batch={ratio}: no runs.csv beside "
+                  "it, or its run folders are not here", file=sys.stderr)
+        elif made_at != {int(ratio)}:
+            raise SystemExit(f"critic_table: --verdicts {spec}: its runs (runs.csv beside it) were made at "
+                             f"frames_per_batch {sorted(made_at)}, not {ratio}")
         for row in rows:
             if row["reward_norm"] not in ("True", "False"):
                 raise SystemExit(f"critic_table: {path}: reward_norm must be True or False, got {row['reward_norm']!r}")
