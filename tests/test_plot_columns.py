@@ -13,8 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 
-def _run(run_dir, *, variant, seed, level):
-    write_config(run_dir, env_name="A-v5", variant=variant, seed=seed, reward_norm=True)
+def _run(run_dir, *, variant, seed, level, **config):
+    write_config(run_dir, env_name="A-v5", variant=variant, seed=seed, reward_norm=True, **config)
     write_metrics(run_dir, level, num_rows=20)
     (run_dir / "final_eval.json").write_text("{}")
 
@@ -60,3 +60,15 @@ def test_plot_columns_by_cell_tells_designs_of_one_variant_apart(tmp_path, capsy
     assert "| att_ppo_rn_x | 0 |" in out and "| att_ppo_rn_y | 0 |" in out and "| att_ppo | 0 |" in out
     module.main([str(tmp_path / "runs"), "--columns", "train/episode_return", "--out", str(tmp_path / "fig2.png")])
     assert capsys.readouterr().out.count("| att_ppo | 0 |") == 3
+
+
+def test_plot_columns_tells_runs_of_two_ratios_apart(tmp_path, capsys):
+    """Same variant and seed at two update-to-data ratios: two groups, each named with its frames per batch."""
+    _run(tmp_path / "runs" / "a", variant="ppo", seed=0, level=100.0)
+    _run(tmp_path / "runs" / "b", variant="ppo", seed=0, level=200.0, frames_per_batch=25, total_frames=500)
+    plot_columns.main([str(tmp_path / "runs"), "--columns", "train/episode_return", "--out", str(tmp_path / "f.png")])
+    out = capsys.readouterr().out
+    assert "| ppo@25 | 0 |" in out and "| ppo@50 | 0 |" in out
+    _run(tmp_path / "one" / "a", variant="ppo", seed=0, level=100.0)
+    plot_columns.main([str(tmp_path / "one"), "--columns", "train/episode_return", "--out", str(tmp_path / "g.png")])
+    assert "| ppo | 0 |" in capsys.readouterr().out  # one ratio: names as before

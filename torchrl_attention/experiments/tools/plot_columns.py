@@ -7,7 +7,8 @@ Usage:
 Each run is drawn in its variant's colour (solid for its first seed, then dashed and dotted), its label
 ``variant seed``; the title says how many runs of each variant. ``--by cell`` groups, colours and labels
 the runs by the ``cell`` they were started with instead (their variant if none), to tell designs of one
-variant apart. ``--smooth k`` draws the running mean over
+variant apart. Runs of several update-to-data ratios are told apart too: where the runs drawn mix
+``frames_per_batch`` values, each group's name gains ``@<frames per batch>``. ``--smooth k`` draws the running mean over
 ``k`` rows (empty cells skipped). Prints, per run and column, the mean over the rows after ``--after``
 frames (default 0: all rows).
 """
@@ -47,7 +48,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def group_of(run, by: str = "variant") -> str:
+def group_of(run, by: str = "variant", *, ratio: bool = False) -> str:
     """A run's group: its variant, or (``by="cell"``) the cell it was started with
     (:func:`~torchrl_attention.experiments.run_folders.cell_of`: its variant if it has none).
 
@@ -55,16 +56,20 @@ def group_of(run, by: str = "variant") -> str:
         run (Run): the run.
         by (str): ``"variant"`` or ``"cell"``.
 
+    Keyword Args:
+        ratio (bool): add ``@<frames per batch>`` to the name.
+
     Returns:
         str: the group's name.
 
     Examples:
         >>> from torchrl_attention.experiments.run_folders import Run
-        >>> run = Run(Path("/nowhere"), "A-v5", "att_ppo", 0, True)
-        >>> group_of(run), group_of(run, "cell")
-        ('att_ppo', 'att_ppo')
+        >>> run = Run(Path("/nowhere"), "A-v5", "att_ppo", 0, True, 100_000, 500)
+        >>> group_of(run), group_of(run, "cell"), group_of(run, ratio=True)
+        ('att_ppo', 'att_ppo', 'att_ppo@500')
     """
-    return run_folders.cell_of(run) if by == "cell" else run.variant
+    name = run_folders.cell_of(run) if by == "cell" else run.variant
+    return f"{name}@{run.frames_per_batch}" if ratio else name
 
 
 def smooth(values: np.ndarray, k: int) -> np.ndarray:
@@ -90,7 +95,7 @@ def smooth(values: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def column_means(runs, columns, *, after: float, by: str = "variant") -> list[dict]:
+def column_means(runs, columns, *, after: float, by: str = "variant", ratio: bool = False) -> list[dict]:
     """Per run: ``variant`` (its group, :func:`group_of`), ``seed`` and each column's mean over its finite
     rows after ``after`` frames.
 
@@ -100,7 +105,7 @@ def column_means(runs, columns, *, after: float, by: str = "variant") -> list[di
 
     Keyword Args:
         after (float): only rows with more frames count.
-        by (str): as :func:`group_of`'s.
+        by (str), ratio (bool): as :func:`group_of`'s.
 
     Returns:
         list of dict: one per run (``NaN`` for a column it lacks or never logged after ``after``).
@@ -115,7 +120,7 @@ def column_means(runs, columns, *, after: float, by: str = "variant") -> list[di
     rows = []
     for run in runs:
         keep = run.metrics["frames"] > after
-        row = {"variant": group_of(run, by), "seed": run.seed}
+        row = {"variant": group_of(run, by, ratio=ratio), "seed": run.seed}
         for c in columns:
             values = run.metrics.get(c, np.full(keep.shape, np.nan))[keep]
             row[c] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
@@ -131,8 +136,10 @@ def main(argv=None) -> None:
     missing = [c for c in args.columns if not any(c in r.metrics for r in runs)]
     if missing:
         raise SystemExit(f"plot_columns: no run has the column(s) {missing}")
-    runs.sort(key=lambda r: (tables.variant_sort_key(r.variant), group_of(r, args.by), r.seed))
-    groups = group_by(runs, key=lambda r: group_of(r, args.by))  # in the order first seen, runs in order
+    ratio = len({r.frames_per_batch for r in runs}) > 1  # runs of several ratios: tell them apart by name
+    runs.sort(key=lambda r: (tables.variant_sort_key(r.variant), group_of(r, args.by), r.frames_per_batch or 0,
+                             r.seed))
+    groups = group_by(runs, key=lambda r: group_of(r, args.by, ratio=ratio))  # in the order first seen, runs in order
     colours = {}
     for group, members in groups.items():  # a group's colour: its own, its variant's, or the first free
         taken = set(colours.values())
@@ -140,7 +147,7 @@ def main(argv=None) -> None:
             (c for c in (COLOURS.get(members[0].variant), *OTHER_COLOURS) if c and c not in taken), "tab:gray")
     fig, axes = plt.subplots(1, len(args.columns), figsize=(4.4 * len(args.columns), 3.4), squeeze=False)
     for run in runs:
-        group = group_of(run, args.by)
+        group = group_of(run, args.by, ratio=ratio)
         style = STYLES[groups[group].index(run) % len(STYLES)]  # solid for its first run, then dashed, dotted
         for ax, c in zip(axes[0], args.columns):
             if c in run.metrics:
@@ -157,7 +164,7 @@ def main(argv=None) -> None:
     plt.close(fig)
     print(f"| {args.by} | seed | {' | '.join(args.columns)} |")
     print("|---|---|" + "---:|" * len(args.columns))
-    for row in column_means(runs, args.columns, after=args.after, by=args.by):
+    for row in column_means(runs, args.columns, after=args.after, by=args.by, ratio=ratio):
         print(f"| {row['variant']} | {row['seed']} | " + " | ".join(number(row[c], digits=4, whole_from=math.inf) for c in args.columns) + " |")
 
 
