@@ -15,6 +15,7 @@ FLOORS = {
     "functional": 1, "conf": 1,  # conf: the app's Hydra configs (CONFIG_DIR), no imports
     "memory": 2, "encoder": 2, "temperature": 2, "kernel": 2,  # temperature, kernel: the attention's beta, its kernel, as objects
     "critic": 3, "loss": 3,  # loss: ClipPPOLoss for reused batches (the functional band, nothing of ours above)
+    "bisimulation": 3,  # the encoder objective as a TorchRL loss (the functional metric, nothing of ours above)
     "critic_step": 3,  # the critic's step as a pure function of tensors, and the rule on compiling it
     "estimator": 4,
     "training": 5, "analysis": 5, "hooks": 5,  # hooks: the memory's store as TorchRL trainer ops
