@@ -9,8 +9,10 @@ point of
     d(s_i, s_j) = c * |r_i - r_j| + gamma * d(s'_i, s'_j)
 
 over the policy's own transitions, two states near where they earn similar rewards now and move to
-states that are near.  Under it ``c * |V(s_i) - V(s_j)| <= d(s_i, s_j)`` for the policy's value ``V``
-(with deterministic transitions, as MuJoCo's are): states the metric puts near have near values.
+states that are near.  Under it ``c * |V(s_i) - V(s_j)| <= d(s_i, s_j)`` for the policy's value ``V``:
+states the metric puts near have near values.  One sampled transition per state stands in for the
+metric's expectations; with a stochastic policy that gives more on average, not less (MICo's point), so
+the bound holds for the sampled fixed point too.
 
 Here ``d`` is the Euclidean distance of the embeddings, ``||phi(s_i) - phi(s_j)||``, the distance the
 kernels read.  Each transition ``i`` of a minibatch is paired with transition ``j = pair[i]`` of the same
