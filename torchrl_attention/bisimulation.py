@@ -12,7 +12,7 @@ from tensordict import NestedKey, TensorDict, TensorDictBase
 from torch import nn
 from torchrl.objectives import LossModule
 
-from torchrl_attention.functional.bisimulation import _check_unit, bisimulation_loss
+from torchrl_attention.functional.bisimulation import _check_positive, _check_unit, bisimulation_loss
 
 __all__ = ["BisimulationLoss"]
 
@@ -71,12 +71,7 @@ class BisimulationLoss(LossModule):
         if not isinstance(encoder, nn.Module):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
         self.gamma = _check_unit("gamma", gamma)
-        if isinstance(reward_scale, bool) or not isinstance(reward_scale, (int, float)) or not (
-                0 < reward_scale < float("inf")):
-            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
-        if isinstance(coeff, bool) or not isinstance(coeff, (int, float)) or not 0 < coeff < float("inf"):
-            raise ValueError(f"coeff must be a positive finite number, got {coeff!r}")
-        self.reward_scale, self.coeff = float(reward_scale), float(coeff)
+        self.reward_scale, self.coeff = _check_positive("reward_scale", reward_scale), _check_positive("coeff", coeff)
         self.encoder = encoder
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:

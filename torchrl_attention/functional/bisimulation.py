@@ -46,16 +46,19 @@ def _check_unit(name: str, value) -> float:
     return float(value)
 
 
+def _check_positive(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 < value < math.inf:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
 def _described(t) -> str:
     return f"shape {tuple(t.shape)} of {t.dtype}" if isinstance(t, Tensor) else type(t).__name__
 
 
 def _check_inputs(embedding: Tensor | None, next_embedding: Tensor, reward: Tensor, terminated: Tensor,
                   pair: Tensor, gamma, reward_scale) -> tuple[float, float]:
-    gamma = _check_unit("gamma", gamma)
-    if isinstance(reward_scale, bool) or not isinstance(reward_scale, numbers.Real) or not (
-            0.0 < reward_scale < math.inf):
-        raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+    gamma, reward_scale = _check_unit("gamma", gamma), _check_positive("reward_scale", reward_scale)
     named = {"next_embedding": next_embedding} if embedding is None else {"embedding": embedding,
                                                                           "next_embedding": next_embedding}
     for name, t in named.items():
@@ -76,7 +79,7 @@ def _check_inputs(embedding: Tensor | None, next_embedding: Tensor, reward: Tens
         raise ValueError(f"pair holds row indices outside [0, {n - 1}]")
     if not bool(torch.isfinite(reward).all()):
         raise ValueError("reward holds NaN or inf")
-    return gamma, float(reward_scale)
+    return gamma, reward_scale
 
 
 def _targets(next_embedding: Tensor, reward: Tensor, terminated: Tensor, pair: Tensor, gamma: float,
