@@ -1,0 +1,5 @@
+- seed=2
+- env=reacher
+- cell=att_ppo_rn
+- experiment=critic_shadow
+- ratio=fpb500
