@@ -88,10 +88,10 @@ class BisimulationLoss(LossModule):
         n = flat.shape[0]
         obs, next_obs = flat.get(keys.observation), flat.get(keys.next_observation)
         reward, terminated = flat.get(keys.reward), flat.get(keys.terminated)
-        for name, t in (("reward", reward), ("terminated", terminated)):
+        for name, key, t in (("reward", keys.reward, reward), ("terminated", keys.terminated, terminated)):
             if t.numel() != n:
-                raise ValueError(f"{name} ({keys.reward if name == 'reward' else keys.terminated}) must hold one "
-                                 f"entry per transition, got shape {tuple(t.shape)} for {n} transitions")
+                raise ValueError(f"{name} ({key}) must hold one entry per transition, got shape {tuple(t.shape)} "
+                                 f"for {n} transitions")
         embedding = self.encoder(torch.cat([obs, next_obs.to(obs.dtype)]))
         loss = bisimulation_loss(embedding[:n], embedding[n:], reward.reshape(n), terminated.reshape(n),
                                  torch.randperm(n, device=embedding.device),
