@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_torchrl_configs_cases_and_doctest_pass_in_their_own_process():
     out = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--doctest-modules",
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:benchmark", "--doctest-modules",
          "--override-ini", "addopts=", str(ROOT / "tests" / "torchrl_configs_cases.py"),
          str(ROOT / "torchrl_attention" / "configs.py")],
         cwd=ROOT, capture_output=True, text=True, timeout=900, env={**os.environ, "OMP_NUM_THREADS": "1"})
