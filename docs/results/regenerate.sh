@@ -197,6 +197,9 @@ for v in ppo att_ppo; do
         --label "reuse, band 0.1, adapt_lr=false" --reference-label "band 0.1, no reuse" --paired \
         --out $O/reuse_band/reuse_against_band_$v
 done
+# critic_shadow at 500 frames per iteration (its complete half): each critic's held-out accuracy beside the other
+run critic_shadow_500 python3 -m torchrl_attention.experiments critic_table $R/critic_shadow/runs/*/rnTrue/*/fpb500 \
+    --out $O/critic_shadow/at500 --verdicts 500=$R/ratio_screen/verdict_500/results.csv
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 run reach_thesis9 python3 -m torchrl_attention.experiments reach_table $R/thesis9/runs --out $O/thesis9/reach
 
