@@ -1,0 +1,5 @@
+- seed=0
+- env=hopper
+- cell=att_ppo_rn
+- experiment=bisim_screen
+- ratio=fpb500
