@@ -1,0 +1,5 @@
+- seed=0
+- env=half_cheetah
+- cell=att_ppo_rn
+- experiment=bisim_screen
+- ratio=fpb500

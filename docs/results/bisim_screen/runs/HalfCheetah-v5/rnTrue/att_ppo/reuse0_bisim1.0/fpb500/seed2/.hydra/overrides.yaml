@@ -1,0 +1,5 @@
+- seed=2
+- env=half_cheetah
+- cell=att_ppo_rn_bisim
+- experiment=bisim_screen
+- ratio=fpb500
