@@ -1,0 +1,5 @@
+- seed=2
+- env=inverted_pendulum
+- cell=att_ppo_rn_bisim
+- experiment=bisim_screen
+- ratio=fpb500
