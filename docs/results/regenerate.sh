@@ -200,6 +200,35 @@ done
 # critic_shadow at 500 frames per iteration (its complete half): each critic's held-out accuracy beside the other
 run critic_shadow_500 python3 -m torchrl_attention.experiments critic_table $R/critic_shadow/runs/*/rnTrue/*/fpb500 \
     --out $O/critic_shadow/at500 --verdicts 500=$R/ratio_screen/verdict_500/results.csv
+# bisim_screen: the encoder objective (bisim.coeff=1) at 500 frames per iteration, against ppo (ratio_screen's runs),
+# ppo with reuse (reuse_screen's) and att_ppo (critic_shadow's made on the screen's machine, the screen's own
+# reruns of seed 0 elsewhere), all reproduced at the screen's commit with the objective off
+copy=$O/copies/bisim/bisim_screen
+rm -rf "$O/copies/bisim" && mkdir -p "$copy" && cp -r $R/bisim_screen/runs/. "$copy/"
+for t in Hopper-v5 Walker2d-v5 HalfCheetah-v5 InvertedDoublePendulum-v5 Pusher-v5 InvertedPendulum-v5; do
+    mkdir -p "$copy/$t/rnTrue/ppo/reuse0_bisim0.0/fpb500" "$copy/$t/rnTrue/ppo/reuse2_bisim0.0/fpb500" \
+        "$copy/$t/rnTrue/att_ppo/reuse0_bisim0.0/fpb500"
+    for s in 0 1 2; do
+        cp -r $R/ratio_screen/runs/$t/rnTrue/ppo/fpb500/seed$s "$copy/$t/rnTrue/ppo/reuse0_bisim0.0/fpb500/"
+        cp -r $R/reuse_screen/runs/$t/rnTrue/ppo/reuse2_residualFalse/fpb500/seed$s "$copy/$t/rnTrue/ppo/reuse2_bisim0.0/fpb500/"
+        [ -d "$copy/$t/rnTrue/att_ppo/reuse0_bisim0.0/fpb500/seed$s" ] || \
+            cp -r $R/critic_shadow/runs/$t/rnTrue/att_ppo/fpb500/seed$s "$copy/$t/rnTrue/att_ppo/reuse0_bisim0.0/fpb500/"
+    done
+done
+for b in ppo_rn att_ppo_rn ppo_rn_reuse; do
+    (cd "$O/copies/bisim" && run bisim_against_$b python3 "$ROOT/scripts/plot_curves.py" bisim_screen --by-cell \
+        --baseline $b --columns 3 --out $O/bisim_screen/against_$b)
+done
+for b in ppo_rn ppo_rn_reuse; do  # the same runs: their figure and run lists are against_att_ppo_rn's
+    rm -f $O/bisim_screen/against_$b/{curves_rn_on.png,runs.csv,costs.csv,aggregate.csv}
+done
+(cd "$O/copies/bisim" && run bisim_paired python3 "$ROOT/scripts/compare_runs.py" bisim_screen/*/rnTrue/att_ppo/reuse0_bisim1.0 \
+    --reference bisim_screen/*/rnTrue/att_ppo/reuse0_bisim0.0 --variant att_ppo --reward-norm true \
+    --label "att_ppo, bisim.coeff=1" --reference-label "att_ppo" --paired --out $O/bisim_screen/paired)
+(cd "$O/copies/bisim" && run bisim_signals python3 -m torchrl_attention.experiments training_signals \
+    bisim_screen/*/rnTrue/att_ppo --by-cell --variant att_ppo_rn_bisim --reference-variant att_ppo_rn \
+    --columns critic/explained_variance critic/explained_variance_mc loss/bisim train/advantage_std \
+    --out $O/bisim_screen/signals)
 run thesis9 python3 scripts/plot_curves.py $R/thesis9/runs --out $O/thesis9 --expect thesis9 --columns 3
 run reach_thesis9 python3 -m torchrl_attention.experiments reach_table $R/thesis9/runs --out $O/thesis9/reach
 
