@@ -1,0 +1,4 @@
+- seed=0
+- env=inverted_double_pendulum
+- cell=ppo_rn
+- experiment=critic_shadow
