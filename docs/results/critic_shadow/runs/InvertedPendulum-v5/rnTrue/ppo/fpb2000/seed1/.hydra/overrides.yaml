@@ -1,0 +1,4 @@
+- seed=1
+- env=inverted_pendulum
+- cell=ppo_rn
+- experiment=critic_shadow
