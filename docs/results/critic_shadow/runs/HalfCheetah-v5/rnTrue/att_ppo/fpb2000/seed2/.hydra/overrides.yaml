@@ -1,0 +1,4 @@
+- seed=2
+- env=half_cheetah
+- cell=att_ppo_rn
+- experiment=critic_shadow
