@@ -1,0 +1,4 @@
+- seed=2
+- env=inverted_double_pendulum
+- cell=ppo_rn
+- experiment=critic_shadow

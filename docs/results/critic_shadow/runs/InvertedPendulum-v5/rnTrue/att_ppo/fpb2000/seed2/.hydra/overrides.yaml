@@ -1,0 +1,4 @@
+- seed=2
+- env=inverted_pendulum
+- cell=att_ppo_rn
+- experiment=critic_shadow

@@ -1,0 +1,4 @@
+- seed=2
+- env=pusher
+- cell=ppo_rn
+- experiment=critic_shadow

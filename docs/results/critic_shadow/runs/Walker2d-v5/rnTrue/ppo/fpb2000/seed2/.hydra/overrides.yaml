@@ -1,0 +1,4 @@
+- seed=2
+- env=walker2d
+- cell=ppo_rn
+- experiment=critic_shadow
