@@ -67,8 +67,24 @@ def test_collect_runs_copies_finished_runs_small_files_only(tmp_path):
     assert all(read_machines(p) == [{"cpu_model": "A"}] for p in written)
     for run in copied:  # the copies read as their originals did
         assert run.status == statuses[run.path.name]
-    again = collect_runs(sweep, copy)  # idempotent: the same folders, overwritten
-    assert again == written
+    assert collect_runs(sweep, copy) == [copy / "failed_run"]  # again: only the failed copy is replaced
+
+
+def test_collect_runs_keeps_a_complete_copy_as_it_is(tmp_path):
+    # a resumed sweep rewrites a skipped run's overrides; the committed copy keeps where it was made
+    make_sweep(tmp_path)
+    sweep, copy = tmp_path / "multirun", tmp_path / "copy"
+    collect_runs(sweep, copy)
+    run = next(r for r in run_folders.load_runs([sweep]) if r.status == run_folders.COMPLETE)
+    overrides = run.path / ".hydra" / "overrides.yaml"
+    overrides.parent.mkdir(parents=True, exist_ok=True)
+    overrides.write_text("- experiment=resumed\n")
+    target = copy / run.path.relative_to(sweep.resolve())
+    assert collect_runs(sweep, copy) == []
+    assert not (target / ".hydra" / "overrides.yaml").exists()
+    (target / "final_eval.json").unlink()  # no longer complete: copied again
+    assert collect_runs(sweep, copy) == [target]
+    assert (target / ".hydra" / "overrides.yaml").read_text() == "- experiment=resumed\n"
 
 
 def test_collect_runs_rejects_a_destination_inside_the_source(tmp_path):

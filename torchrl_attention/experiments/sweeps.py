@@ -98,14 +98,17 @@ def collect_runs(source: str | Path, destination: str | Path) -> list[Path]:
     A run is finished when it is complete (every iteration in ``metrics.csv`` and
     ``final_eval.json``) or failed (``failed.json``: its error is worth keeping); partial runs
     are left out (the next sitting continues them). Each run keeps its path relative to
-    ``source``; the files of :data:`SMALL_FILES` are copied, overwriting older copies.
+    ``source``; the files of :data:`SMALL_FILES` are copied. A run whose copy in ``destination`` is
+    already complete is left as it is: a resumed sweep's Hydra rewrites a skipped run's
+    ``.hydra/overrides.yaml`` before the run is skipped, and a run copied in from another sweep
+    would lose the record of where it was made. A failed copy is replaced.
 
     Args:
         source: a sweep folder (``multirun/thesis9``).
         destination: where the copies go (``docs/results/thesis9/runs``); created if absent.
 
     Returns:
-        list of the run folders written under ``destination``, sorted.
+        list of the run folders written under ``destination``, sorted (not those kept as they were).
 
     Examples:
         >>> import tempfile
@@ -123,6 +126,8 @@ def collect_runs(source: str | Path, destination: str | Path) -> list[Path]:
         if read_run(run_dir).status not in (COMPLETE, FAILED):
             continue
         target = destination / run_dir.relative_to(source.resolve())
+        if target.is_dir() and read_run(target).status == COMPLETE:
+            continue
         for name in SMALL_FILES:
             if (run_dir / name).is_file():
                 (target / name).parent.mkdir(parents=True, exist_ok=True)

@@ -1,5 +1,5 @@
 - seed=0
-- ratio=fpb500
 - env=hopper
 - cell=ppo_rn_reuse
-- experiment=reuse_confirm
+- experiment=reuse_screen
+- ratio=fpb500
