@@ -123,10 +123,10 @@ def collect_runs(source: str | Path, destination: str | Path) -> list[Path]:
         raise ValueError(f"destination {destination} must not be source {source} or inside it")
     written = []
     for run_dir in find_run_dirs([source]) if source.is_dir() else []:
-        if read_run(run_dir).status not in (COMPLETE, FAILED):
-            continue
         target = destination / run_dir.relative_to(source.resolve())
         if target.is_dir() and read_run(target).status == COMPLETE:
+            continue  # kept as it is (and its source not read again)
+        if read_run(run_dir).status not in (COMPLETE, FAILED):
             continue
         for name in SMALL_FILES:
             if (run_dir / name).is_file():

@@ -5,8 +5,8 @@
 Complete runs (every iteration in ``metrics.csv`` and ``final_eval.json``) and failed ones
 (``failed.json``) are copied with their path relative to the sweep folder: ``metrics.csv``,
 ``final_eval.json``, ``failed.json``, ``machine.json``, ``.hydra/config.yaml``, ``.hydra/overrides.yaml``.
-Checkpoints, logs and partial runs stay behind; a run already complete in the destination is kept as it is. Copying them back into a sweep folder lets
-``skip_complete=true`` skip them in the next sitting:
+Checkpoints, logs and partial runs stay behind; a run already complete in the destination is kept as
+it is. Copying them back into a sweep folder lets ``skip_complete=true`` skip them in the next sitting:
 
     cp -r docs/results/thesis9/runs/. multirun/thesis9/
 """
