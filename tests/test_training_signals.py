@@ -104,3 +104,51 @@ def test_training_signals_refuses_runs_of_two_ratios_in_one_group(tmp_path, monk
     runs.pop()  # one ratio: the same call tabulates
     training_signals.main(["x", "--columns", "train/entropy", "--out", str(tmp_path)])
     assert (tmp_path / "signals.md").exists()
+
+
+FIELDS = "reward_norm,env_name,variant,n_seeds,baseline,n_baseline,auc_diff,auc_diff_ci_low,auc_diff_ci_high,verdict"
+
+
+def test_training_signals_verdicts_replace_the_auc_column_and_the_colours(tmp_path, monkeypatch, capsys):
+    runs = [_run(task, v, s, level=10 + s, entropy=1.0) for task in ("A-v5", "B-v5") for v in ("att_ppo", "ppo")
+            for s in range(3)]  # the same returns: the runs' own verdict is "cannot be told apart"
+    monkeypatch.setattr(training_signals.run_folders, "load_runs", lambda dirs: runs)
+    drawn = {}
+    real_plot = training_signals.plot
+    monkeypatch.setattr(training_signals, "plot", lambda rows, *a, **k: (drawn.update(rows=rows),
+                                                                         real_plot(rows, *a, **k)))
+    table = tmp_path / "results.csv"
+    table.write_text(f"{FIELDS}\nTrue,A-v5,att_ppo,5,ppo,5,12.5,3,20,helps\n"
+                     "False,A-v5,att_ppo,5,ppo,5,-9,-15,-2,hurts\nTrue,C-v5,att_ppo,5,ppo,5,1,-1,2,cannot be told apart\n")
+    out = tmp_path / "out"
+    training_signals.main(["x", "--columns", "train/entropy", "--figure", "--verdicts", str(table), "--out", str(out)])
+    assert "cannot check that" in capsys.readouterr().err  # no runs.csv beside the table
+    lines = {l.split(" | ")[0][2:]: l for l in (out / "signals.md").read_text().splitlines() if l.startswith("| ")}
+    assert "| 3 vs 3 | **+12.5 [+3, +20]** helps (5 vs 5 runs) |" in lines["A-v5"]  # reward normalisation on's row
+    assert "| – (not in the verdict table) |" in lines["B-v5"]
+    assert f"The AUC column is {table}'s" in (out / "signals.md").read_text()
+    assert {r["task"]: training_signals.verdict(r) for r in drawn["rows"]} == {"A-v5": "helps", "B-v5": "no interval"}
+    assert "verdict_auc_diff" in (out / "signals.csv").read_text().splitlines()[0]
+    training_signals.main(["x", "--columns", "train/entropy", "--out", str(out)])  # without: the runs' own
+    assert "helps" not in (out / "signals.md").read_text()
+
+
+def test_training_signals_verdicts_refuse_a_table_of_other_variants_or_another_ratio(tmp_path, monkeypatch):
+    runs = [_run("A-v5", v, s, level=10, entropy=1.0) for v in ("att_ppo", "ppo") for s in range(2)]
+    monkeypatch.setattr(training_signals.run_folders, "load_runs", lambda dirs: runs)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "v").mkdir()
+    (tmp_path / "v" / "results.csv").write_text(f"{FIELDS}\nTrue,A-v5,att_ppo@100,ppo@100,5,5,1,0,2,helps\n")
+    with pytest.raises(SystemExit, match="training_signals: v/results.csv has no row of att_ppo against ppo"):
+        training_signals.main(["x", "--verdicts", "v/results.csv", "--out", "out"])
+    (tmp_path / "v" / "results.csv").write_text(f"{FIELDS}\nTrue,A-v5,att_ppo,5,ppo,5,1,0.5,2,helps\n")
+    (tmp_path / "r" / ".hydra").mkdir(parents=True)
+    (tmp_path / "r" / ".hydra" / "config.yaml").write_text(
+        "env:\n  name: A-v5\nvariant:\n  name: ppo\nseed: 0\nreward_norm: true\ntotal_frames: 400\nframes_per_batch: 50\n")
+    (tmp_path / "v" / "runs.csv").write_text("path,used\nr,True\n")
+    with pytest.raises(SystemExit, match=r"made at frames_per_batch \[50\], the runs here at 100"):
+        training_signals.main(["x", "--verdicts", "v/results.csv", "--out", "out"])
+    (tmp_path / "r" / ".hydra" / "config.yaml").write_text(
+        (tmp_path / "r" / ".hydra" / "config.yaml").read_text().replace("frames_per_batch: 50", "frames_per_batch: 100"))
+    training_signals.main(["x", "--columns", "train/entropy", "--verdicts", "v/results.csv", "--out", "out"])
+    assert "**+1 [+0.5, +2]** helps (5 vs 5 runs)" in (tmp_path / "out" / "signals.md").read_text()

@@ -198,12 +198,12 @@ for v in ppo att_ppo; do
         --out $O/reuse_band/reuse_against_band_$v
 done
 # critic_shadow at both protocols: each critic's held-out accuracy beside the other, and the policy update's
-# signals at the thesis protocol (train/spread_signal is in these runs, not in thesis9's)
+# signals at the thesis protocol (train/spread_signal is in these runs, not in thesis9's), with thesis9's 5-seed verdicts
 run critic_shadow python3 -m torchrl_attention.experiments critic_table $R/critic_shadow/runs --out $O/critic_shadow/both \
     --verdicts 2000=$R/thesis9/results.csv 500=$R/ratio_screen/verdict_500/results.csv
 run critic_shadow_signals_2000 python3 -m torchrl_attention.experiments training_signals $R/critic_shadow/runs/*/rnTrue/*/fpb2000 \
     --reward-norm true --columns train/advantage_std train/spread_signal train/entropy train/kl_approx train/clip_fraction \
-    --figure --out $O/critic_shadow/signals_2000
+    --verdicts $R/thesis9/results.csv --figure --out $O/critic_shadow/signals_2000
 # bisim_screen: the encoder objective (bisim.coeff=1) at 500 frames per iteration, against ppo (ratio_screen's runs),
 # ppo with reuse (reuse_screen's) and att_ppo (critic_shadow's made on the screen's machine, the screen's own
 # reruns of seed 0 elsewhere), all reproduced at the screen's commit with the objective off

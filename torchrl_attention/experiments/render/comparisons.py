@@ -127,13 +127,18 @@ def _signal(row: dict, name: str, *, with_values: bool = True) -> str:
     return f"{g(row[name])} vs {g(row[f'ref_{name}'])}: {text}" if with_values else text
 
 
-def signals_markdown(rows, columns, variant: str, reference: str) -> str:
+def signals_markdown(rows, columns, variant: str, reference: str, *, verdicts: str | None = None) -> str:
     """:func:`~torchrl_attention.experiments.comparisons.column_differences`' rows as ``signals.md``.
 
     Args:
         rows (list of dict): the rows, one per task.
         columns (sequence of str): the metrics.csv columns compared.
         variant, reference (str): the two variants' names, for the header.
+
+    Keyword Args:
+        verdicts (str or None): the verdict table the rows' ``verdict_*`` keys come from (``training_signals
+            --verdicts``): the AUC column is its difference, interval, runs and verdict, and a note under the
+            table names it. None: the runs' own AUC difference.
 
     Returns:
         str: the table.
@@ -143,13 +148,33 @@ def signals_markdown(rows, columns, variant: str, reference: str) -> str:
         ...        "auc_low": float("nan"), "auc_high": float("nan")}
         >>> signals_markdown([row], [], "att_ppo", "ppo").splitlines()[2]
         '| A-v5 | 2 vs 1 | 1 (no interval) |  |'
+        >>> row.update(verdict_auc_diff=2.0, verdict_auc_low=1.0, verdict_auc_high=3.5, verdict_runs="5 vs 5",
+        ...            verdict="helps")
+        >>> signals_markdown([row], [], "att_ppo", "ppo", verdicts="v/results.csv").splitlines()[2]
+        '| A-v5 | 2 vs 1 | **+2 [+1, +3.5]** helps (5 vs 5 runs) |  |'
     """
     head = " | ".join(f"{c}: {variant} vs {reference}, difference [95% CI]" for c in columns)
-    lines = [f"| task | runs | AUC difference [95% CI] | {head} |", "|---|---|---:|" + "---:|" * len(columns)]
+    auc = "AUC difference [95% CI]" if verdicts is None else "AUC difference [95% CI], verdict (the verdict table)"
+    lines = [f"| task | runs | {auc} | {head} |", "|---|---|---:|" + "---:|" * len(columns)]
     for r in rows:
         cells = " | ".join(_signal(r, c) for c in columns)
-        lines.append(f"| {r['task']} | {r['n']} vs {r['ref_n']} | {_signal(r, 'auc', with_values=False)} | {cells} |")
+        lines.append(f"| {r['task']} | {r['n']} vs {r['ref_n']} | {_auc_cell(r, verdicts)} | {cells} |")
+    if verdicts is not None:
+        lines += ["", f"The AUC column is {verdicts}'s, of its own runs (counted in the column); the other "
+                  "columns are of the runs counted under runs."]
     return "\n".join(lines) + "\n"
+
+
+def _auc_cell(row: dict, verdicts: str | None) -> str:
+    """The AUC column's cell: the runs' own difference, or the verdict table's with its verdict and runs."""
+    if verdicts is None:
+        return _signal(row, "auc", with_values=False)
+    if not row["verdict_runs"]:
+        return "– (not in the verdict table)"
+    diff, low, high = (number(row[k], plus="+", minus="−") for k in
+                       ("verdict_auc_diff", "verdict_auc_low", "verdict_auc_high"))
+    bold = "**" if row["verdict"] in ("helps", "hurts") else ""
+    return f"{bold}{diff} [{low}, {high}]{bold} {row['verdict']} ({row['verdict_runs']} runs)"
 
 
 def reach_markdown(rows, *, variant: str, reference: str, share: float = 0.5) -> str:

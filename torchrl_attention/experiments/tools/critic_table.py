@@ -20,7 +20,6 @@ Complete runs only; a run without the shadow's columns is refused by name.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import sys
 from pathlib import Path
@@ -40,6 +39,7 @@ from torchrl_attention.experiments.render.critics import (  # noqa: E402
     critic_gaps_markdown,
     verdict_text,
 )
+from torchrl_attention.experiments.verdict_tables import read_verdict_rows, verdict_ratios  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -59,32 +59,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-#: the columns of a verdict table (``plot_curves``' ``results.csv``) that :func:`read_verdicts` reads
-VERDICT_COLUMNS = ("reward_norm", "env_name", "variant", "baseline", "auc_diff", "auc_diff_ci_low", "auc_diff_ci_high",
-                   "verdict")
-
-
-def verdict_ratios(path) -> set[int] | None:
-    """The ``frames_per_batch`` values of the runs a verdict table was made from: those its ``runs.csv``
-    (written beside ``results.csv`` by the same tool) marks used, read from their run folders' configs.
-
-    Args:
-        path (path-like): the verdict table's ``results.csv``.
-
-    Returns:
-        set of int, or None where that cannot be read (no ``runs.csv`` beside it, or none of its run
-        folders is here).
-    """
-    listing = Path(path).parent / "runs.csv"
-    if not listing.is_file():
-        return None
-    with open(listing) as f:
-        used = [Path(r["path"]) for r in csv.DictReader(f) if r.get("used") == "True" and r.get("path")]
-    ratios = {run_folders.read_run(p).frames_per_batch for p in used if (p / ".hydra" / "config.yaml").is_file()}
-    ratios.discard(None)
-    return ratios or None
-
-
 def read_verdicts(specs) -> dict | None:
     """``["500=results.csv", ...]`` to ``{(reward_norm, env_name, 500): text}`` for att_ppo's rows against ppo.
 
@@ -101,16 +75,10 @@ def read_verdicts(specs) -> dict | None:
         ratio, sep, path = spec.partition("=")
         if not sep or not ratio.isdigit():
             raise SystemExit(f"critic_table: --verdicts takes FRAMES_PER_BATCH=RESULTS_CSV, got {spec!r}")
-        with open(path) as f:
-            reader = csv.DictReader(f)
-            missing = [c for c in VERDICT_COLUMNS if c not in (reader.fieldnames or ())]
-            if missing:
-                raise SystemExit(f"critic_table: {path} is no verdict table (plot_curves' results.csv): it lacks "
-                                 f"the column(s) {missing}")
-            rows = [r for r in reader if r["variant"] == "att_ppo" and r["baseline"] == "ppo"]
-        if not rows:
-            raise SystemExit(f"critic_table: {path} has no row of att_ppo against ppo (a table made with --by-ratio "
-                             "names them att_ppo@N: make it without)")
+        try:
+            rows = read_verdict_rows(path)
+        except ValueError as error:
+            raise SystemExit(f"critic_table: {error}") from None
         made_at = verdict_ratios(path)
         if made_at is None:
             print(f"critic_table: cannot check that {path} was made at frames_per_batch={ratio}: no runs.csv beside "
@@ -118,10 +86,7 @@ def read_verdicts(specs) -> dict | None:
         elif made_at != {int(ratio)}:
             raise SystemExit(f"critic_table: --verdicts {spec}: its runs (runs.csv beside it) were made at "
                              f"frames_per_batch {sorted(made_at)}, not {ratio}")
-        for row in rows:
-            if row["reward_norm"] not in ("True", "False"):
-                raise SystemExit(f"critic_table: {path}: reward_norm must be True or False, got {row['reward_norm']!r}")
-            verdicts[(row["reward_norm"] == "True", row["env_name"], int(ratio))] = verdict_text(row)
+        verdicts.update({(rn, env, int(ratio)): verdict_text(row) for (rn, env), row in rows.items()})
     return verdicts
 
 
