@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torchrl_attention.experiments import critics
+from torchrl_attention.experiments import critics, verdict_tables
 from torchrl_attention.experiments.groups import by_ratio
 from torchrl_attention.experiments.run_folders import Run
 from torchrl_attention.experiments.tools import critic_table
@@ -160,7 +160,7 @@ def test_critic_table_checks_the_ratio_a_verdict_table_was_made_at(tmp_path, mon
             f"frames_per_batch: {fpb}\n")
         listing.append(f"{name},{name != 'runs/unused'}")
     (verdict / "runs.csv").write_text("\n".join(listing) + "\n")
-    assert critic_table.verdict_ratios(verdict / "results.csv") == {50}
+    assert verdict_tables.verdict_ratios(verdict / "results.csv") == {50}
     with pytest.raises(SystemExit, match=r"--verdicts 100=verdict/results.csv: its runs .* were made at "
                                          r"frames_per_batch \[50\], not 100"):
         critic_table.main(["sweep", "--frames", "0", "200", "--verdicts", "100=verdict/results.csv", "--out", "out"])

@@ -146,7 +146,7 @@ def test_training_signals_verdicts_refuse_a_table_of_other_variants_or_another_r
     (tmp_path / "r" / ".hydra" / "config.yaml").write_text(
         "env:\n  name: A-v5\nvariant:\n  name: ppo\nseed: 0\nreward_norm: true\ntotal_frames: 400\nframes_per_batch: 50\n")
     (tmp_path / "v" / "runs.csv").write_text("path,used\nr,True\n")
-    with pytest.raises(SystemExit, match=r"made at frames_per_batch \[50\], the runs here at 100"):
+    with pytest.raises(SystemExit, match=r"made at frames_per_batch \[50\], not 100 \(the runs here\)"):
         training_signals.main(["x", "--verdicts", "v/results.csv", "--out", "out"])
     (tmp_path / "r" / ".hydra" / "config.yaml").write_text(
         (tmp_path / "r" / ".hydra" / "config.yaml").read_text().replace("frames_per_batch: 50", "frames_per_batch: 100"))

@@ -43,3 +43,17 @@ def test_verdict_ratios_reads_the_used_runs_configs(tmp_path, monkeypatch):
     listing.append("gone,True")  # a run folder not here: left out
     (tmp_path / "runs.csv").write_text("\n".join(listing) + "\n")
     assert verdict_tables.verdict_ratios(tmp_path / "results.csv") == {50, 500}
+
+
+def test_check_ratio_notes_what_it_cannot_check_and_refuses_another_ratio(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results.csv").write_text(FIELDS + "\n")
+    assert "cannot check that" in verdict_tables.check_ratio(tmp_path / "results.csv", 500)
+    (tmp_path / "a" / ".hydra").mkdir(parents=True)
+    (tmp_path / "a" / ".hydra" / "config.yaml").write_text(
+        "env:\n  name: Hopper-v5\nvariant:\n  name: ppo\nseed: 0\nreward_norm: true\ntotal_frames: 100\n"
+        "frames_per_batch: 500\n")
+    (tmp_path / "runs.csv").write_text("path,used\na,True\n")
+    assert verdict_tables.check_ratio(tmp_path / "results.csv", 500) is None
+    with pytest.raises(ValueError, match=r"were made at frames_per_batch \[500\], not 2000"):
+        verdict_tables.check_ratio(tmp_path / "results.csv", 2000)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from torchrl_attention.experiments import run_folders
 
-__all__ = ["VERDICT_COLUMNS", "read_verdict_rows", "verdict_ratios"]
+__all__ = ["VERDICT_COLUMNS", "check_ratio", "read_verdict_rows", "verdict_ratios"]
 
 #: the columns of a verdict table that :func:`read_verdict_rows` reads
 VERDICT_COLUMNS = ("reward_norm", "env_name", "variant", "baseline", "auc_diff", "auc_diff_ci_low", "auc_diff_ci_high",
@@ -44,6 +44,34 @@ def verdict_ratios(path) -> set[int] | None:
     ratios = {run_folders.read_run(p).frames_per_batch for p in used if (p / ".hydra" / "config.yaml").is_file()}
     ratios.discard(None)
     return ratios or None
+
+
+def check_ratio(path, ratio: int) -> str | None:
+    """Whether a verdict table was made from runs at ``ratio`` frames per batch (:func:`verdict_ratios`).
+
+    Args:
+        path (path-like): the verdict table's ``results.csv``.
+        ratio (int): the frames per batch the table's verdicts are to stand for.
+
+    Returns:
+        str or None: a note where that cannot be checked (no ``runs.csv`` beside it, or its run folders are
+        not here), else None.
+
+    Raises:
+        ValueError: the table's runs were made at another ratio, or at several.
+
+    Examples:
+        >>> import tempfile
+        >>> check_ratio(Path(tempfile.mkdtemp()) / "results.csv", 500)  # doctest: +ELLIPSIS
+        'cannot check that .../results.csv was made at frames_per_batch=500: no runs.csv beside it, ...'
+    """
+    made_at = verdict_ratios(path)
+    if made_at is None:
+        return (f"cannot check that {path} was made at frames_per_batch={ratio}: no runs.csv beside it, or its run "
+                "folders are not here")
+    if made_at != {int(ratio)}:
+        raise ValueError(f"its runs (runs.csv beside it) were made at frames_per_batch {sorted(made_at)}, not {ratio}")
+    return None
 
 
 def read_verdict_rows(path, *, variant: str = "att_ppo", baseline: str = "ppo") -> dict:

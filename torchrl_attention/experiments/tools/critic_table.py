@@ -39,7 +39,7 @@ from torchrl_attention.experiments.render.critics import (  # noqa: E402
     critic_gaps_markdown,
     verdict_text,
 )
-from torchrl_attention.experiments.verdict_tables import read_verdict_rows, verdict_ratios  # noqa: E402
+from torchrl_attention.experiments.verdict_tables import check_ratio, read_verdict_rows  # noqa: E402
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -79,13 +79,12 @@ def read_verdicts(specs) -> dict | None:
             rows = read_verdict_rows(path)
         except ValueError as error:
             raise SystemExit(f"critic_table: {error}") from None
-        made_at = verdict_ratios(path)
-        if made_at is None:
-            print(f"critic_table: cannot check that {path} was made at frames_per_batch={ratio}: no runs.csv beside "
-                  "it, or its run folders are not here", file=sys.stderr)
-        elif made_at != {int(ratio)}:
-            raise SystemExit(f"critic_table: --verdicts {spec}: its runs (runs.csv beside it) were made at "
-                             f"frames_per_batch {sorted(made_at)}, not {ratio}")
+        try:
+            note = check_ratio(path, int(ratio))
+        except ValueError as error:
+            raise SystemExit(f"critic_table: --verdicts {spec}: {error}") from None
+        if note:
+            print(f"critic_table: {note}", file=sys.stderr)
         verdicts.update({(rn, env, int(ratio)): verdict_text(row) for (rn, env), row in rows.items()})
     return verdicts
 

@@ -33,7 +33,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from torchrl_attention.experiments import comparisons, groups, render, run_folders, scores, tables  # noqa: E402
-from torchrl_attention.experiments.verdict_tables import read_verdict_rows, verdict_ratios  # noqa: E402
+from torchrl_attention.experiments.verdict_tables import check_ratio, read_verdict_rows  # noqa: E402
 
 #: the signals of a PPO update that the AUC does not show: the advantages' scale, the policy's entropy,
 #: how far each update moved it (approximate KL) and how often the clip bit
@@ -117,13 +117,12 @@ def read_table(path: Path, runs, *, variant: str, reference: str, reward_norm: b
         ratio = groups.one_ratio(runs)
     except ValueError as error:
         raise SystemExit(f"training_signals: {error}") from None
-    made_at = verdict_ratios(path)
-    if made_at is None:
-        print(f"training_signals: cannot check that {path} was made at frames_per_batch={ratio}: no runs.csv "
-              "beside it, or its run folders are not here", file=sys.stderr)
-    elif made_at != {ratio}:
-        raise SystemExit(f"training_signals: --verdicts {path}: its runs (runs.csv beside it) were made at "
-                         f"frames_per_batch {sorted(made_at)}, the runs here at {ratio}")
+    try:
+        note = check_ratio(path, ratio)
+    except ValueError as error:
+        raise SystemExit(f"training_signals: --verdicts {path}: {error} (the runs here)") from None
+    if note:
+        print(f"training_signals: {note}", file=sys.stderr)
     return {env: row for (rn, env), row in table.items() if rn == reward_norm}
 
 
