@@ -1,4 +1,6 @@
 """BisimulationLoss: the encoder objective's keys and wiring around functional.bisimulation."""
+import math
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -61,6 +63,7 @@ def test_set_keys_reads_other_keys():
     (dict(reward_scale=-1.0), "reward_scale must be a positive finite number, got -1.0"),
     (dict(coeff=0.0), "coeff must be a positive finite number, got 0.0"),
     (dict(encoder="mlp"), "encoder must be an nn.Module, got str"),
+    (dict(validate=1), "validate must be a bool, got 1"),
 ])
 def test_bad_settings_are_refused_by_name(kwargs, message):
     with pytest.raises(ValueError) as err:
@@ -73,6 +76,14 @@ def test_a_reward_of_the_wrong_shape_is_refused():
     td["next", "reward"] = torch.zeros(2, 6, 2)
     with pytest.raises(ValueError, match=r"reward \(\('next', 'reward'\)\) must hold one entry per transition"):
         BisimulationLoss(make_encoder(3), gamma=0.9)(td)
+
+
+def test_validate_reaches_the_metric():
+    td = _batch()
+    td["next", "reward"] = torch.full_like(td["next", "reward"], math.nan)
+    with pytest.raises(ValueError, match="reward holds NaN or inf"):
+        BisimulationLoss(make_encoder(3), gamma=0.9)(td)
+    assert math.isnan(BisimulationLoss(make_encoder(3), gamma=0.9, validate=False)(td)["loss_bisim"].item())
 
 
 def test_a_torchrl_rollout_trains_the_critics_encoder_beside_clipppoloss():

@@ -1,4 +1,6 @@
 """torchrl_attention.functional.bisimulation: the sampled metric's loss, against the float64 reference of reference.py."""
+import math
+
 import pytest
 import torch
 
@@ -103,3 +105,21 @@ def test_bad_inputs_are_refused_by_name(change, message):
     with pytest.raises(ValueError) as err:
         bisimulation_loss(**args)
     assert str(err.value) == message
+
+
+def test_validate_false_skips_the_checks_that_read_values_only():
+    args = dict(embedding=torch.zeros(4, 3), next_embedding=torch.zeros(4, 3),
+                reward=torch.tensor([0.0, float("nan"), 0.0, 0.0]), terminated=torch.zeros(4, dtype=torch.bool),
+                pair=torch.arange(4), gamma=0.9)
+    with pytest.raises(ValueError, match="reward holds NaN or inf"):
+        bisimulation_loss(**args)
+    assert math.isnan(bisimulation_loss(**args, validate=False).item())  # unchecked: the NaN goes through
+    assert math.isnan(bisimulation_targets(args["next_embedding"], args["reward"], args["terminated"], args["pair"],
+                                           gamma=0.9, validate=False)[1].item())
+    with pytest.raises(ValueError, match="pair holds row indices outside"):
+        bisimulation_targets(args["next_embedding"], torch.zeros(4), args["terminated"], torch.tensor([0, 1, 2, 4]),
+                             gamma=0.9)
+    with pytest.raises(ValueError, match=r"terminated must be a bool \[B\] tensor"):  # shapes and dtypes: still
+        bisimulation_loss(**{**args, "terminated": torch.zeros(4)}, validate=False)
+    with pytest.raises(ValueError, match="validate must be a bool, got 'no'"):
+        bisimulation_loss(**args, validate="no")

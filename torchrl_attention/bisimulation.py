@@ -34,6 +34,8 @@ class BisimulationLoss(LossModule):
         gamma: the metric's discount, in ``[0, 1]`` (the run's own by default in the app).
         reward_scale: embedding distance per unit of reward difference, > 0 (default 1).
         coeff: the term's weight, > 0 (default 1).
+        validate: run the metric's checks that read tensor values (the pairs' range, no NaN or inf
+            in the rewards; default ``True``); ``False`` skips them.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -66,10 +68,14 @@ class BisimulationLoss(LossModule):
     default_keys = _AcceptedKeys
     out_keys = ["loss_bisim"]
 
-    def __init__(self, encoder: nn.Module, *, gamma: float, reward_scale: float = 1.0, coeff: float = 1.0):
+    def __init__(self, encoder: nn.Module, *, gamma: float, reward_scale: float = 1.0, coeff: float = 1.0,
+                 validate: bool = True):
         super().__init__()
         if not isinstance(encoder, nn.Module):
             raise ValueError(f"encoder must be an nn.Module, got {type(encoder).__name__}")
+        if not isinstance(validate, bool):
+            raise ValueError(f"validate must be a bool, got {validate!r}")
+        self.validate = validate
         self.gamma = _check_unit("gamma", gamma)
         self.reward_scale, self.coeff = _check_positive("reward_scale", reward_scale), _check_positive("coeff", coeff)
         self.encoder = encoder
@@ -95,5 +101,5 @@ class BisimulationLoss(LossModule):
         embedding = self.encoder(torch.cat([obs, next_obs.to(obs.dtype)]))
         loss = bisimulation_loss(embedding[:n], embedding[n:], reward.reshape(n), terminated.reshape(n),
                                  torch.randperm(n, device=embedding.device),
-                                 gamma=self.gamma, reward_scale=self.reward_scale)
+                                 gamma=self.gamma, reward_scale=self.reward_scale, validate=self.validate)
         return TensorDict({"loss_bisim": self.coeff * loss}, batch_size=[])

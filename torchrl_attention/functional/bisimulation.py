@@ -37,6 +37,8 @@ import numbers
 import torch
 from torch import Tensor
 
+from torchrl_attention.functional.checks import _inspectable
+
 __all__ = ["bisimulation_loss", "bisimulation_targets"]
 
 
@@ -56,8 +58,14 @@ def _described(t) -> str:
     return f"shape {tuple(t.shape)} of {t.dtype}" if isinstance(t, Tensor) else type(t).__name__
 
 
+def _check_validate(validate) -> bool:
+    if not isinstance(validate, bool):
+        raise ValueError(f"validate must be a bool, got {validate!r}")
+    return validate
+
+
 def _check_inputs(embedding: Tensor | None, next_embedding: Tensor, reward: Tensor, terminated: Tensor,
-                  pair: Tensor, gamma, reward_scale) -> tuple[float, float]:
+                  pair: Tensor, gamma, reward_scale, validate) -> tuple[float, float]:
     gamma, reward_scale = _check_unit("gamma", gamma), _check_positive("reward_scale", reward_scale)
     named = {"next_embedding": next_embedding} if embedding is None else {"embedding": embedding,
                                                                           "next_embedding": next_embedding}
@@ -75,10 +83,11 @@ def _check_inputs(embedding: Tensor | None, next_embedding: Tensor, reward: Tens
         raise ValueError(f"terminated must be a bool [B] tensor with B = {n}, got {_described(terminated)}")
     if not isinstance(pair, Tensor) or pair.dtype not in (torch.int32, torch.int64) or pair.shape != (n,):
         raise ValueError(f"pair must be an integer [B] tensor with B = {n}, got {_described(pair)}")
-    if not (0 <= int(pair.min()) and int(pair.max()) < n):
-        raise ValueError(f"pair holds row indices outside [0, {n - 1}]")
-    if not bool(torch.isfinite(reward).all()):
-        raise ValueError("reward holds NaN or inf")
+    if _inspectable(pair, _check_validate(validate)):  # the checks that read values
+        if not (0 <= int(pair.min()) and int(pair.max()) < n):
+            raise ValueError(f"pair holds row indices outside [0, {n - 1}]")
+        if not bool(torch.isfinite(reward).all()):
+            raise ValueError("reward holds NaN or inf")
     return gamma, reward_scale
 
 
@@ -91,7 +100,7 @@ def _targets(next_embedding: Tensor, reward: Tensor, terminated: Tensor, pair: T
 
 
 def bisimulation_targets(next_embedding: Tensor, reward: Tensor, terminated: Tensor, pair: Tensor, *,
-                         gamma: float, reward_scale: float = 1.0) -> Tensor:
+                         gamma: float, reward_scale: float = 1.0, validate: bool = True) -> Tensor:
     """The sampled metric's targets ``T_i = c |r_i - r_j| + gamma (1 - t_i)(1 - t_j) ||phi(s'_i) - phi(s'_j)||``.
 
     Args:
@@ -103,6 +112,9 @@ def bisimulation_targets(next_embedding: Tensor, reward: Tensor, terminated: Ten
     Keyword Args:
         gamma: the metric's discount, in ``[0, 1]``.
         reward_scale: ``c``, embedding distance per unit of reward difference, > 0.
+        validate: run the checks that read tensor values (default ``True``): ``pair`` within the
+            rows, no NaN or inf in ``reward``. ``False`` skips them (no host sync); types, dtypes and
+            shapes are still checked.
 
     Returns:
         ``[B]``, ``next_embedding``'s dtype, no gradient.
@@ -115,12 +127,13 @@ def bisimulation_targets(next_embedding: Tensor, reward: Tensor, terminated: Ten
         >>> bisimulation_targets(nxt, r, torch.tensor([True, False]), torch.tensor([1, 0]), gamma=0.5)
         tensor([0.5000, 0.5000])
     """
-    gamma, reward_scale = _check_inputs(None, next_embedding, reward, terminated, pair, gamma, reward_scale)
+    gamma, reward_scale = _check_inputs(None, next_embedding, reward, terminated, pair, gamma, reward_scale,
+                                         validate)
     return _targets(next_embedding, reward.to(next_embedding.dtype), terminated, pair, gamma, reward_scale)
 
 
 def bisimulation_loss(embedding: Tensor, next_embedding: Tensor, reward: Tensor, terminated: Tensor, pair: Tensor,
-                      *, gamma: float, reward_scale: float = 1.0) -> Tensor:
+                      *, gamma: float, reward_scale: float = 1.0, validate: bool = True) -> Tensor:
     """``mean_i (||phi(s_i) - phi(s_j)|| - T_i)^2``: the embedding's distances regressed onto the sampled metric.
 
     The gradient flows through ``embedding`` only (the distance of each pair; a pair of equal
@@ -137,6 +150,9 @@ def bisimulation_loss(embedding: Tensor, next_embedding: Tensor, reward: Tensor,
     Keyword Args:
         gamma: the metric's discount, in ``[0, 1]``.
         reward_scale: ``c``, embedding distance per unit of reward difference, > 0.
+        validate: run the checks that read tensor values (default ``True``): ``pair`` within the
+            rows, no NaN or inf in ``reward``. ``False`` skips them (no host sync); types, dtypes and
+            shapes are still checked.
 
     Returns:
         A 0-dim tensor, ``embedding``'s dtype.
@@ -148,7 +164,8 @@ def bisimulation_loss(embedding: Tensor, next_embedding: Tensor, reward: Tensor,
         >>> bisimulation_loss(z, nxt, r, t, torch.tensor([1, 0]), gamma=0.5)  # distance 1, target 3
         tensor(4.)
     """
-    gamma, reward_scale = _check_inputs(embedding, next_embedding, reward, terminated, pair, gamma, reward_scale)
+    gamma, reward_scale = _check_inputs(embedding, next_embedding, reward, terminated, pair, gamma, reward_scale,
+                                         validate)
     target = _targets(next_embedding.to(embedding.dtype), reward.to(embedding.dtype), terminated, pair, gamma,
                       reward_scale)
     distance = torch.linalg.vector_norm(embedding - embedding[pair], dim=-1)
