@@ -1,0 +1,5 @@
+- seed=0
+- ratio=fpb500
+- env=humanoid
+- cell=att_ppo_rn_reuse
+- experiment=reuse_confirm
