@@ -7,7 +7,8 @@ from torchrl.checkpoint import Checkpoint
 from configs import SMALL, compose_config
 from torchrl_attention.training.agent import make_agent
 from torchrl_attention.training.checkpointing import TrainingCheckpoint, save_checkpoint
-from torchrl_attention.training.resume import ADDED_KEYS, continued_config, previous_attempt, resumed_config
+from torchrl_attention.training.resume import (ADDED_KEYS, completed_run_conflict, continued_config, previous_attempt,
+                                               resumed_config)
 
 
 def test_previous_attempt_sees_complete_checkpoints_only(tmp_path):
@@ -44,6 +45,24 @@ def test_continued_config_resumes_its_own_run_and_refuses_another(tmp_path):
     with pytest.raises(ValueError, match=r"another run \(total_frames=400 there, 200 here\)"):  # the rule of resume=
         continued_config(compose_config("variant=ppo", *[o for o in SMALL if "total" not in o], "total_frames=200"),
                          tmp_path / "checkpoints")
+
+
+def test_completed_run_conflict_puts_back_the_config_of_a_run_trained_otherwise(tmp_path):
+    cfg = compose_config("variant=ppo", *SMALL)
+    save_checkpoint(Checkpoint(config=OmegaConf.to_container(cfg, resolve=False)), tmp_path / "checkpoints", 2)
+    hydra_file = tmp_path / ".hydra" / "config.yaml"
+    hydra_file.parent.mkdir()
+    OmegaConf.save(cfg, hydra_file)
+    written = hydra_file.read_bytes()
+    assert completed_run_conflict(cfg, tmp_path, tmp_path / "checkpoints") is None
+    assert completed_run_conflict(compose_config("variant=ppo", *SMALL, "progress=none"), tmp_path,
+                                  tmp_path / "checkpoints") is None  # bookkeeping: the same run
+    assert hydra_file.read_bytes() == written
+    other = compose_config("variant=ppo", *SMALL, "optim.lr=0.001")
+    OmegaConf.save(other, hydra_file)  # as Hydra writes it for the job it launches
+    assert completed_run_conflict(other, tmp_path, tmp_path / "checkpoints") == "optim.lr=0.0003 there, 0.001 here"
+    assert hydra_file.read_bytes() == written  # the run's own config, put back as Hydra wrote it
+    assert completed_run_conflict(other, tmp_path, None) is None  # no checkpoint: nothing to tell
 
 
 # ------------------------------------------------------------------- resume=: what it may change

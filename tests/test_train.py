@@ -498,6 +498,26 @@ def test_train_skip_complete_leaves_a_complete_run_as_it_is(tmp_path, tmp_path_f
 
 
 @pytest.mark.slow
+def test_train_skip_complete_refuses_a_complete_run_of_other_settings_and_keeps_its_config(tmp_path,
+                                                                                         tmp_path_factory):
+    base, _ = _variant_runs("ppo", tmp_path_factory)
+    folder = tmp_path / "run"
+    shutil.copytree(base / "full", folder)
+    before, config = _files(folder), (folder / ".hydra" / "config.yaml").read_bytes()
+    out = _train(folder, "variant=ppo", *_SKIP, "optim.lr=0.001", check=False)
+    assert out.returncode == 1 and "Traceback" not in out.stderr
+    assert out.stderr.strip().splitlines()[-1] == (
+        f"train.py: skip_complete: {folder} holds a complete run of other settings (optim.lr=0.0003 there, 0.001 "
+        "here); its .hydra/config.yaml is put back to that run's. Give these settings another folder, or remove "
+        "this one to train them here")
+    assert (folder / ".hydra" / "config.yaml").read_bytes() == config  # Hydra rewrote it; put back, byte for byte
+    assert _files(folder) == before and (folder / "failed.json").is_file()
+    # the command that made it: skipped, and the refusal's failed.json gone
+    assert "already holds a complete run" in _train(folder, "variant=ppo", *_SKIP).stdout
+    assert not (folder / "failed.json").exists() and _files(folder) == before
+
+
+@pytest.mark.slow
 def test_train_skip_complete_continues_an_interrupted_run_from_its_last_checkpoint(tmp_path, att_ppo_runs):
     base, _ = att_ppo_runs
     folder = tmp_path / "run"

@@ -50,7 +50,7 @@ from torchrl_attention.training.malloc import keep_freed_memory
 from torchrl_attention.training.metrics import COLUMNS, MetricsTable, make_backend_logger
 from torchrl_attention.training.progress import Progress, log_to_file
 from torchrl_attention.training.removed_keys import removed_key, removed_key_in_error
-from torchrl_attention.training.resume import continued_config, previous_attempt, resumed_config
+from torchrl_attention.training.resume import completed_run_conflict, continued_config, previous_attempt, resumed_config
 from torchrl_attention.training.reuse import (actor_lr, mark_new_samples, reused_samples, shrink_actor_lr,
                                               update_distance)
 
@@ -128,6 +128,14 @@ def train(cfg: DictConfig, run_dir: Path) -> None:
         # a rerun of the same sweep: a finished run stays as it is, an interrupted one continues
         complete, checkpoints = previous_attempt(run_dir, cfg.total_frames // cfg.frames_per_batch)
         if complete:
+            try:
+                conflict = completed_run_conflict(cfg, run_dir, checkpoints)
+            except (OSError, ValueError, KeyError) as err:
+                sys.exit(f"train.py: skip_complete: cannot read the complete run in {run_dir}: {err}")
+            if conflict is not None:
+                sys.exit(f"train.py: skip_complete: {run_dir} holds a complete run of other settings ({conflict}); "
+                         "its .hydra/config.yaml is put back to that run's. Give these settings another folder, "
+                         "or remove this one to train them here")
             print(f"train.py: skip_complete: {run_dir} already holds a complete run (final_eval.json, "
                   "metrics.csv); nothing to do")
             return

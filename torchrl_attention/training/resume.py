@@ -21,7 +21,8 @@ from torchrl_attention.training.checkpointing import CHECKPOINT_PREFIX, resolve_
 from torchrl_attention.training.config import check_types, removed_keys_in
 from torchrl_attention.training.metrics import read_metrics_csv
 
-__all__ = ["ADDED_KEYS", "RESUMABLE_KEYS", "config_conflict", "continued_config", "previous_attempt",
+__all__ = ["ADDED_KEYS", "RESUMABLE_KEYS", "completed_run_conflict", "config_conflict", "continued_config",
+           "previous_attempt",
            "resumed_config"]
 
 #: Keys whose value may differ between a checkpoint's config and the run that continues it, by
@@ -287,3 +288,49 @@ def continued_config(cfg: DictConfig, checkpoints: str | Path) -> DictConfig:
     out = cfg.copy()
     out.resume = str(path)
     return out
+
+
+def completed_run_conflict(cfg: DictConfig, run_dir: str | Path, checkpoints: str | Path | None) -> str | None:
+    """Whether the complete run that ``skip_complete`` is about to skip was trained with this invocation's
+    settings: the first key its latest checkpoint's config takes otherwise (:func:`config_conflict`).
+
+    Hydra writes the folder's ``.hydra/config.yaml`` (and ``overrides.yaml``) for every job it launches,
+    before the run can look, so a sweep rerun with other settings over finished runs would leave each
+    folder naming settings it was not trained with. Where a key conflicts, ``config.yaml`` is put back
+    to the run's own config (its checkpoint's), and the caller refuses the folder.
+
+    Args:
+        cfg (DictConfig): the config composed for this invocation.
+        run_dir (str or Path): the run directory.
+        checkpoints (str, Path or None): its ``checkpoints/`` (:func:`previous_attempt`); None: the run
+            kept no checkpoint, and nothing can be told.
+
+    Returns:
+        ``"<key>=<the run's value> there, <this invocation's> here"``, or None (nothing conflicts, or no
+        checkpoint, or one without a config).
+
+    Raises:
+        ValueError: the latest checkpoint fails :func:`verify_checkpoint`.
+    """
+    if checkpoints is None:
+        return None
+    saved = Checkpoint.read_component(resolve_verified_checkpoint(checkpoints), "config", default=None)
+    conflict = None if saved is None else config_conflict(saved, cfg)
+    hydra_file = Path(run_dir) / ".hydra" / "config.yaml"
+    if conflict is not None and hydra_file.is_file():  # in the composed order (the checkpoint's is sorted)
+        OmegaConf.save(OmegaConf.create(_ordered_like(saved, OmegaConf.to_container(cfg, resolve=False))), hydra_file)
+    return conflict
+
+
+def _ordered_like(tree: Any, like: Any) -> Any:
+    """``tree`` with each mapping's keys in the order ``like`` has them (keys ``like`` lacks last, as they come).
+
+    Examples:
+        >>> _ordered_like({"a": 1, "b": {"x": 1, "y": 2}, "c": 3}, {"b": {"y": 0, "x": 0}, "a": 0})
+        {'b': {'y': 2, 'x': 1}, 'a': 1, 'c': 3}
+    """
+    if not isinstance(tree, Mapping):
+        return tree
+    like = like if isinstance(like, Mapping) else {}
+    names = [k for k in like if k in tree] + [k for k in tree if k not in like]
+    return {k: _ordered_like(tree[k], like.get(k)) for k in names}
