@@ -63,6 +63,10 @@ def test_completed_run_conflict_puts_back_the_config_of_a_run_trained_otherwise(
     assert completed_run_conflict(other, tmp_path, tmp_path / "checkpoints") == "optim.lr=0.0003 there, 0.001 here"
     assert hydra_file.read_bytes() == written  # the run's own config, put back as Hydra wrote it
     assert completed_run_conflict(other, tmp_path, None) is None  # no checkpoint: nothing to tell
+    older = {**OmegaConf.to_container(cfg, resolve=False), "beta_critic": 10.0}  # a version's removed key
+    save_checkpoint(Checkpoint(config=older), tmp_path / "checkpoints", 3)
+    OmegaConf.save(other, hydra_file)
+    assert completed_run_conflict(other, tmp_path, tmp_path / "checkpoints") is None  # no rule across versions
 
 
 # ------------------------------------------------------------------- resume=: what it may change

@@ -307,7 +307,7 @@ def completed_run_conflict(cfg: DictConfig, run_dir: str | Path, checkpoints: st
 
     Returns:
         ``"<key>=<the run's value> there, <this invocation's> here"``, or None (nothing conflicts, or no
-        checkpoint, or one without a config).
+        checkpoint, or one without a config, or one written by a version whose keys were removed since).
 
     Raises:
         ValueError: the latest checkpoint fails :func:`verify_checkpoint`.
@@ -315,7 +315,9 @@ def completed_run_conflict(cfg: DictConfig, run_dir: str | Path, checkpoints: st
     if checkpoints is None:
         return None
     saved = Checkpoint.read_component(resolve_verified_checkpoint(checkpoints), "config", default=None)
-    conflict = None if saved is None else config_conflict(saved, cfg)
+    if saved is None or removed_keys_in(saved) is not None:  # another version's keys: no key-by-key rule
+        return None
+    conflict = config_conflict(saved, cfg)
     hydra_file = Path(run_dir) / ".hydra" / "config.yaml"
     if conflict is not None and hydra_file.is_file():  # in the composed order (the checkpoint's is sorted)
         OmegaConf.save(OmegaConf.create(_ordered_like(saved, OmegaConf.to_container(cfg, resolve=False))), hydra_file)
