@@ -1,0 +1,5 @@
+- seed=0
+- ratio=fpb500
+- env=humanoid
+- cell=att_ppo_raw_reuse
+- experiment=reuse_confirm
