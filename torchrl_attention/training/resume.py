@@ -2,7 +2,8 @@
 
 A run continues from a checkpoint in two ways. ``resume=<checkpoint>`` starts a new run folder from
 the checkpoint's config with this command's overrides (:func:`resumed_config`); ``skip_complete=true``
-continues an interrupted run in its own folder (:func:`previous_attempt`, :func:`continued_config`).
+continues an interrupted run in its own folder (:func:`previous_attempt`, :func:`continued_config`)
+and refuses a complete one trained with other settings (:func:`completed_run_conflict`).
 Both take one rule (:func:`config_conflict`): every key must be the checkpoint's but the bookkeeping
 keys (:data:`RESUMABLE_KEYS`), a larger ``total_frames``, and keys the checkpoint predates at their
 old behaviour's value (:data:`ADDED_KEYS`). The checkpoints themselves are
@@ -22,8 +23,7 @@ from torchrl_attention.training.config import check_types, removed_keys_in
 from torchrl_attention.training.metrics import read_metrics_csv
 
 __all__ = ["ADDED_KEYS", "RESUMABLE_KEYS", "completed_run_conflict", "config_conflict", "continued_config",
-           "previous_attempt",
-           "resumed_config"]
+           "previous_attempt", "resumed_config"]
 
 #: Keys whose value may differ between a checkpoint's config and the run that continues it, by
 #: ``resume=`` or by ``skip_complete`` in the run's own folder: bookkeeping that changes nothing a run
