@@ -1,0 +1,5 @@
+- seed=1
+- ratio=fpb500
+- env=inverted_double_pendulum
+- cell=att_ppo_raw_reuse
+- experiment=reuse_confirm
