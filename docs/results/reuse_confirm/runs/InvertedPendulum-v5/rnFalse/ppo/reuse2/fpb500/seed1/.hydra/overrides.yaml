@@ -1,0 +1,5 @@
+- seed=1
+- ratio=fpb500
+- env=inverted_pendulum
+- cell=ppo_raw_reuse
+- experiment=reuse_confirm

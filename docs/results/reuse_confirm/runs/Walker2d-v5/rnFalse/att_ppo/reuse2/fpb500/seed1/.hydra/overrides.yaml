@@ -1,0 +1,5 @@
+- seed=1
+- ratio=fpb500
+- env=walker2d
+- cell=att_ppo_raw_reuse
+- experiment=reuse_confirm
